@@ -1,0 +1,195 @@
+"""Per-pair statistics the dashboard draws: traces with 95% bands, and summaries.
+
+Pure numpy on stored arrays; the reward comes from ``models.rewards`` so that
+the summary and the learning core share one formula.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Literal
+
+import numpy as np
+from scipy import stats
+
+from models.rewards import DEFAULT_C, paper_reward
+
+SIGNALS = (("angle", "angle_deg"), ("biceps", "biceps_effort"), ("triceps", "triceps_effort"))
+NORMALIZED_POINTS = 101
+#: Angular speed above which the arm counts as moving (deg/s); below it, sensor jitter.
+MOVING_DEG_S = 5.0
+
+
+@dataclass(frozen=True)
+class EpisodeData:
+    """An episode's grouping keys and arrays, as read from the store."""
+
+    id: int
+    task: str
+    biceps_threshold: float
+    triceps_threshold: float
+    biceps_gain: float | None
+    triceps_gain: float | None
+    time_s: np.ndarray
+    angle_deg: np.ndarray
+    biceps_effort: np.ndarray
+    triceps_effort: np.ndarray
+
+    @property
+    def pair(self) -> tuple[float, float]:
+        return (self.biceps_threshold, self.triceps_threshold)
+
+
+GroupKey = tuple[float, float, float | None, float | None]
+
+
+def group_by_pair(episodes: Iterable[EpisodeData]) -> dict[GroupKey, list[EpisodeData]]:
+    """Episodes keyed by (th_b, th_t, gain_b, gain_t): different gains are never pooled."""
+    groups: dict[GroupKey, list[EpisodeData]] = {}
+    for e in episodes:
+        groups.setdefault(
+            (e.biceps_threshold, e.triceps_threshold, e.biceps_gain, e.triceps_gain), []
+        ).append(e)
+    return dict(
+        sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1], kv[0][2] or 0, kv[0][3] or 0))
+    )
+
+
+def _pad(rows: Sequence[np.ndarray]) -> np.ndarray:
+    """Stack 1-D arrays of unequal length into a NaN-padded matrix (episodes x steps)."""
+    width = max(len(r) for r in rows)
+    out = np.full((len(rows), width), np.nan)
+    for i, r in enumerate(rows):
+        out[i, : len(r)] = r
+    return out
+
+
+@lru_cache(maxsize=4096)
+def _t975_scalar(df: int) -> float:
+    return float(stats.t.ppf(0.975, df))
+
+
+def t975(n: np.ndarray) -> np.ndarray:
+    """The 97.5% quantile of Student's t with n-1 degrees of freedom (NaN below n=2).
+
+    Episode counts take few distinct values, so each quantile is computed once.
+    """
+    values, inverse = np.unique(n, return_inverse=True)
+    table = np.array([_t975_scalar(int(v) - 1) if v >= 2 else np.nan for v in values])
+    return table[inverse]
+
+
+def band(matrix: np.ndarray) -> dict[str, np.ndarray]:
+    """Mean and 95% t-interval per column; lo/hi NaN where fewer than 2 rows cover it."""
+    n = np.sum(~np.isnan(matrix), axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        total = np.nansum(matrix, axis=0)
+        mean = np.where(n > 0, total / np.maximum(n, 1), np.nan)
+        dev = np.where(np.isnan(matrix), 0.0, matrix - mean)
+        sd = np.sqrt(np.sum(dev * dev, axis=0) / np.maximum(n - 1, 1))
+        half = t975(n) * sd / np.sqrt(np.maximum(n, 1))
+    half = np.where(n >= 2, half, np.nan)
+    return {"mean": mean, "lo": mean - half, "hi": mean + half, "n": n}
+
+
+def _resample(e: EpisodeData, field: str) -> np.ndarray:
+    t = e.time_s
+    grid = np.linspace(t[0], t[-1], NORMALIZED_POINTS)
+    return np.interp(grid, t, getattr(e, field))
+
+
+def traces(
+    episodes: Iterable[EpisodeData],
+    align: Literal["step", "normalized"] = "step",
+    decimals: int = 3,
+) -> list[dict]:
+    """Per pair: mean and 95% band of angle, biceps and triceps per step (or per % of duration)."""
+    out = []
+    for (th_b, th_t, g_b, g_t), group in group_by_pair(episodes).items():
+        entry: dict = {
+            "biceps_threshold": th_b,
+            "triceps_threshold": th_t,
+            "biceps_gain": g_b,
+            "triceps_gain": g_t,
+            "episodes": len(group),
+        }
+        for name, field in SIGNALS:
+            if align == "normalized":
+                m = np.vstack([_resample(e, field) for e in group])
+            else:
+                m = _pad([getattr(e, field) for e in group])
+            b = band(m)
+            entry[name] = {k: (np.round(v, decimals) if k != "n" else v) for k, v in b.items()}
+        width = entry["angle"]["n"].shape[0]
+        entry["step"] = (
+            np.linspace(0, 100, NORMALIZED_POINTS) if align == "normalized" else np.arange(width)
+        )
+        out.append(entry)
+    return out
+
+
+# --- summary metrics -------------------------------------------------------------------
+
+
+def sparc(
+    speed: np.ndarray, fs: float, fc: float = 10.0, amp_th: float = 0.05, padlevel: int = 4
+) -> float | None:
+    """Spectral arc length of a speed profile (Balasubramanian et al. 2015); closer to 0 is smoother."""
+    speed = np.asarray(speed, dtype=float)
+    if speed.size < 4 or not np.isfinite(fs) or fs <= 0 or not np.any(speed):
+        return None
+    nfft = int(2 ** (np.ceil(np.log2(speed.size)) + padlevel))
+    freq = np.arange(nfft) * fs / nfft
+    mag = np.abs(np.fft.fft(speed, nfft))
+    mag = mag / mag.max()
+    sel = freq <= fc
+    f_sel, m_sel = freq[sel], mag[sel]
+    above = np.flatnonzero(m_sel >= amp_th)
+    if above.size == 0:
+        return None
+    f_sel, m_sel = f_sel[: above[-1] + 1], m_sel[: above[-1] + 1]
+    df = np.diff(f_sel) / (f_sel[-1] - f_sel[0]) if f_sel[-1] > f_sel[0] else np.diff(f_sel)
+    return float(-np.sum(np.sqrt(df**2 + np.diff(m_sel) ** 2)))
+
+
+def episode_metrics(e: EpisodeData, c: float = DEFAULT_C) -> dict[str, float | None]:
+    """The summary's per-episode numbers; the summary averages them over a pair's episodes."""
+    dt = np.diff(e.time_s)
+    speed = (
+        np.abs(np.diff(e.angle_deg)) / np.where(dt > 0, dt, np.nan)
+        if e.time_s.size > 1
+        else np.array([])
+    )
+    fs = 1.0 / float(np.median(dt)) if dt.size and np.median(dt) > 0 else float("nan")
+    reward = paper_reward(
+        e.biceps_effort, e.triceps_effort, e.biceps_threshold, e.triceps_threshold, c=c
+    )
+    return {
+        "biceps_mean": float(np.mean(e.biceps_effort)),
+        "triceps_mean": float(np.mean(e.triceps_effort)),
+        "range_of_motion_deg": float(np.ptp(e.angle_deg)),
+        "moving_share": float(np.mean(speed > MOVING_DEG_S)) if speed.size else None,
+        "smoothness_sparc": sparc(np.nan_to_num(speed), fs) if speed.size else None,
+        "paper_reward_mean": float(np.mean(reward)),
+    }
+
+
+def summary(episodes: Iterable[EpisodeData], c: float = DEFAULT_C) -> list[dict]:
+    """Per pair: the mean over its episodes of each episode metric (``None`` where none computes)."""
+    out = []
+    for (th_b, th_t, g_b, g_t), group in group_by_pair(episodes).items():
+        per = [episode_metrics(e, c) for e in group]
+        entry: dict = {
+            "biceps_threshold": th_b,
+            "triceps_threshold": th_t,
+            "biceps_gain": g_b,
+            "triceps_gain": g_t,
+            "episodes": len(group),
+        }
+        for key in per[0]:
+            vals = [p[key] for p in per if p[key] is not None]
+            entry[key] = float(np.mean(vals)) if vals else None
+        out.append(entry)
+    return out

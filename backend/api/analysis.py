@@ -1,0 +1,117 @@
+"""Evidence per threshold pair: traces with 95% bands, and per-pair summaries."""
+
+from __future__ import annotations
+
+import re
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Query
+
+from backend import analysis, services
+from backend.api.deps import PatientDep, SessionDep
+from backend.api.responses import FastJSON, errors
+from backend.db import Patient
+from backend.errors import ApiError
+from backend.schemas import Summary, TaskList, Traces
+from models.rewards import DEFAULT_C
+
+router = APIRouter(tags=["analysis"])
+
+_PAIR = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*-\s*(\d+(?:\.\d+)?)\s*$")
+
+TaskQuery = Annotated[
+    str | None,
+    Query(max_length=64, description="task label; optional when the patient has one task"),
+]
+
+
+def parse_pairs(text: str | None) -> set[tuple[float, float]] | None:
+    """``"20-25,30-30"`` -> {(20, 25), (30, 30)}; 422 naming the bad item."""
+    if not text:
+        return None
+    out = set()
+    for item in text.split(","):
+        m = _PAIR.match(item)
+        if not m:
+            raise ApiError(
+                422, "invalid", f"pairs: {item!r} is not biceps-triceps, e.g. 20-25", column="pairs"
+            )
+        out.add((float(m.group(1)), float(m.group(2))))
+    return out
+
+
+def resolve_task(patient: Patient, task: str | None, *, db) -> str:  # noqa: ANN001
+    tasks = services.patient_tasks(patient, db=db)
+    if task is None:
+        if len(tasks) == 1:
+            return tasks[0]
+        raise ApiError(
+            422,
+            "missing_task",
+            "task is required: this patient has "
+            + (f"the tasks {', '.join(tasks)}" if tasks else "no sessions yet"),
+            column="task",
+        )
+    if task not in tasks:
+        raise ApiError(
+            404,
+            "not_found",
+            f"patient {patient.code} has no episodes of task {task!r}"
+            + (f"; tasks: {', '.join(tasks)}" if tasks else ""),
+            column="task",
+        )
+    return task
+
+
+@router.get("/patients/{patient_id}/tasks", response_model=TaskList, responses=errors(404, 422))
+def list_tasks(patient: PatientDep, db: SessionDep) -> TaskList:
+    """The task labels among a patient's episodes."""
+    return TaskList(tasks=services.patient_tasks(patient, db=db))
+
+
+@router.get(
+    "/patients/{patient_id}/traces",
+    response_model=Traces,
+    response_class=FastJSON,
+    responses=errors(404, 422),
+)
+def get_traces(
+    patient: PatientDep,
+    db: SessionDep,
+    task: TaskQuery = None,
+    pairs: Annotated[
+        str | None,
+        Query(max_length=2000, description="e.g. 20-25,30-30; default all pairs of the task"),
+    ] = None,
+    align: Literal["step", "normalized"] = "step",
+) -> FastJSON:
+    """Mean and 95% t-interval of angle and efforts per step, per threshold pair of a task."""
+    task = resolve_task(patient, task, db=db)
+    episodes = services.load_episodes(patient, db=db, task=task, pairs=parse_pairs(pairs))
+    return FastJSON({"task": task, "align": align, "pairs": analysis.traces(episodes, align)})
+
+
+@router.get(
+    "/patients/{patient_id}/summary",
+    response_model=Summary,
+    response_class=FastJSON,
+    responses=errors(404, 422),
+)
+def get_summary(
+    patient: PatientDep,
+    db: SessionDep,
+    task: TaskQuery = None,
+    c: Annotated[
+        float, Query(gt=0, le=1000, description="reward constant c (effort units)")
+    ] = DEFAULT_C,
+) -> FastJSON:
+    """Per threshold pair: mean efforts, range of motion, moving share, smoothness, paper reward."""
+    task = resolve_task(patient, task, db=db)
+    episodes = services.load_episodes(patient, db=db, task=task)
+    return FastJSON(
+        {
+            "task": task,
+            "reward": {"name": "paper", "params": {"c": c}},
+            "pairs": analysis.summary(episodes, c),
+        }
+    )

@@ -1,0 +1,72 @@
+"""Patients: create, list, read, update, delete."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Response, status
+
+from backend import services
+from backend.api.deps import PageDep, PatientDep, SessionDep
+from backend.api.responses import errors
+from backend.db import Patient
+from backend.schemas import Page, PatientCreate, PatientOut, PatientUpdate
+
+router = APIRouter(prefix="/patients", tags=["patients"])
+
+
+def _out(patients: list[Patient], *, db) -> list[PatientOut]:  # noqa: ANN001
+    stats = services.patient_stats([p.id for p in patients], db=db)
+    return [
+        PatientOut(
+            id=p.id,
+            code=p.code,
+            notes=p.notes,
+            created_at=p.created_at,
+            updated_at=p.updated_at,
+            **vars(stats[p.id]),
+        )
+        for p in patients
+    ]
+
+
+@router.post(
+    "", status_code=status.HTTP_201_CREATED, response_model=PatientOut, responses=errors(409, 422)
+)
+def create_patient(body: PatientCreate, db: SessionDep) -> PatientOut:
+    """Create a patient identified by a pseudonymous code."""
+    p = services.create_patient(body.code, body.notes, db=db)
+    return _out([p], db=db)[0]
+
+
+@router.get("", response_model=Page[PatientOut], responses=errors(422))
+def list_patients(
+    db: SessionDep,
+    page: PageDep,
+    q: Annotated[str | None, Query(max_length=64, description="code contains")] = None,
+) -> Page[PatientOut]:
+    """List patients, optionally those whose code contains ``q``."""
+    rows, total = services.get_all_patients(db=db, limit=page.limit, offset=page.offset, q=q)
+    return Page(items=_out(rows, db=db), total=total)
+
+
+@router.get("/{patient_id}", response_model=PatientOut, responses=errors(404, 422))
+def get_patient(patient: PatientDep, db: SessionDep) -> PatientOut:
+    """Read one patient with session and episode counts and its tasks."""
+    return _out([patient], db=db)[0]
+
+
+@router.patch("/{patient_id}", response_model=PatientOut, responses=errors(404, 409, 422))
+def update_patient(patient: PatientDep, body: PatientUpdate, db: SessionDep) -> PatientOut:
+    """Change a patient's code or notes."""
+    services.update_patient(
+        patient, db=db, code=body.code, notes=body.notes, fields=body.model_fields_set
+    )
+    return _out([patient], db=db)[0]
+
+
+@router.delete("/{patient_id}", status_code=status.HTTP_204_NO_CONTENT, responses=errors(404, 422))
+def delete_patient(patient: PatientDep, db: SessionDep) -> Response:
+    """Delete a patient with all their sessions."""
+    services.delete_patient(patient, db=db)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)

@@ -1,0 +1,200 @@
+"""The FastAPI application: routers, middleware, error handlers, the static frontend."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import time
+from pathlib import Path
+
+from fastapi import APIRouter, FastAPI, Request
+from fastapi.responses import FileResponse
+from fastapi.routing import APIRoute
+from sqlalchemy import text
+from starlette.middleware.gzip import GZipMiddleware
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from backend import __version__
+from backend.api import analysis, patients, sessions
+from backend.api.deps import API_DEPENDENCIES
+from backend.db import Database
+from backend.errors import (
+    ErrorResponse,
+    error_body,
+    install_error_handlers,
+    new_request_id,
+    request_id_var,
+)
+from backend.ingest.types import Problem
+from backend.schemas import Health
+from backend.settings import Settings, get_settings
+
+log = logging.getLogger("exotune")
+FRONTEND = Path(__file__).resolve().parent.parent / "frontend"
+MULTIPART_SLACK = 64 * 1024  # form fields and boundaries around the file
+
+
+class RequestContext:
+    """Request id in a context variable and a response header; one access-log line per request."""
+
+    def __init__(self, app: ASGIApp):
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        rid = new_request_id()
+        token = request_id_var.set(rid)
+        start = time.perf_counter()
+        status = [0]
+
+        async def send_with_id(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                status[0] = message["status"]
+                dur = (time.perf_counter() - start) * 1000
+                message.setdefault("headers", []).extend(
+                    [
+                        (b"x-request-id", rid.encode()),
+                        (b"server-timing", f"app;dur={dur:.1f}".encode()),
+                    ]
+                )
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_with_id)
+        finally:
+            log.info(
+                "%s %s %s %.1fms rid=%s",
+                scope["method"],
+                scope["path"],
+                status[0],
+                (time.perf_counter() - start) * 1000,
+                rid,
+            )
+            request_id_var.reset(token)
+
+
+class BodyLimit:
+    """Refuses request bodies over the upload limit while they stream in (413)."""
+
+    def __init__(self, app: ASGIApp, limit: int):
+        self.app = app
+        self.limit = limit + MULTIPART_SLACK
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        declared = dict(scope.get("headers", [])).get(b"content-length")
+        if declared is not None and declared.isdigit() and int(declared) > self.limit:
+            await self._refuse(send)
+            return
+        received = 0
+        exceeded = False
+        started = False
+
+        async def limited_receive() -> Message:
+            nonlocal received, exceeded
+            message = await receive()
+            if message["type"] == "http.request":
+                received += len(message.get("body", b""))
+                if received > self.limit:
+                    exceeded = True
+                    raise _TooLarge
+            return message
+
+        async def guarded_send(message: Message) -> None:
+            nonlocal started
+            if exceeded:
+                return  # the app's answer to a cut-off body is replaced by the 413
+            started = True
+            await send(message)
+
+        with contextlib.suppress(_TooLarge):
+            await self.app(scope, limited_receive, guarded_send)
+        if exceeded and not started:
+            await self._refuse(send)
+
+    async def _refuse(self, send: Send) -> None:
+        import orjson
+
+        mb = (self.limit - MULTIPART_SLACK) // (1024 * 1024)
+        body = orjson.dumps(
+            error_body(
+                [
+                    Problem(
+                        "too_large",
+                        f"the upload is larger than the limit of {mb} MB",
+                        column="file",
+                    )
+                ]
+            )
+        )
+        await send(
+            {
+                "type": "http.response.start",
+                "status": 413,
+                "headers": [
+                    (b"content-type", b"application/json"),
+                    (b"content-length", str(len(body)).encode()),
+                    (b"connection", b"close"),
+                ],
+            }
+        )
+        await send({"type": "http.response.body", "body": body})
+
+
+class _TooLarge(Exception):
+    pass
+
+
+def create_app(settings: Settings | None = None, db: Database | None = None) -> FastAPI:
+    """Build the application for ``settings`` (the environment's by default)."""
+    settings = settings or get_settings()
+    settings.ensure_data_dir()
+    app = FastAPI(
+        title="exotune",
+        version=__version__,
+        summary="Threshold recommendations for MyoPro 2 elbow exoskeleton fitting, from recorded sessions.",
+        openapi_url="/api/v1/openapi.json",
+        docs_url="/api/docs",
+        redoc_url=None,
+        responses={
+            500: {
+                "model": ErrorResponse,
+                "description": "Internal error (no details leave the server)",
+            }
+        },
+    )
+    app.state.settings = settings
+    app.state.db = db or Database(settings.database_url)
+    install_error_handlers(app)
+
+    api = APIRouter(prefix="/api/v1", dependencies=API_DEPENDENCIES)
+    for module in (patients, sessions, analysis):
+        api.include_router(module.router)
+
+    @app.get("/api/v1/health", response_model=Health, tags=["health"])
+    def health(request: Request) -> Health:
+        """Liveness and database reachability; needs no credentials."""
+        with request.app.state.db.engine.connect() as conn:
+            conn.execute(text("SELECT 1"))
+        return Health(
+            status="ok", version=__version__, database=request.app.state.db.engine.dialect.name
+        )
+
+    app.include_router(api)
+    for route in app.routes:  # one-line docstrings become the OpenAPI summaries
+        if isinstance(route, APIRoute) and route.endpoint.__doc__:
+            route.summary = route.endpoint.__doc__.strip().splitlines()[0]
+
+    @app.get("/", include_in_schema=False)
+    def root() -> FileResponse:
+        return FileResponse(FRONTEND / "index.html", media_type="text/html")
+
+    # Level 1: 5x faster than the default 9 on trace answers, for 10% more bytes.
+    app.add_middleware(GZipMiddleware, minimum_size=1024, compresslevel=1)
+    app.add_middleware(BodyLimit, limit=settings.max_upload_bytes)
+    app.add_middleware(RequestContext)
+    return app

@@ -1,0 +1,128 @@
+"""One error type for business errors and one renderer for every 4xx/5xx.
+
+Every error answer has the shape ``{"errors": [{code, message, row?, column?}],
+"request_id": ...}``; no stack trace ever reaches a client.
+"""
+
+from __future__ import annotations
+
+import logging
+import uuid
+from contextvars import ContextVar
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from backend.ingest.types import IngestError, Problem
+
+log = logging.getLogger("exotune")
+request_id_var: ContextVar[str] = ContextVar("request_id", default="-")
+
+
+class ErrorItem(BaseModel):
+    code: str
+    message: str
+    row: int | None = None
+    column: str | None = None
+
+
+class ErrorResponse(BaseModel):
+    """The documented shape of every 4xx and 5xx answer."""
+
+    errors: list[ErrorItem]
+    request_id: str
+
+
+class ApiError(Exception):
+    """A business error that knows its HTTP status."""
+
+    def __init__(
+        self,
+        status: int,
+        code: str,
+        message: str,
+        *,
+        column: str | None = None,
+        problems: list[Problem] | None = None,
+    ):
+        self.status = status
+        self.problems = problems or [Problem(code=code, message=message, column=column)]
+        super().__init__(message)
+
+
+def not_found(what: str, ident: Any) -> ApiError:
+    return ApiError(404, "not_found", f"{what} {ident} does not exist")
+
+
+def error_body(problems: list[Problem]) -> dict[str, Any]:
+    return {"errors": [p.as_dict() for p in problems], "request_id": request_id_var.get()}
+
+
+def error_response(
+    status: int, problems: list[Problem], headers: dict[str, str] | None = None
+) -> JSONResponse:
+    return JSONResponse(error_body(problems), status_code=status, headers=headers)
+
+
+_HTTP_CODES = {
+    400: "bad_request",
+    401: "unauthorized",
+    403: "forbidden",
+    404: "not_found",
+    405: "method_not_allowed",
+    409: "conflict",
+    413: "too_large",
+    415: "unsupported_media_type",
+    422: "invalid",
+    429: "too_many_requests",
+}
+
+
+def install_error_handlers(app: FastAPI) -> None:
+    @app.exception_handler(ApiError)
+    async def _api_error(_: Request, exc: ApiError) -> JSONResponse:
+        return error_response(exc.status, exc.problems)
+
+    @app.exception_handler(IngestError)
+    async def _ingest_error(_: Request, exc: IngestError) -> JSONResponse:
+        return error_response(exc.status, exc.problems)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(_: Request, exc: RequestValidationError) -> JSONResponse:
+        problems = []
+        for e in exc.errors():
+            loc = [str(x) for x in e.get("loc", ()) if x not in ("body", "query", "path", "header")]
+            column = ".".join(loc) or None
+            msg = e.get("msg", "invalid value")
+            problems.append(
+                Problem(
+                    code="invalid", message=f"{column}: {msg}" if column else msg, column=column
+                )
+            )
+        return error_response(422, problems)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(_: Request, exc: StarletteHTTPException) -> JSONResponse:
+        code = _HTTP_CODES.get(exc.status_code, "error")
+        msg = exc.detail if isinstance(exc.detail, str) else code.replace("_", " ")
+        return error_response(
+            exc.status_code,
+            [Problem(code=code, message=msg)],
+            headers=getattr(exc, "headers", None),
+        )
+
+    @app.exception_handler(Exception)
+    async def _unhandled(_: Request, exc: Exception) -> JSONResponse:
+        rid = request_id_var.get()
+        log.exception("unhandled error (request %s)", rid, exc_info=exc)
+        return error_response(
+            500, [Problem(code="internal_error", message=f"internal error; quote request id {rid}")]
+        )
+
+
+def new_request_id() -> str:
+    return uuid.uuid4().hex[:16]

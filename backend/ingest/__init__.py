@@ -1,0 +1,16 @@
+"""Ingestion: a pure function from uploaded bytes to validated episodes.
+
+``ingest(data, meta)`` returns an :class:`IngestResult` or raises
+:class:`IngestError` listing every problem found. No database, no files.
+"""
+
+from backend.ingest.types import IngestError, IngestResult, ParsedEpisode, Problem, UploadMeta
+
+__all__ = ["IngestError", "IngestResult", "ParsedEpisode", "Problem", "UploadMeta", "ingest"]
+
+
+def ingest(data: bytes, meta: UploadMeta) -> IngestResult:
+    """Parse, validate and segment one uploaded session file."""
+    from backend.ingest.parse import ingest as _ingest
+
+    return _ingest(data, meta)

@@ -1,0 +1,101 @@
+"""``ingest(data, meta)``: uploaded bytes -> validated, segmented episodes.
+
+Pure: no database, no files, no global state. Raises :class:`IngestError`
+(status 422) listing every problem found, capped per code and column (see
+``problems.CAP``). See ``formats`` for the detection rule.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import threading
+
+from backend.ingest.formats import first_line, looks_raw, read_header_table, read_raw
+from backend.ingest.problems import Problems
+from backend.ingest.segment import build_episodes, check_ranges, segment
+from backend.ingest.text import prepare
+from backend.ingest.types import IngestResult, UploadMeta
+
+
+def _check_meta(meta: UploadMeta, problems: Problems) -> None:
+    for f in ("biceps_threshold", "triceps_threshold"):
+        v = getattr(meta, f)
+        if v is None:
+            continue
+        try:
+            x = float(v)
+        except (TypeError, ValueError):
+            problems.add("not_numeric", f"The upload's {f} {v!r} is not a number.", None, f)
+            continue
+        if not math.isfinite(x):
+            problems.add("not_finite", f"The upload's {f} {v!r} is not a finite number.", None, f)
+        elif not 0.0 <= x <= 100.0:
+            problems.add("out_of_range", f"The upload's {f} {x:g} is outside 0-100.", None, f)
+
+
+class _Sha256:
+    """sha256 of large inputs in a helper thread (hashlib releases the GIL), so it
+    overlaps the parse instead of adding to it."""
+
+    THREAD_MIN = 1 << 20
+
+    def __init__(self, data: bytes) -> None:
+        self._h = hashlib.sha256()
+        self._t: threading.Thread | None = None
+        if len(data) >= self.THREAD_MIN:
+            self._t = threading.Thread(target=self._h.update, args=(data,), daemon=True)
+            self._t.start()
+        else:
+            self._h.update(data)
+
+    def hexdigest(self) -> str:
+        if self._t is not None:
+            self._t.join()
+            self._t = None
+        return self._h.hexdigest()
+
+
+def ingest(data: bytes, meta: UploadMeta) -> IngestResult:
+    data = bytes(data)
+    sha = _Sha256(data)
+    try:
+        return _ingest(data, meta, sha)
+    finally:
+        sha.hexdigest()  # never leave the helper thread running
+
+
+def _ingest(data: bytes, meta: UploadMeta, sha: _Sha256) -> IngestResult:
+    size = len(data)
+    problems = Problems()
+    warnings = Problems()
+    _check_meta(meta, problems)
+    problems.raise_if_any()
+
+    buf = prepare(data)
+    first, line = first_line(buf)
+    if looks_raw(line):
+        table = read_raw(buf, meta, problems, warnings)
+    else:
+        table = read_header_table(buf, first, line, meta, problems, warnings)
+
+    if table.task_codes is None and not (meta.task and meta.task.strip()):
+        problems.add(
+            "missing_task",
+            "The file has no task column and the upload names no task: give the task "
+            "(e.g. vertical or horizontal).",
+            None,
+            "task",
+        )
+    check_ranges(table, problems)
+    problems.raise_if_any()
+    starts, ends = segment(table, problems)
+    problems.raise_if_any()
+    episodes = build_episodes(table, starts, ends, meta, warnings)
+    return IngestResult(
+        format=table.format,
+        sha256=sha.hexdigest(),
+        size=size,
+        episodes=episodes,
+        warnings=warnings.finish(),
+    )

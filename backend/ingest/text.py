@@ -1,0 +1,111 @@
+"""Bytes to checked text: BOM, NUL-prefixed raw rows, UTF-8, line table."""
+
+from __future__ import annotations
+
+import csv
+import io
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from backend.ingest.problems import fail
+
+BOM = b"\xef\xbb\xbf"
+_LEADING_NUL = re.compile(rb"(?m)^[ \t\x00]*\x00")
+_NON_SPACE = re.compile(rb"\S")
+
+
+def _line_of(buf: bytes, pos: int) -> int:
+    return buf.count(b"\n", 0, pos) + 1
+
+
+def prepare(data: bytes) -> bytes:
+    """Return the text as bytes: BOM and line-leading NUL bytes removed.
+
+    Raises ``empty_file`` or ``not_text``. Line numbers are unchanged.
+    """
+    buf = data[3:] if data.startswith(BOM) else data
+    if b"\x00" in buf:
+        # common case first (one NUL opening a line: fast C replace), then the rest
+        buf = buf.replace(b"\n\x00", b"\n")
+        if buf.startswith(b"\x00"):
+            buf = buf[1:]
+        if b"\x00" in buf:
+            buf = _LEADING_NUL.sub(b"", buf)
+    if _NON_SPACE.search(buf) is None:
+        raise fail("empty_file", "The file is empty: it contains no data.")
+    # a NUL byte anywhere but at a line start means binary content
+    pos = buf.find(b"\x00")
+    if pos >= 0:
+        row = _line_of(buf, pos)
+        raise fail(
+            "not_text",
+            f"The file is not a text (CSV) file: it contains binary content (first at line {row}).",
+            row=row,
+        )
+    if not buf.isascii():
+        try:
+            buf.decode("utf-8")
+        except UnicodeDecodeError as e:
+            row = _line_of(buf, e.start)
+            raise fail(
+                "not_text",
+                f"The file is not UTF-8 text: line {row} contains bytes that are not valid UTF-8. "
+                "Save or export the file as UTF-8 CSV.",
+                row=row,
+            ) from None
+    return buf
+
+
+@dataclass
+class Lines:
+    """Where each line of ``buf`` starts and ends, and how many fields it has."""
+
+    starts: np.ndarray  # int64 byte offsets
+    ends: np.ndarray  # int64, exclusive, without the line break (and \r)
+    nfields: np.ndarray  # int64; 0 for an empty line
+
+    @property
+    def count(self) -> int:
+        return int(self.starts.shape[0])
+
+    def text(self, buf: bytes, i: int) -> str:
+        return buf[int(self.starts[i]) : int(self.ends[i])].decode("utf-8", "replace")
+
+
+def line_table(buf: bytes, delim: str, quoted: bool | None = None) -> Lines:
+    """Vectorised line scan: offsets and field counts (delimiters + 1).
+
+    With double quotes in the file the count is done by the csv module (a
+    slower Python path: quoted fields may contain the delimiter).
+    """
+    a = np.frombuffer(buf, dtype=np.uint8)
+    n = a.shape[0]
+    nl = np.flatnonzero(a == 10)
+    starts = np.concatenate(([0], nl + 1)).astype(np.int64)
+    if starts[-1] >= n:
+        starts = starts[:-1]
+    ends = np.concatenate((nl, [n]))[: starts.shape[0]].astype(np.int64)
+    if n:
+        cr = (ends > starts) & (a[np.maximum(ends - 1, 0)] == 13)
+        ends = ends - cr
+    empty = ends == starts
+    if quoted is None:
+        quoted = b'"' in buf
+    if starts.shape[0] == 0:
+        return Lines(starts, ends, np.zeros(0, np.int64))
+    if not quoted:
+        d = ord(delim)
+        counts = np.add.reduceat(a == d, starts, dtype=np.int64) + 1
+    else:
+        text = buf.decode("utf-8", "replace")
+        counts = np.fromiter(
+            (len(r) for r in csv.reader(io.StringIO(text, newline=""), delimiter=delim)),
+            dtype=np.int64,
+        )
+        if counts.shape[0] != starts.shape[0]:
+            # quoted line breaks: fall back to a plain count per physical line
+            counts = np.add.reduceat(a == ord(delim), starts, dtype=np.int64) + 1
+    counts = np.where(empty, 0, counts)
+    return Lines(starts, ends, counts)

@@ -1,0 +1,316 @@
+"""Use cases on patients, sessions and episodes. Routes stay thin and call these.
+
+Every function takes the database session as the keyword-only ``db``.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from sqlalchemy import delete, func, select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session, selectinload
+
+from backend.analysis import EpisodeData
+from backend.db import (
+    SERIES_FIELDS,
+    Episode,
+    EpisodeSeries,
+    Patient,
+    SessionFile,
+    SessionRecord,
+    decode_array,
+    encode_array,
+)
+from backend.errors import ApiError, not_found
+from backend.ingest.types import IngestResult
+
+# --- patients ------------------------------------------------------------------------------
+
+
+def get_patient(patient_id: int, *, db: Session) -> Patient:
+    """The patient, or a 404."""
+    p = db.get(Patient, patient_id)
+    if p is None:
+        raise not_found("patient", patient_id)
+    return p
+
+
+def get_patient_by_code(code: str, *, db: Session) -> Patient | None:
+    return db.scalar(select(Patient).where(Patient.code == code))
+
+
+def get_all_patients(
+    *, db: Session, limit: int = 50, offset: int = 0, q: str | None = None
+) -> tuple[list[Patient], int]:
+    stmt = select(Patient)
+    if q:
+        stmt = stmt.where(Patient.code.contains(q, autoescape=True))
+    total = db.scalar(select(func.count()).select_from(stmt.subquery())) or 0
+    rows = db.scalars(stmt.order_by(Patient.code).limit(limit).offset(offset)).all()
+    return list(rows), total
+
+
+def create_patient(code: str, notes: str | None = None, *, db: Session) -> Patient:
+    """A new patient; 409 when the code is taken."""
+    if get_patient_by_code(code, db=db) is not None:
+        raise ApiError(
+            409, "conflict", f"a patient with code {code!r} already exists", column="code"
+        )
+    p = Patient(code=code, notes=notes)
+    db.add(p)
+    try:
+        db.flush()
+    except IntegrityError as exc:  # a concurrent create won the race
+        raise ApiError(
+            409, "conflict", f"a patient with code {code!r} already exists", column="code"
+        ) from exc
+    return p
+
+
+def update_patient(
+    p: Patient, *, db: Session, code: str | None = None, notes: str | None = None, fields: set[str]
+) -> Patient:
+    if "code" in fields and code is not None and code != p.code:
+        if get_patient_by_code(code, db=db) is not None:
+            raise ApiError(
+                409, "conflict", f"a patient with code {code!r} already exists", column="code"
+            )
+        p.code = code
+    if "notes" in fields:
+        p.notes = notes
+    db.flush()
+    return p
+
+
+def delete_patient(p: Patient, *, db: Session) -> None:
+    db.delete(p)
+    db.flush()
+
+
+@dataclass(frozen=True)
+class PatientStats:
+    sessions: int
+    episodes: int
+    tasks: list[str]
+
+
+def patient_stats(patient_ids: Sequence[int], *, db: Session) -> dict[int, PatientStats]:
+    """Session and episode counts and task names, for many patients in two queries."""
+    sess = dict(
+        db.execute(
+            select(SessionRecord.patient_id, func.count())
+            .where(SessionRecord.patient_id.in_(patient_ids))
+            .group_by(SessionRecord.patient_id)
+        ).all()
+    )
+    eps: dict[int, int] = {}
+    tasks: dict[int, list[str]] = {}
+    for pid, task, n in db.execute(
+        select(Episode.patient_id, Episode.task, func.count())
+        .where(Episode.patient_id.in_(patient_ids))
+        .group_by(Episode.patient_id, Episode.task)
+    ).all():
+        eps[pid] = eps.get(pid, 0) + n
+        tasks.setdefault(pid, []).append(task)
+    return {
+        pid: PatientStats(sess.get(pid, 0), eps.get(pid, 0), sorted(tasks.get(pid, [])))
+        for pid in patient_ids
+    }
+
+
+# --- sessions --------------------------------------------------------------------------------
+
+
+def find_duplicate(patient: Patient, sha256: str, *, db: Session) -> SessionRecord | None:
+    return db.scalar(
+        select(SessionRecord).where(
+            SessionRecord.patient_id == patient.id, SessionRecord.sha256 == sha256
+        )
+    )
+
+
+def store_session(
+    patient: Patient,
+    result: IngestResult,
+    raw: bytes,
+    *,
+    db: Session,
+    task: str | None = None,
+    recorded_at: dt.date | None = None,
+    device_side: str | None = None,
+    file_name: str | None = None,
+    notes: str | None = None,
+) -> SessionRecord:
+    """Store a validated upload: session, raw file, episodes and series (caller's transaction)."""
+    s = SessionRecord(
+        patient_id=patient.id,
+        task=task,
+        recorded_at=recorded_at,
+        device_side=device_side,
+        file_name=file_name,
+        file_size=result.size,
+        sha256=result.sha256,
+        format=result.format,
+        warnings=[w.as_dict() for w in result.warnings],
+        notes=notes,
+    )
+    db.add(s)
+    db.flush()
+    db.add(SessionFile(session_id=s.id, data=raw))
+    episodes = [
+        Episode(
+            session_id=s.id,
+            patient_id=patient.id,
+            index=e.index,
+            task=e.task,
+            biceps_threshold=e.biceps_threshold,
+            triceps_threshold=e.triceps_threshold,
+            biceps_gain=e.biceps_gain,
+            triceps_gain=e.triceps_gain,
+            samples=e.samples,
+            duration_s=e.duration_s,
+            sample_rate_hz=e.sample_rate_hz,
+            first_row=e.first_row,
+            flags=list(e.flags),
+        )
+        for e in result.episodes
+    ]
+    db.add_all(episodes)
+    db.flush()
+    db.add_all(
+        [
+            EpisodeSeries(
+                episode_id=row.id, **{f: encode_array(getattr(e, f)) for f in SERIES_FIELDS}
+            )
+            for row, e in zip(episodes, result.episodes, strict=True)
+        ]
+    )
+    db.flush()
+    return s
+
+
+def get_session(session_id: int, *, db: Session) -> SessionRecord:
+    s = db.scalar(
+        select(SessionRecord)
+        .options(selectinload(SessionRecord.episodes))
+        .where(SessionRecord.id == session_id)
+    )
+    if s is None:
+        raise not_found("session", session_id)
+    return s
+
+
+def get_all_sessions(
+    patient: Patient, *, db: Session, limit: int = 50, offset: int = 0
+) -> tuple[list[SessionRecord], int]:
+    base = select(SessionRecord).where(SessionRecord.patient_id == patient.id)
+    total = db.scalar(select(func.count()).select_from(base.subquery())) or 0
+    rows = db.scalars(
+        base.options(selectinload(SessionRecord.episodes))
+        .order_by(SessionRecord.recorded_at.desc().nulls_last(), SessionRecord.id.desc())
+        .limit(limit)
+        .offset(offset)
+    ).all()
+    return list(rows), total
+
+
+def delete_session(s: SessionRecord, *, db: Session) -> None:
+    # One statement: the database cascades to episodes, series and the raw file
+    # (the ORM cascade would first load every series blob).
+    db.execute(delete(SessionRecord).where(SessionRecord.id == s.id))
+    db.expunge(s)
+
+
+def raw_file(s: SessionRecord, *, db: Session) -> bytes:
+    f = db.get(SessionFile, s.id)
+    if f is None:
+        raise not_found("raw file of session", s.id)
+    return f.data
+
+
+# --- episodes ----------------------------------------------------------------------------------
+
+
+def get_episode(episode_id: int, *, db: Session) -> Episode:
+    e = db.get(Episode, episode_id)
+    if e is None:
+        raise not_found("episode", episode_id)
+    return e
+
+
+def episode_arrays(episode: Episode, *, db: Session) -> dict:
+    series = db.get(EpisodeSeries, episode.id)
+    if series is None:
+        raise not_found("samples of episode", episode.id)
+    return series.arrays()
+
+
+def patient_tasks(patient: Patient, *, db: Session) -> list[str]:
+    return list(
+        db.scalars(
+            select(Episode.task)
+            .where(Episode.patient_id == patient.id)
+            .distinct()
+            .order_by(Episode.task)
+        )
+    )
+
+
+def load_episodes(
+    patient: Patient,
+    *,
+    db: Session,
+    task: str | None = None,
+    pairs: set[tuple[float, float]] | None = None,
+    session_ids: Sequence[int] | None = None,
+    since: dt.date | None = None,
+    include_flagged: bool = True,
+) -> list[EpisodeData]:
+    """A patient's episodes with their arrays, in one query (optionally one task / some pairs)."""
+    cols = (
+        Episode.id,
+        Episode.task,
+        Episode.biceps_threshold,
+        Episode.triceps_threshold,
+        Episode.biceps_gain,
+        Episode.triceps_gain,
+        Episode.flags,
+        *(getattr(EpisodeSeries, f) for f in SERIES_FIELDS),
+    )
+    # Core rows, not ORM objects: this is the hot path of traces and training.
+    stmt = (
+        select(*cols)
+        .join(EpisodeSeries, EpisodeSeries.episode_id == Episode.id)
+        .where(Episode.patient_id == patient.id)
+    )
+    if task is not None:
+        stmt = stmt.where(Episode.task == task)
+    if session_ids is not None:
+        stmt = stmt.where(Episode.session_id.in_(session_ids))
+    if since is not None:
+        stmt = stmt.join(SessionRecord, SessionRecord.id == Episode.session_id).where(
+            (SessionRecord.recorded_at >= since)
+            | (SessionRecord.recorded_at.is_(None) & (SessionRecord.created_at >= since))
+        )
+    out = []
+    for row in db.execute(stmt.order_by(Episode.session_id, Episode.index)):
+        ep_id, ep_task, th_b, th_t, g_b, g_t, flags, *blobs = row
+        if pairs is not None and (th_b, th_t) not in pairs:
+            continue
+        if not include_flagged and flags:
+            continue
+        out.append(
+            EpisodeData(
+                id=ep_id,
+                task=ep_task,
+                biceps_threshold=th_b,
+                triceps_threshold=th_t,
+                biceps_gain=g_b,
+                triceps_gain=g_t,
+                **{f: decode_array(b) for f, b in zip(SERIES_FIELDS, blobs, strict=True)},
+            )
+        )
+    return out

@@ -1,0 +1,85 @@
+"""The one ``Settings`` object: environment variables prefixed ``EXOTUNE_`` or ``.env``.
+
+The defaults make a laptop install work with no server: a SQLite file and an
+embedded broker file under ``./data``.
+"""
+
+from __future__ import annotations
+
+import secrets
+from functools import lru_cache
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, field_validator, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+PLACEHOLDER_SECRETS = {"", "changeme", "change-me", "secret", "dev", "development", "password"}
+
+
+class Settings(BaseSettings):
+    """Every setting of exotune (see ``api.md``, "Settings")."""
+
+    model_config = SettingsConfigDict(env_prefix="EXOTUNE_", env_file=".env", extra="ignore")
+
+    env: Literal["development", "production", "test"] = "development"
+    data_dir: Path = Path("./data")
+    database_url: str = ""  # default: sqlite:///<data_dir>/exotune.db
+    broker_url: str = ""  # default: sqla+sqlite:///<data_dir>/broker.db
+    secret_key: str = ""  # default: generated once into <data_dir>/secret_key
+    admin_password: str = ""  # default: generated and printed once
+    max_upload_mb: float = Field(200, gt=0)
+    min_episode_s: float = Field(2.0, ge=0)
+    session_idle_minutes: int = Field(20, gt=0)
+    job_heartbeat_s: float = Field(15, gt=0)
+    workers: int = Field(1, ge=0)
+    cookie_secure: bool = False
+
+    @field_validator("data_dir")
+    @classmethod
+    def _absolute(cls, v: Path) -> Path:
+        return v.expanduser().resolve()
+
+    @model_validator(mode="after")
+    def _derive(self) -> Settings:
+        if not self.database_url:
+            self.database_url = f"sqlite:///{self.data_dir / 'exotune.db'}"
+        if not self.broker_url:
+            self.broker_url = f"sqla+sqlite:///{self.data_dir / 'broker.db'}"
+        if self.env == "production":
+            if self.secret_key.strip().lower() in PLACEHOLDER_SECRETS or len(self.secret_key) < 32:
+                raise ValueError(
+                    "EXOTUNE_SECRET_KEY must be set to a random value of at least 32 characters "
+                    "when EXOTUNE_ENV=production"
+                )
+            if not self.cookie_secure:
+                raise ValueError("EXOTUNE_COOKIE_SECURE must be true when EXOTUNE_ENV=production")
+        return self
+
+    @property
+    def max_upload_bytes(self) -> int:
+        return int(self.max_upload_mb * 1024 * 1024)
+
+    @property
+    def is_sqlite(self) -> bool:
+        return self.database_url.startswith("sqlite")
+
+    def ensure_data_dir(self) -> None:
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+
+    def resolved_secret_key(self) -> str:
+        """The configured secret, else one generated once into the data directory."""
+        if self.secret_key:
+            return self.secret_key
+        self.ensure_data_dir()
+        path = self.data_dir / "secret_key"
+        if not path.exists():
+            path.write_text(secrets.token_urlsafe(48))
+            path.chmod(0o600)
+        return path.read_text().strip()
+
+
+@lru_cache
+def get_settings() -> Settings:
+    """The process-wide settings (cached; tests clear the cache)."""
+    return Settings()

@@ -1,0 +1,155 @@
+"""Service benchmarks: (a) HTTP upload of a 1,000,000-row canonical CSV against
+``pandas.read_csv`` of the same bytes, with the server's peak memory; (b) traces
+for one task of the demo patient (49 pairs x 10 episodes x 800 samples).
+
+Run: ``.venv/bin/python bench/bench_serve.py [--rows N] [--repeat K]``.
+Prints a markdown table and writes ``bench/out/serve.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from bench.common import machine, peak_rss_mib, server  # noqa: E402
+
+
+def canonical_csv(rows: int, episode_len: int = 1000, seed: int = 0) -> bytes:
+    """A canonical file with thresholds changing every ``episode_len`` rows."""
+    rng = np.random.default_rng(seed)
+    n_ep = -(-rows // episode_len)
+    step = np.arange(rows) % episode_len
+    ep = np.arange(rows) // episode_len
+    grid = np.arange(20, 55, 5)
+    th_b = grid[ep % 7][:rows]
+    th_t = grid[(ep // 7) % 7][:rows]
+    df = pd.DataFrame(
+        {
+            "time_s": np.round(step * 0.05 + rng.uniform(-0.002, 0.002, rows), 4).clip(0)
+            + step * 1e-6,
+            "angle_deg": np.round(60 + 50 * np.sin(step / 40.0) + rng.normal(0, 1, rows), 1).clip(
+                0, 135
+            ),
+            "biceps_effort": rng.integers(0, 90, rows),
+            "triceps_effort": rng.integers(0, 90, rows),
+            "biceps_threshold": th_b,
+            "triceps_threshold": th_t,
+        }
+    )
+    del n_ep
+    return df.to_csv(index=False).encode()
+
+
+def time_it(fn, repeat: int) -> list[float]:
+    out = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def bench_upload(rows: int, repeat: int) -> dict:
+    data = canonical_csv(rows)
+    parse = time_it(lambda: pd.read_csv(io.BytesIO(data)), repeat)
+    uploads, statuses = [], []
+    with server() as (base, proc), httpx.Client(base_url=base, timeout=600) as c:
+        for i in range(repeat):
+            pid = c.post("/api/v1/patients", json={"code": f"BENCH-{i}"}).json()["id"]
+            t0 = time.perf_counter()
+            r = c.post(
+                f"/api/v1/patients/{pid}/sessions",
+                files={"file": ("big.csv", data, "text/csv")},
+                data={"task": "vertical"},
+            )
+            uploads.append(time.perf_counter() - t0)
+            statuses.append(r.status_code)
+            episodes = len(r.json()["episodes"]) if r.status_code == 201 else None
+        rss = peak_rss_mib(proc.pid)
+    best_parse, best_up = min(parse), min(uploads)
+    return {
+        "rows": rows,
+        "bytes": len(data),
+        "episodes": episodes,
+        "statuses": statuses,
+        "read_csv_s": parse,
+        "upload_s": uploads,
+        "ratio_best": best_up / best_parse,
+        "ratio_median": statistics.median(uploads) / statistics.median(parse),
+        "server_peak_rss_mib": rss,
+    }
+
+
+def bench_traces(repeat: int) -> dict:
+    with server(demo=True) as (base, _proc), httpx.Client(base_url=base, timeout=120) as c:
+        pid = c.get("/api/v1/patients", params={"q": "DEMO"}).json()["items"][0]["id"]
+        server_ms, wall = [], []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            r = c.get(
+                f"/api/v1/patients/{pid}/traces",
+                params={"task": "vertical"},
+                headers={"Accept-Encoding": "gzip"},
+            )
+            wall.append(time.perf_counter() - t0)
+            server_ms.append(float(r.headers["server-timing"].split("dur=")[1]))
+            assert r.status_code == 200 and len(r.json()["pairs"]) == 49
+        size = r.num_bytes_downloaded
+        four = c.get(
+            f"/api/v1/patients/{pid}/traces",
+            params={"task": "vertical", "pairs": "20-20,20-25,30-30,50-50"},
+        )
+    return {
+        "pairs": 49,
+        "server_ms": server_ms,
+        "wall_s": wall,
+        "json_bytes": size,
+        "four_pairs_server_ms": float(four.headers["server-timing"].split("dur=")[1]),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--rows", type=int, default=1_000_000)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    up = bench_upload(args.rows, args.repeat)
+    tr = bench_traces(max(args.repeat, 5))
+    out = {"machine": machine(), "upload": up, "traces": tr}
+    Path(__file__).parent.joinpath("out").mkdir(exist_ok=True)
+    Path(__file__).parent.joinpath("out", "serve.json").write_text(json.dumps(out, indent=1))
+    print(f"machine: {out['machine']}\n")
+    print("| benchmark | result | target |\n|---|---|---|")
+    print(
+        f"| (a) `pandas.read_csv`, {up['rows']:,} rows ({up['bytes'] / 2**20:.0f} MiB) | "
+        f"best {min(up['read_csv_s']):.2f} s, median {statistics.median(up['read_csv_s']):.2f} s | |"
+    )
+    print(
+        f"| (a) HTTP upload of the same file ({up['episodes']} episodes, status {up['statuses'][0]}) | "
+        f"best {min(up['upload_s']):.2f} s, median {statistics.median(up['upload_s']):.2f} s | |"
+    )
+    print(
+        f"| (a) ratio upload / parse | best {up['ratio_best']:.2f}x, median {up['ratio_median']:.2f}x | "
+        f"<= 2.0x (stretch 1.5x) |"
+    )
+    print(f"| (a) server peak RSS | {up['server_peak_rss_mib']:.0f} MiB | reported |")
+    print(
+        f"| (b) traces, one demo task, 49 pairs: server time | median {statistics.median(tr['server_ms']):.0f} ms "
+        f"(min {min(tr['server_ms']):.0f}) | < 100 ms |"
+    )
+    print(f"| (b) same, 4 pairs | {tr['four_pairs_server_ms']:.0f} ms | |")
+    print(f"| (b) answer size (gzip) | {tr['json_bytes'] / 2**20:.2f} MiB | |")
+
+
+if __name__ == "__main__":
+    main()

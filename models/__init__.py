@@ -1,0 +1,17 @@
+"""exotune learning core: offline Mixed Q-Functionals for MyoPro threshold tuning.
+
+Depends on numpy, torch and safetensors only and never imports ``backend``,
+so it works from a notebook.  Modules, top to bottom:
+
+* :mod:`models.config`    - ``MQFConfig`` (every hyperparameter, with source), overrides/coercion.
+* :mod:`models.rewards`   - named reward functions (the paper's ``exp(-d/c)``).
+* :mod:`models.data`      - ``EpisodeArrays`` -> joint transitions, scaling, splits, fingerprint, ``plan_models``.
+* :mod:`models.basis`     - polynomial / Legendre / Fourier bases, sampled / exact / in-support maxima.
+* :mod:`models.networks`  - stacked coefficient networks, VDN and QMIX mixers.
+* :mod:`models.mqf`       - seeding, ``compute_target`` / ``compute_td_loss``, the learner, ``iter_train``.
+* :mod:`models.recommend` - static recommendation, confidence, support, alternatives, evaluation, policy.
+* :mod:`models.artifact`  - the bytes container (JSON manifest + safetensors).
+* :mod:`models.train`     - ``fit`` / ``iter_fit`` / ``TrainedModel`` (the backend's entry points).
+"""
+
+__version__ = "0.1.0"

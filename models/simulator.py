@@ -1,0 +1,702 @@
+"""A MyoPro 2 elbow simulator: a proportional Dual Mode device worn by a simulated user.
+
+Used for demo data, test data and, later, for checking recommendations against a
+known ground truth.  numpy only; nothing here imports ``backend``.
+
+Device (proportional Dual Mode, see ``shared/seed`` and ``design/session-data.md``)
+----------------------------------------------------------------------------------
+At every sample ``i`` the device reads the two efforts (device units 0..100)::
+
+    dominant = biceps if E_b >= E_t else triceps      (a tie counts as biceps)
+    dE       = E_dominant - E_opposing                (>= 0)
+    S        = min(k_p * dE, 100)  if dE > th_dominant  else 0      (dimensionless)
+    angle[i+1] = clip(angle[i] + dir * S * DEG_PER_S_PER_SPEED * (t[i+1] - t[i]), 0, 135)
+
+with ``dir = +1`` (flexion, angle increases) when the biceps dominates and ``-1``
+(extension) when the triceps dominates.  **Discrete-time convention**: the
+efforts logged at sample ``i`` set the motion from sample ``i`` to ``i + 1``; the
+efforts of the last sample move nothing.  ``device_speed`` and ``device_step``
+implement exactly this, so the law can be checked on any simulated episode.
+Speed 100 is taken to be 90 deg/s at the elbow (``DEG_PER_S_PER_SPEED = 0.9``,
+an assumption: a brisk but not ballistic curl); ``k_p`` defaults to 2, so a
+delta effort of 50 or more runs at full speed and a delta of 20 at 36 deg/s.
+Gains scale the sEMG before the effort is computed: the simulated user's
+activity is expressed in *unity-gain effort units* (the effort the device would
+show at gain 1.0) and the logged effort is ``clip(round(gain * activity), 0, 100)``,
+so gains scale tone and noise as well as voluntary drive.
+
+Simulated user
+--------------
+The user follows a task's planned target angle ``theta*(t)`` (minimum-jerk moves
+between holds).  With the reaction lag ``L`` (samples) the user sees the error
+``e = theta*[i-L] - theta[i-L]``, ignores it inside a tolerance ``tol``
+(``e_dz = sign(e) * max(|e| - tol, 0)``) and drives the agonist with::
+
+    v_int = v*[i] + e_dz / T_c                       intended speed (deg/s)
+    X    <- X * exp(-dt / tau_x) + k_x * e_dz * dt      "push harder" when the arm lags;
+                                                     reset when it points the wrong way,
+                                                     bounded by the stronger muscle's max
+    D0   = v_int / (k_p * DEG_PER_S_PER_SPEED) + X   the user's (threshold-blind) model
+    D    = sign(D0) * max(|D0|, alpha * th_dir * min(|D0| / 2, 1))   partial threshold awareness
+    D    = 0 while the target holds and |e| <= tol          ("meant to hold still")
+
+``D > 0`` drives the biceps, ``D < 0`` the triceps; voluntary activity is capped
+by the muscle's maximum, which fatigue lowers (``M_eff = M * (1 - F)``,
+``F' = k_f * activity / 100 - F / tau_rec``).  The muscle activities are::
+
+    U_b = tone_b + g * sin(theta)[vertical] + burst_b + r * max(-theta', 0) + A_b + c * A_t
+    U_t = tone_t + p[horizontal]            + burst_t                      + A_t + c * A_b
+
+(``c`` co-contraction, ``g`` the biceps' postural load against gravity in the
+vertical task, ``p`` the triceps' stabilising activity while carrying the can in
+the horizontal task, ``r`` the velocity-dependent stretch reflex of a spastic
+biceps, ``burst`` occasional spastic bursts) and the sensor adds correlated
+noise ``(sigma_abs + sigma_rel * U) * n``, ``n`` an AR(1) process.
+
+This makes the thresholds matter both ways: a high threshold must be beaten by
+voluntary drive (effort rises, movement starts late and, when ``M`` minus the
+co-contraction cannot reach it, not at all: range of motion drops, lag grows);
+a low one is crossed by tone, noise, postural activity and bursts while the user
+means to hold still (unintended motion).  For ``"typical"`` on the paper grid
+(seed 0, 10 episodes a pair), ranking pairs by ``mean(E_b + E_t) / 2 +
+unintended / 2 + tracking RMSE`` (an ad-hoc score, not part of this module) puts
+(20, 20) first for the vertical task (low biceps thresholds best) and (20, 25)
+first for the horizontal task, whose triceps threshold must clear the postural
+triceps activity, as the paper reports.
+
+Tasks: ``"vertical"`` (curl: repeated flex/extend between about 15 and 115 deg,
+biceps against gravity), ``"horizontal"`` (carrying a can between two places:
+extension of about 35..50 deg from about 90 deg, triceps-driven, then back), and
+any other label (e.g. ``"custom"`` or a clinic's own) gets a generic reach:
+moves between random targets in 25..115 deg.  The label is kept as given.
+
+Ground truth (``SimEpisode.truth``, never in the data arrays):
+``target_angle_deg`` (per sample), ``hold_mask`` (per sample: the target holds and
+the user, seeing the arm within tolerance, produces no voluntary drive),
+``unintended_motion_deg`` (sum of ``|angle[i+1] - angle[i]|`` over samples ``i`` in
+the hold mask: motion the user did not ask for), ``tracking_rmse_deg``
+(RMS of ``angle - target`` over the episode), plus ``intended_drive`` (D per
+sample), ``profile``, ``k_p``, ``repeat`` and ``seed_key``.
+
+Randomness: every episode has its own ``numpy.random.Generator`` seeded from
+``(seed, task, thresholds, repeat)`` (thresholds left out with ``paired=True``,
+which gives every pair the same user realisation: common random numbers for
+comparisons).  All random input is drawn before the time loop, so an episode is
+identical whether simulated alone or in any batch.
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+ANGLE_MIN_DEG = 0.0
+ANGLE_MAX_DEG = 135.0
+MAX_SPEED = 100.0
+#: Elbow speed (deg/s) per dimensionless speed unit: speed 100 ~ 90 deg/s (assumed).
+DEG_PER_S_PER_SPEED = 0.9
+#: Proportional multiplier used unless a call gives another.
+DEFAULT_K_P = 2.0
+EFFORT_MAX = 100.0
+
+_KNOWN_TASKS = ("vertical", "horizontal")
+
+
+# --------------------------------------------------------------------------- device
+
+
+def device_speed(
+    biceps_effort: np.ndarray | float,
+    triceps_effort: np.ndarray | float,
+    biceps_threshold: np.ndarray | float,
+    triceps_threshold: np.ndarray | float,
+    k_p: float = DEFAULT_K_P,
+) -> np.ndarray:
+    """Signed joint speed (dimensionless, -100..100; positive = flexion)."""
+    e_b = np.asarray(biceps_effort, dtype=np.float64)
+    e_t = np.asarray(triceps_effort, dtype=np.float64)
+    biceps_dom = e_b >= e_t
+    d_e = np.abs(e_b - e_t)
+    th = np.where(biceps_dom, biceps_threshold, triceps_threshold)
+    speed = np.where(d_e > th, np.minimum(k_p * d_e, MAX_SPEED), 0.0)
+    return np.where(biceps_dom, speed, -speed)
+
+
+def device_step(
+    angle_deg: np.ndarray | float,
+    biceps_effort: np.ndarray | float,
+    triceps_effort: np.ndarray | float,
+    biceps_threshold: np.ndarray | float,
+    triceps_threshold: np.ndarray | float,
+    dt_s: np.ndarray | float,
+    k_p: float = DEFAULT_K_P,
+) -> np.ndarray:
+    """The angle one sample later, given this sample's angle and efforts."""
+    s = device_speed(biceps_effort, triceps_effort, biceps_threshold, triceps_threshold, k_p)
+    nxt = np.asarray(angle_deg, dtype=np.float64) + s * DEG_PER_S_PER_SPEED * np.asarray(dt_s)
+    return np.clip(nxt, ANGLE_MIN_DEG, ANGLE_MAX_DEG)
+
+
+# --------------------------------------------------------------------------- profiles
+
+
+@dataclass(frozen=True)
+class PatientProfile:
+    """Parameters of a simulated user.  Efforts are unity-gain device units.
+
+    max_effort_*:      maximum voluntary activity of each muscle (weakness)
+    tone_*:            resting tone (activity with no intent)
+    co_contraction:    fraction of the agonist drive that leaks to the antagonist
+    noise_abs/rel:     sensor noise std = noise_abs + noise_rel * activity
+    noise_corr:        AR(1) coefficient of that noise per 0.05 s (envelope smoothing)
+    reaction_lag_s:    delay of the visual/proprioceptive feedback
+    correction_time_s: time constant the user means to close a seen error in
+    push_gain:         effort per (deg * s) of accumulated lag ("push harder")
+    push_leak_s:       leak time constant of that push
+    threshold_awareness: share of the dominant threshold the user adds on purpose
+    hold_tolerance_deg: error the user accepts while holding still
+    burst_rate_per_min, burst_amplitude, burst_flexor_fraction: spastic bursts
+    stretch_reflex:    biceps activity per deg/s of extension (velocity-dependent spasticity)
+    fatigue_rate:      growth of fatigue per unit of activity (fraction per s at activity 100)
+    fatigue_recovery_s: recovery time constant; max fatigue ``fatigue_max``
+    gravity_load:      biceps postural activity at 90 deg in the vertical task
+    carry_triceps:     triceps stabilising activity in the horizontal task
+    tempo:             movement duration factor (>1 = slower than a healthy pace)
+    biceps_gain, triceps_gain: device gains (0.2..20) set for this user
+    """
+
+    name: str
+    description: str
+    max_effort_biceps: float = 80.0
+    max_effort_triceps: float = 65.0
+    tone_biceps: float = 6.0
+    tone_triceps: float = 4.0
+    co_contraction: float = 0.2
+    noise_abs: float = 3.0
+    noise_rel: float = 0.08
+    noise_corr: float = 0.6
+    reaction_lag_s: float = 0.25
+    correction_time_s: float = 0.5
+    push_gain: float = 1.5
+    push_leak_s: float = 2.0
+    threshold_awareness: float = 0.5
+    hold_tolerance_deg: float = 4.0
+    burst_rate_per_min: float = 1.0
+    burst_amplitude: float = 14.0
+    burst_flexor_fraction: float = 0.8
+    stretch_reflex: float = 0.03
+    fatigue_rate: float = 0.004
+    fatigue_recovery_s: float = 60.0
+    fatigue_max: float = 0.6
+    gravity_load: float = 6.0
+    carry_triceps: float = 12.0
+    tempo: float = 1.2
+    biceps_gain: float = 1.0
+    triceps_gain: float = 1.0
+
+    def __post_init__(self) -> None:
+        for g in (self.biceps_gain, self.triceps_gain):
+            if not 0.2 <= g <= 20.0:
+                raise ValueError(f"gain {g!r} outside 0.2..20")
+        if not 0.0 <= self.co_contraction < 1.0:
+            raise ValueError("co_contraction must be in [0, 1)")
+        if self.tempo <= 0 or self.reaction_lag_s < 0:
+            raise ValueError("tempo must be positive and reaction_lag_s non-negative")
+
+
+PROFILES: dict[str, PatientProfile] = {
+    p.name: p
+    for p in (
+        PatientProfile(
+            name="typical",
+            description=(
+                "Stroke survivor with moderate weakness (triceps weaker than biceps), "
+                "mild co-contraction and flexor tone, rare spastic bursts, slow reactions."
+            ),
+        ),
+        PatientProfile(
+            name="weak-triceps",
+            description=(
+                "As typical but the triceps reaches only about 35 units and the biceps "
+                "co-activates more: extension fails against high triceps thresholds."
+            ),
+            max_effort_triceps=35.0,
+            co_contraction=0.25,
+            tone_triceps=3.0,
+        ),
+        PatientProfile(
+            name="spastic",
+            description=(
+                "Marked flexor spasticity: high biceps tone, frequent strong biceps bursts "
+                "and a velocity-dependent biceps stretch reflex that fights extension; "
+                "needs higher biceps thresholds to hold still."
+            ),
+            tone_biceps=11.0,
+            co_contraction=0.3,
+            burst_rate_per_min=6.0,
+            burst_amplitude=24.0,
+            burst_flexor_fraction=0.9,
+            stretch_reflex=0.25,
+            noise_abs=3.0,
+        ),
+        PatientProfile(
+            name="fatigue-prone",
+            description=(
+                "Moderate weakness that worsens quickly with use: maximum effort falls by up "
+                "to 70% over an episode, the more so the harder the user has to push."
+            ),
+            max_effort_biceps=75.0,
+            max_effort_triceps=60.0,
+            fatigue_rate=0.04,
+            fatigue_recovery_s=120.0,
+            fatigue_max=0.7,
+        ),
+        PatientProfile(
+            name="healthy-control",
+            description=(
+                "Unimpaired user: full strength, little tone, co-contraction and noise, no "
+                "bursts or fatigue within an episode, fast reactions and healthy tempo."
+            ),
+            max_effort_biceps=100.0,
+            max_effort_triceps=100.0,
+            tone_biceps=2.0,
+            tone_triceps=2.0,
+            co_contraction=0.08,
+            noise_abs=1.5,
+            noise_rel=0.05,
+            reaction_lag_s=0.18,
+            correction_time_s=0.35,
+            threshold_awareness=0.8,
+            hold_tolerance_deg=3.0,
+            burst_rate_per_min=0.0,
+            stretch_reflex=0.0,
+            fatigue_rate=0.0,
+            gravity_load=3.0,
+            carry_triceps=4.0,
+            tempo=1.0,
+        ),
+    )
+}
+
+
+def _profile(profile: str | PatientProfile) -> PatientProfile:
+    if isinstance(profile, PatientProfile):
+        return profile
+    try:
+        return PROFILES[profile]
+    except KeyError:
+        raise ValueError(f"unknown profile {profile!r}; known: {sorted(PROFILES)}") from None
+
+
+# --------------------------------------------------------------------------- episodes
+
+
+@dataclass
+class SimEpisode:
+    """One simulated episode; the data fields match ``ParsedEpisode``'s names.
+
+    ``truth`` holds the ground truth (see the module doc); it is not part of the data.
+    """
+
+    index: int
+    task: str
+    biceps_threshold: float
+    triceps_threshold: float
+    time_s: np.ndarray
+    angle_deg: np.ndarray
+    biceps_effort: np.ndarray
+    triceps_effort: np.ndarray
+    biceps_gain: float | None = None
+    triceps_gain: float | None = None
+    truth: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def samples(self) -> int:
+        return int(self.time_s.shape[0])
+
+    def data_fields(self) -> dict[str, Any]:
+        """The fields a ``ParsedEpisode`` takes (no truth): ``ParsedEpisode(**ep.data_fields())``."""
+        return {
+            "index": self.index,
+            "task": self.task,
+            "biceps_threshold": self.biceps_threshold,
+            "triceps_threshold": self.triceps_threshold,
+            "time_s": self.time_s,
+            "angle_deg": self.angle_deg,
+            "biceps_effort": self.biceps_effort,
+            "triceps_effort": self.triceps_effort,
+            "biceps_gain": self.biceps_gain,
+            "triceps_gain": self.triceps_gain,
+        }
+
+
+def paper_grid() -> list[tuple[float, float]]:
+    """The paper's grid: biceps and triceps thresholds 20..50 in steps of 5 (49 pairs)."""
+    values = [float(v) for v in range(20, 51, 5)]
+    return [(b, t) for b in values for t in values]
+
+
+def _task_kind(task: str) -> str:
+    t = task.strip().lower()
+    return t if t in _KNOWN_TASKS else "generic"
+
+
+def _seed_key(
+    seed: int, task: str, th_b: float, th_t: float, repeat: int, paired: bool
+) -> list[int]:
+    if seed < 0 or repeat < 0:
+        raise ValueError("seed and repeat must be non-negative integers")
+    key = [int(seed), zlib.crc32(task.encode("utf-8")), int(repeat)]
+    if not paired:
+        key += [int(round(th_b * 1000)), int(round(th_t * 1000))]
+    return key
+
+
+def _min_jerk_plan(
+    t: np.ndarray, knots: list[tuple[float, float, float, float]]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Evaluate segments ``(start_s, duration_s, from_deg, to_deg)`` on ``t``."""
+    starts = np.array([k[0] for k in knots])
+    durs = np.array([k[1] for k in knots])
+    a0 = np.array([k[2] for k in knots])
+    a1 = np.array([k[3] for k in knots])
+    k = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(knots) - 1)
+    tau = np.clip((t - starts[k]) / durs[k], 0.0, 1.0)
+    s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+    ds = 30.0 * tau**2 * (1.0 - tau) ** 2 / durs[k]
+    amp = a1[k] - a0[k]
+    return a0[k] + amp * s, amp * ds
+
+
+def _target(
+    kind: str, t: np.ndarray, tempo: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """A planned trajectory (angle, velocity) with amplitude, tempo and phase jitter."""
+    end = float(t[-1]) + 1.0
+    pace = tempo * rng.uniform(0.85, 1.15)  # trial tempo
+    amp = rng.uniform(0.9, 1.1)  # trial amplitude
+    knots: list[tuple[float, float, float, float]] = []
+    now = 0.0
+
+    def hold(angle: float, dur: float) -> None:
+        nonlocal now
+        knots.append((now, max(dur, 0.05), angle, angle))
+        now += max(dur, 0.05)
+
+    def move(a_from: float, a_to: float, dur: float) -> None:
+        nonlocal now
+        knots.append((now, max(dur, 0.2), a_from, a_to))
+        now += max(dur, 0.2)
+
+    if kind == "vertical":
+        low = rng.uniform(12.0, 22.0)
+        cur = low
+        hold(cur, rng.uniform(0.3, 3.0))  # phase jitter
+        while now < end:
+            high = min(low + amp * rng.uniform(88.0, 102.0), 125.0)
+            move(cur, high, pace * rng.uniform(1.6, 2.0))
+            hold(high, pace * rng.uniform(1.0, 1.6))
+            low = rng.uniform(12.0, 22.0)
+            move(high, low, pace * rng.uniform(1.6, 2.0))
+            hold(low, pace * rng.uniform(1.2, 2.0))
+            cur = low
+    elif kind == "horizontal":
+        near = rng.uniform(85.0, 100.0)
+        cur = near
+        hold(cur, rng.uniform(0.3, 3.0))
+        while now < end:
+            far = near - amp * rng.uniform(35.0, 50.0)
+            move(cur, far, pace * rng.uniform(1.2, 1.6))
+            hold(far, pace * rng.uniform(1.0, 1.6))  # put the can down / pick it up
+            near = rng.uniform(85.0, 100.0)
+            move(far, near, pace * rng.uniform(1.2, 1.6))
+            hold(near, pace * rng.uniform(1.0, 1.8))
+            cur = near
+    else:  # generic reach
+        cur = rng.uniform(40.0, 100.0)
+        hold(cur, rng.uniform(0.3, 3.0))
+        while now < end:
+            nxt = cur
+            while abs(nxt - cur) < 20.0:
+                nxt = rng.uniform(25.0, 115.0)
+            move(cur, nxt, pace * (0.7 + 0.015 * abs(nxt - cur)) * rng.uniform(0.9, 1.1))
+            hold(nxt, pace * rng.uniform(1.0, 2.5))
+            cur = nxt
+    return _min_jerk_plan(t, knots)
+
+
+def _bursts(
+    n: int, t: np.ndarray, p: PatientProfile, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    b = np.zeros(n)
+    tr = np.zeros(n)
+    duration = float(t[-1]) if n else 0.0
+    count = rng.poisson(p.burst_rate_per_min * duration / 60.0) if p.burst_rate_per_min > 0 else 0
+    for _ in range(int(count)):
+        onset = rng.uniform(0.0, duration)
+        length = rng.uniform(0.3, 0.9)
+        height = p.burst_amplitude * rng.lognormal(0.0, 0.35)
+        flexor = rng.random() < p.burst_flexor_fraction
+        u = (t - onset) / length
+        shape = np.where((u >= 0) & (u <= 1), np.sin(np.pi * np.clip(u, 0, 1)), 0.0)
+        if flexor:
+            b += height * shape
+        else:
+            tr += height * shape
+    return b, tr
+
+
+@dataclass
+class _Spec:
+    index: int
+    task: str
+    th_b: float
+    th_t: float
+    repeat: int
+    key: list[int]
+
+
+def _simulate(
+    specs: Sequence[_Spec],
+    p: PatientProfile,
+    *,
+    duration_s: float,
+    rate_hz: float,
+    jitter_s: float,
+    k_p: float,
+) -> list[SimEpisode]:
+    if not duration_s > 0 or not rate_hz > 0:
+        raise ValueError("duration_s and rate_hz must be positive")
+    if jitter_s < 0:
+        raise ValueError("jitter_s must be non-negative")
+    if not k_p > 0:
+        raise ValueError("k_p must be positive")
+    n = int(round(duration_s * rate_hz))
+    if n < 2:
+        raise ValueError("an episode needs at least two samples")
+    bsz = len(specs)
+    if bsz == 0:
+        return []
+    step = 1.0 / rate_hz
+
+    # ---- all random input, per episode, before the time loop
+    time = np.empty((bsz, n))
+    target = np.empty((bsz, n))
+    vtarget = np.empty((bsz, n))
+    burst_b = np.empty((bsz, n))
+    burst_t = np.empty((bsz, n))
+    white = np.empty((2, bsz, n))
+    lag = np.empty(bsz, dtype=np.int64)
+    tone_scale = np.empty(bsz)
+    for j, sp in enumerate(specs):
+        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(sp.key)))
+        dt = np.full(n - 1, step)
+        if jitter_s > 0:
+            dt = np.maximum(step + jitter_s * rng.standard_normal(n - 1), 0.25 * step)
+        time[j, 0] = 0.0
+        np.cumsum(dt, out=time[j, 1:])
+        target[j], vtarget[j] = _target(_task_kind(sp.task), time[j], p.tempo, rng)
+        burst_b[j], burst_t[j] = _bursts(n, time[j], p, rng)
+        white[:, j, :] = rng.standard_normal((2, n))
+        lag[j] = int(round(p.reaction_lag_s * rng.uniform(0.85, 1.15) * rate_hz))
+        tone_scale[j] = rng.uniform(0.85, 1.15)
+
+    kinds = np.array([_task_kind(sp.task) for sp in specs])
+    th_b = np.array([sp.th_b for sp in specs], dtype=np.float64)
+    th_t = np.array([sp.th_t for sp in specs], dtype=np.float64)
+    grav = np.where(kinds == "vertical", p.gravity_load, 0.0)
+    carry = np.where(kinds == "horizontal", p.carry_triceps, 0.0)
+    tone_b = p.tone_biceps * tone_scale
+    tone_t = p.tone_triceps * tone_scale
+    g_b, g_t = p.biceps_gain, p.triceps_gain
+    cc = p.co_contraction
+    rho = p.noise_corr ** (step / 0.05)
+    innov = np.sqrt(1.0 - rho**2)
+    to_effort = 1.0 / (k_p * DEG_PER_S_PER_SPEED)  # user's model: effort per deg/s
+    tol = p.hold_tolerance_deg
+    moving = np.abs(vtarget) > 1e-6
+    push_cap = max(p.max_effort_biceps, p.max_effort_triceps)
+
+    angle = np.empty((bsz, n))
+    e_b_out = np.empty((bsz, n))
+    e_t_out = np.empty((bsz, n))
+    drive_out = np.empty((bsz, n))
+    hold_mask = np.zeros((bsz, n), dtype=bool)
+    angle[:, 0] = np.clip(target[:, 0], ANGLE_MIN_DEG, ANGLE_MAX_DEG)
+    rows = np.arange(bsz)
+    push = np.zeros(bsz)
+    fat_b = np.zeros(bsz)
+    fat_t = np.zeros(bsz)
+    n_b = white[0, :, 0].copy()
+    n_t = white[1, :, 0].copy()
+    dt_all = np.diff(time, axis=1)
+    prev_dt = np.full(bsz, step)
+
+    for i in range(n):
+        dt = dt_all[:, i] if i < n - 1 else prev_dt
+        # --- the user's perception (lagged) and intent
+        seen = np.maximum(i - lag, 0)
+        err = target[rows, seen] - angle[rows, seen]
+        e_dz = np.sign(err) * np.maximum(np.abs(err) - tol, 0.0)
+        relaxed = ~moving[:, i] & (e_dz == 0.0)
+        push = push * np.exp(-prev_dt / p.push_leak_s) + p.push_gain * e_dz * prev_dt
+        push = np.where((push * e_dz < 0.0) | relaxed, 0.0, push)
+        push = np.clip(push, -push_cap, push_cap)
+        d0 = (vtarget[:, i] + e_dz / p.correction_time_s) * to_effort + push
+        th_dir = np.where(d0 >= 0.0, th_b, th_t)
+        floor = p.threshold_awareness * th_dir * np.minimum(np.abs(d0) * 0.5, 1.0)
+        drive = np.sign(d0) * np.maximum(np.abs(d0), floor)
+        drive = np.where(relaxed, 0.0, drive)
+        # --- muscles: weakness, fatigue, co-contraction, tone, reflex, bursts
+        a_b = np.minimum(np.maximum(drive, 0.0), p.max_effort_biceps * (1.0 - fat_b))
+        a_t = np.minimum(np.maximum(-drive, 0.0), p.max_effort_triceps * (1.0 - fat_t))
+        if i > 0:
+            ext_speed = np.maximum(angle[:, i - 1] - angle[:, i], 0.0) / prev_dt
+        else:
+            ext_speed = np.zeros(bsz)
+        u_b = (
+            tone_b
+            + grav * np.sin(np.deg2rad(angle[:, i]))
+            + burst_b[:, i]
+            + p.stretch_reflex * ext_speed
+            + a_b
+            + cc * a_t
+        )
+        u_t = tone_t + carry + burst_t[:, i] + a_t + cc * a_b
+        # --- sensor: correlated noise, gain, rounding, saturation
+        if i > 0:
+            n_b = rho * n_b + innov * white[0, :, i]
+            n_t = rho * n_t + innov * white[1, :, i]
+        e_b = (
+            np.clip(np.rint(g_b * (u_b + (p.noise_abs + p.noise_rel * u_b) * n_b)), 0.0, EFFORT_MAX)
+            + 0.0
+        )  # no -0.0
+        e_t = (
+            np.clip(np.rint(g_t * (u_t + (p.noise_abs + p.noise_rel * u_t) * n_t)), 0.0, EFFORT_MAX)
+            + 0.0
+        )  # no -0.0
+        e_b_out[:, i] = e_b
+        e_t_out[:, i] = e_t
+        drive_out[:, i] = drive
+        hold_mask[:, i] = relaxed
+        # --- fatigue
+        if p.fatigue_rate > 0:
+            fat_b = np.clip(
+                fat_b
+                + dt * (p.fatigue_rate * (a_b + cc * a_t) / 100.0 - fat_b / p.fatigue_recovery_s),
+                0.0,
+                p.fatigue_max,
+            )
+            fat_t = np.clip(
+                fat_t
+                + dt * (p.fatigue_rate * (a_t + cc * a_b) / 100.0 - fat_t / p.fatigue_recovery_s),
+                0.0,
+                p.fatigue_max,
+            )
+        # --- device
+        if i < n - 1:
+            angle[:, i + 1] = device_step(angle[:, i], e_b, e_t, th_b, th_t, dt, k_p)
+        prev_dt = dt
+
+    moved = np.abs(np.diff(angle, axis=1))
+    unintended = (moved * hold_mask[:, :-1]).sum(axis=1)
+    rmse = np.sqrt(np.mean((angle - target) ** 2, axis=1))
+    out = []
+    for j, sp in enumerate(specs):
+        out.append(
+            SimEpisode(
+                index=sp.index,
+                task=sp.task,
+                biceps_threshold=float(sp.th_b),
+                triceps_threshold=float(sp.th_t),
+                time_s=time[j].copy(),
+                angle_deg=angle[j].copy(),
+                biceps_effort=e_b_out[j].copy(),
+                triceps_effort=e_t_out[j].copy(),
+                biceps_gain=float(g_b),
+                triceps_gain=float(g_t),
+                truth={
+                    "target_angle_deg": target[j].copy(),
+                    "hold_mask": hold_mask[j].copy(),
+                    "unintended_motion_deg": float(unintended[j]),
+                    "tracking_rmse_deg": float(rmse[j]),
+                    "intended_drive": drive_out[j].copy(),
+                    "profile": p.name,
+                    "k_p": float(k_p),
+                    "repeat": sp.repeat,
+                    "seed_key": list(sp.key),
+                },
+            )
+        )
+    return out
+
+
+def simulate_episodes(
+    tasks: str | Iterable[str],
+    pairs: Iterable[tuple[float, float]],
+    *,
+    profile: str | PatientProfile = "typical",
+    episodes_per_pair: int = 10,
+    duration_s: float = 40.0,
+    rate_hz: float = 20.0,
+    seed: int = 0,
+    jitter_s: float = 0.0,
+    k_p: float = DEFAULT_K_P,
+    paired: bool = False,
+) -> list[SimEpisode]:
+    """Simulate every task x pair x repeat, in that order; ``index`` counts from 0.
+
+    ``jitter_s`` is the standard deviation (s) of the sample-interval jitter (0: a
+    regular clock at ``1 / rate_hz``; about 0.003 looks like real logs); time always
+    increases strictly.  Episode ``k`` of (task, pair) equals
+    ``simulate_episode(task, b, t, seed=seed, repeat=k, ...)`` apart from ``index``.
+    """
+    task_list = [tasks] if isinstance(tasks, str) else list(tasks)
+    pair_list = [(float(b), float(t)) for b, t in pairs]
+    if episodes_per_pair < 0:
+        raise ValueError("episodes_per_pair must be non-negative")
+    for b, t in pair_list:
+        if not (0.0 <= b <= 100.0 and 0.0 <= t <= 100.0):
+            raise ValueError(f"thresholds ({b}, {t}) outside 0..100")
+    p = _profile(profile)
+    specs: list[_Spec] = []
+    for task in task_list:
+        for b, t in pair_list:
+            for k in range(episodes_per_pair):
+                specs.append(
+                    _Spec(len(specs), task, b, t, k, _seed_key(seed, task, b, t, k, paired))
+                )
+    return _simulate(specs, p, duration_s=duration_s, rate_hz=rate_hz, jitter_s=jitter_s, k_p=k_p)
+
+
+def simulate_episode(
+    task: str,
+    biceps_threshold: float,
+    triceps_threshold: float,
+    *,
+    profile: str | PatientProfile = "typical",
+    duration_s: float = 40.0,
+    rate_hz: float = 20.0,
+    seed: int = 0,
+    repeat: int = 0,
+    jitter_s: float = 0.0,
+    k_p: float = DEFAULT_K_P,
+    paired: bool = False,
+) -> SimEpisode:
+    """One episode (``index`` 0); see ``simulate_episodes``."""
+    b, t = float(biceps_threshold), float(triceps_threshold)
+    if not (0.0 <= b <= 100.0 and 0.0 <= t <= 100.0):
+        raise ValueError(f"thresholds ({b}, {t}) outside 0..100")
+    spec = _Spec(0, task, b, t, int(repeat), _seed_key(seed, task, b, t, int(repeat), paired))
+    return _simulate(
+        [spec],
+        _profile(profile),
+        duration_s=duration_s,
+        rate_hz=rate_hz,
+        jitter_s=jitter_s,
+        k_p=k_p,
+    )[0]

@@ -1,0 +1,108 @@
+"""Traces and summaries against hand computations with numpy and scipy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from backend.analysis import EpisodeData, band, episode_metrics, sparc, summary, traces
+from models.rewards import paper_reward
+
+
+def _ep(i, n, th=(20.0, 25.0), rng=None, gains=(None, None)):
+    rng = rng or np.random.default_rng(i)
+    return EpisodeData(
+        id=i,
+        task="vertical",
+        biceps_threshold=th[0],
+        triceps_threshold=th[1],
+        biceps_gain=gains[0],
+        triceps_gain=gains[1],
+        time_s=np.arange(n) * 0.05,
+        angle_deg=rng.uniform(0, 135, n),
+        biceps_effort=rng.integers(0, 101, n).astype(float),
+        triceps_effort=rng.integers(0, 101, n).astype(float),
+    )
+
+
+def test_band_is_the_t_interval_and_null_below_two_episodes():
+    eps = [_ep(0, 30), _ep(1, 40), _ep(2, 50)]
+    [pair] = traces(eps, "step", decimals=12)
+    assert pair["episodes"] == 3 and len(pair["step"]) == 50
+    for name, field in (
+        ("angle", "angle_deg"),
+        ("biceps", "biceps_effort"),
+        ("triceps", "triceps_effort"),
+    ):
+        got = pair[name]
+        for step in (0, 29, 35, 45):
+            vals = np.array([getattr(e, field)[step] for e in eps if len(getattr(e, field)) > step])
+            assert got["n"][step] == len(vals)
+            assert got["mean"][step] == pytest.approx(vals.mean(), abs=1e-9)
+            if len(vals) >= 2:
+                lo, hi = stats.t.interval(
+                    0.95, len(vals) - 1, loc=vals.mean(), scale=stats.sem(vals)
+                )
+                assert got["lo"][step] == pytest.approx(lo, abs=1e-9)
+                assert got["hi"][step] == pytest.approx(hi, abs=1e-9)
+            else:
+                assert np.isnan(got["lo"][step]) and np.isnan(got["hi"][step])
+
+
+def test_normalized_alignment_has_101_points_per_episode_duration():
+    eps = [_ep(0, 30), _ep(1, 60)]
+    [pair] = traces(eps, "normalized")
+    assert len(pair["step"]) == 101 and pair["step"][0] == 0 and pair["step"][-1] == 100
+    assert list(pair["angle"]["n"]) == [2] * 101
+    assert pair["angle"]["mean"][0] == pytest.approx(
+        (eps[0].angle_deg[0] + eps[1].angle_deg[0]) / 2, abs=1e-3
+    )
+    assert pair["angle"]["mean"][-1] == pytest.approx(
+        (eps[0].angle_deg[-1] + eps[1].angle_deg[-1]) / 2, abs=1e-3
+    )
+
+
+def test_pairs_and_gains_are_never_pooled():
+    eps = [_ep(0, 20), _ep(1, 20), _ep(2, 20, th=(30, 30)), _ep(3, 20, gains=(2.0, 2.0))]
+    out = traces(eps)
+    keys = [
+        (p["biceps_threshold"], p["triceps_threshold"], p["biceps_gain"], p["episodes"])
+        for p in out
+    ]
+    assert keys == [(20, 25, None, 2), (20, 25, 2.0, 1), (30, 30, None, 1)]
+
+
+def test_band_single_row_has_mean_but_no_interval():
+    b = band(np.array([[1.0, 2.0, np.nan]]))
+    assert list(b["n"]) == [1, 1, 0]
+    assert b["mean"][0] == 1 and np.isnan(b["mean"][2])
+    assert np.all(np.isnan(b["lo"]))
+
+
+def test_summary_uses_the_shared_reward_and_averages_episodes():
+    eps = [_ep(0, 200), _ep(1, 100)]
+    [row] = summary(eps, c=10.0)
+    expected = np.mean(
+        [np.mean(paper_reward(e.biceps_effort, e.triceps_effort, 20.0, 25.0, c=10.0)) for e in eps]
+    )
+    assert row["paper_reward_mean"] == pytest.approx(expected)
+    assert row["biceps_mean"] == pytest.approx(np.mean([e.biceps_effort.mean() for e in eps]))
+    assert row["range_of_motion_deg"] == pytest.approx(np.mean([np.ptp(e.angle_deg) for e in eps]))
+    assert 0 <= row["moving_share"] <= 1
+
+
+def test_moving_share_counts_samples_faster_than_the_jitter_limit():
+    t = np.arange(101) * 0.05
+    angle = np.concatenate([np.full(50, 30.0), 30 + np.arange(51) * 1.0])  # still, then 20 deg/s
+    e = EpisodeData(1, "v", 20, 20, None, None, t, angle, np.zeros(101), np.zeros(101))
+    assert episode_metrics(e)["moving_share"] == pytest.approx(50 / 100)
+
+
+def test_sparc_prefers_one_smooth_movement_to_a_jerky_one():
+    fs = 20.0
+    t = np.arange(0, 4, 1 / fs)
+    smooth = np.sin(np.pi * t / 4) ** 2
+    jerky = smooth * (1 + 0.8 * np.sin(2 * np.pi * 3 * t))
+    assert sparc(smooth, fs) > sparc(np.abs(jerky), fs)
+    assert sparc(np.zeros(50), fs) is None

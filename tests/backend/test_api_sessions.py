@@ -1,0 +1,199 @@
+"""Uploads over REST in every format; bad files get every problem and store nothing."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+
+from tests.backend.ingest.test_corpus import CASES, CORPUS
+from tests.conftest import SAMPLES, table_counts
+
+
+def upload(client, patient_id, name, data, **form):
+    return client.post(
+        f"/api/v1/patients/{patient_id}/sessions",
+        files={"file": (name, data, "text/csv")},
+        data={k: str(v) for k, v in form.items()},
+    )
+
+
+@pytest.mark.parametrize(
+    ("sample", "form", "pairs"),
+    [
+        ("canonical-example.csv", {"task": "vertical"}, [(20, 25), (25, 25)]),
+        ("model-data-example.csv", {"task": "horizontal"}, [(40, 10), (40, 15)]),
+        ("raw-stream-example.csv", {"task": "vertical"}, [(30, 25), (35, 25)]),
+    ],
+)
+def test_each_format_uploads_into_its_episodes(client, patient, sample, form, pairs):
+    data = (SAMPLES / sample).read_bytes()
+    r = upload(
+        client, patient["id"], sample, data, **form, recorded_at="2026-03-01", device_side="left"
+    )
+    assert r.status_code == 201, r.text
+    s = r.json()
+    assert [(e["biceps_threshold"], e["triceps_threshold"]) for e in s["episodes"]] == pairs
+    assert s["sha256"] == hashlib.sha256(data).hexdigest() and s["file_size"] == len(data)
+    assert (
+        s["recorded_at"] == "2026-03-01" and s["device_side"] == "left" and s["file_name"] == sample
+    )
+    assert all(e["task"] == form["task"] for e in s["episodes"])
+    assert all("short" in e["flags"] for e in s["episodes"])  # the samples are sub-second
+    assert any(w["code"] for w in s["warnings"])
+    # the stored series come back as uploaded, from time 0
+    ep = s["episodes"][0]
+    samples = client.get(f"/api/v1/episodes/{ep['id']}/samples").json()
+    assert samples["time_s"][0] == 0.0 and len(samples["angle_deg"]) == ep["samples"]
+    # the raw bytes are kept exactly
+    raw = client.get(f"/api/v1/sessions/{s['id']}/raw")
+    assert raw.content == data
+    listed = client.get(f"/api/v1/patients/{patient['id']}/sessions").json()
+    assert listed["total"] == 1 and listed["items"][0]["id"] == s["id"]
+
+
+def test_canonical_sample_values_survive_storage(client, patient):
+    r = upload(
+        client,
+        patient["id"],
+        "c.csv",
+        (SAMPLES / "canonical-example.csv").read_bytes(),
+        task="vertical",
+    )
+    ep = r.json()["episodes"][1]
+    got = client.get(f"/api/v1/episodes/{ep['id']}/samples").json()
+    assert got["angle_deg"] == [35, 36, 37, 38, 39]
+    assert got["biceps_effort"] == [54, 44, 52, 44, 48]
+    assert np.allclose(got["time_s"], [0, 0.05, 0.1, 0.15, 0.2])
+
+
+def test_same_file_twice_is_a_duplicate_not_a_copy(client, patient):
+    data = (SAMPLES / "canonical-example.csv").read_bytes()
+    first = upload(client, patient["id"], "a.csv", data, task="vertical").json()
+    r = upload(client, patient["id"], "renamed.csv", data, task="vertical")
+    assert r.status_code == 200
+    assert r.json()["duplicate"] is True and r.json()["session"]["id"] == first["id"]
+    assert client.get(f"/api/v1/patients/{patient['id']}/sessions").json()["total"] == 1
+
+
+def test_export_reimports_to_identical_episodes(client, patient):
+    data = (SAMPLES / "model-data-example.csv").read_bytes()
+    s = upload(client, patient["id"], "m.csv", data, task="horizontal").json()
+    exported = client.get(f"/api/v1/sessions/{s['id']}/export")
+    assert exported.status_code == 200 and exported.headers["content-type"].startswith("text/csv")
+    other = client.post("/api/v1/patients", json={"code": "P-OTHER"}).json()
+    s2 = upload(client, other["id"], "export.csv", exported.content).json()
+    for a, b in zip(s["episodes"], s2["episodes"], strict=True):
+        assert (a["biceps_threshold"], a["triceps_threshold"], a["samples"], a["task"]) == (
+            b["biceps_threshold"],
+            b["triceps_threshold"],
+            b["samples"],
+            b["task"],
+        )
+        sa = client.get(f"/api/v1/episodes/{a['id']}/samples").json()
+        sb = client.get(f"/api/v1/episodes/{b['id']}/samples").json()
+        assert sa == sb
+
+
+def test_delete_session_removes_everything_it_stored(client, patient, database):
+    before = table_counts(database)
+    s = upload(
+        client,
+        patient["id"],
+        "c.csv",
+        (SAMPLES / "canonical-example.csv").read_bytes(),
+        task="vertical",
+    ).json()
+    assert client.delete(f"/api/v1/sessions/{s['id']}").status_code == 204
+    assert table_counts(database) == before
+    assert client.get(f"/api/v1/sessions/{s['id']}").status_code == 404
+
+
+def test_deleting_a_patient_cascades(client, patient, database):
+    upload(
+        client,
+        patient["id"],
+        "c.csv",
+        (SAMPLES / "canonical-example.csv").read_bytes(),
+        task="vertical",
+    )
+    assert client.delete(f"/api/v1/patients/{patient['id']}").status_code == 204
+    assert all(n == 0 for n in table_counts(database).values())
+
+
+@pytest.mark.parametrize("name", sorted(n for n, case in CASES.items() if case[1] == 422))
+def test_malformed_files_get_422_naming_rows_and_store_nothing(client, patient, database, name):
+    meta, _status, expected, _count = CASES[name]
+    form = {k: v for k, v in {"task": "vertical", **meta}.items() if v is not None}
+    before = table_counts(database)
+    r = upload(client, patient["id"], name, (CORPUS / name).read_bytes(), **form)
+    assert r.status_code == 422, r.text
+    body = r.json()
+    got = [(e["code"], e.get("row"), e.get("column")) for e in body["errors"]]
+    for e in expected:
+        assert e in got, f"{name}: expected {e}, got {got}"
+    assert body["request_id"] == r.headers["x-request-id"]
+    assert table_counts(database) == before
+
+
+def test_no_thresholds_anywhere_asks_for_the_pair(client, patient, database):
+    data = b"time_s,angle_deg,biceps_effort,triceps_effort\n" + b"".join(
+        f"{i * 0.05:.2f},{30 + i % 5},{20 + i % 7},{10 + i % 3}\n".encode() for i in range(100)
+    )
+    before = table_counts(database)
+    r = upload(client, patient["id"], "nopair.csv", data, task="vertical")
+    assert r.status_code == 422 and table_counts(database) == before
+    assert "threshold" in r.json()["errors"][0]["message"]
+    r = upload(
+        client,
+        patient["id"],
+        "nopair.csv",
+        data,
+        task="vertical",
+        biceps_threshold=30,
+        triceps_threshold=25,
+    )
+    assert r.status_code == 201
+    assert [(e["biceps_threshold"], e["triceps_threshold"]) for e in r.json()["episodes"]] == [
+        (30, 25)
+    ]
+
+
+def test_form_fields_are_validated(client, patient):
+    data = (SAMPLES / "canonical-example.csv").read_bytes()
+    r = upload(
+        client,
+        patient["id"],
+        "c.csv",
+        data,
+        task="vertical",
+        device_side="up",
+        biceps_threshold=120,
+        recorded_at="yesterday",
+    )
+    assert r.status_code == 422
+    assert {"device_side", "biceps_threshold", "recorded_at"} <= {
+        e["column"] for e in r.json()["errors"]
+    }
+    assert upload(client, 999, "c.csv", data, task="vertical").status_code == 404
+
+
+def test_upload_over_the_limit_is_413_and_stores_nothing(settings, database):
+    from fastapi.testclient import TestClient
+
+    from backend.app import create_app
+
+    small = settings.model_copy(update={"max_upload_mb": 0.1})
+    with TestClient(create_app(small, database)) as c:
+        pid = c.post("/api/v1/patients", json={"code": "BIG"}).json()["id"]
+        before = table_counts(database)
+        row = b"0.05,30,20,10,30,25\n"
+        data = (
+            b"time_s,angle_deg,biceps_effort,triceps_effort,biceps_threshold,triceps_threshold\n"
+            + row * 20000
+        )
+        r = upload(c, pid, "big.csv", data, task="vertical")
+        assert r.status_code == 413
+        assert r.json()["errors"][0]["code"] == "too_large"
+        assert table_counts(database) == before
