@@ -1,0 +1,316 @@
+"""Every hyperparameter of the offline Mixed Q-Functionals learner, in one frozen dataclass.
+
+Each field carries a comment saying what it means and where its default comes
+from: **paper** (the seed paper / MQF paper), **public code** (the authors'
+unlicensed MQF code; behaviour re-implemented, nothing copied) or **ours**.
+
+Build a config from overrides (REST API, CLI ``--set key=value``)::
+
+    cfg = MQFConfig.from_overrides({"gamma": 0.9, "basis": "legendre"})
+    cfg = MQFConfig.from_overrides(parse_set_args(["hidden_width=64", "mixer=qmix"]))
+
+Unknown keys and out-of-range values raise :class:`ConfigError` whose message
+names the key.  String values (the CLI) are coerced by the field's type with
+:func:`coerce_value`.
+
+Shipped defaults and the public code
+------------------------------------
+The defaults are what the product ships with.  :data:`PUBLIC_CODE` lists
+the six that differ from the authors' public code (five of them also from the
+spec's "defaults" paragraph, which is the public code's MQF runs); and
+``MQFConfig.public_code()`` (or ``MQFConfig.from_overrides(PUBLIC_CODE)``)
+restores every public-code value.
+Why (measured with ``bench/bench_mqf.py``, whose tables belong in
+docs/benchmarks.md; demo patient: 49 pairs x 10 episodes x 800 samples, task
+vertical, 5 replicates):
+
+* ``eval_weights="target"`` (public code: online).  The recommendation that
+  the convergence rule watches, and that is reported and stored, is read from
+  the Polyak-averaged target weights, an exponential moving average of the
+  online weights over about ``1/tau`` steps.  On the online weights SGD noise
+  moves the argmax along the nearly flat axis (the triceps threshold of a
+  biceps-dominant task) by 5-15 units between evaluations and the 1-unit
+  rule rarely holds; on the target weights it moves smoothly.
+* ``tau=0.02`` (public code, paper: 0.005).  Bootstrapped values propagate
+  on a time scale of about ``1 / (tau * (1 - gamma))`` updates (20,000 at
+  0.005, 5,000 at 0.02), and while they do the recommendation drifts steadily,
+  so at 0.005 it has not settled within 10,000 updates.  0.05 made the
+  target noisy again (it averages only ~20 updates) and did not settle.
+* ``hidden_width=64``, ``batch_size=256`` (public code: 256, 512): about
+  1/30 of the FLOPs per update, several times the updates per second on this
+  2-core machine; needed to reach a converged recommendation in about a minute.
+* ``max_method="exact"`` (paper, public code: sampled): the exact maximum on
+  [-1, 1] for polynomial/Legendre bases, no sampling noise in the target and
+  cheaper than N = 1000 samples.  A Fourier basis needs
+  ``max_method=sampled`` or ``in_support``.
+
+``loss`` stays ``squared`` (the paper's equation; the public code's Huber is
+in :data:`PUBLIC_CODE`).  Everything else equals the public code.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """An override names an unknown key or a value outside its allowed range."""
+
+    def __init__(self, key: str, message: str) -> None:
+        super().__init__(f"{key}: {message}")
+        self.key = key
+
+
+BASES = ("polynomial", "legendre", "fourier")
+MIXERS = ("vdn", "qmix")
+MAX_METHODS = ("sampled", "exact", "in_support")
+LOSSES = ("squared", "huber")
+REPLICATE_MODES = ("seed", "bootstrap")
+EVAL_WEIGHTS = ("target", "online")
+
+
+@dataclass(frozen=True)
+class MQFConfig:
+    """Offline MQF (Findik et al. 2024) for the two-agent threshold problem.
+
+    Loss (paper eq. e_TD, mean instead of sum over the batch)::
+
+        y      = r_b + r_t + gamma * max_a' Q_total(s', a'; w_target)
+        L_TD   = mean_batch (Q_total(s, a; w) - y)^2          (loss="squared", paper)
+               | mean_batch huber(Q_total(s, a; w) - y)        (loss="huber", public code)
+        L_cons = alpha * sum_i mean_batch [logsumexp_a Q_i(s, a) - log N - Q_i(s, a_data)]
+        Q_i(s, a) = C_i(s)^T Phi(a)     (Q-functional, one per agent)
+    """
+
+    # --- Q-functional ------------------------------------------------------
+    basis: str = "polynomial"  # basis family over the action: polynomial | legendre | fourier (public code MQF runs: polynomial)
+    order: int = 2  # basis order O; K = O+1 (polynomial/legendre, D=1) or 2O+1 (fourier) (public code)
+    coefficient_scaling: bool = True  # divide coefficient j by the squared norm of its exponent/frequency (1 for the constant) (public code)
+    hidden_layers: int = 3  # hidden layers of each agent's coefficient network (public code)
+    hidden_width: int = 64  # units per hidden layer (shipped: 64; public code: 256)
+    activation: str = "tanh"  # hidden activation: tanh | relu (public code: tanh)
+
+    # --- mixer -------------------------------------------------------------
+    mixer: str = "vdn"  # vdn (sum; paper found it sufficient) | qmix (monotonic hypernetwork mixer) (paper)
+    qmix_embed_dim: int = 32  # QMIX mixing-layer width (QMIX paper default)
+    qmix_hyper_width: int = 64  # QMIX hypernetwork hidden width (QMIX paper default)
+
+    # --- update ------------------------------------------------------------
+    gamma: float = 0.99  # discount per transition (public code)
+    lr: float = 1e-3  # Adam learning rate (public code)
+    batch_size: int = 256  # joint transitions per gradient step, same indices for both agents (shipped: 256; public code: 512)
+    tau: float = 0.02  # soft target update after every gradient step (shipped: 0.02; paper, public code: 0.005)
+    loss: str = "squared"  # squared (paper equation) | huber (public code)
+    huber_delta: float = 1.0  # Huber transition point (PyTorch smooth_l1 default, public code)
+    max_method: str = "exact"  # max over a': sampled (paper, public code) | exact (poly/legendre only; shipped) | in_support (ours)
+    n_action_samples: int = 1000  # N uniform actions for the sampled max and the conservative term (public code)
+    conservative_alpha: float = 0.0  # weight of the CQL-style term; 0 = off (ours, targets the paper's stated weakness)
+    grad_clip: float = 0.0  # max global grad norm per replicate; 0 = off (ours)
+    eval_weights: str = "target"  # weights the recommendation (watched for convergence), policy and stored model use: target (Polyak average) | online (public code) (ours)
+
+    # --- data --------------------------------------------------------------
+    reward: str = "paper"  # reward name in models.rewards.REWARDS (paper)
+    reward_c: float = 10.0  # c in exp(-d/c), effort units; not given by the paper (ours)
+    decision_interval: int = 1  # k: transition s_t -> s_{t+k}; every t is a source (ours)
+    task_onehot: bool = False  # append a task one-hot to the state of a combined model (ours; paper: none)
+    val_fraction: float = 0.2  # share of each recorded pair's episodes held out for evaluation (ours)
+    angle_scale: float = 135.0  # state scaling: angle / angle_scale (ours, MyoPro elbow range)
+    effort_scale: float = 100.0  # state scaling: effort / effort_scale (ours, effort 0-100)
+
+    # --- training loop / convergence ---------------------------------------
+    max_steps: int = 20_000  # gradient steps at most (ours)
+    eval_interval: int = 500  # evaluate the static recommendation every this many steps (ours)
+    converge_window: int = 5  # consecutive evaluations that must agree (ours)
+    converge_tolerance: float = 1.0  # max threshold units any of them may differ from the latest (ours)
+    min_steps: int = 0  # never stop by convergence before this many steps (ours)
+    log_interval: int = 100  # yield metrics every this many steps (ours)
+    replicates: int = 5  # independently trained replicates for confidence (ours; spec: at least 5)
+    replicate_mode: str = "seed"  # seed (different init and batches) | bootstrap (also resample episodes) (ours)
+    grid_step: float = 1.0  # step of the recommendation grid, threshold units (spec)
+    confidence_radius: float = 2.0  # replicate agrees when its pair is within this Euclidean distance (spec)
+    alternatives: int = 3  # number of alternative pairs reported (spec)
+    alternative_min_distance: float = 5.0  # min Euclidean distance between recommended/alternatives (spec)
+    eval_max_states: int = 4096  # states used per task when evaluating the grid (subsampled, seeded) (ours)
+
+    # --- execution ---------------------------------------------------------
+    seed: int = 0  # one seed drives init, batches, splits and bootstrap (ours)
+    torch_threads: int = 1  # torch intra-op threads during training (job engine: 1 per job)
+    deterministic: bool = True  # torch.use_deterministic_algorithms during training (ours)
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    @classmethod
+    def public_code(cls, overrides: Mapping[str, Any] | None = None) -> MQFConfig:
+        """The public code's MQF settings (:data:`PUBLIC_CODE`), then ``overrides``."""
+        return cls.from_overrides({**PUBLIC_CODE, **dict(overrides or {})})
+
+    # ------------------------------------------------------------------
+    @property
+    def n_basis(self) -> int:
+        """K, the number of basis functions per agent."""
+        return 2 * self.order + 1 if self.basis == "fourier" else self.order + 1
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_overrides(cls, overrides: Mapping[str, Any] | None = None, *, base: MQFConfig | None = None) -> MQFConfig:
+        """A config with ``overrides`` applied on ``base`` (defaults when None).
+
+        Values may be strings (coerced by field type).  Raises ConfigError
+        naming the key for unknown keys, uncoercible or out-of-range values.
+        """
+        base = base or cls()
+        overrides = dict(overrides or {})
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        hints = typing.get_type_hints(cls)
+        values = base.to_dict()
+        for key, raw in overrides.items():
+            if key not in fields:
+                raise ConfigError(str(key), f"unknown setting; known: {', '.join(sorted(fields))}")
+            values[key] = coerce_value(key, hints[key], raw)
+        return cls(**values)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> MQFConfig:
+        """Exact inverse of :meth:`to_dict` (used when loading artifacts)."""
+        return cls.from_overrides(data)
+
+
+PUBLIC_CODE: dict[str, Any] = {
+    "hidden_width": 256,
+    "batch_size": 512,
+    "tau": 0.005,
+    "max_method": "sampled",
+    "eval_weights": "online",
+    "loss": "huber",
+}
+"""Overrides that turn the shipped defaults into the public code's MQF runs (see the module doc).
+
+``{**PUBLIC_CODE, "loss": "squared"}`` is the spec's "defaults" paragraph
+exactly (it names no loss; the paper's equation is squared).
+"""
+
+
+def coerce_value(key: str, typ: Any, raw: Any) -> Any:
+    """Coerce ``raw`` (possibly a CLI string) to the field type ``typ``."""
+    try:
+        if typ is bool:
+            if isinstance(raw, bool):
+                return raw
+            if isinstance(raw, str) and raw.strip().lower() in {"1", "true", "yes", "on"}:
+                return True
+            if isinstance(raw, str) and raw.strip().lower() in {"0", "false", "no", "off"}:
+                return False
+            if isinstance(raw, int) and raw in (0, 1):
+                return bool(raw)
+            raise ValueError
+        if typ is int:
+            if isinstance(raw, bool):
+                raise ValueError
+            if isinstance(raw, str):
+                raw = raw.strip().replace("_", "")
+                f = float(raw)
+            else:
+                f = float(raw)
+            if not math.isfinite(f) or f != int(f):
+                raise ValueError
+            return int(f)
+        if typ is float:
+            if isinstance(raw, bool):
+                raise ValueError
+            f = float(raw.strip()) if isinstance(raw, str) else float(raw)
+            if not math.isfinite(f):
+                raise ValueError
+            return f
+        if typ is str:
+            if not isinstance(raw, str):
+                raise ValueError
+            return raw.strip()
+    except (TypeError, ValueError):
+        raise ConfigError(key, f"expected {getattr(typ, '__name__', typ)}, got {raw!r}") from None
+    return raw
+
+
+def parse_set_args(items: Iterable[str]) -> dict[str, str]:
+    """``["gamma=0.9", "mixer=qmix"]`` -> ``{"gamma": "0.9", "mixer": "qmix"}`` (CLI ``--set``)."""
+    out: dict[str, str] = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(item, "expected key=value")
+        k, v = item.split("=", 1)
+        out[k.strip()] = v
+    return out
+
+
+def _validate(c: MQFConfig) -> None:
+    def need(key: str, ok: bool, what: str) -> None:
+        if not ok:
+            raise ConfigError(key, f"{what}, got {getattr(c, key)!r}")
+
+    need("basis", c.basis in BASES, f"one of {BASES}")
+    need("order", 1 <= c.order <= 12, "an integer in [1, 12]")
+    need("hidden_layers", 1 <= c.hidden_layers <= 8, "an integer in [1, 8]")
+    need("hidden_width", 1 <= c.hidden_width <= 4096, "an integer in [1, 4096]")
+    need("activation", c.activation in ("tanh", "relu"), "tanh or relu")
+    need("mixer", c.mixer in MIXERS, f"one of {MIXERS}")
+    need("qmix_embed_dim", 1 <= c.qmix_embed_dim <= 1024, "an integer in [1, 1024]")
+    need("qmix_hyper_width", 1 <= c.qmix_hyper_width <= 1024, "an integer in [1, 1024]")
+    need("gamma", 0.0 <= c.gamma < 1.0, "in [0, 1)")
+    need("lr", 0.0 < c.lr <= 1.0, "in (0, 1]")
+    need("batch_size", 1 <= c.batch_size <= 1_000_000, "an integer in [1, 1e6]")
+    need("tau", 0.0 < c.tau <= 1.0, "in (0, 1]")
+    need("loss", c.loss in LOSSES, f"one of {LOSSES}")
+    need("huber_delta", c.huber_delta > 0, "positive")
+    need("max_method", c.max_method in MAX_METHODS, f"one of {MAX_METHODS}")
+    if c.max_method == "exact" and c.basis == "fourier":
+        raise ConfigError("max_method", "exact maximum needs basis polynomial or legendre, not fourier; "
+                          "set max_method=sampled or max_method=in_support")
+    need("n_action_samples", 2 <= c.n_action_samples <= 1_000_000, "an integer in [2, 1e6]")
+    need("conservative_alpha", c.conservative_alpha >= 0, "non-negative")
+    need("grad_clip", c.grad_clip >= 0, "non-negative (0 = off)")
+    need("eval_weights", c.eval_weights in EVAL_WEIGHTS, f"one of {EVAL_WEIGHTS}")
+    need("reward_c", c.reward_c > 0, "positive")
+    need("decision_interval", 1 <= c.decision_interval <= 10_000, "an integer >= 1")
+    need("val_fraction", 0.0 <= c.val_fraction < 1.0, "in [0, 1)")
+    need("angle_scale", c.angle_scale > 0, "positive")
+    need("effort_scale", c.effort_scale > 0, "positive")
+    need("max_steps", 1 <= c.max_steps <= 10_000_000, "an integer in [1, 1e7]")
+    need("eval_interval", c.eval_interval >= 1, "an integer >= 1")
+    need("converge_window", c.converge_window >= 1, "an integer >= 1")
+    need("converge_tolerance", c.converge_tolerance >= 0, "non-negative")
+    need("min_steps", c.min_steps >= 0, "non-negative")
+    need("log_interval", c.log_interval >= 1, "an integer >= 1")
+    need("replicates", 1 <= c.replicates <= 64, "an integer in [1, 64]")
+    need("replicate_mode", c.replicate_mode in REPLICATE_MODES, f"one of {REPLICATE_MODES}")
+    need("grid_step", c.grid_step > 0, "positive")
+    need("confidence_radius", c.confidence_radius >= 0, "non-negative")
+    need("alternatives", 0 <= c.alternatives <= 20, "an integer in [0, 20]")
+    need("alternative_min_distance", c.alternative_min_distance >= 0, "non-negative")
+    need("eval_max_states", c.eval_max_states >= 1, "an integer >= 1")
+    need("seed", 0 <= c.seed < 2**63, "an integer in [0, 2^63)")
+    need("torch_threads", 1 <= c.torch_threads <= 256, "an integer in [1, 256]")
+
+
+def config_field_docs() -> dict[str, str]:
+    """Field name -> the comment next to it (for API/CLI help)."""
+    import inspect
+
+    src = inspect.getsource(MQFConfig)
+    out: dict[str, str] = {}
+    for line in src.splitlines():
+        s = line.strip()
+        if ":" in s and "#" in s and not s.startswith("#"):
+            name = s.split(":", 1)[0].strip()
+            if name.isidentifier():
+                out[name] = s.split("#", 1)[1].strip()
+    return out
+
+
+__all__ = ["PUBLIC_CODE", "ConfigError", "MQFConfig", "coerce_value", "config_field_docs", "parse_set_args"]

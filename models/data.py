@@ -1,0 +1,269 @@
+"""Episodes -> joint transitions ``(s, a, r, s')`` for offline MQF.
+
+Input: a list of :class:`EpisodeArrays` (device units: angle in degrees,
+efforts and thresholds 0-100), one per recorded episode.  Output: a
+:class:`TransitionSet` of float32 arrays.
+
+* State ``s = (angle/135, E_b/100, E_t/100)`` (+ task one-hot for a combined
+  model when ``task_onehot``).
+* Action: the episode's pair scaled per muscle to [-1, 1] from the span of
+  values present in the data (the *trained range*).  Fewer than two distinct
+  values of a threshold raises :class:`InsufficientThresholdsError`.
+* Transition ``t -> t+k`` for every ``t`` with ``t+k`` inside the episode
+  (``k = decision_interval``).  The end of a recording is a *time-out*: every
+  transition bootstraps; the last ``k`` samples of an episode are not sources
+  because they have no successor.  ``timeouts`` marks each episode's last
+  transition (information only, never used to cut bootstrapping).
+* Rewards come from :mod:`models.rewards` on the current sample and the action.
+* Train/validation splits are by episode, stratified by recorded pair.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from models.config import MQFConfig
+from models.rewards import RewardSpec
+
+
+class InsufficientThresholdsError(ValueError):
+    """The data holds fewer than two distinct values of a threshold."""
+
+
+class EmptyDatasetError(ValueError):
+    """No episode has at least two samples (nothing to learn from)."""
+
+
+@dataclass
+class EpisodeArrays:
+    """One recorded episode in device units."""
+
+    episode_id: str | int
+    task: str
+    biceps_threshold: float
+    triceps_threshold: float
+    angle_deg: np.ndarray
+    biceps_effort: np.ndarray
+    triceps_effort: np.ndarray
+    biceps_gain: float | None = None
+    triceps_gain: float | None = None
+
+    def __post_init__(self) -> None:
+        self.angle_deg = np.asarray(self.angle_deg, dtype=np.float64).reshape(-1)
+        self.biceps_effort = np.asarray(self.biceps_effort, dtype=np.float64).reshape(-1)
+        self.triceps_effort = np.asarray(self.triceps_effort, dtype=np.float64).reshape(-1)
+        n = len(self.angle_deg)
+        if len(self.biceps_effort) != n or len(self.triceps_effort) != n:
+            raise ValueError(f"episode {self.episode_id!r}: angle and effort arrays differ in length")
+        for name in ("angle_deg", "biceps_effort", "triceps_effort"):
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise ValueError(f"episode {self.episode_id!r}: {name} has NaN or infinite values")
+        self.biceps_threshold = float(self.biceps_threshold)
+        self.triceps_threshold = float(self.triceps_threshold)
+
+    @property
+    def pair(self) -> tuple[float, float]:
+        return (self.biceps_threshold, self.triceps_threshold)
+
+    def __len__(self) -> int:
+        return len(self.angle_deg)
+
+    def content_hash(self) -> str:
+        """SHA-256 of the numbers that matter for learning (not the id)."""
+        h = hashlib.sha256()
+        meta = json.dumps(
+            [str(self.task), self.biceps_threshold, self.triceps_threshold, self.biceps_gain, self.triceps_gain]
+        )
+        h.update(meta.encode())
+        for a in (self.angle_deg, self.biceps_effort, self.triceps_effort):
+            h.update(np.ascontiguousarray(a, dtype="<f8").tobytes())
+        return h.hexdigest()
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """State and action scaling; stored in every model's manifest."""
+
+    angle_scale: float
+    effort_scale: float
+    biceps_range: tuple[float, float]  # trained range (min, max present in the data)
+    triceps_range: tuple[float, float]
+    tasks: tuple[str, ...] = ()  # one-hot order when task_onehot, else ()
+
+    @property
+    def state_dim(self) -> int:
+        return 3 + len(self.tasks)
+
+    def scale_states(self, angle: np.ndarray, e_b: np.ndarray, e_t: np.ndarray, task: str | None = None) -> np.ndarray:
+        cols = [np.asarray(angle, np.float64) / self.angle_scale, np.asarray(e_b, np.float64) / self.effort_scale,
+                np.asarray(e_t, np.float64) / self.effort_scale]
+        n = len(cols[0])
+        if self.tasks:
+            onehot = np.zeros((n, len(self.tasks)))
+            if task is not None:
+                if task not in self.tasks:
+                    raise ValueError(f"task {task!r} not among the model's tasks {list(self.tasks)}")
+                onehot[:, self.tasks.index(task)] = 1.0
+            cols.extend(onehot.T)
+        return np.stack(cols, axis=1).astype(np.float32)
+
+    def scale_actions(self, th_b: np.ndarray | float, th_t: np.ndarray | float) -> np.ndarray:
+        (lb, hb), (lt, ht) = self.biceps_range, self.triceps_range
+        ab = 2.0 * (np.asarray(th_b, np.float64) - lb) / (hb - lb) - 1.0
+        at = 2.0 * (np.asarray(th_t, np.float64) - lt) / (ht - lt) - 1.0
+        return np.stack(np.broadcast_arrays(ab, at), axis=-1).astype(np.float32)
+
+    def unscale_action(self, a: np.ndarray, muscle: int) -> np.ndarray:
+        lo, hi = (self.biceps_range, self.triceps_range)[muscle]
+        return lo + (np.asarray(a, np.float64) + 1.0) * 0.5 * (hi - lo)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "angle_scale": float(self.angle_scale),
+            "effort_scale": float(self.effort_scale),
+            "biceps_range": [float(x) for x in self.biceps_range],
+            "triceps_range": [float(x) for x in self.triceps_range],
+            "tasks": list(self.tasks),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Scaling:
+        return cls(float(d["angle_scale"]), float(d["effort_scale"]), tuple(map(float, d["biceps_range"])),  # type: ignore[arg-type]
+                   tuple(map(float, d["triceps_range"])), tuple(str(t) for t in d.get("tasks", ())))  # type: ignore[arg-type]
+
+
+def make_scaling(episodes: list[EpisodeArrays], config: MQFConfig, tasks: tuple[str, ...] = ()) -> Scaling:
+    """Trained range = span of the thresholds present; clear error if degenerate."""
+    if not episodes:
+        raise EmptyDatasetError("no episodes given: record at least two episodes with different thresholds")
+    rng = {}
+    for name, values in (("biceps", [e.biceps_threshold for e in episodes]),
+                         ("triceps", [e.triceps_threshold for e in episodes])):
+        distinct = sorted(set(values))
+        if len(distinct) < 2:
+            got = f"only {distinct[0]:g}" if distinct else "none"
+            raise InsufficientThresholdsError(
+                f"the data holds fewer than two distinct {name} thresholds ({got}); record episodes at "
+                f"two or more {name} threshold values (e.g. 20 and 50) so the model has a range to learn over"
+            )
+        rng[name] = (float(distinct[0]), float(distinct[-1]))
+    return Scaling(config.angle_scale, config.effort_scale, rng["biceps"], rng["triceps"],
+                   tasks if config.task_onehot else ())
+
+
+@dataclass
+class TransitionSet:
+    """Joint transitions, float32, aligned by index (row i of every array is one transition)."""
+
+    states: np.ndarray  # [n, S]
+    actions: np.ndarray  # [n, 2] scaled to [-1, 1]
+    rewards: np.ndarray  # [n, 2] per-agent rewards (biceps, triceps); they sum to the team reward
+    next_states: np.ndarray  # [n, S]
+    episode_index: np.ndarray  # [n] int64 index into `episodes`
+    timeouts: np.ndarray  # [n] bool, last transition of its episode (bootstrapping still applies)
+    episodes: list[EpisodeArrays] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+    def subset(self, episode_positions: np.ndarray) -> TransitionSet:
+        keep = np.isin(self.episode_index, episode_positions)
+        return TransitionSet(self.states[keep], self.actions[keep], self.rewards[keep], self.next_states[keep],
+                             self.episode_index[keep], self.timeouts[keep], self.episodes)
+
+
+def reward_spec(config: MQFConfig) -> RewardSpec:
+    return RewardSpec(config.reward, {"c": float(config.reward_c)} if config.reward == "paper" else {})
+
+
+def build_transitions(episodes: list[EpisodeArrays], scaling: Scaling, config: MQFConfig) -> TransitionSet:
+    """All joint transitions of ``episodes`` (see the module docstring for the rules)."""
+    k = config.decision_interval
+    spec = reward_spec(config)
+    parts: dict[str, list[np.ndarray]] = {n: [] for n in ("s", "a", "r", "s2", "ep", "to")}
+    for pos, ep in enumerate(episodes):
+        n = len(ep)
+        if n <= k:
+            continue
+        task = ep.task if scaling.tasks else None
+        s_all = scaling.scale_states(ep.angle_deg, ep.biceps_effort, ep.triceps_effort, task)
+        src = np.arange(0, n - k)
+        r_b, r_t = spec.agent_rewards(ep.angle_deg[src], ep.biceps_effort[src], ep.triceps_effort[src],
+                                      ep.biceps_threshold, ep.triceps_threshold)
+        parts["s"].append(s_all[src])
+        parts["s2"].append(s_all[src + k])
+        parts["a"].append(np.repeat(scaling.scale_actions(ep.biceps_threshold, ep.triceps_threshold)[None], len(src), 0))
+        parts["r"].append(np.stack([r_b, r_t], 1).astype(np.float32))
+        parts["ep"].append(np.full(len(src), pos, np.int64))
+        to = np.zeros(len(src), bool)
+        to[-1] = True
+        parts["to"].append(to)
+    if not parts["s"]:
+        raise EmptyDatasetError(f"no episode has more than decision_interval={k} samples")
+    cat = {n: np.concatenate(v) for n, v in parts.items()}
+    return TransitionSet(cat["s"], cat["a"], cat["r"], cat["s2"], cat["ep"], cat["to"], list(episodes))
+
+
+def split_episodes(episodes: list[EpisodeArrays], val_fraction: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Episode positions (train, val), stratified by recorded pair.
+
+    Each pair with n episodes gives round(val_fraction * n) to validation but
+    always keeps at least one in training, so no recorded pair is lost.
+    """
+    by_pair: dict[tuple[float, float], list[int]] = {}
+    for i, ep in enumerate(episodes):
+        by_pair.setdefault(ep.pair, []).append(i)
+    train, val = [], []
+    for pair in sorted(by_pair):
+        idx = np.array(by_pair[pair])
+        idx = idx[rng.permutation(len(idx))]
+        n_val = min(int(round(val_fraction * len(idx))), len(idx) - 1)
+        val.extend(idx[:n_val].tolist())
+        train.extend(idx[n_val:].tolist())
+    return np.array(sorted(train), np.int64), np.array(sorted(val), np.int64)
+
+
+def dataset_fingerprint(episodes: list[EpisodeArrays], train_pos: np.ndarray | None = None,
+                        val_pos: np.ndarray | None = None) -> dict[str, Any]:
+    """Which episodes a model saw: ids, content hashes, split, and one overall hash."""
+    items = [{"episode_id": ep.episode_id if isinstance(ep.episode_id, int) else str(ep.episode_id),
+              "task": str(ep.task), "pair": [ep.biceps_threshold, ep.triceps_threshold],
+              "n_samples": int(len(ep)), "sha256": ep.content_hash()} for ep in episodes]
+    overall = hashlib.sha256(json.dumps([[i["episode_id"], i["sha256"]] for i in items]).encode()).hexdigest()
+    out: dict[str, Any] = {"sha256": overall, "n_episodes": len(items), "episodes": items}
+    if train_pos is not None:
+        out["train_episode_ids"] = [items[i]["episode_id"] for i in train_pos]
+    if val_pos is not None:
+        out["val_episode_ids"] = [items[i]["episode_id"] for i in val_pos]
+    return out
+
+
+@dataclass(frozen=True)
+class ModelPlan:
+    """One model to train: a task's model (task=str) or the combined one (task=None)."""
+
+    task: str | None
+    episode_ids: tuple[str | int, ...]
+    tasks: tuple[str, ...]
+
+    @property
+    def name(self) -> str:
+        return self.task if self.task is not None else "combined"
+
+
+def plan_models(episodes: list[EpisodeArrays]) -> list[ModelPlan]:
+    """One model per task, plus a combined model over all tasks when there are two or more."""
+    tasks = sorted({str(e.task) for e in episodes})
+    plans = [ModelPlan(t, tuple(e.episode_id for e in episodes if str(e.task) == t), (t,)) for t in tasks]
+    if len(tasks) >= 2:
+        plans.append(ModelPlan(None, tuple(e.episode_id for e in episodes), tuple(tasks)))
+    return plans
+
+
+def select_episodes(episodes: list[EpisodeArrays], task: str | None) -> list[EpisodeArrays]:
+    return list(episodes) if task is None else [e for e in episodes if str(e.task) == task]

@@ -1,0 +1,217 @@
+"""Recommendations, offline evaluation and the dynamic policy (spec: shared/design/mqf.md).
+
+* Static pair per task: on the step-``grid_step`` grid inside the trained
+  range, the pair maximising the mean of ``Q_total(s, a)`` over that task's
+  states, for the replicate-averaged value (the ensemble).
+* Confidence: share of replicates whose own best pair lies within
+  ``confidence_radius`` (Euclidean, threshold units) of the reported pair.
+* Support: nearest recorded pair (Euclidean), episodes recorded there,
+  ``never_recorded`` when the reported pair itself was not recorded.
+* Alternatives: the best pairs at least ``alternative_min_distance`` from the
+  recommended pair and from each other (greedy in value order).
+* Evaluation (d3rlpy-style, on held-out episodes): TD error, average value
+  estimate, and per recorded pair predicted vs observed reward.
+* Dynamic policy: ``th_i(s) = argmax_a Q_i(s, a)`` in device units.
+
+Everything returned is plain JSON-able Python (floats, ints, str, lists, dicts, None).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from models import networks
+from models.basis import Basis, greedy_action
+from models.config import MQFConfig
+from models.data import EpisodeArrays, Scaling, TransitionSet
+from models.mqf import compute_agent_q
+from models.networks import Params
+
+CHUNK_STATES = 64  # QMIX grid evaluation: states per chunk (bounds memory)
+
+
+def threshold_grid(lo: float, hi: float, step: float) -> np.ndarray:
+    n = int(math.floor((hi - lo) / step + 1e-9))
+    return lo + step * np.arange(n + 1)
+
+
+def grid_values(config: MQFConfig, basis: Basis, params: Params, states: torch.Tensor, scaling: Scaling,
+                grid_b: np.ndarray, grid_t: np.ndarray) -> np.ndarray:
+    """Mean over ``states [n, S]`` of Q_total(s, (b, t)) for every replicate and grid pair: ``[R, nb, nt]``."""
+    r = config.replicates
+    ab = torch.from_numpy(scaling.scale_actions(grid_b, scaling.biceps_range[0])[:, 0].copy())
+    at = torch.from_numpy(scaling.scale_actions(scaling.triceps_range[0], grid_t)[:, 1].copy())
+    with torch.no_grad():
+        x = states[None].expand(r, *states.shape)
+        coeffs = networks.coefficients(params, x, config.activation)  # [R, 2, n, K]
+        if config.mixer == "vdn":
+            # VDN is separable and Q is linear in the coefficients: mean over states commutes.
+            cm = coeffs.mean(dim=2)  # [R, 2, K]
+            qb = cm[:, 0] @ basis.phi(ab).T  # [R, nb]
+            qt = cm[:, 1] @ basis.phi(at).T  # [R, nt]
+            return (qb[:, :, None] + qt[:, None, :]).double().numpy()
+        qb = coeffs[:, 0] @ basis.phi(ab).T  # [R, n, nb]
+        qt = coeffs[:, 1] @ basis.phi(at).T  # [R, n, nt]
+        w1, b1, w2, v = networks.qmix_weights(params, x)  # hypernetworks once per state
+        total = torch.zeros(r, len(ab), len(at), dtype=torch.float64)
+        n = states.shape[0]
+        for i in range(0, n, CHUNK_STATES):
+            sl = slice(i, i + CHUNK_STATES)
+            # hidden[r, m, b, t, e] = elu(Q_b * |W1_b| + Q_t * |W1_t| + b1), all grid pairs at once
+            hidden = F.elu(qb[:, sl, :, None, None] * w1[:, sl, None, None, 0, :]
+                           + qt[:, sl, None, :, None] * w1[:, sl, None, None, 1, :] + b1[:, sl, None, None, :])
+            q_tot = (hidden * w2[:, sl, None, None, :]).sum(-1) + v[:, sl, None, None]
+            total += q_tot.sum(1).double()
+        return (total / n).numpy()
+
+
+def _pairs_count(episodes: list[EpisodeArrays]) -> dict[tuple[float, float], int]:
+    out: dict[tuple[float, float], int] = {}
+    for e in episodes:
+        out[e.pair] = out.get(e.pair, 0) + 1
+    return out
+
+
+def data_support(pair: tuple[float, float], episodes: list[EpisodeArrays]) -> dict[str, Any]:
+    counts = _pairs_count(episodes)
+    recorded = sorted(counts)
+    d = [math.hypot(pair[0] - p[0], pair[1] - p[1]) for p in recorded]
+    j = int(np.argmin(d))
+    near = recorded[j]
+    return {"nearest_recorded": [float(near[0]), float(near[1])], "distance": float(d[j]),
+            "episodes_at_nearest": int(counts[near]), "never_recorded": bool(d[j] > 1e-9)}
+
+
+def recommend_from_values(values: np.ndarray, grid_b: np.ndarray, grid_t: np.ndarray, config: MQFConfig,
+                          episodes: list[EpisodeArrays]) -> dict[str, Any]:
+    """Static recommendation, confidence, support and alternatives from ``values [R, nb, nt]``."""
+    ens = values.mean(axis=0)
+    ib, it = np.unravel_index(int(np.argmax(ens)), ens.shape)
+    best = (float(grid_b[ib]), float(grid_t[it]))
+    rep_pairs = []
+    for r in range(values.shape[0]):
+        jb, jt = np.unravel_index(int(np.argmax(values[r])), ens.shape)
+        rep_pairs.append([float(grid_b[jb]), float(grid_t[jt])])
+    agree = [math.hypot(p[0] - best[0], p[1] - best[1]) <= config.confidence_radius + 1e-9 for p in rep_pairs]
+    order = np.argsort(-ens, axis=None, kind="stable")
+    chosen: list[tuple[float, float]] = [best]
+    alts: list[dict[str, Any]] = []
+    for flat in order:
+        if len(alts) >= config.alternatives:
+            break
+        jb, jt = np.unravel_index(int(flat), ens.shape)
+        cand = (float(grid_b[jb]), float(grid_t[jt]))
+        if all(math.hypot(cand[0] - c[0], cand[1] - c[1]) >= config.alternative_min_distance - 1e-9 for c in chosen):
+            chosen.append(cand)
+            alts.append({"biceps_threshold": cand[0], "triceps_threshold": cand[1], "value": float(ens[jb, jt]),
+                         "support": data_support(cand, episodes)})
+    return {
+        "biceps_threshold": best[0],
+        "triceps_threshold": best[1],
+        "value": float(ens[ib, it]),
+        "value_definition": "mean over the task's recorded states of Q_total(s, pair), replicate average",
+        "confidence": float(np.mean(agree)),
+        "confidence_definition": (f"share of {values.shape[0]} replicates whose own best pair lies within "
+                                  f"{config.confidence_radius:g} threshold units (Euclidean) of this pair"),
+        "replicate_pairs": rep_pairs,
+        "support": data_support(best, episodes),
+        "alternatives": alts,
+        "grid_step": float(config.grid_step),
+    }
+
+
+def policy_thresholds(config: MQFConfig, basis: Basis, params: Params, scaling: Scaling, states: torch.Tensor) -> np.ndarray:
+    """Dynamic policy ``th_i(s) = argmax_a Q_i(s, a)`` (replicate-averaged Q_i) in device units: ``[n, 2]``."""
+    with torch.no_grad():
+        x = states[None].expand(config.replicates, *states.shape)
+        coeffs = networks.coefficients(params, x, config.activation).mean(dim=0)  # [2, n, K]
+        a = greedy_action(coeffs, basis).double().numpy()  # [2, n]
+    out = np.stack([scaling.unscale_action(a[0], 0), scaling.unscale_action(a[1], 1)], axis=1)
+    out[:, 0] = np.clip(out[:, 0], *scaling.biceps_range)
+    out[:, 1] = np.clip(out[:, 1], *scaling.triceps_range)
+    return out
+
+
+def _discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
+    out = np.zeros_like(rewards)
+    acc = 0.0
+    for i in range(len(rewards) - 1, -1, -1):
+        acc = rewards[i] + gamma * acc
+        out[i] = acc
+    return out
+
+
+def offline_evaluation(config: MQFConfig, basis: Basis, params: Params, ts: TransitionSet, positions: np.ndarray,
+                       held_out: bool) -> dict[str, Any]:
+    """d3rlpy-style evaluators on the transitions of ``positions`` (episode positions)."""
+    sub = ts.subset(positions)
+    method = (
+        "Offline evaluation only: no new sessions were run. "
+        + (f"Scores use {len(positions)} held-out episodes the model never trained on. " if held_out else
+           "There were too few episodes to hold any out, so scores use the training episodes and are optimistic. ")
+        + "TD error: mean squared difference between Q_total(s, a) and r + gamma * max Q_total(s'), "
+        "lower is more self-consistent. Average value: mean of max_a Q_total(s, a) over the episodes' states. "
+        "Per recorded pair: the model's predicted reward (1 - gamma) * Q_total(s, pair) against the mean reward "
+        "observed in those episodes. These checks show whether the model fits the recorded pairs; a "
+        "recommended pair that was never recorded cannot be validated from this data (its value is an "
+        "interpolation of the Q-function), and a dynamic threshold changes the states that follow it, which "
+        "recorded data cannot show. Only a session at the recommended thresholds can confirm it."
+    )
+    if len(sub) == 0:
+        return {"held_out": held_out, "n_episodes": int(len(positions)), "n_transitions": 0, "td_error": None,
+                "average_value": None, "per_pair": [], "rank_correlation": None, "method": method}
+    r = config.replicates
+    gamma = config.gamma
+    with torch.no_grad():
+        s = torch.from_numpy(sub.states)[None].expand(r, *sub.states.shape)
+        s2 = torch.from_numpy(sub.next_states)[None].expand(r, *sub.next_states.shape)
+        a = torch.from_numpy(sub.actions)[None].expand(r, *sub.actions.shape)
+        coeffs = networks.coefficients(params, s, config.activation)
+        q_data = networks.mix(config.mixer, params, compute_agent_q(coeffs, basis, a), s)  # [R, n]
+        a_greedy = greedy_action(coeffs, basis).permute(0, 2, 1)  # [R, n, 2]
+        v_greedy = networks.mix(config.mixer, params, compute_agent_q(coeffs, basis, a_greedy), s)
+        coeffs2 = networks.coefficients(params, s2, config.activation)
+        a2 = greedy_action(coeffs2, basis).permute(0, 2, 1)
+        v2 = networks.mix(config.mixer, params, compute_agent_q(coeffs2, basis, a2), s2)
+        y = torch.from_numpy(sub.rewards).sum(-1)[None] + gamma * v2
+        td = ((q_data - y) ** 2).mean(-1)  # per replicate
+    q_mean = q_data.mean(0).double().numpy()
+    team_r = sub.rewards.sum(-1).astype(np.float64)
+    per_pair = []
+    pairs: dict[tuple[float, float], list[int]] = {}
+    for pos in np.unique(sub.episode_index):
+        pairs.setdefault(ts.episodes[int(pos)].pair, []).append(int(pos))
+    for pair in sorted(pairs):
+        mask = np.isin(sub.episode_index, pairs[pair])
+        rets = np.concatenate([_discounted_returns(team_r[sub.episode_index == p], gamma) for p in pairs[pair]])
+        per_pair.append({
+            "biceps_threshold": float(pair[0]), "triceps_threshold": float(pair[1]), "n_episodes": len(pairs[pair]),
+            "predicted_q": float(q_mean[mask].mean()),
+            "predicted_mean_reward": float((1 - gamma) * q_mean[mask].mean()),
+            "observed_mean_reward": float(team_r[mask].mean()),
+            "observed_discounted_return": float(rets.mean()),
+        })
+    rank = None
+    if len(per_pair) >= 3:
+        pr = np.array([p["predicted_q"] for p in per_pair])
+        ob = np.array([p["observed_mean_reward"] for p in per_pair])
+        if pr.std() > 0 and ob.std() > 0:
+            rank = float(np.corrcoef(np.argsort(np.argsort(pr)), np.argsort(np.argsort(ob)))[0, 1])
+    return {
+        "held_out": held_out,
+        "n_episodes": int(len(positions)),
+        "n_transitions": int(len(sub)),
+        "td_error": float(td.mean()),
+        "td_error_per_replicate": [float(x) for x in td],
+        "average_value": float(v_greedy.mean()),
+        "average_value_data_actions": float(q_data.mean()),
+        "per_pair": per_pair,
+        "rank_correlation": rank,
+        "rank_correlation_definition": "Spearman correlation across recorded pairs of predicted Q vs observed mean reward",
+        "method": method,
+    }

@@ -1,0 +1,290 @@
+"""High-level entry points: fit a model, iterate its training, use and store it.
+
+Backend / notebook API::
+
+    from models.data import EpisodeArrays, plan_models
+    from models.config import MQFConfig
+    from models.train import fit, iter_fit, TrainedModel
+
+    cfg = MQFConfig.from_overrides({"hidden_width": 64})
+    for plan in plan_models(episodes):             # one per task + combined when >= 2 tasks
+        model = fit(episodes, cfg, task=plan.task,  # task=None -> combined over all episodes
+                    on_progress=lambda step, m: ..., should_stop=lambda: False)
+        model.recommend()          # {"recommendations": {task: {...}}, "reward": ..., ...}
+        model.policy(states)       # states [n, 3] (angle deg, E_b, E_t) -> [n, 2] thresholds
+        blob = model.to_bytes()    # JSON manifest + safetensors, one blob
+        TrainedModel.from_bytes(blob).policy(states)  # bit-identical
+
+    run = iter_fit(episodes, cfg, task="vertical")  # generator form
+    for step, metrics in run:                        # break to stop early / cancel
+        ...
+    model = run.finish()                             # model from the weights reached
+
+Metrics are namespaced (``losses/td``, ``q/mean``, ``q/target_mean``,
+``greedy/biceps_mean``..., ``recommendation/<task>/biceps``, ``converged``,
+``progress/step``, ``progress/max_steps``, ``time/updates_per_s``).  The last
+item has ``done=True`` and ``stop_reason`` in {converged, max_steps, cancelled}.
+
+Weights: the stored model, its recommendations and policy use
+``config.eval_weights`` (default ``target``: the Polyak-averaged target
+weights, the same ones whose recommendation training watched for
+convergence; ``online`` is the public code's choice).
+
+Determinism: same seed, same episodes, same ``torch_threads`` on the same
+machine give identical weights.  ``torch_threads`` and deterministic mode are
+set during training (and while evaluating) and restored afterwards.
+"""
+
+from __future__ import annotations
+
+import platform
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+import torch
+
+from models import __version__ as MODELS_VERSION
+from models.artifact import ArtifactError, pack, plain, unpack
+from models.basis import Basis
+from models.config import ConfigError, MQFConfig
+from models.data import (
+    EpisodeArrays,
+    Scaling,
+    build_transitions,
+    dataset_fingerprint,
+    make_scaling,
+    reward_spec,
+    select_episodes,
+    split_episodes,
+)
+from models.mqf import (
+    MQFLearner,
+    compute_agent_q,
+    iter_train,
+    make_train_data,
+    seed_everything,
+    torch_runtime,
+)
+from models.networks import Params, init_params_shapes_check
+from models.recommend import (
+    grid_values,
+    offline_evaluation,
+    policy_thresholds,
+    recommend_from_values,
+    threshold_grid,
+)
+
+FORMAT = "exotune-mqf"
+FORMAT_VERSION = 1
+
+ProgressFn = Callable[[int, dict[str, Any]], None]
+
+
+def library_versions() -> dict[str, str]:
+    import safetensors
+
+    return {"exotune_models": MODELS_VERSION, "torch": torch.__version__, "numpy": np.__version__,
+            "safetensors": safetensors.__version__, "python": platform.python_version()}
+
+
+class TrainedModel:
+    """A trained (ensemble of replicate) MQF model with its manifest."""
+
+    def __init__(self, config: MQFConfig, scaling: Scaling, params: Params, manifest: dict[str, Any]) -> None:
+        self.config = config
+        self.scaling = scaling
+        self.params = {k: v.detach() for k, v in params.items()}
+        self.basis = Basis(config.basis, config.order, config.coefficient_scaling)
+        self.manifest = manifest
+
+    # --- use -------------------------------------------------------------
+    def _states(self, states: np.ndarray, task: str | None) -> torch.Tensor:
+        s = np.asarray(states, dtype=np.float64)
+        if s.ndim != 2 or s.shape[1] != 3:
+            raise ValueError(f"states must be [n, 3] (angle_deg, biceps_effort, triceps_effort), got {s.shape}")
+        if self.scaling.tasks and task is None:
+            raise ValueError(f"this combined model uses a task one-hot: pass task= one of {list(self.scaling.tasks)}")
+        return torch.from_numpy(self.scaling.scale_states(s[:, 0], s[:, 1], s[:, 2], task))
+
+    def policy(self, states: np.ndarray, task: str | None = None) -> np.ndarray:
+        """Dynamic thresholds ``[n, 2]`` (biceps, triceps; device units, inside the trained range)."""
+        with torch_runtime(self.config.torch_threads, self.config.deterministic):
+            return policy_thresholds(self.config, self.basis, self.params, self.scaling, self._states(states, task))
+
+    def q_total(self, states: np.ndarray, thresholds: np.ndarray, task: str | None = None) -> np.ndarray:
+        """Replicate-averaged ``Q_total(s, (th_b, th_t))`` for rows of states ``[n, 3]`` and thresholds ``[n, 2]``."""
+        s = self._states(states, task)
+        th = np.asarray(thresholds, dtype=np.float64)
+        a = torch.from_numpy(self.scaling.scale_actions(th[:, 0], th[:, 1]))
+        r = self.config.replicates
+        with torch_runtime(self.config.torch_threads, self.config.deterministic), torch.no_grad():
+            from models import networks
+
+            x = s[None].expand(r, *s.shape)
+            coeffs = networks.coefficients(self.params, x, self.config.activation)
+            q = networks.mix(self.config.mixer, self.params,
+                             compute_agent_q(coeffs, self.basis, a[None].expand(r, *a.shape)), x)
+        return q.mean(0).double().numpy()
+
+    def recommend(self, task: str | None = None) -> dict[str, Any]:
+        """The stored static recommendation(s) with reward, trained range and evaluation (plain JSON)."""
+        m = self.manifest
+        recs = m["recommendations"]
+        out = {
+            "recommendations": recs if task is None else {task: recs[task]},
+            "reward": m["reward"],
+            "trained_range": m["trained_range"],
+            "model": {"kind": m["kind"], "task": m["task"], "tasks": m["tasks"], "config": m["config"],
+                      "dataset_sha256": m["dataset"]["sha256"]},
+            "training": m["training"],
+            "evaluation": m["evaluation"],
+        }
+        if task is not None and task not in recs:
+            raise KeyError(f"no recommendation for task {task!r}; model has {sorted(recs)}")
+        return plain(out)
+
+    def recommend_for_states(self, states: np.ndarray, episodes: list[EpisodeArrays], task: str | None = None) -> dict[str, Any]:
+        """Recompute a static recommendation over the given states (device units)."""
+        c = self.config
+        grid_b = threshold_grid(*self.scaling.biceps_range, c.grid_step)
+        grid_t = threshold_grid(*self.scaling.triceps_range, c.grid_step)
+        with torch_runtime(c.torch_threads, c.deterministic):
+            v = grid_values(c, self.basis, self.params, self._states(states, task), self.scaling, grid_b, grid_t)
+        return plain(recommend_from_values(v, grid_b, grid_t, c, episodes))
+
+    # --- storage -------------------------------------------------------------
+    def to_bytes(self) -> bytes:
+        return pack(self.manifest, self.params)
+
+    @classmethod
+    def from_bytes(cls, blob: bytes) -> TrainedModel:
+        manifest, tensors = unpack(blob)
+        manifest.pop("tensors_sha256", None)  # container-level check, done by unpack
+        if manifest.get("format") != FORMAT or manifest.get("format_version") != FORMAT_VERSION:
+            raise ArtifactError(f"not a {FORMAT} v{FORMAT_VERSION} manifest")
+        try:
+            config = MQFConfig.from_dict(manifest["config"])
+            scaling = Scaling.from_dict(manifest["scaling"])
+        except (KeyError, TypeError, ValueError, ConfigError) as e:
+            raise ArtifactError(f"invalid manifest: {e}") from None
+        init_params_shapes_check(config, scaling.state_dim, tensors)
+        return cls(config, scaling, tensors, manifest)
+
+
+class TrainingRun:
+    """Iterable training run: ``for step, metrics in run``; then ``run.finish()`` -> TrainedModel."""
+
+    def __init__(self, episodes: list[EpisodeArrays], config: MQFConfig, *, task: str | None = None,
+                 should_stop: Callable[[], bool] | None = None) -> None:
+        self.config, self.task, self.should_stop = config, task, should_stop
+        eps = select_episodes(episodes, task)
+        if task is not None and not eps:
+            raise ValueError(f"no episodes for task {task!r}")
+        self.episodes = eps
+        self.tasks = tuple(sorted({str(e.task) for e in eps}))
+        with torch_runtime(config.torch_threads, config.deterministic):
+            np_rng, gen = seed_everything(config.seed)
+            self.scaling = make_scaling(eps, config, self.tasks)
+            self.ts = build_transitions(eps, self.scaling, config)
+            self.train_pos, self.val_pos = split_episodes(eps, config.val_fraction, np_rng)
+            self.data = make_train_data(self.ts, self.train_pos, config, np_rng)
+            self.learner = MQFLearner(config, self.scaling.state_dim, gen)
+            self.eval_states = {t: self._task_states(t, np_rng) for t in self.tasks}
+        self.grid_b = threshold_grid(*self.scaling.biceps_range, config.grid_step)
+        self.grid_t = threshold_grid(*self.scaling.triceps_range, config.grid_step)
+        self.last_metrics: dict[str, Any] = {}
+        self._model: TrainedModel | None = None
+
+    def _task_states(self, t: str, rng: np.random.Generator) -> torch.Tensor:
+        """All recorded states of the task's episodes (train and held-out), subsampled to eval_max_states."""
+        eps = [e for e in self.episodes if str(e.task) == t]
+        s = np.concatenate([self.scaling.scale_states(e.angle_deg, e.biceps_effort, e.triceps_effort,
+                                                      t if self.scaling.tasks else None) for e in eps])
+        if len(s) > self.config.eval_max_states:
+            s = s[np.sort(rng.choice(len(s), self.config.eval_max_states, replace=False))]
+        return torch.from_numpy(s)
+
+    def _values(self, params: Params, t: str) -> np.ndarray:
+        return grid_values(self.config, self.learner.basis, params, self.eval_states[t], self.scaling,
+                           self.grid_b, self.grid_t)
+
+    def _current_recommendation(self, params: Params) -> dict[str, tuple[float, float]]:
+        out = {}
+        for t in self.tasks:
+            ens = self._values(params, t).mean(0)
+            ib, it = np.unravel_index(int(np.argmax(ens)), ens.shape)
+            out[t] = (float(self.grid_b[ib]), float(self.grid_t[it]))
+        return out
+
+    def __iter__(self) -> Iterator[tuple[int, dict[str, Any]]]:
+        c = self.config
+        with torch_runtime(c.torch_threads, c.deterministic):
+            for step, metrics in iter_train(self.learner, self.data, self.scaling, self._current_recommendation,
+                                            self.should_stop):
+                self.last_metrics = metrics
+                yield step, plain(metrics)
+
+    def finish(self) -> TrainedModel:
+        """Build the model (recommendations, evaluation, manifest) from the current weights."""
+        if self._model is not None:
+            return self._model
+        c = self.config
+        m = dict(self.last_metrics)
+        if not m.get("done"):
+            m["stop_reason"] = "stopped_by_caller"
+        with torch_runtime(c.torch_threads, c.deterministic):
+            params = self.learner.eval_params()  # the weights whose recommendation was watched
+            recs = {}
+            for t in self.tasks:
+                task_eps = [e for e in self.episodes if str(e.task) == t]
+                recs[t] = recommend_from_values(self._values(params, t), self.grid_b, self.grid_t, c, task_eps)
+            held_out = len(self.val_pos) > 0
+            evaluation = offline_evaluation(c, self.learner.basis, params, self.ts,
+                                            self.val_pos if held_out else self.train_pos, held_out)
+        spec = reward_spec(c)
+        history = m.pop("recommendation/history", [])
+        manifest = {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "kind": "task" if self.task is not None else "combined",
+            "task": self.task,
+            "tasks": list(self.tasks),
+            "config": c.to_dict(),
+            "seed": c.seed,
+            "scaling": self.scaling.to_dict(),
+            "trained_range": {"biceps": list(self.scaling.biceps_range), "triceps": list(self.scaling.triceps_range)},
+            "reward": {"name": spec.name, "params": dict(spec.params),
+                       "formula": "r = exp(-|dE - th_dominant| / c), dE = |E_b - E_t|; dominant agent gets r"
+                       if spec.name == "paper" else None},
+            "dataset": dataset_fingerprint(self.episodes, self.train_pos, self.val_pos),
+            "training": {"steps": int(self.learner.step), "stop_reason": m.get("stop_reason", "max_steps"),
+                         "converged": bool(m.get("converged", False)), "elapsed_s": m.get("time/elapsed_s"),
+                         "recommendation_history": history, "n_transitions": int(len(self.ts)),
+                         "n_train_transitions": int(self.data.pool_sizes[0])},
+            "metrics": m,
+            "recommendations": recs,
+            "evaluation": evaluation,
+            "versions": library_versions(),
+        }
+        self._model = TrainedModel(c, self.scaling, params, plain(manifest))
+        return self._model
+
+
+def iter_fit(episodes: list[EpisodeArrays], config: MQFConfig, *, task: str | None = None,
+             should_stop: Callable[[], bool] | None = None) -> TrainingRun:
+    """Generator form: iterate for ``(step, metrics)``; call ``.finish()`` for the model."""
+    return TrainingRun(episodes, config, task=task, should_stop=should_stop)
+
+
+def fit(episodes: list[EpisodeArrays], config: MQFConfig | None = None, *, task: str | None = None,
+        on_progress: ProgressFn | None = None, should_stop: Callable[[], bool] | None = None) -> TrainedModel:
+    """Train one model (``task`` = a task name, or None for the combined model over all episodes)."""
+    run = TrainingRun(episodes, config or MQFConfig(), task=task, should_stop=should_stop)
+    for step, metrics in run:
+        if on_progress is not None:
+            on_progress(step, metrics)
+    return run.finish()
+
+
+__all__ = ["TrainedModel", "TrainingRun", "fit", "iter_fit", "library_versions", "ArtifactError"]

@@ -1,0 +1,130 @@
+"""Config: defaults, overrides from dicts and CLI strings, clear errors naming the key."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from models import config as config_module
+from models.config import PUBLIC_CODE, ConfigError, MQFConfig, config_field_docs, parse_set_args
+
+
+def test_defaults_match_spec():
+    c = MQFConfig()
+    assert (c.basis, c.order, c.hidden_layers, c.activation) == ("polynomial", 2, 3, "tanh")
+    assert (c.lr, c.gamma, c.n_action_samples) == (1e-3, 0.99, 1000)
+    assert (c.mixer, c.loss, c.conservative_alpha) == ("vdn", "squared", 0.0)
+    assert (c.eval_interval, c.converge_window, c.converge_tolerance, c.max_steps) == (
+        500,
+        5,
+        1.0,
+        20000,
+    )
+    assert c.reward_c == 10.0 and c.replicates >= 5 and c.coefficient_scaling
+    assert c.n_basis == 3
+    assert MQFConfig(basis="fourier", order=3, max_method="sampled").n_basis == 7
+
+
+def test_shipped_defaults_and_public_code_preset():
+    c = MQFConfig()
+    assert (c.hidden_width, c.batch_size, c.tau, c.max_method, c.eval_weights) == (
+        64,
+        256,
+        0.02,
+        "exact",
+        "target",
+    )
+    p = MQFConfig.public_code()
+    assert (p.hidden_width, p.batch_size, p.tau, p.max_method, p.eval_weights, p.loss) == (
+        256,
+        512,
+        0.005,
+        "sampled",
+        "online",
+        "huber",
+    )
+    # the preset names exactly the settings that differ, and every one is documented
+    differ = {f.name for f in dataclasses.fields(MQFConfig) if getattr(c, f.name) != getattr(p, f.name)}
+    assert differ == set(PUBLIC_CODE)
+    docs = config_field_docs()
+    assert all("public code" in docs[k] for k in PUBLIC_CODE)
+    assert all(f"``{k}" in config_module.__doc__ for k in PUBLIC_CODE)
+    # the spec's defaults paragraph (the public code's MQF runs; it names no loss)
+    spec = MQFConfig.from_overrides({**PUBLIC_CODE, "loss": "squared"})
+    assert (spec.hidden_layers, spec.hidden_width, spec.lr, spec.batch_size, spec.tau, spec.gamma) == (
+        3,
+        256,
+        1e-3,
+        512,
+        0.005,
+        0.99,
+    )
+    assert MQFConfig.public_code({"gamma": 0.5}).gamma == 0.5
+    with pytest.raises(ConfigError) as e:
+        MQFConfig.public_code({"nope": 1})
+    assert e.value.key == "nope"
+
+
+def test_fourier_needs_a_non_exact_max():
+    with pytest.raises(ConfigError, match="sampled") as e:
+        MQFConfig.from_overrides({"basis": "fourier"})
+    assert e.value.key == "max_method"
+    assert MQFConfig.from_overrides({"basis": "fourier", "max_method": "in_support"}).n_basis == 5
+
+
+def test_frozen():
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        MQFConfig().gamma = 0.5  # type: ignore[misc]
+
+
+def test_overrides_and_string_coercion():
+    c = MQFConfig.from_overrides(
+        parse_set_args(
+            [
+                "gamma=0.9",
+                "hidden_width=64",
+                "mixer=qmix",
+                "coefficient_scaling=false",
+                "max_steps=1_000",
+            ]
+        )
+    )
+    assert c.gamma == 0.9 and c.hidden_width == 64 and c.mixer == "qmix"
+    assert c.coefficient_scaling is False and c.max_steps == 1000
+    assert MQFConfig.from_overrides({"batch_size": "256.0"}).batch_size == 256
+
+
+@pytest.mark.parametrize(
+    "overrides,key",
+    [
+        ({"gamma": 0}, None),
+        ({"gamma": 1.0}, "gamma"),
+        ({"gamma": "abc"}, "gamma"),
+        ({"lr": -1}, "lr"),
+        ({"batch_size": 0}, "batch_size"),
+        ({"hidden_width": 1.5}, "hidden_width"),
+        ({"nope": 1}, "nope"),
+        ({"basis": "chebyshev"}, "basis"),
+        ({"basis": "fourier", "max_method": "exact"}, "max_method"),
+        ({"replicates": 0}, "replicates"),
+        ({"coefficient_scaling": "maybe"}, "coefficient_scaling"),
+        ({"eval_weights": "ema"}, "eval_weights"),
+    ],
+)
+def test_errors_name_the_key(overrides, key):
+    if key is None:  # gamma = 0 is allowed (the learning test uses it)
+        assert MQFConfig.from_overrides(overrides).gamma == 0.0
+        return
+    with pytest.raises(ConfigError) as ei:
+        MQFConfig.from_overrides(overrides)
+    assert ei.value.key == key
+    assert str(ei.value).startswith(key)
+
+
+def test_roundtrip_dict_and_docs():
+    c = MQFConfig.from_overrides({"order": 4, "basis": "legendre"})
+    assert MQFConfig.from_dict(c.to_dict()) == c
+    docs = config_field_docs()
+    assert set(docs) == {f.name for f in dataclasses.fields(MQFConfig)}
+    assert all(docs.values())
