@@ -6,6 +6,9 @@ the summary and the learning core share one formula.
 
 from __future__ import annotations
 
+import hashlib
+import threading
+from collections import OrderedDict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -141,8 +144,9 @@ def sparc(
     if speed.size < 4 or not np.isfinite(fs) or fs <= 0 or not np.any(speed):
         return None
     nfft = int(2 ** (np.ceil(np.log2(speed.size)) + padlevel))
-    freq = np.arange(nfft) * fs / nfft
-    mag = np.abs(np.fft.fft(speed, nfft))
+    # The spectrum of a real signal is symmetric: the half up to Nyquist is all SPARC reads.
+    mag = np.abs(np.fft.rfft(speed, nfft))
+    freq = np.arange(mag.size) * fs / nfft
     mag = mag / mag.max()
     sel = freq <= fc
     f_sel, m_sel = freq[sel], mag[sel]
@@ -156,6 +160,37 @@ def sparc(
 
 def episode_metrics(e: EpisodeData, c: float = DEFAULT_C) -> dict[str, float | None]:
     """The summary's per-episode numbers; the summary averages them over a pair's episodes."""
+    reward = paper_reward(
+        e.biceps_effort, e.triceps_effort, e.biceps_threshold, e.triceps_threshold, c=c
+    )
+    return {**_motion_metrics(e), "paper_reward_mean": float(np.mean(reward))}
+
+
+#: Motion metrics depend only on an episode's time and angle arrays: cached by their content
+#: (stored episodes never change, and a content key cannot mix up two databases' ids).
+_MOTION_CACHE: OrderedDict[bytes, dict[str, float | None]] = OrderedDict()
+_MOTION_CACHE_MAX = 50_000
+_MOTION_LOCK = threading.Lock()
+
+
+def _motion_metrics(e: EpisodeData) -> dict[str, float | None]:
+    h = hashlib.blake2b(digest_size=16)
+    h.update(np.ascontiguousarray(e.time_s, dtype="<f8").tobytes())
+    h.update(np.ascontiguousarray(e.angle_deg, dtype="<f8").tobytes())
+    key = h.digest()
+    with _MOTION_LOCK:
+        hit = _MOTION_CACHE.get(key)
+    if hit is not None:
+        return hit
+    out = _compute_motion_metrics(e)
+    with _MOTION_LOCK:
+        _MOTION_CACHE[key] = out
+        while len(_MOTION_CACHE) > _MOTION_CACHE_MAX:
+            _MOTION_CACHE.popitem(last=False)
+    return out
+
+
+def _compute_motion_metrics(e: EpisodeData) -> dict[str, float | None]:
     dt = np.diff(e.time_s)
     speed = (
         np.abs(np.diff(e.angle_deg)) / np.where(dt > 0, dt, np.nan)
@@ -163,16 +198,12 @@ def episode_metrics(e: EpisodeData, c: float = DEFAULT_C) -> dict[str, float | N
         else np.array([])
     )
     fs = 1.0 / float(np.median(dt)) if dt.size and np.median(dt) > 0 else float("nan")
-    reward = paper_reward(
-        e.biceps_effort, e.triceps_effort, e.biceps_threshold, e.triceps_threshold, c=c
-    )
     return {
         "biceps_mean": float(np.mean(e.biceps_effort)),
         "triceps_mean": float(np.mean(e.triceps_effort)),
         "range_of_motion_deg": float(np.ptp(e.angle_deg)),
         "moving_share": float(np.mean(speed > MOVING_DEG_S)) if speed.size else None,
         "smoothness_sparc": sparc(np.nan_to_num(speed), fs) if speed.size else None,
-        "paper_reward_mean": float(np.mean(reward)),
     }
 
 

@@ -8,15 +8,15 @@ import time
 from pathlib import Path
 
 from fastapi import APIRouter, FastAPI, Request
-from fastapi.responses import FileResponse
 from fastapi.routing import APIRoute
 from sqlalchemy import text
 from starlette.middleware.gzip import GZipMiddleware
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from backend import __version__
-from backend.api import analysis, patients, sessions
-from backend.api.deps import API_DEPENDENCIES
+from backend.api import analysis, apikeys, audit, auth, jobs, models, patients, sessions, users
+from backend.api.deps import API_DEPENDENCIES, API_RESPONSES
+from backend.auth.setup import install_security
 from backend.db import Database
 from backend.errors import (
     ErrorResponse,
@@ -28,6 +28,7 @@ from backend.errors import (
 from backend.ingest.types import Problem
 from backend.schemas import Health
 from backend.settings import Settings, get_settings
+from backend.static import Frontend
 
 log = logging.getLogger("exotune")
 FRONTEND = Path(__file__).resolve().parent.parent / "frontend"
@@ -149,6 +150,15 @@ class _TooLarge(Exception):
     pass
 
 
+def summarised(router: APIRouter) -> APIRouter:
+    """Each route's one-line docstring becomes its OpenAPI summary (set before inclusion,
+    because included routers copy their routes)."""
+    for route in router.routes:
+        if isinstance(route, APIRoute) and route.endpoint.__doc__ and not route.summary:
+            route.summary = route.endpoint.__doc__.strip().splitlines()[0]
+    return router
+
+
 def create_app(settings: Settings | None = None, db: Database | None = None) -> FastAPI:
     """Build the application for ``settings`` (the environment's by default)."""
     settings = settings or get_settings()
@@ -158,7 +168,7 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
         version=__version__,
         summary="Threshold recommendations for MyoPro 2 elbow exoskeleton fitting, from recorded sessions.",
         openapi_url="/api/v1/openapi.json",
-        docs_url="/api/docs",
+        docs_url=None,  # served offline under the CSP by backend.auth.web
         redoc_url=None,
         responses={
             500: {
@@ -171,9 +181,22 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
     app.state.db = db or Database(settings.database_url)
     install_error_handlers(app)
 
-    api = APIRouter(prefix="/api/v1", dependencies=API_DEPENDENCIES)
-    for module in (patients, sessions, analysis):
-        api.include_router(module.router)
+    api = APIRouter(prefix="/api/v1", dependencies=API_DEPENDENCIES, responses=API_RESPONSES)
+    for router in (
+        patients.router,
+        sessions.router,
+        analysis.router,
+        jobs.router,
+        models.router,
+        models.recommendations_router,
+        models.policy_router,
+        models.applied_router,
+        auth.router,
+        users.router,
+        apikeys.router,
+        audit.router,
+    ):
+        api.include_router(summarised(router))
 
     @app.get("/api/v1/health", response_model=Health, tags=["health"])
     def health(request: Request) -> Health:
@@ -185,14 +208,12 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
         )
 
     app.include_router(api)
-    for route in app.routes:  # one-line docstrings become the OpenAPI summaries
-        if isinstance(route, APIRoute) and route.endpoint.__doc__:
-            route.summary = route.endpoint.__doc__.strip().splitlines()[0]
+    # Public, without the guard: only sign-in (and health above).
+    app.include_router(summarised(auth.public_router), prefix="/api/v1")
 
-    @app.get("/", include_in_schema=False)
-    def root() -> FileResponse:
-        return FileResponse(FRONTEND / "index.html", media_type="text/html")
+    app.include_router(Frontend(FRONTEND).router())  # `/` and `/static/...`, content-hashed
 
+    install_security(app)  # first admin, audit middleware, security headers, /api/docs
     # Level 1: 5x faster than the default 9 on trace answers, for 10% more bytes.
     app.add_middleware(GZipMiddleware, minimum_size=1024, compresslevel=1)
     app.add_middleware(BodyLimit, limit=settings.max_upload_bytes)

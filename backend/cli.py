@@ -10,6 +10,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from backend import __version__
+from backend.auth import cli as auth_cli
+from backend.jobs import cli as jobs_cli
 
 
 class CliError(Exception):
@@ -19,8 +21,11 @@ class CliError(Exception):
 def _progress(label: str):  # noqa: ANN202
     """A one-line progress bar on stderr (only when it is a terminal, else one line at the end)."""
     tty = sys.stderr.isatty()
+    finished = [False]
 
     def update(done: int, total: int, what: str = "") -> None:
+        if finished[0]:
+            return
         if tty:
             width = 30
             filled = int(width * done / max(total, 1))
@@ -31,7 +36,8 @@ def _progress(label: str):  # noqa: ANN202
                 sys.stderr.write("\n")
             sys.stderr.flush()
         elif done >= total:
-            print(f"{label}: {done}/{total}", file=sys.stderr)
+            print(f"{label}: {done}/{total} {what}", file=sys.stderr)
+        finished[0] = done >= total
 
     return update
 
@@ -65,17 +71,29 @@ def cmd_serve(args: argparse.Namespace) -> None:
 
     from backend.app import create_app
     from backend.demo import seed_demo
+    from backend.jobs.reaper import Reaper
+    from backend.jobs.worker import WorkerSupervisor
 
     settings, db = _database()
     if args.demo and seed_demo(db, settings.data_dir, progress=_progress("loading demo patient")):
         print("demo patient DEMO-001 loaded", file=sys.stderr)
     app = create_app(settings, db)
+    reaper = Reaper(db, settings)
+    supervisor = WorkerSupervisor(settings.workers)
+    reaper.start()
+    if settings.workers:
+        supervisor.start()
     print(
         f"exotune {__version__} on http://{args.host}:{args.port}/  (API docs: /api/docs; "
-        f"data: {settings.data_dir})",
+        f"data: {settings.data_dir}; {settings.workers} embedded worker(s))",
         file=sys.stderr,
     )
-    uvicorn.run(app, host=args.host, port=args.port, log_level="info", access_log=False)
+    try:
+        uvicorn.run(app, host=args.host, port=args.port, log_level="info", access_log=False)
+    finally:
+        reaper.stop()
+        if settings.workers:
+            supervisor.stop()
 
 
 def cmd_demo(args: argparse.Namespace) -> None:
@@ -243,6 +261,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--biceps-threshold", type=float)
     s.add_argument("--triceps-threshold", type=float)
     s.set_defaults(func=cmd_import)
+
+    jobs_cli.add_commands(sub)
+    auth_cli.add_commands(sub)
 
     db = sub.add_parser("db", help="database maintenance")
     dbsub = db.add_subparsers(dest="db_command", required=True, metavar="ACTION")

@@ -169,6 +169,221 @@ def decode_array(b: bytes) -> np.ndarray:
     return np.frombuffer(b, dtype="<f8")
 
 
+# --- training jobs, models, applied settings (the job engine's truth) -----------------------
+
+JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
+JOB_FINAL = ("succeeded", "failed", "cancelled")
+
+
+class Job(Base):
+    """One training request. The row, not the broker, is the truth about a job."""
+
+    __tablename__ = "job"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    patient_id: Mapped[int] = mapped_column(
+        ForeignKey("patient.id", ondelete="CASCADE"), index=True
+    )
+    scope: Mapped[str] = mapped_column(String(64))  # a task name, or "combined"
+    task: Mapped[str | None] = mapped_column(String(64))  # null for the combined model
+    status: Mapped[str] = mapped_column(String(16), default="queued", index=True)
+    config: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)  # overrides as given
+    session_ids: Mapped[list[int] | None] = mapped_column(JSON)
+    since: Mapped[dt.date | None] = mapped_column(Date)
+    requested_by: Mapped[str | None] = mapped_column(
+        String(64)
+    )  # principal id; null before sign-in exists
+    progress: Mapped[float] = mapped_column(Float, default=0.0)
+    steps_done: Mapped[int] = mapped_column(Integer, default=0)
+    max_steps: Mapped[int | None] = mapped_column(Integer)
+    metrics: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)  # latest values + series
+    error: Mapped[str | None] = mapped_column(Text)
+    cancel_requested: Mapped[bool] = mapped_column(default=False)
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    worker: Mapped[str | None] = mapped_column(String(255))
+    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    enqueued_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True))
+    started_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True))
+    heartbeat_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True))
+    finished_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True))
+
+
+class Model(Base):
+    """A trained model: artifact bytes (JSON manifest + safetensors) and what it recommends."""
+
+    __tablename__ = "model"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    patient_id: Mapped[int] = mapped_column(
+        ForeignKey("patient.id", ondelete="CASCADE"), index=True
+    )
+    # A job makes at most one model; the job's model_id is read from here.
+    job_id: Mapped[int | None] = mapped_column(
+        ForeignKey("job.id", ondelete="SET NULL"), unique=True
+    )
+    scope: Mapped[str] = mapped_column(String(64))
+    task: Mapped[str | None] = mapped_column(String(64))  # null for the combined model
+    tasks: Mapped[list[str]] = mapped_column(JSON, default=list)
+    config: Mapped[dict[str, Any]] = mapped_column(JSON)
+    reward: Mapped[dict[str, Any]] = mapped_column(JSON)
+    dataset: Mapped[dict[str, Any]] = mapped_column(JSON)
+    metrics: Mapped[dict[str, Any]] = mapped_column(JSON)
+    evaluation: Mapped[dict[str, Any]] = mapped_column(JSON)
+    recommendation: Mapped[dict[str, Any]] = mapped_column(JSON)  # per task
+    versions: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    artifact: Mapped[bytes] = mapped_column(LargeBinary)
+    artifact_sha256: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class AppliedSetting(Base):
+    """What the clinician actually set on the device, and whether it came from a recommendation."""
+
+    __tablename__ = "applied_setting"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    patient_id: Mapped[int] = mapped_column(
+        ForeignKey("patient.id", ondelete="CASCADE"), index=True
+    )
+    task: Mapped[str] = mapped_column(String(64))
+    biceps_threshold: Mapped[float] = mapped_column(Float)
+    triceps_threshold: Mapped[float] = mapped_column(Float)
+    source: Mapped[str] = mapped_column(String(16))  # "recommendation" | "manual"
+    model_id: Mapped[int | None] = mapped_column(ForeignKey("model.id", ondelete="SET NULL"))
+    notes: Mapped[str | None] = mapped_column(Text)
+    applied_by: Mapped[str | None] = mapped_column(String(64))
+    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+# --- users, patient access, API keys, sign-in sessions, audit log (backend/auth) -----------
+
+USER_ROLES = ("admin", "clinician", "viewer")
+
+
+class User(Base):
+    """A person who signs in. ``user`` is a reserved word in PostgreSQL, hence ``app_user``."""
+
+    __tablename__ = "app_user"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    username: Mapped[str] = mapped_column(String(64), unique=True)  # stored lower-case
+    password_hash: Mapped[str] = mapped_column(String(255))  # argon2id, never the password
+    role: Mapped[str] = mapped_column(String(16))  # one of USER_ROLES
+    disabled: Mapped[bool] = mapped_column(default=False)
+    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    password_changed_at: Mapped[dt.datetime] = mapped_column(
+        DateTime(timezone=True), default=utcnow
+    )
+
+
+class PatientAccess(Base):
+    """A clinician or viewer may see this patient (granted by an admin, or as its creator)."""
+
+    __tablename__ = "patient_access"
+
+    user_id: Mapped[int] = mapped_column(
+        ForeignKey("app_user.id", ondelete="CASCADE"), primary_key=True
+    )
+    patient_id: Mapped[int] = mapped_column(
+        ForeignKey("patient.id", ondelete="CASCADE"), primary_key=True, index=True
+    )
+    granted_by: Mapped[int | None] = mapped_column(
+        ForeignKey("app_user.id", ondelete="SET NULL")
+    )  # null: the user created the patient
+    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class ApiKey(Base):
+    """A clinic tool's key: only the SHA-256 digest of the secret is kept."""
+
+    __tablename__ = "api_key"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(100))
+    prefix: Mapped[str] = mapped_column(String(16))  # the secret's first characters
+    secret_sha256: Mapped[str] = mapped_column(String(64), unique=True)
+    scopes: Mapped[list[str]] = mapped_column(JSON, default=list)
+    created_by: Mapped[int | None] = mapped_column(ForeignKey("app_user.id", ondelete="SET NULL"))
+    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    last_used_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True))
+    revoked_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True))
+
+
+class AuthSession(Base):
+    """One sign-in. Cookie and bearer token carry the same secret; only its digest is kept."""
+
+    __tablename__ = "auth_session"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    user_id: Mapped[int] = mapped_column(ForeignKey("app_user.id", ondelete="CASCADE"), index=True)
+    token_sha256: Mapped[str] = mapped_column(String(64), unique=True)
+    client: Mapped[str | None] = mapped_column(String(64))
+    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    last_seen_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    expires_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True))  # absolute limit
+    ended_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True))
+    end_reason: Mapped[str | None] = mapped_column(String(32))  # logout, expired, disabled, ...
+
+
+class AuditEntry(Base):
+    """Append-only: who touched what, when, with which outcome.
+
+    Patient id and code are plain columns, not a foreign key, so that the entries
+    outlive a deleted patient. Nothing in the API updates or deletes a row, and the
+    ORM refuses to (``backend/auth/audit.py``).
+    """
+
+    __tablename__ = "audit_entry"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow, index=True)
+    request_id: Mapped[str | None] = mapped_column(String(32))
+    actor_type: Mapped[str] = mapped_column(String(16))  # user | key | anonymous
+    actor_id: Mapped[int | None] = mapped_column(Integer)  # never the secret
+    actor_name: Mapped[str | None] = mapped_column(String(100), index=True)
+    action: Mapped[str] = mapped_column(String(100))  # the route's name, e.g. get_traces
+    method: Mapped[str | None] = mapped_column(String(8))
+    path: Mapped[str | None] = mapped_column(String(255))
+    resource: Mapped[str | None] = mapped_column(String(100))  # e.g. session:12
+    patient_id: Mapped[int | None] = mapped_column(Integer, index=True)
+    patient_code: Mapped[str | None] = mapped_column(String(64))
+    status: Mapped[int] = mapped_column(Integer)
+    outcome: Mapped[str] = mapped_column(String(16))  # success | denied | failure | throttled
+    client: Mapped[str | None] = mapped_column(String(64), index=True)
+
+
+def _utc_columns(mapper: Any) -> tuple[str, ...]:
+    return tuple(
+        attr.key
+        for attr in mapper.column_attrs
+        if isinstance(attr.columns[0].type, DateTime) and attr.columns[0].type.timezone
+    )
+
+
+def _as_utc_on_load(target: Any, _context: Any, *_: Any) -> None:
+    """SQLite hands back naive datetimes; every stored time is UTC, so say so.
+
+    Without it the API answered times without an offset, which are not RFC 3339
+    ``date-time`` values as the OpenAPI schema promises (schemathesis found it).
+    """
+    from sqlalchemy import inspect as sa_inspect
+    from sqlalchemy.orm.attributes import set_committed_value
+
+    state = sa_inspect(target)
+    keys = _UTC_KEYS.get(state.mapper.class_)
+    if keys is None:
+        keys = _UTC_KEYS[state.mapper.class_] = _utc_columns(state.mapper)
+    for key in keys:
+        value = state.dict.get(key)
+        if isinstance(value, dt.datetime) and value.tzinfo is None:
+            set_committed_value(target, key, value.replace(tzinfo=dt.UTC))
+
+
+_UTC_KEYS: dict[type, tuple[str, ...]] = {}
+event.listen(Base, "load", _as_utc_on_load, propagate=True)
+event.listen(Base, "refresh", _as_utc_on_load, propagate=True)
+
+
 # --- engine -------------------------------------------------------------------------------
 
 

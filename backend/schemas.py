@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import datetime as dt
-from typing import Generic, Literal, TypeVar
+from typing import Annotated, Any, Generic, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 T = TypeVar("T")
+#: Ids are 32-bit integers in the database: a larger one is invalid input (422), not a 500.
+MAX_ID = 2**31 - 1
 
 
 class Page(BaseModel, Generic[T]):
@@ -157,3 +159,165 @@ class Summary(BaseModel):
 
 class TaskList(BaseModel):
     tasks: list[str]
+
+
+# --- training jobs, models, recommendations ------------------------------------------------
+
+
+class TrainRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    scope: str = Field(min_length=1, max_length=64, description='a task, "combined" or "all"')
+    config: dict[str, Any] = Field(
+        default_factory=dict, description='MQF config overrides, e.g. {"gamma": 0}'
+    )
+    sessions: list[Annotated[int, Field(ge=1, le=MAX_ID)]] | None = Field(
+        None, max_length=10_000, description="train on these sessions only"
+    )
+    since: dt.date | None = Field(
+        None, description="train on sessions recorded on or after this date"
+    )
+
+
+class JobOut(BaseModel):
+    id: int
+    patient_id: int
+    scope: str
+    task: str | None
+    status: Literal["queued", "running", "succeeded", "failed", "cancelled"]
+    progress: float
+    steps_done: int
+    max_steps: int | None
+    metrics: dict[str, Any]
+    error: str | None
+    config: dict[str, Any]
+    cancel_requested: bool
+    attempts: int
+    worker: str | None = Field(description="host:pid of the worker that ran it last")
+    requested_by: str | None
+    model_id: int | None
+    created_at: dt.datetime
+    started_at: dt.datetime | None
+    heartbeat_at: dt.datetime | None
+    finished_at: dt.datetime | None
+
+
+class JobRef(BaseModel):
+    id: int
+    scope: str
+    status: str
+
+
+class JobsCreated(BaseModel):
+    jobs: list[JobRef]
+
+
+class ModelOut(BaseModel):
+    id: int
+    patient_id: int
+    job_id: int | None
+    task: str | None = Field(description="null for the combined model")
+    tasks: list[str]
+    scope: str
+    created_at: dt.datetime
+    config: dict[str, Any]
+    reward: dict[str, Any]
+    dataset: dict[str, Any]
+    metrics: dict[str, Any]
+    evaluation: dict[str, Any]
+    recommendation: dict[str, Any]
+    versions: dict[str, Any]
+    artifact_sha256: str
+    stale: bool
+
+
+class Support(BaseModel):
+    nearest_recorded: list[float] | None
+    episodes_there: int
+    episodes_at_nearest: int | None = None
+    distance: float | None = None
+    never_recorded: bool
+
+
+class Alternative(BaseModel):
+    biceps_threshold: float
+    triceps_threshold: float
+    value: float | None
+
+
+class Recommendation(BaseModel):
+    task: str
+    biceps_threshold: float
+    triceps_threshold: float
+    confidence: float | None
+    support: Support
+    alternatives: list[Alternative]
+    value: float | None
+    definitions: dict[str, str | None]
+    evaluation: dict[str, Any]
+    model_id: int
+    model_scope: str
+    created_at: dt.datetime
+    stale: bool
+
+
+class Recommendations(BaseModel):
+    items: list[Recommendation]
+
+
+class PolicyRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    states: list[tuple[float, float, float]] = Field(
+        min_length=1,
+        max_length=10_000,
+        description="[angle_deg, biceps_effort, triceps_effort] in device units",
+    )
+    task: str | None = Field(
+        None, max_length=64, description="for a combined model trained with a task one-hot"
+    )
+
+    @field_validator("states")
+    @classmethod
+    def _finite(cls, v: list[tuple[float, float, float]]) -> list[tuple[float, float, float]]:
+        import math
+
+        for i, s in enumerate(v):
+            if not all(math.isfinite(x) for x in s):
+                raise ValueError(f"state {i} has a NaN or infinite value")
+            if not (-5 <= s[0] <= 140 and 0 <= s[1] <= 100 and 0 <= s[2] <= 100):
+                raise ValueError(
+                    f"state {i} is outside the device range (angle 0-135 deg, efforts 0-100)"
+                )
+        return v
+
+
+class PolicyOut(BaseModel):
+    thresholds: list[tuple[float, float]]
+    trained_range: dict[str, list[float]]
+
+
+class AppliedCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    task: str = Field(min_length=1, max_length=64)
+    biceps_threshold: float = Field(ge=0, le=100)
+    triceps_threshold: float = Field(ge=0, le=100)
+    source: Literal["recommendation", "manual"]
+    model_id: int | None = Field(None, ge=1, le=MAX_ID)
+    notes: str | None = Field(None, max_length=10_000)
+
+
+class AppliedOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: int
+    patient_id: int
+    task: str
+    biceps_threshold: float
+    triceps_threshold: float
+    source: str
+    model_id: int | None
+    notes: str | None
+    applied_by: str | None
+    created_at: dt.datetime

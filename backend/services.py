@@ -8,8 +8,9 @@ from __future__ import annotations
 import datetime as dt
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
-from sqlalchemy import delete, func, select
+from sqlalchemy import Select, delete, func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, selectinload
 
@@ -27,6 +28,16 @@ from backend.db import (
 from backend.errors import ApiError, not_found
 from backend.ingest.types import IngestResult
 
+
+def page(
+    stmt: Select, *order_by: Any, db: Session, limit: int, offset: int
+) -> tuple[list[Any], int]:
+    """One page of ``stmt``'s rows in ``order_by`` order, and how many rows there are in all."""
+    total = db.scalar(select(func.count()).select_from(stmt.order_by(None).subquery())) or 0
+    rows = db.scalars(stmt.order_by(*order_by).limit(limit).offset(offset)).all()
+    return list(rows), total
+
+
 # --- patients ------------------------------------------------------------------------------
 
 
@@ -43,14 +54,20 @@ def get_patient_by_code(code: str, *, db: Session) -> Patient | None:
 
 
 def get_all_patients(
-    *, db: Session, limit: int = 50, offset: int = 0, q: str | None = None
+    *, db: Session, limit: int = 50, offset: int = 0, q: str | None = None, visible_to=None
 ) -> tuple[list[Patient], int]:
+    """Patients by code; only those in ``visible_to`` (ids or a subquery) when given.
+
+    By default the filter is the one the request's guard put on the session
+    (``backend.auth.access``): a clinician or viewer lists only their patients.
+    """
     stmt = select(Patient)
+    visible = visible_to if visible_to is not None else db.info.get("visible_patients")
+    if visible is not None:
+        stmt = stmt.where(Patient.id.in_(visible))
     if q:
         stmt = stmt.where(Patient.code.contains(q, autoescape=True))
-    total = db.scalar(select(func.count()).select_from(stmt.subquery())) or 0
-    rows = db.scalars(stmt.order_by(Patient.code).limit(limit).offset(offset)).all()
-    return list(rows), total
+    return page(stmt, Patient.code, db=db, limit=limit, offset=offset)
 
 
 def create_patient(code: str, notes: str | None = None, *, db: Session) -> Patient:
@@ -206,15 +223,19 @@ def get_session(session_id: int, *, db: Session) -> SessionRecord:
 def get_all_sessions(
     patient: Patient, *, db: Session, limit: int = 50, offset: int = 0
 ) -> tuple[list[SessionRecord], int]:
-    base = select(SessionRecord).where(SessionRecord.patient_id == patient.id)
-    total = db.scalar(select(func.count()).select_from(base.subquery())) or 0
-    rows = db.scalars(
-        base.options(selectinload(SessionRecord.episodes))
-        .order_by(SessionRecord.recorded_at.desc().nulls_last(), SessionRecord.id.desc())
-        .limit(limit)
-        .offset(offset)
-    ).all()
-    return list(rows), total
+    stmt = (
+        select(SessionRecord)
+        .where(SessionRecord.patient_id == patient.id)
+        .options(selectinload(SessionRecord.episodes))
+    )
+    return page(
+        stmt,
+        SessionRecord.recorded_at.desc().nulls_last(),
+        SessionRecord.id.desc(),
+        db=db,
+        limit=limit,
+        offset=offset,
+    )
 
 
 def delete_session(s: SessionRecord, *, db: Session) -> None:

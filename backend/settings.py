@@ -31,8 +31,11 @@ class Settings(BaseSettings):
     max_upload_mb: float = Field(200, gt=0)
     min_episode_s: float = Field(2.0, ge=0)
     session_idle_minutes: int = Field(20, gt=0)
+    session_max_hours: float = Field(12, gt=0)  # a sign-in ends after this however active
     job_heartbeat_s: float = Field(15, gt=0)
     workers: int = Field(1, ge=0)
+    torch_threads: int = Field(1, ge=1)  # torch threads per training job
+    queue: str = Field("exotune", min_length=1, max_length=64)  # broker queue of training jobs
     cookie_secure: bool = False
 
     @field_validator("data_dir")
@@ -54,6 +57,14 @@ class Settings(BaseSettings):
                 )
             if not self.cookie_secure:
                 raise ValueError("EXOTUNE_COOKIE_SECURE must be true when EXOTUNE_ENV=production")
+            pw = self.admin_password
+            if pw and (
+                pw.strip().lower() in PLACEHOLDER_SECRETS or pw.lower() == "admin" or len(pw) < 12
+            ):
+                raise ValueError(
+                    "EXOTUNE_ADMIN_PASSWORD must be unset (a random one is generated) or at least "
+                    "12 characters and not a placeholder when EXOTUNE_ENV=production"
+                )
         return self
 
     @property

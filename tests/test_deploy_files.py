@@ -6,7 +6,6 @@ import re
 import shlex
 from pathlib import Path
 
-import pytest
 import yaml
 
 from backend.cli import build_parser
@@ -29,7 +28,6 @@ def test_compose_services_and_volumes():
     assert c["services"]["redis"]["image"].startswith("redis:")
 
 
-@pytest.mark.xfail(strict=True, reason="`exotune worker` arrives with the job engine (issue 4)")
 def test_compose_app_services_run_real_commands_against_postgres_and_redis():
     c = _compose()
     parser = build_parser()

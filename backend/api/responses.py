@@ -5,13 +5,17 @@ from __future__ import annotations
 from typing import Any
 
 import orjson
-from fastapi.responses import Response
+from fastapi.responses import JSONResponse
 
 from backend.errors import ErrorResponse
 
 
-class FastJSON(Response):
-    """orjson with numpy support; NaN and inf become ``null`` (JSON has no NaN)."""
+class FastJSON(JSONResponse):
+    """orjson with numpy support; NaN and inf become ``null`` (JSON has no NaN).
+
+    A JSONResponse subclass so that OpenAPI documents the route's response_model
+    (for other classes FastAPI documents a plain string).
+    """
 
     media_type = "application/json"
 

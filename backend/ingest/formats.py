@@ -103,6 +103,9 @@ def looks_raw(line: str) -> bool:
 
 
 def split_header(line: str, delim: str) -> list[str]:
+    # A stray carriage return inside the line (not a CRLF ending) makes the csv module
+    # raise on quoted headers; it is never part of a column name.
+    line = line.replace("\r", " ")
     names = next(csv.reader([line], delimiter=delim), []) if '"' in line else line.split(delim)
     return [n.strip().strip('"').strip() for n in names]
 

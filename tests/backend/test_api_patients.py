@@ -70,5 +70,5 @@ def test_openapi_documents_every_route_with_a_summary_and_error_responses(client
             assert op.get("summary") or op.get("description"), f"{method} {path} has no docstring"
             if path != "/api/v1/health":
                 codes = set(op["responses"])
-                assert codes & {"404", "422"}, f"{method} {path} documents no 4xx"
+                assert codes & {"401", "404", "422"}, f"{method} {path} documents no 4xx"
     assert "ErrorResponse" in spec["components"]["schemas"]

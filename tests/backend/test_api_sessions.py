@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from tests.backend.ingest.test_corpus import CASES, CORPUS
-from tests.conftest import SAMPLES, table_counts
+from tests.conftest import SAMPLES, session_headers, table_counts
 
 
 def upload(client, patient_id, name, data, **form):
@@ -186,6 +186,7 @@ def test_upload_over_the_limit_is_413_and_stores_nothing(settings, database):
 
     small = settings.model_copy(update={"max_upload_mb": 0.1})
     with TestClient(create_app(small, database)) as c:
+        c.headers.update(session_headers(database))
         pid = c.post("/api/v1/patients", json={"code": "BIG"}).json()["id"]
         before = table_counts(database)
         row = b"0.05,30,20,10,30,25\n"

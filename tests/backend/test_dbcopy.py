@@ -22,17 +22,18 @@ def test_copy_sqlite_to_postgres_keeps_every_row_and_byte(client, patient, datab
             data={"task": task},
         )
         assert r.status_code == 201, r.text
-    src_counts = table_counts(database)
+    src_counts = table_counts(database, access=True)
     counts = copy_database(database.url, pg_url)
     assert counts == src_counts
     target = Database(pg_url)
     try:
-        assert table_counts(target) == src_counts
+        assert table_counts(target, access=True) == src_counts
         from fastapi.testclient import TestClient
 
         from backend.app import create_app
 
         with TestClient(create_app(client.app.state.settings, target)) as pg_client:
+            pg_client.headers.update(client.headers)  # the sign-in was copied too
             sess = pg_client.get(f"/api/v1/patients/{patient['id']}/sessions").json()["items"]
             assert len(sess) == 2
             for s in sess:
@@ -62,5 +63,5 @@ def test_copy_between_sqlite_files(tmp_path, client, patient, database):
         data={"task": "v"},
     )
     url = f"sqlite:///{tmp_path / 'copy.db'}"
-    assert copy_database(database.url, url) == table_counts(database)
+    assert copy_database(database.url, url) == table_counts(database, access=True)
     assert migrate.current(url) == migrate.current(database.url)

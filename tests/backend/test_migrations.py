@@ -77,6 +77,7 @@ def test_populated_sqlite_upgrades_and_downgrades_keeping_rows(tmp_path):
     assert {k: after[k] for k in before} == before
     migrate.downgrade(url, FIRST)
     assert table_counts(db) == before
+    assert set(table_counts(db)) == set(before)
     db.dispose()
 
 

@@ -354,3 +354,10 @@ def test_empty_task_cells_take_the_upload_task_without_splitting():
     rows = "0,30,10,20,20,25,vertical\n0.05,30,10,20,20,25,\n0.1,30,10,20,20,25,vertical\n"
     r = parse(canon(rows, header=hdr), task=" vertical ")
     assert [(e.task, e.samples) for e in r.episodes] == [("vertical", 3)]
+
+
+def test_a_stray_carriage_return_in_a_quoted_header_is_a_validation_error():
+    # Found by the ingestion fuzz test: the csv module raised instead of a 422.
+    with pytest.raises(IngestError) as ei:
+        ingest(b'time_s,"a",b\rc\n1,2,3', UploadMeta(task="vertical"))
+    assert {p.code for p in ei.value.problems} == {"missing_column"}

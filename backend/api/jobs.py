@@ -1,0 +1,87 @@
+"""Training jobs: start (202), read, list, cancel. The web process never trains."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Request, status
+
+from backend.api.deps import JobDep, PageDep, PatientDep, SessionDep, SettingsDep
+from backend.api.responses import errors
+from backend.db import Job
+from backend.jobs import service as jobs
+from backend.schemas import JobOut, JobsCreated, Page, TrainRequest
+
+router = APIRouter(tags=["jobs"])
+
+
+def job_out(rows: list[Job], *, db) -> list[JobOut]:  # noqa: ANN001
+    model_ids = jobs.model_ids_of_jobs([j.id for j in rows], db=db)
+    return [
+        JobOut(
+            id=j.id,
+            patient_id=j.patient_id,
+            scope=j.scope,
+            task=j.task,
+            status=j.status,
+            progress=j.progress,
+            steps_done=j.steps_done,
+            max_steps=j.max_steps,
+            metrics=j.metrics or {},
+            error=j.error,
+            config=j.config or {},
+            cancel_requested=j.cancel_requested,
+            attempts=j.attempts,
+            worker=j.worker,
+            requested_by=j.requested_by,
+            model_id=model_ids.get(j.id),
+            created_at=j.created_at,
+            started_at=j.started_at,
+            heartbeat_at=j.heartbeat_at,
+            finished_at=j.finished_at,
+        )
+        for j in rows
+    ]
+
+
+@router.post(
+    "/patients/{patient_id}/models",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=JobsCreated,
+    responses=errors(404, 422),
+)
+def start_training(
+    patient: PatientDep, body: TrainRequest, request: Request, db: SessionDep, settings: SettingsDep
+) -> JobsCreated:
+    """Queue training of a task's model, the combined model, or all of them."""
+    principal = getattr(request.state, "principal", None)
+    created = jobs.create_jobs(
+        patient,
+        body.scope,
+        body.config,
+        db=db,
+        session_ids=body.sessions,
+        since=body.since,
+        requested_by=getattr(principal, "actor", None),
+    )
+    db.commit()  # enqueue only after the rows are committed
+    jobs.enqueue(settings, [j.id for j in created], db_factory=request.app.state.db.session)
+    return JobsCreated(jobs=[{"id": j.id, "scope": j.scope, "status": j.status} for j in created])
+
+
+@router.get("/jobs/{job_id}", response_model=JobOut, responses=errors(404, 422))
+def get_job(job: JobDep, db: SessionDep) -> JobOut:
+    """A job's status, progress, metric series and error."""
+    return job_out([job], db=db)[0]
+
+
+@router.get("/patients/{patient_id}/jobs", response_model=Page[JobOut], responses=errors(404, 422))
+def list_jobs(patient: PatientDep, db: SessionDep, page: PageDep) -> Page[JobOut]:
+    """A patient's training jobs, newest first."""
+    rows, total = jobs.get_all_jobs(patient, db=db, limit=page.limit, offset=page.offset)
+    return Page(items=job_out(rows, db=db), total=total)
+
+
+@router.post("/jobs/{job_id}/cancel", response_model=JobOut, responses=errors(404, 409, 422))
+def cancel_job(job: JobDep, db: SessionDep) -> JobOut:
+    """Cancel a queued or running job (a running one stops at its next step)."""
+    jobs.cancel_job(job, db=db)
+    return job_out([job], db=db)[0]

@@ -1,0 +1,178 @@
+"""The model registry, recommendations, the dynamic threshold policy, and applied settings."""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from typing import Annotated
+
+import numpy as np
+from fastapi import APIRouter, Query, Request, Response, status
+
+from backend.api.deps import ModelDep, PageDep, PatientDep, SessionDep
+from backend.api.responses import errors
+from backend.db import Model
+from backend.errors import ApiError
+from backend.jobs import service as jobs
+from backend.schemas import (
+    AppliedCreate,
+    AppliedOut,
+    ModelOut,
+    Page,
+    PolicyOut,
+    PolicyRequest,
+    Recommendations,
+)
+from models.train import TrainedModel
+
+router = APIRouter(tags=["models"])
+recommendations_router = APIRouter(tags=["recommendations"])
+policy_router = APIRouter(tags=["policy"])
+applied_router = APIRouter(tags=["applied"])
+
+
+def model_out(m: Model, *, db) -> ModelOut:  # noqa: ANN001
+    return ModelOut(
+        id=m.id,
+        patient_id=m.patient_id,
+        job_id=m.job_id,
+        task=m.task,
+        tasks=m.tasks,
+        scope=m.scope,
+        created_at=m.created_at,
+        config=m.config,
+        reward=m.reward,
+        dataset=m.dataset,
+        metrics=m.metrics,
+        evaluation=m.evaluation,
+        recommendation=m.recommendation,
+        versions=m.versions,
+        artifact_sha256=m.artifact_sha256,
+        stale=jobs.is_stale(m, db=db),
+    )
+
+
+@router.get(
+    "/patients/{patient_id}/models", response_model=Page[ModelOut], responses=errors(404, 422)
+)
+def list_models(patient: PatientDep, db: SessionDep, page: PageDep) -> Page[ModelOut]:
+    """A patient's trained models, newest first, each saying whether its data changed since."""
+    rows, total = jobs.get_all_models(patient, db=db, limit=page.limit, offset=page.offset)
+    return Page(items=[model_out(m, db=db) for m in rows], total=total)
+
+
+@router.get("/models/{model_id}", response_model=ModelOut, responses=errors(404, 422))
+def get_model(model: ModelDep, db: SessionDep) -> ModelOut:
+    """One model: config, reward, dataset fingerprint, metrics, evaluation, recommendation."""
+    return model_out(model, db=db)
+
+
+@router.get(
+    "/models/{model_id}/download",
+    response_class=Response,
+    responses={
+        200: {"content": {"application/octet-stream": {}}, "description": "the model artifact"},
+        **errors(404, 422),
+    },
+)
+def download_model(model: ModelDep) -> Response:
+    """The artifact: a JSON manifest and safetensors weights (``models.train.TrainedModel.from_bytes``)."""
+    return Response(
+        model.artifact,
+        media_type="application/octet-stream",
+        headers={
+            "Content-Disposition": f'attachment; filename="exotune-model-{model.id}.bin"',
+            "X-Content-SHA256": model.artifact_sha256,
+        },
+    )
+
+
+@recommendations_router.get(
+    "/patients/{patient_id}/recommendations",
+    response_model=Recommendations,
+    responses=errors(404, 422),
+)
+def get_recommendations(
+    patient: PatientDep, db: SessionDep, task: Annotated[str | None, Query(max_length=64)] = None
+) -> Recommendations:
+    """Per task: the recommended pair with confidence, data support, alternatives and evaluation."""
+    return Recommendations(items=jobs.recommendations(patient, db=db, task=task))
+
+
+_LOADED: OrderedDict[str, TrainedModel] = OrderedDict()
+_LOADED_MAX = 16
+_LOADED_LOCK = threading.Lock()
+
+
+def _loaded(model: Model) -> TrainedModel:
+    """The model's weights, loaded once per artifact (by content hash) and kept for the next call."""
+    key = model.artifact_sha256
+    with _LOADED_LOCK:
+        if key in _LOADED:
+            _LOADED.move_to_end(key)
+            return _LOADED[key]
+    trained = TrainedModel.from_bytes(model.artifact)
+    with _LOADED_LOCK:
+        _LOADED[key] = trained
+        while len(_LOADED) > _LOADED_MAX:
+            _LOADED.popitem(last=False)
+    return trained
+
+
+@policy_router.post(
+    "/models/{model_id}/policy", response_model=PolicyOut, responses=errors(404, 422)
+)
+def policy(model: ModelDep, body: PolicyRequest) -> PolicyOut:
+    """Thresholds the model would set in each state: ``th_i(s) = argmax_a Q_i(s, a)``, in range."""
+    if body.task is not None and body.task not in model.tasks:
+        raise ApiError(
+            422,
+            "invalid",
+            f"model {model.id} was trained on {', '.join(model.tasks)}, not {body.task!r}",
+            column="task",
+        )
+    trained = _loaded(model)
+    out = trained.policy(np.asarray(body.states, dtype=np.float64), task=body.task)
+    rng = trained.manifest["trained_range"]
+    return PolicyOut(thresholds=[(float(b), float(t)) for b, t in out], trained_range=rng)
+
+
+@applied_router.post(
+    "/patients/{patient_id}/applied",
+    status_code=status.HTTP_201_CREATED,
+    response_model=AppliedOut,
+    responses=errors(404, 422),
+)
+def record_applied(
+    patient: PatientDep, body: AppliedCreate, request: Request, db: SessionDep
+) -> AppliedOut:
+    """Record which pair the clinician set on the device, and where it came from."""
+    principal = getattr(request.state, "principal", None)
+    row = jobs.record_applied(
+        patient,
+        db=db,
+        task=body.task,
+        biceps_threshold=body.biceps_threshold,
+        triceps_threshold=body.triceps_threshold,
+        source=body.source,
+        model_id=body.model_id,
+        notes=body.notes,
+        applied_by=getattr(principal, "actor", None),
+    )
+    return AppliedOut.model_validate(row)
+
+
+@applied_router.get(
+    "/patients/{patient_id}/applied", response_model=Page[AppliedOut], responses=errors(404, 422)
+)
+def list_applied(
+    patient: PatientDep,
+    db: SessionDep,
+    page: PageDep,
+    task: Annotated[str | None, Query(max_length=64)] = None,
+) -> Page[AppliedOut]:
+    """What was set on the device, newest first."""
+    rows, total = jobs.get_all_applied(
+        patient, db=db, task=task, limit=page.limit, offset=page.offset
+    )
+    return Page(items=[AppliedOut.model_validate(r) for r in rows], total=total)

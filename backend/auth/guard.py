@@ -1,0 +1,110 @@
+"""The router guard's logic: authenticate, check CSRF and the route's scope, open the audit.
+
+``backend.api.deps.api_guard`` calls :func:`admit` for every ``/api/v1`` route but
+health and login. Authentication runs on its own short database session, so that a
+row touched here (last seen, an expired sign-in ended) is committed whatever the
+route does, and SQLite's write lock is not held for the route's whole duration.
+"""
+
+from __future__ import annotations
+
+from fastapi import HTTPException, Request
+
+from backend.auth import access, tokens
+from backend.auth.audit import STATE_KEY, AuditContext, resource_of
+from backend.auth.principal import (
+    CSRF_HEADER,
+    AuthFailure,
+    Principal,
+    authenticate,
+    credentials,
+)
+from backend.auth.scopes import UNMAPPED, required_scope
+from backend.db import Patient
+from backend.errors import ApiError, not_found
+
+SAFE_METHODS = ("GET", "HEAD", "OPTIONS")
+WWW_AUTHENTICATE = {"WWW-Authenticate": 'Bearer realm="exotune"'}
+
+
+def client_of(request: Request) -> str | None:
+    return request.client.host[:64] if request.client else None
+
+
+def unauthorized(message: str) -> HTTPException:
+    return HTTPException(401, detail=message, headers=WWW_AUTHENTICATE)
+
+
+def server_secret(request: Request) -> str:
+    secret = getattr(request.app.state, "secret_key", None)
+    if secret is None:
+        secret = request.app.state.secret_key = request.app.state.settings.resolved_secret_key()
+    return secret
+
+
+def admit(request: Request) -> Principal:
+    """The request's principal, or 401/403. Leaves ``request.state.audit`` for the middleware."""
+    route = request.scope.get("route")
+    ctx = AuditContext(
+        action=getattr(route, "name", None) or "unknown",
+        method=request.method,
+        path=request.url.path,
+        resource=resource_of(request.path_params),
+        client=client_of(request),
+    )
+    try:
+        creds = credentials(request.headers, request.cookies)  # type: ignore[arg-type]
+    except AuthFailure as exc:
+        setattr(request.state, STATE_KEY, ctx)
+        raise unauthorized(exc.message) from None
+    if creds is None:  # not audited: no one to name, and the access log has the request id
+        raise unauthorized("sign in (POST /api/v1/auth/login) or send an API key")
+    kind, secret = creds
+    failure: AuthFailure | None = None
+    with request.app.state.db.session() as s:
+        try:
+            principal = authenticate(kind, secret, db=s, settings=request.app.state.settings)
+        except AuthFailure as exc:
+            failure = exc  # committed: an expired sign-in is marked ended
+    setattr(request.state, STATE_KEY, ctx)
+    if failure is not None:
+        raise unauthorized(failure.message)
+    ctx.set_principal(principal)
+    request.state.principal = principal
+
+    if principal.via == "cookie" and request.method not in SAFE_METHODS:
+        sent = request.headers.get(CSRF_HEADER)
+        expected = tokens.csrf_token(server_secret(request), principal.token or "")
+        if not sent or not tokens.same(sent, expected):
+            raise ApiError(
+                403,
+                "csrf_failed",
+                f"a signed-in browser request that changes something needs the {CSRF_HEADER} "
+                "header with the csrf_token of the sign-in",
+            )
+    needed = required_scope(route, request.method) if route is not None else UNMAPPED
+    if needed == UNMAPPED:
+        raise ApiError(403, "forbidden", "this route has no access rule; nobody may call it")
+    if needed is not None and needed not in principal.scopes:
+        raise ApiError(403, "forbidden", f"this needs the scope {needed}")
+    return principal
+
+
+_RESOURCE_PARAMS = ("episode_id", "session_id", "job_id", "model_id", "patient_id")
+
+
+def authorize_patient(request: Request, patient_id: int, *, db) -> None:  # noqa: ANN001
+    """Record the patient on the audit entry; refuse one the caller may not see like a missing one."""
+    principal: Principal | None = getattr(request.state, "principal", None)
+    ctx: AuditContext | None = getattr(request.state, STATE_KEY, None)
+    patient = db.get(Patient, patient_id)
+    code = patient.code if patient is not None else None
+    allowed = access.may_see(principal, patient_id, db=db)
+    if ctx is not None:
+        ctx.add_patient(patient_id, code)
+        ctx.refused = ctx.refused or not allowed
+    if not allowed:
+        for name in _RESOURCE_PARAMS:
+            if name in request.path_params:
+                raise not_found(name[:-3], request.path_params[name])
+        raise not_found("patient", patient_id)

@@ -1,0 +1,43 @@
+"""Password hashing with argon2id (argon2-cffi's RFC 9106 low-memory profile)."""
+
+from __future__ import annotations
+
+from argon2 import PasswordHasher
+from argon2.exceptions import InvalidHashError, VerificationError, VerifyMismatchError
+
+MIN_LENGTH = 10
+_hasher = PasswordHasher()
+# Verified when the user does not exist, so that both answers take as long.
+_DUMMY = _hasher.hash("exotune-no-such-user")
+
+
+def hash_password(password: str) -> str:
+    """An argon2id hash (salt and parameters included) of ``password``."""
+    return _hasher.hash(password)
+
+
+def verify_password(stored: str | None, password: str) -> bool:
+    """Whether ``password`` matches ``stored``; with ``stored=None`` spend the same time, say no."""
+    try:
+        return _hasher.verify(stored or _DUMMY, password) and stored is not None
+    except (VerifyMismatchError, VerificationError, InvalidHashError):
+        return False
+
+
+def needs_rehash(stored: str) -> bool:
+    """True when ``stored`` was made with weaker parameters than the current ones."""
+    try:
+        return _hasher.check_needs_rehash(stored)
+    except InvalidHashError:
+        return True
+
+
+def check_policy(password: str) -> str | None:
+    """Why ``password`` is refused, or None."""
+    if len(password) < MIN_LENGTH:
+        return f"the password must have at least {MIN_LENGTH} characters"
+    if len(password) > 1024:
+        return "the password must have at most 1024 characters"
+    if len(set(password)) < 4:
+        return "the password is too repetitive"
+    return None

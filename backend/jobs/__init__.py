@@ -1,0 +1,5 @@
+"""The job engine: durable job rows, a Celery task that runs them, the reaper, the model registry.
+
+The job row in the database, not Celery, is the truth about a job (status,
+progress, metrics, heartbeat, cancel request); Celery only carries "run job N".
+"""

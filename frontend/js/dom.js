@@ -1,0 +1,87 @@
+// DOM helpers. Everything that came from the API is inserted as text: strings become
+// text nodes, never markup: the dashboard never parses strings as HTML.
+
+/**
+ * h("button", {class: "btn", onclick: fn}, "Save") -> an element.
+ * Attributes: `class`, `text`, `on<event>` (listeners), `dataset`, booleans, others
+ * via setAttribute. Children: nodes, strings (as text), arrays, null/false (skipped).
+ */
+export function h(tag, attrs = {}, ...children) {
+  const el = document.createElement(tag);
+  for (const [key, value] of Object.entries(attrs || {})) {
+    if (value === null || value === undefined || value === false) continue;
+    if (key === "class") el.className = value;
+    else if (key === "text") el.textContent = String(value);
+    else if (key === "dataset") Object.assign(el.dataset, value);
+    else if (key.startsWith("on") && typeof value === "function") {
+      el.addEventListener(key.slice(2), value);
+    } else if (key === "value" && "value" in el) el.value = value;
+    else if (value === true) el.setAttribute(key, "");
+    else el.setAttribute(key, String(value));
+  }
+  append(el, children);
+  return el;
+}
+
+export function append(el, children) {
+  for (const child of children.flat(Infinity)) {
+    if (child === null || child === undefined || child === false) continue;
+    el.append(child instanceof Node ? child : document.createTextNode(String(child)));
+  }
+  return el;
+}
+
+/** Replace an element's children. */
+export function replace(el, ...children) {
+  el.replaceChildren();
+  return append(el, children);
+}
+
+let uid = 0;
+/** A page-unique id for label/aria wiring. */
+export function newId(prefix = "id") {
+  uid += 1;
+  return `${prefix}-${uid}`;
+}
+
+// --- formatting -----------------------------------------------------------------------------
+
+export function fmt(value, digits = 1) {
+  if (value === null || value === undefined || Number.isNaN(value)) return "–";
+  if (typeof value !== "number") return String(value);
+  return value.toLocaleString("en-GB", {
+    minimumFractionDigits: Number.isInteger(value) ? 0 : Math.min(digits, 3),
+    maximumFractionDigits: digits,
+  });
+}
+
+/** A threshold pair as clinicians say it: "biceps 20 / triceps 25". */
+export function pairText(b, t) {
+  return `biceps ${fmt(b, 1)} / triceps ${fmt(t, 1)}`;
+}
+
+export function pairKey(b, t) {
+  return `${+b}-${+t}`;
+}
+
+export function fmtDate(value) {
+  if (!value) return "–";
+  const d = new Date(value);
+  if (Number.isNaN(d.getTime())) return String(value);
+  if (/^\d{4}-\d{2}-\d{2}$/.test(value)) {
+    return d.toLocaleDateString("en-GB", { year: "numeric", month: "short", day: "numeric", timeZone: "UTC" });
+  }
+  return d.toLocaleString("en-GB", {
+    year: "numeric", month: "short", day: "numeric", hour: "2-digit", minute: "2-digit",
+  });
+}
+
+export function fmtBytes(n) {
+  if (n < 1024) return `${n} B`;
+  if (n < 1024 * 1024) return `${(n / 1024).toFixed(1)} kB`;
+  return `${(n / 1024 / 1024).toFixed(1)} MB`;
+}
+
+export function plural(n, one, many = `${one}s`) {
+  return `${fmt(n, 0)} ${n === 1 ? one : many}`;
+}

@@ -1,0 +1,170 @@
+// Boot: sign-in state, the router and the top bar. Views live in ./views/.
+
+import * as api from "./api.js";
+import { h, replace } from "./dom.js";
+import { leaveView, navigate, parseHash, rememberReturn, state, takeReturn } from "./state.js";
+import { showError, toast } from "./ui.js";
+import { loadPlotly } from "./charts.js";
+import { renderSignIn } from "./views/signin.js";
+import { renderPatients } from "./views/patients.js";
+import { renderPatient } from "./views/patient.js";
+import { renderTask } from "./views/task.js";
+import { renderModels } from "./views/models.js";
+import { renderRecommendations } from "./views/recommendations.js";
+import { renderPolicy } from "./views/policy.js";
+
+const VIEWS = {
+  signin: renderSignIn,
+  patients: renderPatients,
+  patient: renderPatient,
+  task: renderTask,
+  models: renderModels,
+  recommendations: renderRecommendations,
+  policy: renderPolicy,
+};
+
+const main = document.getElementById("main");
+
+// Nothing fails only in the console: unexpected errors are shown too.
+window.addEventListener("error", (e) => {
+  if (e.error) showError("Something went wrong on this page", e.error);
+});
+window.addEventListener("unhandledrejection", (e) => showError("Something went wrong on this page", e.reason));
+
+let expiredNotice = false;
+api.setUnauthorizedHandler(() => {
+  // Any 401: remember where the user was, and send them to sign in.
+  if (state.route.name === "signin") return;
+  rememberReturn(location.hash);
+  state.user = null;
+  api.forgetSignIn();
+  showUser();
+  if (!expiredNotice) {
+    expiredNotice = true;
+    toast("Your sign-in has expired. Sign in again to continue where you were.", { kind: "warning" });
+  }
+  navigate("/signin");
+});
+
+function showUser() {
+  const box = document.getElementById("user");
+  const name = document.getElementById("user-name");
+  const u = state.user;
+  if (!u || u.anonymous) {
+    box.hidden = !u;
+    if (u) {
+      name.textContent = "Sign-in is not enabled on this server";
+      document.getElementById("signout").hidden = true;
+    }
+    return;
+  }
+  box.hidden = false;
+  document.getElementById("signout").hidden = false;
+  const who = u.username || u.name || u.display_name || u.actor || `user ${u.id ?? ""}`;
+  replace(name, h("span", { class: "user-icon", "aria-hidden": "true" }, "●"), " ",
+    h("span", { "data-testid": "signed-in-user" }, String(who)),
+    u.role ? h("span", { class: "badge" }, String(u.role)) : null);
+}
+
+// Views announce changes the top bar shows (no view imports this module).
+window.addEventListener("exotune:signed-in", (e) => {
+  state.user = e.detail;
+  expiredNotice = false;
+  showUser();
+  location.hash = takeReturn();
+});
+window.addEventListener("exotune:crumbs", () => crumbs(state.route));
+
+async function ensureUser() {
+  if (state.user) return true;
+  try {
+    state.user = await api.me();
+  } catch (err) {
+    if (err.status === 401) {
+      state.user = null;
+    } else if (err.status === 404 && err.errors?.[0]?.code === "not_found") {
+      // A server built before sign-in existed admits every caller.
+      state.user = { anonymous: true };
+    } else {
+      showError("Could not check your sign-in", err);
+      state.user = null;
+    }
+  }
+  showUser();
+  return !!state.user;
+}
+
+function crumbs(route) {
+  const nav = document.getElementById("crumbs");
+  const items = [];
+  if (route.name !== "signin") items.push(h("a", { href: "#/patients" }, "Patients"));
+  if (route.params.patientId) {
+    const label = state.patient?.id === route.params.patientId ? state.patient.code : `Patient ${route.params.patientId}`;
+    items.push(h("a", { href: `#/patients/${route.params.patientId}` }, label));
+  }
+  replace(nav, items.flatMap((el, i) => (i ? [h("span", { class: "sep", "aria-hidden": "true" }, "›"), el] : [el])));
+}
+
+async function route() {
+  leaveView();
+  const r = parseHash();
+  state.route = r;
+  if (r.name !== "signin") {
+    const signedIn = await ensureUser();
+    if (!signedIn) {
+      rememberReturn(location.hash);
+      navigate("/signin");
+      return;
+    }
+  } else if (state.user && !state.user.anonymous) {
+    // Already signed in: the sign-in page would only confuse.
+    location.hash = "#/patients";
+    return;
+  }
+  if (r.params.patientId && state.patient?.id !== r.params.patientId) state.patient = null;
+  crumbs(r);
+  const view = VIEWS[r.name];
+  main.setAttribute("aria-busy", "true");
+  try {
+    if (!view) {
+      replace(main, h("h1", {}, "Page not found"), h("p", {}, h("a", { href: "#/patients" }, "Go to the patient list")));
+      return;
+    }
+    await view(main, r);
+  } catch (err) {
+    showError("This page could not be shown", err);
+  } finally {
+    main.removeAttribute("aria-busy");
+    crumbs(state.route);
+  }
+}
+
+document.getElementById("signout").addEventListener("click", async () => {
+  try {
+    await api.logout();
+  } catch (err) {
+    if (err.status !== 401) showError("Sign-out failed", err);
+  }
+  state.user = null;
+  showUser();
+  toast("Signed out.");
+  navigate("/signin");
+});
+
+// Focus moves to the new page's heading for keyboard and screen-reader users (unless the
+// page put it somewhere itself, like the sign-in form's first field).
+window.addEventListener("hashchange", async () => {
+  const before = state.route.path;
+  await route();
+  const h1 = main.querySelector("h1");
+  if (state.route.path === before || !h1 || main.contains(document.activeElement)) return;
+  h1.setAttribute("tabindex", "-1");
+  h1.focus({ preventScroll: true });
+});
+
+// The chart library is large (4.8 MB, about a second to start): pages with charts ask for it
+// at once, the others once the page is idle, so that it is ready when needed.
+if (/\/(task|models|policy)\b/.test(location.hash)) loadPlotly().catch(() => {});
+else (window.requestIdleCallback || setTimeout)(() => loadPlotly().catch(() => {}), { timeout: 3000 });
+
+route();

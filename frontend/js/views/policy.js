@@ -1,0 +1,99 @@
+// The policy view: on a recorded episode, the thresholds the dynamic policy would have set.
+
+import * as api from "../api.js";
+import * as charts from "../charts.js";
+import { fmt, fmtDate, h, replace } from "../dom.js";
+import { onLeave, updateQuery, viewSignal } from "../state.js";
+import { empty, errorBlock, field, loading, showError } from "../ui.js";
+import { patientShell } from "./shell.js";
+
+const MAX_STATES = 10000;
+
+export async function renderPolicy(main, route) {
+  const shell = await patientShell(main, route, "policy");
+  if (!shell) return;
+  const { patient, content } = shell;
+  const signal = viewSignal();
+  replace(content, loading("Loading models and sessions…"));
+  let models, sessions;
+  try {
+    [models, sessions] = await Promise.all([api.listModels(patient.id), api.listSessions(patient.id)]);
+  } catch (err) {
+    if (err.status === 401) return;
+    replace(content, errorBlock("The models or sessions could not be loaded", err));
+    return;
+  }
+  if (signal.aborted) return;
+  if (!models.items.length) {
+    replace(content, h("section", { class: "card" }, empty("No trained model yet: the policy view needs one.",
+      h("a", { href: `#/patients/${patient.id}/models`, class: "btn btn-primary" }, "Go to training"))));
+    return;
+  }
+  const episodes = sessions.items.flatMap((s) => s.episodes.map((e) => ({ ...e, session: s })));
+  const modelSel = h("select", { name: "model" }, models.items.map((m) => h("option", { value: m.id },
+    `#${m.id} ${m.scope === "combined" ? "combined" : m.scope}, ${fmtDate(m.created_at)}${m.stale ? " (stale)" : ""}`)));
+  const epSel = h("select", { name: "episode" });
+  const plot = h("div", { class: "plot plot-policy", "data-testid": "policy-plot" });
+  const status = h("div", { "aria-live": "polite" });
+  const info = h("p", { class: "hint" });
+  replace(content, h("section", { class: "card", "aria-labelledby": "pol-h" },
+    h("h2", { id: "pol-h" }, "Dynamic policy on a recorded episode"),
+    h("p", { class: "hint" }, "The model's policy sets the thresholds from the state (angle, biceps and triceps effort) at each step. Here it is applied to a recorded episode: dashed lines are the thresholds it would have set, dotted lines the thresholds used during the recording. The recorded movement itself would have differed under other thresholds."),
+    h("div", { class: "field-row" }, field("Model", modelSel), field("Episode", epSel)),
+    info, status, plot));
+  onLeave(() => charts.purge(plot));
+
+  const model = () => models.items.find((m) => String(m.id) === modelSel.value);
+  const fillEpisodes = (keep) => {
+    const m = model();
+    const tasks = m.task ? [m.task] : (m.tasks || []);
+    const list = episodes.filter((e) => !tasks.length || tasks.includes(e.task));
+    replace(epSel, list.map((e) => h("option", { value: e.id },
+      `${e.task}, ${fmt(e.biceps_threshold, 1)}/${fmt(e.triceps_threshold, 1)}, episode ${e.index + 1} of session ${e.session.id} (${fmt(e.duration_s, 0)} s)`)));
+    if (keep && list.some((e) => String(e.id) === String(keep))) epSel.value = String(keep);
+    return list.length;
+  };
+  if (route.query.model && models.items.some((m) => String(m.id) === route.query.model)) modelSel.value = route.query.model;
+
+  let seq = 0;
+  const draw = async () => {
+    const my = ++seq;
+    const m = model();
+    const ep = episodes.find((e) => String(e.id) === epSel.value);
+    updateQuery({ model: m.id, episode: ep?.id ?? "" });
+    if (!ep) {
+      charts.purge(plot);
+      replace(status, empty("This model's task has no recorded episode to show."));
+      return;
+    }
+    replace(status, loading("Asking the policy…"));
+    try {
+      const samples = await api.episodeSamples(ep.id);
+      // At most 10,000 states per request: longer episodes are thinned evenly.
+      const n = samples.time_s.length;
+      const k = Math.max(1, Math.ceil(n / MAX_STATES));
+      const pick = (arr) => arr.filter((_, i) => i % k === 0);
+      const s = { time_s: pick(samples.time_s), angle_deg: pick(samples.angle_deg), biceps_effort: pick(samples.biceps_effort), triceps_effort: pick(samples.triceps_effort) };
+      const clamp = (v, lo, hi) => Math.min(hi, Math.max(lo, v));
+      const states = s.time_s.map((_, i) => [clamp(s.angle_deg[i], -5, 140), clamp(s.biceps_effort[i], 0, 100), clamp(s.triceps_effort[i], 0, 100)]);
+      const answer = await api.policy(m.id, states, m.task ? undefined : ep.task);
+      if (my !== seq || signal.aborted) return;
+      replace(status);
+      const th = answer.thresholds;
+      const mean = (j) => th.reduce((a, p) => a + p[j], 0) / Math.max(th.length, 1);
+      info.textContent = `${th.length} steps${k > 1 ? ` (every ${k}th sample)` : ""}. Policy thresholds average biceps ${fmt(mean(0), 1)} / triceps ${fmt(mean(1), 1)}; recorded with ${fmt(ep.biceps_threshold, 1)} / ${fmt(ep.triceps_threshold, 1)}.`;
+      await charts.policyChart(plot, s, th, [ep.biceps_threshold, ep.triceps_threshold]);
+      plot.dataset.state = "drawn";
+    } catch (err) {
+      if (err.name === "AbortError" || my !== seq) return;
+      replace(status, errorBlock("The policy could not be shown", err));
+    }
+  };
+  modelSel.addEventListener("change", () => {
+    fillEpisodes(null);
+    draw().catch((err) => showError("The policy could not be drawn", err));
+  });
+  epSel.addEventListener("change", () => draw().catch((err) => showError("The policy could not be drawn", err)));
+  fillEpisodes(route.query.episode);
+  await draw();
+}

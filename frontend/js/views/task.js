@@ -1,0 +1,267 @@
+// The task view, the evidence: a per-pair metric over the threshold grid, and for the
+// selected pairs the angle, biceps and triceps traces with 95% bands (paper Figs. 6 and 7).
+
+import * as api from "../api.js";
+import * as charts from "../charts.js";
+import { fmt, h, pairKey, plural, replace } from "../dom.js";
+import { onLeave, updateQuery, viewSignal } from "../state.js";
+import { empty, errorBlock, field, loading, showError } from "../ui.js";
+import { patientShell } from "./shell.js";
+
+export const METRICS = {
+  biceps_mean: { label: "Mean biceps effort", digits: 1, note: "0–100; lower means less effort for the patient" },
+  triceps_mean: { label: "Mean triceps effort", digits: 1, note: "0–100; lower means less effort for the patient" },
+  range_of_motion_deg: { label: "Range of motion (°)", digits: 0, note: "larger means more of the elbow's range was used" },
+  moving_share: { label: "Moving share (%)", digits: 0, scale: 100, note: "share of the time the elbow was moving" },
+  smoothness_sparc: { label: "Smoothness (SPARC)", digits: 2, note: "nearer 0 means smoother movement" },
+  episodes: { label: "Episodes", digits: 0, note: "recorded episodes per pair" },
+  paper_reward_mean: { label: "Mean reward", digits: 2, note: "the paper's reward, higher is better" },
+};
+const DEFAULT_METRIC = "paper_reward_mean";
+const DEFAULT_PAIRS = 4;
+
+function parsePairs(text) {
+  if (!text) return null;
+  return text.split(",").map((s) => s.split("-").map(Number)).filter((p) => p.length === 2 && p.every(Number.isFinite));
+}
+
+export async function renderTask(main, route) {
+  const task = route.params.task;
+  const signal = viewSignal();
+  // Everything the first drawing needs is asked for at once: the patient, the summary, the
+  // traces of the pairs in the URL and the chart library.
+  const early = {
+    summary: api.summary(route.params.patientId, task, { signal }),
+    traces: null,
+  };
+  early.summary.catch(() => {}); // reported below, once the page frame exists
+  const urlPairs = parsePairs(route.query.pairs);
+  if (urlPairs?.length) {
+    early.traces = api.traces(route.params.patientId, task, urlPairs.map(([b, t]) => `${b}-${t}`),
+      route.query.align === "normalized" ? "normalized" : "step", { signal });
+    early.traces.catch(() => {});
+  }
+  charts.loadPlotly().catch(() => {});
+  const shell = await patientShell(main, route, `task:${task}`);
+  if (!shell) return;
+  const { patient, content } = shell;
+  document.title = `${patient.code} · ${task} · exotune`;
+  const metric = METRICS[route.query.metric] ? route.query.metric : DEFAULT_METRIC;
+  const align = route.query.align === "normalized" ? "normalized" : "step";
+  const view = { metric, align, selected: new Map(), summary: null, cache: new Map(), marks: [] };
+
+  const metricSel = h("select", { name: "metric" },
+    Object.entries(METRICS).map(([k, m]) => h("option", { value: k, selected: k === metric }, m.label)));
+  const alignBox = h("fieldset", { class: "radios" }, h("legend", {}, "Align episodes by"),
+    ...[["step", "step number"], ["normalized", "normalised time"]].map(([v, label]) => h("label", {},
+      h("input", { type: "radio", name: "align", value: v, checked: v === align }), ` ${label}`)));
+  const heatEl = h("div", { class: "plot plot-heatmap", "data-testid": "heatmap-plot", role: "img", "aria-label": "Heatmap of the selected metric over the threshold grid" });
+  const metricNote = h("p", { class: "hint" });
+  const picker = h("div", { class: "picker" });
+  const tracesEl = h("div", { class: "plot plot-traces", "data-testid": "traces-plot" });
+  const tracesStatus = h("div", { class: "traces-status", "aria-live": "polite" });
+  const tracesTitle = h("h2", { id: "tr-h" }, "Traces");
+
+  replace(content,
+    h("div", { class: "evidence" },
+      h("section", { class: "card heat-card", "aria-labelledby": "hm-h" },
+        h("div", { class: "section-head" }, h("h2", { id: "hm-h" }, `Threshold grid: ${task}`),
+          h("div", { class: "controls" }, field("Metric", metricSel))),
+        metricNote,
+        heatEl,
+        h("p", { class: "hint" }, "Click cells to compare their traces below (click again to remove). ★ marks the recommended pair, when a model exists."),
+        picker),
+      h("section", { class: "card traces-card", "aria-labelledby": "tr-h" },
+        h("div", { class: "section-head" }, tracesTitle, alignBox),
+        h("p", { class: "hint" }, "Solid lines: mean over the pair's episodes; shaded: 95% confidence interval (none where fewer than two episodes cover a step). Red: motor angle (°); blue: biceps effort; purple: triceps effort (0–100)."),
+        tracesStatus,
+        tracesEl)));
+  heatEl.append(loading("Loading the summary…"));
+
+  let timer = null;
+  let inflight = null;
+  const drawTraces = async () => {
+    const want = [...view.selected.values()].sort((a, b) => a[0] - b[0] || a[1] - b[1]);
+    tracesTitle.textContent = `Traces: ${plural(want.length, "selected pair")}`;
+    if (!want.length) {
+      charts.purge(tracesEl);
+      tracesEl.dataset.state = "empty";
+      replace(tracesStatus, empty("Select one or more cells of the grid to see their traces."));
+      return;
+    }
+    const cacheKey = (k) => `${view.align}|${k}`;
+    const missing = want.filter(([b, t]) => !view.cache.has(cacheKey(pairKey(b, t))));
+    if (missing.length) {
+      inflight?.abort();
+      inflight = new AbortController();
+      const abort = inflight;
+      signal.addEventListener("abort", () => abort.abort(), { once: true });
+      tracesEl.dataset.state = "loading";
+      replace(tracesStatus, loading(`Loading traces of ${plural(missing.length, "pair")}…`));
+      try {
+        const pending = early.traces && view.align === (route.query.align === "normalized" ? "normalized" : "step") ? early.traces : null;
+        early.traces = null; // used once, for the first drawing
+        let answer = pending ? await pending : null;
+        const got = new Set((answer?.pairs || []).map((p) => pairKey(p.biceps_threshold, p.triceps_threshold)));
+        if (!answer || missing.some(([b, t]) => !got.has(pairKey(b, t)))) {
+          answer = await api.traces(patient.id, task, missing.map(([b, t]) => `${b}-${t}`), view.align, { signal: abort.signal });
+        }
+        for (const p of answer.pairs) view.cache.set(cacheKey(pairKey(p.biceps_threshold, p.triceps_threshold)), p);
+      } catch (err) {
+        if (err.name === "AbortError") return;
+        replace(tracesStatus, errorBlock("The traces could not be loaded", err));
+        tracesEl.dataset.state = "error";
+        return;
+      }
+    }
+    const shown = want.map(([b, t]) => view.cache.get(cacheKey(pairKey(b, t)))).filter(Boolean);
+    replace(tracesStatus);
+    await charts.traces(tracesEl, { pairs: shown }, { align: view.align });
+    tracesEl.dataset.state = "drawn";
+    performance.mark("exotune:traces-drawn");
+    tracesEl.dataset.pairs = String(shown.length);
+    tracesEl.dataset.align = view.align;
+  };
+  const scheduleTraces = () => {
+    clearTimeout(timer);
+    timer = setTimeout(() => drawTraces().catch((err) => showError("The traces could not be drawn", err)), 120);
+  };
+  onLeave(() => {
+    clearTimeout(timer);
+    inflight?.abort();
+    charts.purge(heatEl);
+    charts.purge(tracesEl);
+  });
+
+  // Pairs named in the URL are drawn while the summary is still being computed.
+  let firstTraces = Promise.resolve();
+  if (urlPairs?.length) {
+    for (const [b, t] of urlPairs) view.selected.set(pairKey(b, t), [b, t]);
+    firstTraces = drawTraces();
+  }
+
+
+  let summary;
+  try {
+    summary = await early.summary;
+    performance.mark("exotune:summary");
+  } catch (err) {
+    if (err.name === "AbortError") return;
+    replace(heatEl, errorBlock("The summary could not be loaded", err));
+    return;
+  }
+  view.summary = summary;
+  const pairs = summary.pairs;
+  if (!pairs.length) {
+    replace(heatEl, empty(`No episodes of task ${task} yet.`));
+    return;
+  }
+  const known = new Map(pairs.map((p) => [pairKey(p.biceps_threshold, p.triceps_threshold), p]));
+  if (urlPairs) {
+    const before = view.selected.size;
+    for (const k of [...view.selected.keys()]) if (!known.has(k)) view.selected.delete(k);
+    if (view.selected.size !== before) scheduleTraces(); // pairs of the URL that were never recorded
+  } else {
+    [...pairs].sort((a, b) => (b.paper_reward_mean ?? -Infinity) - (a.paper_reward_mean ?? -Infinity))
+      .slice(0, DEFAULT_PAIRS).sort((a, b) => a.biceps_threshold - b.biceps_threshold || a.triceps_threshold - b.triceps_threshold)
+      .forEach((p) => view.selected.set(pairKey(p.biceps_threshold, p.triceps_threshold), [p.biceps_threshold, p.triceps_threshold]));
+  }
+
+  const drawHeat = async () => {
+    const m = METRICS[view.metric];
+    metricNote.textContent = `${m.label}: ${m.note}.`;
+    heatEl.querySelector(":scope > .loading")?.remove();
+    await charts.heatmap(heatEl, pairs, {
+      metric: view.metric, label: m.label, digits: m.digits, scale: m.scale,
+      selected: new Set(view.selected.keys()), marks: view.marks, onToggle: toggle,
+    });
+    heatEl.dataset.state = "drawn";
+    performance.mark("exotune:heatmap-drawn");
+    heatEl.dataset.metric = view.metric;
+  };
+
+  const syncUrl = () => updateQuery({
+    pairs: [...view.selected.values()].map(([b, t]) => `${b}-${t}`).join(","),
+    metric: view.metric === DEFAULT_METRIC ? "" : view.metric,
+    align: view.align === "step" ? "" : view.align,
+  });
+
+  function toggle(b, t) {
+    const k = pairKey(b, t);
+    if (!known.has(k)) return;
+    if (view.selected.has(k)) view.selected.delete(k);
+    else view.selected.set(k, [b, t]);
+    selectionChanged();
+  }
+  function selectionChanged() {
+    syncUrl();
+    drawPicker();
+    drawHeat().catch((err) => showError("The heatmap could not be drawn", err));
+    scheduleTraces();
+  }
+
+  // The keyboard way to choose pairs (the heatmap itself is mouse and touch only).
+  const bs = [...new Set(pairs.map((p) => p.biceps_threshold))].sort((a, b) => a - b);
+  const ts = [...new Set(pairs.map((p) => p.triceps_threshold))].sort((a, b) => a - b);
+  const bSel = h("select", { "aria-label": "Biceps threshold of the pair to add" }, bs.map((b) => h("option", { value: b }, `biceps ${b}`)));
+  const tSel = h("select", { "aria-label": "Triceps threshold of the pair to add" }, ts.map((t) => h("option", { value: t }, `triceps ${t}`)));
+  const add = h("button", { type: "button", class: "btn btn-small" }, "Add pair");
+  const all = h("button", { type: "button", class: "btn btn-small" }, `Select all ${pairs.length}`);
+  const none = h("button", { type: "button", class: "btn btn-small" }, "Clear");
+  const chips = h("ul", { class: "chips", "aria-label": "Selected pairs", "data-testid": "selected-pairs" });
+  add.addEventListener("click", () => {
+    const b = Number(bSel.value), t = Number(tSel.value);
+    if (!known.has(pairKey(b, t))) {
+      showError("This pair was not recorded", { errors: [{ message: `No episodes of ${task} at biceps ${b} / triceps ${t}.` }] });
+      return;
+    }
+    if (!view.selected.has(pairKey(b, t))) toggle(b, t);
+  });
+  all.addEventListener("click", () => {
+    for (const p of pairs) view.selected.set(pairKey(p.biceps_threshold, p.triceps_threshold), [p.biceps_threshold, p.triceps_threshold]);
+    selectionChanged();
+  });
+  none.addEventListener("click", () => {
+    view.selected.clear();
+    selectionChanged();
+  });
+  function drawPicker() {
+    const sorted = [...view.selected.values()].sort((a, b) => a[0] - b[0] || a[1] - b[1]);
+    replace(chips, sorted.length > 12
+      ? h("li", { class: "muted small" }, `${sorted.length} pairs selected`)
+      : sorted.map(([b, t]) => {
+        const p = known.get(pairKey(b, t));
+        const x = h("button", { type: "button", class: "chip-x", "aria-label": `Remove biceps ${b} / triceps ${t}` }, "×");
+        x.addEventListener("click", () => toggle(b, t));
+        return h("li", { class: "chip" }, `${b}/${t}`, h("span", { class: "muted small" }, ` ${fmt(p?.[view.metric] * (METRICS[view.metric].scale || 1), METRICS[view.metric].digits)}`), x);
+      }));
+  }
+  replace(picker, h("div", { class: "picker-row" }, bSel, tSel, add, all, none), chips);
+  drawPicker();
+
+  metricSel.addEventListener("change", () => {
+    view.metric = metricSel.value;
+    syncUrl();
+    drawPicker();
+    drawHeat().catch((err) => showError("The heatmap could not be drawn", err));
+  });
+  alignBox.addEventListener("change", (e) => {
+    if (e.target.name !== "align") return;
+    view.align = e.target.value;
+    syncUrl();
+    scheduleTraces();
+  });
+
+  await Promise.all([drawHeat(), urlPairs ? firstTraces : drawTraces()]);
+  syncUrl();
+
+  // The recommended pair, as a star on the grid (no model yet: no star).
+  api.recommendations(patient.id).then((rec) => {
+    const item = rec.items?.find((r) => r.task === task);
+    if (!item || signal.aborted) return;
+    view.marks = [{ b: item.biceps_threshold, t: item.triceps_threshold, label: "recommended" }];
+    if (bs.includes(item.biceps_threshold) && ts.includes(item.triceps_threshold)) drawHeat();
+  }).catch((err) => {
+    if (err.status !== 404 && err.name !== "AbortError") showError("The recommendation could not be loaded", err);
+  });
+}

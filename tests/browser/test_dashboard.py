@@ -1,0 +1,383 @@
+"""The clinician dashboard in Chromium: the whole flow, expiry, tablet width, escaping."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from tests.browser.conftest import sign_in
+from tests.browser.data import bad_csv, good_csv
+
+pytestmark = pytest.mark.browser
+
+DEMO_TASK = "#/patients/1/task/vertical"
+
+
+def plot_data(page, testid: str) -> list[dict]:
+    """The traces of the Plotly graph div, reduced to what the assertions need."""
+    return page.evaluate(
+        """(id) => (document.querySelector(`[data-testid="${id}"]`).data || []).map(t => ({
+            type: t.type, fill: t.fill || null, name: t.name || null, meta: t.meta || null,
+            nx: (t.x || []).length, ny: (t.y || []).length,
+            z: t.z || null,
+            finite: (t.y || []).filter(v => typeof v === 'number' && isFinite(v)).length }))""",
+        testid,
+    )
+
+
+def test_whole_flow(page, server):
+    """Sign in, create a patient, upload, evidence, train, recommendation, mark applied."""
+    w, p = page, page.page
+    # 1. sign-in page, then the patient list with the signed-in user shown
+    w.expect(401, "/api/v1/auth/me")
+    p.goto(server.base + "/")
+    p.wait_for_selector("form.signin input[name=username]")
+    w.shot("01-signin", docs="signin")
+    p.fill("input[name=username]", "admin")
+    p.fill("input[name=password]", server.admin_password)
+    p.click("form.signin button[type=submit]")
+    p.wait_for_selector("[data-testid=signed-in-user]")
+    assert p.text_content("[data-testid=signed-in-user]").strip() == "admin"
+    p.wait_for_selector("[data-testid=patients-table]")
+    assert "DEMO-001" in p.text_content("[data-testid=patients-table]")
+
+    # 2. create a patient
+    p.fill("input[name=code]", "P-FLOW-01")
+    p.fill("textarea[name=notes]", "Right arm, second fitting.")
+    p.click("text=Create patient")
+    p.wait_for_selector("[data-testid=patient-code]")
+    assert p.text_content("[data-testid=patient-code]") == "P-FLOW-01"
+    assert re.search(r"#/patients/\d+$", p.url)
+    patient_id = int(p.url.rsplit("/", 1)[1])
+
+    # 3. upload one good and one malformed file at once; the errors name rows and columns
+    w.expect(422, f"/api/v1/patients/{patient_id}/sessions")
+    p.set_input_files(
+        "input[type=file]",
+        files=[
+            {"name": "fitting-good.csv", "mimeType": "text/csv", "buffer": good_csv()},
+            {"name": "fitting-bad.csv", "mimeType": "text/csv", "buffer": bad_csv()},
+        ],
+    )
+    p.fill("input[name=task]", "vertical")
+    p.click("form.upload button[type=submit]")
+    ok = p.wait_for_selector('.upload-item.is-ok[data-file="fitting-good.csv"]')
+    bad = p.wait_for_selector('.upload-item.is-error[data-file="fitting-bad.csv"]')
+    assert "27 new episodes" in ok.text_content()
+    assert "9 threshold pairs" in ok.text_content()
+    errors = [li.text_content() for li in bad.query_selector_all("[data-testid=upload-errors] li")]
+    assert any("Row 4" in e and "biceps_effort" in e for e in errors), errors
+    assert any("Row 7" in e and "triceps_effort" in e for e in errors), errors
+    assert bad.query_selector("progress").is_hidden()
+    p.wait_for_selector("[data-testid=sessions-table] tbody tr")
+    rows = p.query_selector_all("[data-testid=sessions-table] tbody tr")
+    assert len(rows) == 1 and "fitting-good.csv" in rows[0].text_content()
+    assert "9 pairs" in rows[0].text_content()
+    w.shot("02-upload", docs="upload")
+
+    # the same file again: a duplicate, linked to the existing session
+    p.click(".upload-item.is-error >> text=Remove")
+    p.click("text=Clear list")
+    p.set_input_files(
+        "input[type=file]",
+        files=[{"name": "again.csv", "mimeType": "text/csv", "buffer": good_csv()}],
+    )
+    p.click("form.upload button[type=submit]")
+    link = p.wait_for_selector("[data-testid=duplicate-link]")
+    assert re.search(r"session \d+", link.text_content())
+
+    # 4. the task view: heatmap over the 3x3 grid and the selected pairs' bands
+    p.click("nav.tabs >> text=Evidence: vertical")
+    p.wait_for_selector('[data-testid=heatmap-plot][data-state="drawn"]')
+    p.wait_for_selector('[data-testid=traces-plot][data-state="drawn"]')
+    heat = plot_data(p, "heatmap-plot")
+    assert heat[0]["type"] == "heatmap"
+    z = heat[0]["z"]
+    assert len(z) == 3 and all(len(r) == 3 for r in z)
+    assert all(isinstance(v, (int, float)) for r in z for v in r)
+    traces = plot_data(p, "traces-plot")
+    bands = [t for t in traces if t["fill"] == "toself"]
+    means = [t for t in traces if t["fill"] is None]
+    n_pairs = int(p.get_attribute("[data-testid=traces-plot]", "data-pairs"))
+    assert n_pairs == 4
+    assert len(bands) == len(means) == 3 * n_pairs
+    assert {t["meta"]["signal"] for t in bands} == {"angle", "biceps", "triceps"}
+    assert all(t["finite"] > 100 for t in bands), "every band has a drawn outline"
+    assert all(t["finite"] == t["ny"] == 200 for t in means), (
+        "means cover every step of 10 s at 20 Hz"
+    )
+    # keyboard way of adding a pair: the picker
+    p.select_option(".picker select >> nth=0", "50")
+    p.select_option(".picker select >> nth=1", "50")
+    p.click("text=Add pair")
+    p.wait_for_selector('[data-testid=traces-plot][data-state="drawn"][data-pairs="5"]')
+    # normalised time
+    p.check("input[name=align][value=normalized]")
+    p.wait_for_selector('[data-testid=traces-plot][data-align="normalized"][data-state="drawn"]')
+    assert all(t["ny"] == 101 for t in plot_data(p, "traces-plot") if t["fill"] is None)
+    w.shot("03-task-view")
+
+    # 5. training: start, watch the progress reach the end, the loss curve drawn
+    p.click("nav.tabs >> text=Training & models")
+    p.click("text=Training settings")
+    p.fill("input[name=max_steps]", "300")
+    p.fill("input[name=replicates]", "2")
+    p.check("input[name=scope][value=vertical]")
+    p.click("text=Start training")
+    job = p.wait_for_selector("[data-testid=job]")
+    job_id = job.get_attribute("data-job")
+    w.shot("04-training-started")
+    p.wait_for_selector(f'[data-job="{job_id}"][data-status="succeeded"]', timeout=300_000)
+    assert p.eval_on_selector(f'[data-job="{job_id}"] progress', "e => e.value") == 1
+    assert p.text_content(f'[data-job="{job_id}"] .pct') == "100%"
+    p.wait_for_selector(f'[data-job="{job_id}"] [data-testid=loss-plot][data-state="drawn"]')
+    loss = p.evaluate(
+        f"""document.querySelector('[data-job="{job_id}"] [data-testid=loss-plot]').data[0].y.length"""
+    )
+    assert loss >= 1
+    p.wait_for_selector("[data-testid=models-table] tbody tr")
+    w.shot("05-training-done", docs="training")
+
+    # 6. the recommendation card, then mark it applied
+    p.click(f'[data-job="{job_id}"] >> text=See the recommendation')
+    card = p.wait_for_selector('[data-testid=recommendation][data-task="vertical"]')
+    pair_text = card.query_selector("[data-testid=recommended-pair]").text_content()
+    assert re.search(r"Biceps\s*\d", pair_text) and re.search(r"Triceps\s*\d", pair_text)
+    assert "How it was evaluated" in card.text_content()
+    assert (
+        "Nothing recorded as applied"
+        in card.query_selector("[data-testid=last-applied]").text_content()
+    )
+    card.query_selector("[data-testid=mark-applied]").click()
+    p.wait_for_selector("[data-testid=last-applied] >> text=from the recommendation")
+    p.wait_for_selector("[data-testid=applied-table] tbody tr")
+    w.shot("06-recommendation", docs="recommendation")
+
+    # 7. the policy view on a recorded episode
+    p.click("nav.tabs >> text=Policy view")
+    p.wait_for_selector('[data-testid=policy-plot][data-state="drawn"]', timeout=60_000)
+    names = [t["name"] for t in plot_data(p, "policy-plot")]
+    assert "Policy biceps threshold" in names and "Policy triceps threshold" in names
+    w.shot("07-policy", docs="policy")
+
+
+def test_demo_task_view(page, server):
+    """The demo patient's evidence: 7x7 heatmap, four pairs with bands, metric switch."""
+    w, p = page, page.page
+    sign_in(w, server, then=DEMO_TASK)
+    p.wait_for_selector('[data-testid=heatmap-plot][data-state="drawn"]')
+    p.wait_for_selector('[data-testid=traces-plot][data-state="drawn"][data-pairs="4"]')
+    assert "/task/vertical" in p.url, "after sign-in the user lands where they were going"
+    heat = plot_data(p, "heatmap-plot")
+    assert len(heat[0]["z"]) == 7 and all(len(r) == 7 for r in heat[0]["z"])
+    p.select_option("select[name=metric]", "range_of_motion_deg")
+    p.wait_for_selector('[data-testid=heatmap-plot][data-metric="range_of_motion_deg"]')
+    z = plot_data(p, "heatmap-plot")[0]["z"]
+    assert all(40 < v < 140 for r in z for v in r), "range of motion in degrees"
+    # a click on a heatmap cell toggles that pair
+    box = p.query_selector("[data-testid=heatmap-plot] .nsewdrag").bounding_box()
+    p.mouse.click(
+        box["x"] + box["width"] * (0.5 / 7), box["y"] + box["height"] * (0.5 / 7)
+    )  # top-left: 50/20
+    p.wait_for_selector('[data-testid=traces-plot][data-state="drawn"][data-pairs="5"]')
+    assert "50-20" in p.url
+    p.mouse.move(5, 5)  # no hover label in the screenshot
+    p.wait_for_timeout(300)
+    w.shot("task-view", docs="task-view")
+
+
+def test_tablet_width(tablet, server):
+    """768x1024: no sideways scrolling, panels stacked."""
+    w, p = tablet, tablet.page
+    sign_in(w, server, then=DEMO_TASK)
+    p.wait_for_selector('[data-testid=traces-plot][data-state="drawn"]')
+    p.wait_for_selector('[data-testid=heatmap-plot][data-state="drawn"]')
+    assert p.evaluate("document.documentElement.scrollWidth") <= 768
+    w.shot("task-view", docs="tablet-task-view")
+    p.goto(server.base + "/#/patients/1")
+    p.wait_for_selector("[data-testid=sessions-table]")
+    assert p.evaluate("document.documentElement.scrollWidth") <= 768
+    w.shot("sessions", docs="tablet-sessions")
+
+
+def test_expired_sign_in_returns_to_the_page(page, server):
+    """Any 401 sends the user to sign in, and afterwards back to where they were."""
+    w, p = page, page.page
+    sign_in(w, server, then="#/patients/1")
+    p.wait_for_selector("[data-testid=sessions-table]")
+    p.context.clear_cookies()  # the sign-in ends (as after the idle timeout)
+    w.expect(401, "/api/v1/")
+    p.click("nav.tabs >> text=Evidence: horizontal")
+    p.wait_for_selector("form.signin input[name=username]")
+    assert p.is_visible(".toast >> text=Your sign-in has expired")
+    p.fill("input[name=username]", "admin")
+    p.fill("input[name=password]", server.admin_password)
+    p.keyboard.press("Enter")
+    p.wait_for_selector('[data-testid=heatmap-plot][data-state="drawn"]')
+    assert "#/patients/1/task/horizontal" in p.url
+
+
+def test_wrong_password_is_shown(page, server):
+    w, p = page, page.page
+    w.expect(401, "/api/v1/auth/")
+    p.goto(server.base + "/")
+    p.fill("input[name=username]", "admin")
+    p.fill("input[name=password]", "not-the-password")
+    p.keyboard.press("Enter")
+    alert = p.wait_for_selector("form.signin [role=alert]")
+    assert "Sign-in failed" in alert.text_content()
+
+
+def test_keyboard_only(page, server):
+    """Sign in and reach a patient with the keyboard alone."""
+    w, p = page, page.page
+    w.expect(401, "/api/v1/auth/me")
+    p.goto(server.base + "/")
+    p.wait_for_selector("form.signin input[name=username]:focus")
+    p.keyboard.type("admin")
+    p.keyboard.press("Tab")
+    p.keyboard.type(server.admin_password)
+    p.keyboard.press("Enter")
+    p.wait_for_selector("[data-testid=patients-table]")
+    for _ in range(30):
+        p.keyboard.press("Tab")
+        if p.evaluate("document.activeElement.textContent") == "DEMO-001":
+            break
+    else:
+        pytest.fail("the patient link is not reachable with Tab")
+    p.keyboard.press("Enter")
+    p.wait_for_selector("[data-testid=sessions-table]")
+    assert p.url.endswith("#/patients/1")
+
+
+PAYLOAD_CODE = '<img src=x onerror="window.__xss=1"><script>window.__xss=2</script>'[:64]
+PAYLOAD_NOTES = (
+    '<b>bold</b><script>window.__xss=3</script><img src=x onerror="window.__xss=4">&amp;'
+)
+PAYLOAD_FILE = "<img src=x onerror=window.__xss=5>.csv"  # no quotes: browsers send them as %22
+
+
+def test_patient_text_is_rendered_as_text(page, server):
+    """A code, notes and a file name holding markup are shown as the characters typed."""
+    w, p = page, page.page
+    sign_in(w, server)
+    p.wait_for_selector("[data-testid=patients-table]")
+    p.fill("input[name=code]", PAYLOAD_CODE)
+    p.fill("textarea[name=notes]", PAYLOAD_NOTES)
+    p.click("text=Create patient")
+    p.wait_for_selector("[data-testid=patient-code]")
+    assert p.text_content("[data-testid=patient-code]") == PAYLOAD_CODE.strip()
+    assert p.text_content("[data-testid=patient-notes]") == PAYLOAD_NOTES
+    p.set_input_files(
+        "input[type=file]",
+        files=[
+            {
+                "name": PAYLOAD_FILE,
+                "mimeType": "text/csv",
+                "buffer": good_csv(pairs=((30, 30),), episodes=1),
+            }
+        ],
+    )
+    p.click("form.upload button[type=submit]")
+    p.wait_for_selector("[data-testid=sessions-table] tbody tr")
+    assert PAYLOAD_FILE in p.text_content("[data-testid=sessions-table]")
+    assert PAYLOAD_CODE.strip() in p.text_content("#crumbs")
+    p.goto(server.base + "/#/patients?q=" + "img")
+    p.wait_for_selector("[data-testid=patients-table]")
+    assert PAYLOAD_CODE.strip() in p.text_content("[data-testid=patients-table]")
+    assert (
+        p.evaluate("document.querySelectorAll('main img, main script, main b, #crumbs img').length")
+        == 0
+    )
+    assert p.evaluate("window.__xss") is None
+    w.shot("escaped")
+
+
+def test_training_can_be_cancelled(page, server):
+    """A long job shows live progress and stops when cancelled."""
+    w, p = page, page.page
+    sign_in(w, server, then="#/patients/1/models")
+    p.wait_for_selector("text=Train a model")
+    p.check("input[name=scope][value=horizontal]")
+    p.click("text=Training settings")
+    p.fill("input[name=max_steps]", "200000")
+    p.click("text=Start training")
+    job = p.wait_for_selector('[data-testid=job][data-status="running"]', timeout=120_000)
+    job_id = job.get_attribute("data-job")
+    job.query_selector('button:text-is("Cancel")').click()
+    p.wait_for_selector(f'[data-job="{job_id}"][data-status="cancelled"]', timeout=120_000)
+    assert p.is_hidden(f'[data-job="{job_id}"] button:text-is("Cancel")')
+    assert p.text_content(f'[data-job="{job_id}"] .badge') == "Cancelled"
+
+
+FAKE_RECOMMENDATION = {
+    "items": [
+        {
+            "task": "vertical",
+            "biceps_threshold": 22.0,
+            "triceps_threshold": 31.0,
+            "confidence": 0.6,
+            "support": {
+                "nearest_recorded": [20.0, 30.0],
+                "episodes_there": 0,
+                "episodes_at_nearest": 10,
+                "never_recorded": True,
+            },
+            "alternatives": [{"biceps_threshold": 20.0, "triceps_threshold": 30.0, "value": 0.31}],
+            "value": 0.33,
+            "definitions": {"confidence": "share of replicates that agree"},
+            "evaluation": {
+                "held_out": True,
+                "n_episodes": 12,
+                "n_transitions": 9000,
+                "td_error": 0.0123,
+                "average_value": 3.1,
+                "rank_correlation": 0.8,
+                "per_pair": [],
+                "method": "Offline evaluation only: <b>no</b> new sessions.",
+            },
+            "model_id": 99,
+            "model_scope": "combined",
+            "created_at": "2026-01-20T10:00:00Z",
+            "stale": True,
+        }
+    ]
+}
+
+
+def test_recommendation_card_marks_a_never_recorded_pair(page, server):
+    """The card in the contract's shape: never-recorded mark, stale, evaluation in words."""
+    import json
+
+    w, p = page, page.page
+    p.route(
+        "**/api/v1/patients/1/recommendations*",
+        lambda route: route.fulfill(
+            status=200, content_type="application/json", body=json.dumps(FAKE_RECOMMENDATION)
+        ),
+    )
+    sign_in(w, server, then="#/patients/1/recommendations")
+    card = p.wait_for_selector('[data-testid=recommendation][data-task="vertical"]')
+    text = card.text_content()
+    assert "Never recorded" in card.query_selector("[data-testid=never-recorded]").text_content()
+    assert "Nearest recorded pair: 20/30 (10 episodes)" in text
+    assert "stale" in text and "60%" in text
+    assert "12 held-out episodes" in text and "TD error 0.0123" in text
+    assert "combined over all tasks" in text
+    p.click("text=Method, in full")
+    assert p.is_visible("text=Offline evaluation only: <b>no</b> new sessions.")
+    w.shot("never-recorded")
+
+
+def test_sign_out(page, server):
+    w, p = page, page.page
+    sign_in(w, server)
+    p.wait_for_selector("[data-testid=patients-table]")
+    p.click("#signout")
+    p.wait_for_selector("form.signin input[name=username]")
+    w.expect(401, "/api/v1/")
+    p.goto(server.base + "/#/patients/1")
+    p.reload()
+    p.wait_for_selector("form.signin input[name=username]")
+    assert p.is_hidden("[data-testid=signed-in-user]")
