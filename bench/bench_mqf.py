@@ -46,7 +46,9 @@ from models.data import EpisodeArrays, build_transitions, make_scaling, split_ep
 from models.mqf import MQFLearner, make_train_data, seed_everything, torch_runtime  # noqa: E402
 from models.train import TrainingRun  # noqa: E402
 
-PUBLIC_SIZE = {k: PUBLIC_CODE[k] for k in ("hidden_width", "batch_size", "max_method")}  # d3rlpy-comparable size
+PUBLIC_SIZE = {
+    k: PUBLIC_CODE[k] for k in ("hidden_width", "batch_size", "max_method")
+}  # d3rlpy-comparable size
 
 
 PUB1 = "MQF 1 replicate, 3x256, batch 512, sampled max (public-code size)"
@@ -249,24 +251,52 @@ def paired_ratio(eps, threads: int, n: int, pairs: int) -> dict:  # noqa: ANN001
     with torch_runtime(threads, True):
         learner, data, ts = mqf_learner(eps, cfg)
         sc = make_scaling(eps, cfg)
-        obs = np.concatenate([sc.scale_states(e.angle_deg, e.biceps_effort, e.triceps_effort) for e in eps])
-        act = np.concatenate([np.repeat(sc.scale_actions(e.biceps_threshold, e.triceps_threshold)[None], len(e), 0)
-                              for e in eps]).astype(np.float32)
+        obs = np.concatenate(
+            [sc.scale_states(e.angle_deg, e.biceps_effort, e.triceps_effort) for e in eps]
+        )
+        act = np.concatenate(
+            [
+                np.repeat(
+                    sc.scale_actions(e.biceps_threshold, e.triceps_threshold)[None], len(e), 0
+                )
+                for e in eps
+            ]
+        ).astype(np.float32)
         rew = np.zeros(len(obs), np.float32)
-        timeouts = np.concatenate([np.r_[np.zeros(len(e) - 1), 1.0] for e in eps]).astype(np.float32)
-        ds = MDPDataset(obs, act, rew, np.zeros_like(timeouts), timeouts, action_space=d3rlpy.ActionSpace.CONTINUOUS)
+        timeouts = np.concatenate([np.r_[np.zeros(len(e) - 1), 1.0] for e in eps]).astype(
+            np.float32
+        )
+        ds = MDPDataset(
+            obs,
+            act,
+            rew,
+            np.zeros_like(timeouts),
+            timeouts,
+            action_space=d3rlpy.ActionSpace.CONTINUOUS,
+        )
         enc = VectorEncoderFactory(hidden_units=[256] * 3, activation="tanh")
-        iql = d3rlpy.algos.IQLConfig(batch_size=512, actor_encoder_factory=enc, critic_encoder_factory=enc,
-                                     value_encoder_factory=enc).create(device="cpu:0")
+        iql = d3rlpy.algos.IQLConfig(
+            batch_size=512,
+            actor_encoder_factory=enc,
+            critic_encoder_factory=enc,
+            value_encoder_factory=enc,
+        ).create(device="cpu:0")
         iql.build_with_dataset(ds)
         ratios, m_rates, i_rates = [], [], []
         for _ in range(pairs):
-            m = time_updates(lambda: learner.update(data, learner.sample_indices(data)), n, 1, warmup=1)
+            m = time_updates(
+                lambda: learner.update(data, learner.sample_indices(data)), n, 1, warmup=1
+            )
             i = time_updates(lambda: iql.update(ds.sample_transition_batch(512)), n, 1, warmup=1)
             m_rates.append(m)
             i_rates.append(i)
             ratios.append(m / i)
-    return {"median_ratio": statistics.median(ratios), "ratios": ratios, "mqf_rates": m_rates, "iql_rates": i_rates}
+    return {
+        "median_ratio": statistics.median(ratios),
+        "ratios": ratios,
+        "mqf_rates": m_rates,
+        "iql_rates": i_rates,
+    }
 
 
 # --- time to a converged recommendation --------------------------------------------
@@ -325,8 +355,12 @@ def main() -> None:
         help="torch threads for every measurement (job engine uses 1)",
     )
     ap.add_argument("--budget", type=float, default=180.0, help="time cap (s) per convergence run")
-    ap.add_argument("--ablation-budget", type=float, default=90.0, help="time cap (s) per ablation run")
-    ap.add_argument("--converge-threads", default="2,1", help="torch threads of the convergence runs")
+    ap.add_argument(
+        "--ablation-budget", type=float, default=90.0, help="time cap (s) per ablation run"
+    )
+    ap.add_argument(
+        "--converge-threads", default="2,1", help="torch threads of the convergence runs"
+    )
     ap.add_argument("--skip-converge", action="store_true")
     ap.add_argument("--skip-throughput", action="store_true")
     args = ap.parse_args()
@@ -341,7 +375,7 @@ def main() -> None:
             "torch": torch.__version__,
             "python": platform.python_version(),
             "processor": platform.processor(),
-        }
+        },
     }
     t = time.perf_counter()
     eps, source = demo_episodes()
@@ -360,7 +394,10 @@ def main() -> None:
     if not args.skip_throughput:
         for label, over in (
             (PUB1, {**PUBLIC_SIZE, "replicates": 1}),
-            ("MQF 1 replicate, 3x256, batch 512, exact max", {**PUBLIC_SIZE, "replicates": 1, "max_method": "exact"}),
+            (
+                "MQF 1 replicate, 3x256, batch 512, exact max",
+                {**PUBLIC_SIZE, "replicates": 1, "max_method": "exact"},
+            ),
             (PUB5, dict(PUBLIC_SIZE)),
             (SHIP5, {}),
         ):
@@ -380,7 +417,11 @@ def main() -> None:
         # 2. machine limit
         mm = matmul_flops_per_s(512, 256, 10)
         lim = {"matmul_gflops": mm["mm"] / 1e9, "bmm10_gflops": mm["bmm"] / 1e9}
-        for label, key in (("1 replicate, 3x256", PUB1), ("5 replicates, 3x256", PUB5), ("5 replicates, shipped", SHIP5)):
+        for label, key in (
+            ("1 replicate, 3x256", PUB1),
+            ("5 replicates, 3x256", PUB5),
+            ("5 replicates, shipped", SHIP5),
+        ):
             cfg = MQFConfig.from_overrides({**base, **tp[key]["setting"]})
             achieved = tp[key]["updates_per_s"] * mqf_flops_per_update(cfg)
             lim[label] = {
@@ -398,12 +439,25 @@ def main() -> None:
         runs = []
         for cth in (int(x) for x in args.converge_threads.split(",")):
             for method in ("sampled", "exact", "in_support"):
-                label = f"shipped, {method}" + (" (default)" if method == MQFConfig().max_method else "")
+                label = f"shipped, {method}" + (
+                    " (default)" if method == MQFConfig().max_method else ""
+                )
                 runs.append((label, {"max_method": method, "torch_threads": cth}, args.budget))
         if not args.quick:
-            runs.append(("ablation: shipped, online weights", {"eval_weights": "online", "torch_threads": th},
-                         args.ablation_budget))
-            runs.append(("ablation: public code", {**PUBLIC_CODE, "torch_threads": th}, args.ablation_budget))
+            runs.append(
+                (
+                    "ablation: shipped, online weights",
+                    {"eval_weights": "online", "torch_threads": th},
+                    args.ablation_budget,
+                )
+            )
+            runs.append(
+                (
+                    "ablation: public code",
+                    {**PUBLIC_CODE, "torch_threads": th},
+                    args.ablation_budget,
+                )
+            )
         for label, over, budget in runs:
             r = time_to_recommendation(eps, over, budget)
             r["label"] = label
@@ -438,8 +492,10 @@ def main() -> None:
 
 def print_tables(r: dict) -> None:
     la, lb = r["load_avg_at_start"], r.get("load_avg_at_end")
-    print(f"\nload average at start {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}"
-          + (f", at end {lb[0]:.2f} {lb[1]:.2f} {lb[2]:.2f}" if lb else ""))
+    print(
+        f"\nload average at start {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}"
+        + (f", at end {lb[0]:.2f} {lb[1]:.2f} {lb[2]:.2f}" if lb else "")
+    )
     tp = r["throughput"]
     if tp:
         print(f"\n### MQF update throughput ({r['machine']['threads']} torch threads)\n")
@@ -452,8 +508,15 @@ def print_tables(r: dict) -> None:
         if isinstance(d3, str):
             print(f"| d3rlpy | {d3} | |")
         else:
-            for k in ("IQL_sample_update", "IQL_update_only", "DQN_sample_update", "DQN_update_only"):
-                print(f"| d3rlpy {d3['d3rlpy_version']} {k} (3x256 tanh, batch 512) | {d3[k]:.1f} | |")
+            for k in (
+                "IQL_sample_update",
+                "IQL_update_only",
+                "DQN_sample_update",
+                "DQN_update_only",
+            ):
+                print(
+                    f"| d3rlpy {d3['d3rlpy_version']} {k} (3x256 tanh, batch 512) | {d3[k]:.1f} | |"
+                )
             mqf = tp[PUB1]["updates_per_s"]
             print(
                 f"\nMQF (1 replicate, 3x256) / IQL: {mqf / d3['IQL_sample_update']:.2f}x with d3rlpy sampling, "
@@ -461,8 +524,10 @@ def print_tables(r: dict) -> None:
             )
             pr = d3.get("paired_ratio_mqf_over_iql")
             if pr:
-                print(f"MQF / IQL (sample+update) timed in alternating blocks: median {pr['median_ratio']:.2f}x, "
-                      f"per block {[round(x, 2) for x in pr['ratios']]}")
+                print(
+                    f"MQF / IQL (sample+update) timed in alternating blocks: median {pr['median_ratio']:.2f}x, "
+                    f"per block {[round(x, 2) for x in pr['ratios']]}"
+                )
         lim = r["machine_limit"]
         print(
             f"\n### Machine limit: dense matmul [512,256]x[256,256] = {lim['matmul_gflops']:.1f} GFLOP/s, "
@@ -472,11 +537,17 @@ def print_tables(r: dict) -> None:
         print("|---|---:|---:|---:|")
         for k, v in lim.items():
             if isinstance(v, dict):
-                print(f"| {k} | {v['update_gflops']:.1f} | {v['share_of_matmul']:.0%} | {v['share_of_bmm']:.0%} |")
+                print(
+                    f"| {k} | {v['update_gflops']:.1f} | {v['share_of_matmul']:.0%} | {v['share_of_bmm']:.0%} |"
+                )
     if r["time_to_recommendation"]:
-        print("\n### Time to a converged recommendation (demo patient, task vertical, 5 replicates)\n")
-        print("| run | threads | s to converged | s finish | steps | updates/s | stop | pair | confidence "
-              "| never recorded | load 1m |")
+        print(
+            "\n### Time to a converged recommendation (demo patient, task vertical, 5 replicates)\n"
+        )
+        print(
+            "| run | threads | s to converged | s finish | steps | updates/s | stop | pair | confidence "
+            "| never recorded | load 1m |"
+        )
         print("|---|---:|---:|---:|---:|---:|---|---|---:|---|---:|")
         for c in r["time_to_recommendation"]:
             print(

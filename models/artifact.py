@@ -64,7 +64,9 @@ def pack(manifest: dict[str, Any], tensors: dict[str, torch.Tensor]) -> bytes:
     weights = st_save({k: v.detach().contiguous().cpu() for k, v in sorted(tensors.items())})
     manifest = dict(manifest)
     manifest["tensors_sha256"] = hashlib.sha256(weights).hexdigest()
-    body = json.dumps(plain(manifest), allow_nan=False, sort_keys=True, separators=(",", ":")).encode()
+    body = json.dumps(
+        plain(manifest), allow_nan=False, sort_keys=True, separators=(",", ":")
+    ).encode()
     return _HEADER.pack(MAGIC, CONTAINER_VERSION, len(body)) + body + weights
 
 
@@ -76,20 +78,24 @@ def unpack(blob: bytes) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
         raise ArtifactError("artifact too short to be an exotune model")
     magic, version, n = _HEADER.unpack_from(blob, 0)
     if magic != MAGIC:
-        raise ArtifactError("not an exotune MQF artifact (bad magic; pickles and torch.save files are refused)")
+        raise ArtifactError(
+            "not an exotune MQF artifact (bad magic; pickles and torch.save files are refused)"
+        )
     if version != CONTAINER_VERSION:
         raise ArtifactError(f"unsupported container version {version}")
     if n > MAX_MANIFEST or _HEADER.size + n > len(blob):
         raise ArtifactError("truncated artifact: manifest length exceeds the blob")
     try:
-        manifest = json.loads(blob[_HEADER.size:_HEADER.size + n].decode("utf-8"))
+        manifest = json.loads(blob[_HEADER.size : _HEADER.size + n].decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise ArtifactError(f"manifest is not valid JSON: {e}") from None
     if not isinstance(manifest, dict):
         raise ArtifactError("manifest must be a JSON object")
-    weights = blob[_HEADER.size + n:]
+    weights = blob[_HEADER.size + n :]
     if manifest.get("tensors_sha256") != hashlib.sha256(weights).hexdigest():
-        raise ArtifactError("weights do not match the manifest's tensors_sha256 (tampered or truncated)")
+        raise ArtifactError(
+            "weights do not match the manifest's tensors_sha256 (tampered or truncated)"
+        )
     try:
         tensors = st_load(weights)
     except Exception as e:  # safetensors raises its own error type

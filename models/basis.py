@@ -60,7 +60,11 @@ def coefficient_weights(basis: str, order: int, scaling: bool = True) -> torch.T
 def raw_basis(basis: str, order: int, a: torch.Tensor) -> torch.Tensor:
     """phi(a) without the coefficient scaling: ``[..., K]``."""
     if basis == "polynomial":
-        return torch.stack([a**j for j in range(order + 1)], dim=-1) if order else torch.ones_like(a)[..., None]
+        return (
+            torch.stack([a**j for j in range(order + 1)], dim=-1)
+            if order
+            else torch.ones_like(a)[..., None]
+        )
     if basis == "legendre":
         ps = [torch.ones_like(a), a]
         for n in range(1, order):
@@ -115,14 +119,18 @@ def q_values(coeffs: torch.Tensor, phi: torch.Tensor) -> torch.Tensor:
     return coeffs @ phi.T
 
 
-def max_sampled(coeffs: torch.Tensor, basis: Basis, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def max_sampled(
+    coeffs: torch.Tensor, basis: Basis, actions: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Max over the given uniformly drawn actions ``[N]``: (values [..., B], argmax actions [..., B])."""
     q = q_values(coeffs, basis.phi(actions))
     v, i = q.max(dim=-1)
     return v, actions[i]
 
 
-def max_over(coeffs: torch.Tensor, basis: Basis, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def max_over(
+    coeffs: torch.Tensor, basis: Basis, actions: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Max over a finite action set (e.g. the thresholds present in the data)."""
     return max_sampled(coeffs, basis, actions)
 

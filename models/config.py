@@ -89,14 +89,18 @@ class MQFConfig:
 
     # --- Q-functional ------------------------------------------------------
     basis: str = "polynomial"  # basis family over the action: polynomial | legendre | fourier (public code MQF runs: polynomial)
-    order: int = 2  # basis order O; K = O+1 (polynomial/legendre, D=1) or 2O+1 (fourier) (public code)
+    order: int = (
+        2  # basis order O; K = O+1 (polynomial/legendre, D=1) or 2O+1 (fourier) (public code)
+    )
     coefficient_scaling: bool = True  # divide coefficient j by the squared norm of its exponent/frequency (1 for the constant) (public code)
     hidden_layers: int = 3  # hidden layers of each agent's coefficient network (public code)
     hidden_width: int = 64  # units per hidden layer (shipped: 64; public code: 256)
     activation: str = "tanh"  # hidden activation: tanh | relu (public code: tanh)
 
     # --- mixer -------------------------------------------------------------
-    mixer: str = "vdn"  # vdn (sum; paper found it sufficient) | qmix (monotonic hypernetwork mixer) (paper)
+    mixer: str = (
+        "vdn"  # vdn (sum; paper found it sufficient) | qmix (monotonic hypernetwork mixer) (paper)
+    )
     qmix_embed_dim: int = 32  # QMIX mixing-layer width (QMIX paper default)
     qmix_hyper_width: int = 64  # QMIX hypernetwork hidden width (QMIX paper default)
 
@@ -108,8 +112,12 @@ class MQFConfig:
     loss: str = "squared"  # squared (paper equation) | huber (public code)
     huber_delta: float = 1.0  # Huber transition point (PyTorch smooth_l1 default, public code)
     max_method: str = "exact"  # max over a': sampled (paper, public code) | exact (poly/legendre only; shipped) | in_support (ours)
-    n_action_samples: int = 1000  # N uniform actions for the sampled max and the conservative term (public code)
-    conservative_alpha: float = 0.0  # weight of the CQL-style term; 0 = off (ours, targets the paper's stated weakness)
+    n_action_samples: int = (
+        1000  # N uniform actions for the sampled max and the conservative term (public code)
+    )
+    conservative_alpha: float = (
+        0.0  # weight of the CQL-style term; 0 = off (ours, targets the paper's stated weakness)
+    )
     grad_clip: float = 0.0  # max global grad norm per replicate; 0 = off (ours)
     eval_weights: str = "target"  # weights the recommendation (watched for convergence), policy and stored model use: target (Polyak average) | online (public code) (ours)
 
@@ -117,8 +125,12 @@ class MQFConfig:
     reward: str = "paper"  # reward name in models.rewards.REWARDS (paper)
     reward_c: float = 10.0  # c in exp(-d/c), effort units; not given by the paper (ours)
     decision_interval: int = 1  # k: transition s_t -> s_{t+k}; every t is a source (ours)
-    task_onehot: bool = False  # append a task one-hot to the state of a combined model (ours; paper: none)
-    val_fraction: float = 0.2  # share of each recorded pair's episodes held out for evaluation (ours)
+    task_onehot: bool = (
+        False  # append a task one-hot to the state of a combined model (ours; paper: none)
+    )
+    val_fraction: float = (
+        0.2  # share of each recorded pair's episodes held out for evaluation (ours)
+    )
     angle_scale: float = 135.0  # state scaling: angle / angle_scale (ours, MyoPro elbow range)
     effort_scale: float = 100.0  # state scaling: effort / effort_scale (ours, effort 0-100)
 
@@ -126,16 +138,26 @@ class MQFConfig:
     max_steps: int = 20_000  # gradient steps at most (ours)
     eval_interval: int = 500  # evaluate the static recommendation every this many steps (ours)
     converge_window: int = 5  # consecutive evaluations that must agree (ours)
-    converge_tolerance: float = 1.0  # max threshold units any of them may differ from the latest (ours)
+    converge_tolerance: float = (
+        1.0  # max threshold units any of them may differ from the latest (ours)
+    )
     min_steps: int = 0  # never stop by convergence before this many steps (ours)
     log_interval: int = 100  # yield metrics every this many steps (ours)
     replicates: int = 5  # independently trained replicates for confidence (ours; spec: at least 5)
-    replicate_mode: str = "seed"  # seed (different init and batches) | bootstrap (also resample episodes) (ours)
+    replicate_mode: str = (
+        "seed"  # seed (different init and batches) | bootstrap (also resample episodes) (ours)
+    )
     grid_step: float = 1.0  # step of the recommendation grid, threshold units (spec)
-    confidence_radius: float = 2.0  # replicate agrees when its pair is within this Euclidean distance (spec)
+    confidence_radius: float = (
+        2.0  # replicate agrees when its pair is within this Euclidean distance (spec)
+    )
     alternatives: int = 3  # number of alternative pairs reported (spec)
-    alternative_min_distance: float = 5.0  # min Euclidean distance between recommended/alternatives (spec)
-    eval_max_states: int = 4096  # states used per task when evaluating the grid (subsampled, seeded) (ours)
+    alternative_min_distance: float = (
+        5.0  # min Euclidean distance between recommended/alternatives (spec)
+    )
+    eval_max_states: int = (
+        4096  # states used per task when evaluating the grid (subsampled, seeded) (ours)
+    )
 
     # --- execution ---------------------------------------------------------
     seed: int = 0  # one seed drives init, batches, splits and bootstrap (ours)
@@ -160,7 +182,9 @@ class MQFConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_overrides(cls, overrides: Mapping[str, Any] | None = None, *, base: MQFConfig | None = None) -> MQFConfig:
+    def from_overrides(
+        cls, overrides: Mapping[str, Any] | None = None, *, base: MQFConfig | None = None
+    ) -> MQFConfig:
         """A config with ``overrides`` applied on ``base`` (defaults when None).
 
         Values may be strings (coerced by field type).  Raises ConfigError
@@ -270,8 +294,11 @@ def _validate(c: MQFConfig) -> None:
     need("huber_delta", c.huber_delta > 0, "positive")
     need("max_method", c.max_method in MAX_METHODS, f"one of {MAX_METHODS}")
     if c.max_method == "exact" and c.basis == "fourier":
-        raise ConfigError("max_method", "exact maximum needs basis polynomial or legendre, not fourier; "
-                          "set max_method=sampled or max_method=in_support")
+        raise ConfigError(
+            "max_method",
+            "exact maximum needs basis polynomial or legendre, not fourier; "
+            "set max_method=sampled or max_method=in_support",
+        )
     need("n_action_samples", 2 <= c.n_action_samples <= 1_000_000, "an integer in [2, 1e6]")
     need("conservative_alpha", c.conservative_alpha >= 0, "non-negative")
     need("grad_clip", c.grad_clip >= 0, "non-negative (0 = off)")
@@ -313,4 +340,11 @@ def config_field_docs() -> dict[str, str]:
     return out
 
 
-__all__ = ["PUBLIC_CODE", "ConfigError", "MQFConfig", "coerce_value", "config_field_docs", "parse_set_args"]
+__all__ = [
+    "PUBLIC_CODE",
+    "ConfigError",
+    "MQFConfig",
+    "coerce_value",
+    "config_field_docs",
+    "parse_set_args",
+]

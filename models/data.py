@@ -59,7 +59,9 @@ class EpisodeArrays:
         self.triceps_effort = np.asarray(self.triceps_effort, dtype=np.float64).reshape(-1)
         n = len(self.angle_deg)
         if len(self.biceps_effort) != n or len(self.triceps_effort) != n:
-            raise ValueError(f"episode {self.episode_id!r}: angle and effort arrays differ in length")
+            raise ValueError(
+                f"episode {self.episode_id!r}: angle and effort arrays differ in length"
+            )
         for name in ("angle_deg", "biceps_effort", "triceps_effort"):
             if not np.all(np.isfinite(getattr(self, name))):
                 raise ValueError(f"episode {self.episode_id!r}: {name} has NaN or infinite values")
@@ -77,7 +79,13 @@ class EpisodeArrays:
         """SHA-256 of the numbers that matter for learning (not the id)."""
         h = hashlib.sha256()
         meta = json.dumps(
-            [str(self.task), self.biceps_threshold, self.triceps_threshold, self.biceps_gain, self.triceps_gain]
+            [
+                str(self.task),
+                self.biceps_threshold,
+                self.triceps_threshold,
+                self.biceps_gain,
+                self.triceps_gain,
+            ]
         )
         h.update(meta.encode())
         for a in (self.angle_deg, self.biceps_effort, self.triceps_effort):
@@ -99,15 +107,22 @@ class Scaling:
     def state_dim(self) -> int:
         return 3 + len(self.tasks)
 
-    def scale_states(self, angle: np.ndarray, e_b: np.ndarray, e_t: np.ndarray, task: str | None = None) -> np.ndarray:
-        cols = [np.asarray(angle, np.float64) / self.angle_scale, np.asarray(e_b, np.float64) / self.effort_scale,
-                np.asarray(e_t, np.float64) / self.effort_scale]
+    def scale_states(
+        self, angle: np.ndarray, e_b: np.ndarray, e_t: np.ndarray, task: str | None = None
+    ) -> np.ndarray:
+        cols = [
+            np.asarray(angle, np.float64) / self.angle_scale,
+            np.asarray(e_b, np.float64) / self.effort_scale,
+            np.asarray(e_t, np.float64) / self.effort_scale,
+        ]
         n = len(cols[0])
         if self.tasks:
             onehot = np.zeros((n, len(self.tasks)))
             if task is not None:
                 if task not in self.tasks:
-                    raise ValueError(f"task {task!r} not among the model's tasks {list(self.tasks)}")
+                    raise ValueError(
+                        f"task {task!r} not among the model's tasks {list(self.tasks)}"
+                    )
                 onehot[:, self.tasks.index(task)] = 1.0
             cols.extend(onehot.T)
         return np.stack(cols, axis=1).astype(np.float32)
@@ -133,17 +148,28 @@ class Scaling:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Scaling:
-        return cls(float(d["angle_scale"]), float(d["effort_scale"]), tuple(map(float, d["biceps_range"])),  # type: ignore[arg-type]
-                   tuple(map(float, d["triceps_range"])), tuple(str(t) for t in d.get("tasks", ())))  # type: ignore[arg-type]
+        return cls(
+            float(d["angle_scale"]),
+            float(d["effort_scale"]),
+            tuple(map(float, d["biceps_range"])),  # type: ignore[arg-type]
+            tuple(map(float, d["triceps_range"])),
+            tuple(str(t) for t in d.get("tasks", ())),
+        )  # type: ignore[arg-type]
 
 
-def make_scaling(episodes: list[EpisodeArrays], config: MQFConfig, tasks: tuple[str, ...] = ()) -> Scaling:
+def make_scaling(
+    episodes: list[EpisodeArrays], config: MQFConfig, tasks: tuple[str, ...] = ()
+) -> Scaling:
     """Trained range = span of the thresholds present; clear error if degenerate."""
     if not episodes:
-        raise EmptyDatasetError("no episodes given: record at least two episodes with different thresholds")
+        raise EmptyDatasetError(
+            "no episodes given: record at least two episodes with different thresholds"
+        )
     rng = {}
-    for name, values in (("biceps", [e.biceps_threshold for e in episodes]),
-                         ("triceps", [e.triceps_threshold for e in episodes])):
+    for name, values in (
+        ("biceps", [e.biceps_threshold for e in episodes]),
+        ("triceps", [e.triceps_threshold for e in episodes]),
+    ):
         distinct = sorted(set(values))
         if len(distinct) < 2:
             got = f"only {distinct[0]:g}" if distinct else "none"
@@ -152,8 +178,13 @@ def make_scaling(episodes: list[EpisodeArrays], config: MQFConfig, tasks: tuple[
                 f"two or more {name} threshold values (e.g. 20 and 50) so the model has a range to learn over"
             )
         rng[name] = (float(distinct[0]), float(distinct[-1]))
-    return Scaling(config.angle_scale, config.effort_scale, rng["biceps"], rng["triceps"],
-                   tasks if config.task_onehot else ())
+    return Scaling(
+        config.angle_scale,
+        config.effort_scale,
+        rng["biceps"],
+        rng["triceps"],
+        tasks if config.task_onehot else (),
+    )
 
 
 @dataclass
@@ -173,15 +204,26 @@ class TransitionSet:
 
     def subset(self, episode_positions: np.ndarray) -> TransitionSet:
         keep = np.isin(self.episode_index, episode_positions)
-        return TransitionSet(self.states[keep], self.actions[keep], self.rewards[keep], self.next_states[keep],
-                             self.episode_index[keep], self.timeouts[keep], self.episodes)
+        return TransitionSet(
+            self.states[keep],
+            self.actions[keep],
+            self.rewards[keep],
+            self.next_states[keep],
+            self.episode_index[keep],
+            self.timeouts[keep],
+            self.episodes,
+        )
 
 
 def reward_spec(config: MQFConfig) -> RewardSpec:
-    return RewardSpec(config.reward, {"c": float(config.reward_c)} if config.reward == "paper" else {})
+    return RewardSpec(
+        config.reward, {"c": float(config.reward_c)} if config.reward == "paper" else {}
+    )
 
 
-def build_transitions(episodes: list[EpisodeArrays], scaling: Scaling, config: MQFConfig) -> TransitionSet:
+def build_transitions(
+    episodes: list[EpisodeArrays], scaling: Scaling, config: MQFConfig
+) -> TransitionSet:
     """All joint transitions of ``episodes`` (see the module docstring for the rules)."""
     k = config.decision_interval
     spec = reward_spec(config)
@@ -193,11 +235,20 @@ def build_transitions(episodes: list[EpisodeArrays], scaling: Scaling, config: M
         task = ep.task if scaling.tasks else None
         s_all = scaling.scale_states(ep.angle_deg, ep.biceps_effort, ep.triceps_effort, task)
         src = np.arange(0, n - k)
-        r_b, r_t = spec.agent_rewards(ep.angle_deg[src], ep.biceps_effort[src], ep.triceps_effort[src],
-                                      ep.biceps_threshold, ep.triceps_threshold)
+        r_b, r_t = spec.agent_rewards(
+            ep.angle_deg[src],
+            ep.biceps_effort[src],
+            ep.triceps_effort[src],
+            ep.biceps_threshold,
+            ep.triceps_threshold,
+        )
         parts["s"].append(s_all[src])
         parts["s2"].append(s_all[src + k])
-        parts["a"].append(np.repeat(scaling.scale_actions(ep.biceps_threshold, ep.triceps_threshold)[None], len(src), 0))
+        parts["a"].append(
+            np.repeat(
+                scaling.scale_actions(ep.biceps_threshold, ep.triceps_threshold)[None], len(src), 0
+            )
+        )
         parts["r"].append(np.stack([r_b, r_t], 1).astype(np.float32))
         parts["ep"].append(np.full(len(src), pos, np.int64))
         to = np.zeros(len(src), bool)
@@ -206,10 +257,14 @@ def build_transitions(episodes: list[EpisodeArrays], scaling: Scaling, config: M
     if not parts["s"]:
         raise EmptyDatasetError(f"no episode has more than decision_interval={k} samples")
     cat = {n: np.concatenate(v) for n, v in parts.items()}
-    return TransitionSet(cat["s"], cat["a"], cat["r"], cat["s2"], cat["ep"], cat["to"], list(episodes))
+    return TransitionSet(
+        cat["s"], cat["a"], cat["r"], cat["s2"], cat["ep"], cat["to"], list(episodes)
+    )
 
 
-def split_episodes(episodes: list[EpisodeArrays], val_fraction: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def split_episodes(
+    episodes: list[EpisodeArrays], val_fraction: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
     """Episode positions (train, val), stratified by recorded pair.
 
     Each pair with n episodes gives round(val_fraction * n) to validation but
@@ -228,13 +283,25 @@ def split_episodes(episodes: list[EpisodeArrays], val_fraction: float, rng: np.r
     return np.array(sorted(train), np.int64), np.array(sorted(val), np.int64)
 
 
-def dataset_fingerprint(episodes: list[EpisodeArrays], train_pos: np.ndarray | None = None,
-                        val_pos: np.ndarray | None = None) -> dict[str, Any]:
+def dataset_fingerprint(
+    episodes: list[EpisodeArrays],
+    train_pos: np.ndarray | None = None,
+    val_pos: np.ndarray | None = None,
+) -> dict[str, Any]:
     """Which episodes a model saw: ids, content hashes, split, and one overall hash."""
-    items = [{"episode_id": ep.episode_id if isinstance(ep.episode_id, int) else str(ep.episode_id),
-              "task": str(ep.task), "pair": [ep.biceps_threshold, ep.triceps_threshold],
-              "n_samples": int(len(ep)), "sha256": ep.content_hash()} for ep in episodes]
-    overall = hashlib.sha256(json.dumps([[i["episode_id"], i["sha256"]] for i in items]).encode()).hexdigest()
+    items = [
+        {
+            "episode_id": ep.episode_id if isinstance(ep.episode_id, int) else str(ep.episode_id),
+            "task": str(ep.task),
+            "pair": [ep.biceps_threshold, ep.triceps_threshold],
+            "n_samples": int(len(ep)),
+            "sha256": ep.content_hash(),
+        }
+        for ep in episodes
+    ]
+    overall = hashlib.sha256(
+        json.dumps([[i["episode_id"], i["sha256"]] for i in items]).encode()
+    ).hexdigest()
     out: dict[str, Any] = {"sha256": overall, "n_episodes": len(items), "episodes": items}
     if train_pos is not None:
         out["train_episode_ids"] = [items[i]["episode_id"] for i in train_pos]
@@ -259,7 +326,9 @@ class ModelPlan:
 def plan_models(episodes: list[EpisodeArrays]) -> list[ModelPlan]:
     """One model per task, plus a combined model over all tasks when there are two or more."""
     tasks = sorted({str(e.task) for e in episodes})
-    plans = [ModelPlan(t, tuple(e.episode_id for e in episodes if str(e.task) == t), (t,)) for t in tasks]
+    plans = [
+        ModelPlan(t, tuple(e.episode_id for e in episodes if str(e.task) == t), (t,)) for t in tasks
+    ]
     if len(tasks) >= 2:
         plans.append(ModelPlan(None, tuple(e.episode_id for e in episodes), tuple(tasks)))
     return plans

@@ -85,8 +85,14 @@ def compute_agent_q(coeffs: torch.Tensor, basis: Basis, actions: torch.Tensor) -
     return (coeffs * phi).sum(-1)
 
 
-def compute_next_max(coeffs: torch.Tensor, basis: Basis, method: str, *, samples: torch.Tensor | None = None,
-                     support: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+def compute_next_max(
+    coeffs: torch.Tensor,
+    basis: Basis,
+    method: str,
+    *,
+    samples: torch.Tensor | None = None,
+    support: tuple[torch.Tensor, torch.Tensor] | None = None,
+) -> torch.Tensor:
     """max_a Q_i(s', a) per agent: ``[R, 2, B, K] -> [R, 2, B]``.
 
     sampled: one product ``coeffs @ Phi(samples)^T`` for the whole batch;
@@ -99,24 +105,32 @@ def compute_next_max(coeffs: torch.Tensor, basis: Basis, method: str, *, samples
         return max_exact(coeffs, basis)[0]
     if method == "in_support":
         assert support is not None
-        return torch.stack([(coeffs[:, i] @ basis.phi(support[i]).T).amax(-1) for i in (0, 1)], dim=1)
+        return torch.stack(
+            [(coeffs[:, i] @ basis.phi(support[i]).T).amax(-1) for i in (0, 1)], dim=1
+        )
     raise ValueError(f"unknown max method {method!r}")
 
 
-def compute_target(rewards: torch.Tensor, next_total: torch.Tensor | None, gamma: float) -> torch.Tensor:
+def compute_target(
+    rewards: torch.Tensor, next_total: torch.Tensor | None, gamma: float
+) -> torch.Tensor:
     """y = sum_i r^i + gamma * max Q_total(s'); time-outs bootstrap, so there is no done mask."""
     y = rewards.sum(-1)
     return y if next_total is None else y + gamma * next_total
 
 
-def compute_td_loss(q_total: torch.Tensor, y: torch.Tensor, loss: str, delta: float) -> torch.Tensor:
+def compute_td_loss(
+    q_total: torch.Tensor, y: torch.Tensor, loss: str, delta: float
+) -> torch.Tensor:
     """Per-replicate TD loss ``[R]``: mean over the batch of squared (paper) or Huber (public code) error."""
     if loss == "squared":
         return ((q_total - y) ** 2).mean(-1)
     return F.huber_loss(q_total, y, reduction="none", delta=delta).mean(-1)
 
 
-def compute_conservative(coeffs: torch.Tensor, basis: Basis, samples: torch.Tensor, q_data: torch.Tensor) -> torch.Tensor:
+def compute_conservative(
+    coeffs: torch.Tensor, basis: Basis, samples: torch.Tensor, q_data: torch.Tensor
+) -> torch.Tensor:
     """Per-replicate ``sum_i mean_B [logsumexp_a Q_i(s, a) - log N - Q_i(s, a_data)]`` ``[R]``.
 
     Pushes down Q at unrecorded actions relative to the recorded one (CQL(H)
@@ -143,11 +157,17 @@ class TrainData:
     support: tuple[torch.Tensor, torch.Tensor]  # scaled thresholds present, per agent
 
 
-def make_train_data(ts: TransitionSet, train_pos: np.ndarray, config: MQFConfig, np_rng: np.random.Generator) -> TrainData:
+def make_train_data(
+    ts: TransitionSet, train_pos: np.ndarray, config: MQFConfig, np_rng: np.random.Generator
+) -> TrainData:
     """Pools: all training transitions for every replicate (seed mode) or a bootstrap resample of episodes."""
     r = config.replicates
     by_ep = {int(p): np.flatnonzero(ts.episode_index == p) for p in train_pos}
-    all_idx = np.concatenate([by_ep[int(p)] for p in train_pos]) if len(train_pos) else np.zeros(0, np.int64)
+    all_idx = (
+        np.concatenate([by_ep[int(p)] for p in train_pos])
+        if len(train_pos)
+        else np.zeros(0, np.int64)
+    )
     if len(all_idx) == 0:
         raise ValueError("no training transitions")
     pools = []
@@ -163,21 +183,33 @@ def make_train_data(ts: TransitionSet, train_pos: np.ndarray, config: MQFConfig,
         padded[i, : len(p)] = p
     train_actions = ts.actions[all_idx]
     support = tuple(torch.from_numpy(np.unique(train_actions[:, i])).float() for i in (0, 1))
-    return TrainData(torch.from_numpy(ts.states), torch.from_numpy(ts.actions), torch.from_numpy(ts.rewards),
-                     torch.from_numpy(ts.next_states), torch.from_numpy(padded),
-                     torch.tensor([len(p) for p in pools], dtype=torch.int64), support)  # type: ignore[arg-type]
+    return TrainData(
+        torch.from_numpy(ts.states),
+        torch.from_numpy(ts.actions),
+        torch.from_numpy(ts.rewards),
+        torch.from_numpy(ts.next_states),
+        torch.from_numpy(padded),
+        torch.tensor([len(p) for p in pools], dtype=torch.int64),
+        support,
+    )  # type: ignore[arg-type]
 
 
 def init_params(config: MQFConfig, state_dim: int, gen: torch.Generator) -> Params:
-    p = networks.init_coefficient_nets(config.replicates, state_dim, config.n_basis, config.hidden_layers,
-                                       config.hidden_width, gen)
+    p = networks.init_coefficient_nets(
+        config.replicates, state_dim, config.n_basis, config.hidden_layers, config.hidden_width, gen
+    )
     if config.mixer == "qmix":
-        p.update(networks.init_qmix(config.replicates, state_dim, config.qmix_embed_dim, config.qmix_hyper_width, gen))
+        p.update(
+            networks.init_qmix(
+                config.replicates, state_dim, config.qmix_embed_dim, config.qmix_hyper_width, gen
+            )
+        )
     return p
 
 
-def q_total_of(config: MQFConfig, basis: Basis, params: Params, states: torch.Tensor, actions: torch.Tensor
-               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def q_total_of(
+    config: MQFConfig, basis: Basis, params: Params, states: torch.Tensor, actions: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """(Q_total [R, B], agent Q [R, 2, B], coefficients [R, 2, B, K]) for states [R, B, S], actions [R, B, 2]."""
     coeffs = networks.coefficients(params, states, config.activation)
     q = compute_agent_q(coeffs, basis, actions)
@@ -191,10 +223,14 @@ class MQFLearner:
         self.config = config
         self.basis = Basis(config.basis, config.order, config.coefficient_scaling)
         self.gen = gen
-        self.params = {k: v.requires_grad_(True) for k, v in init_params(config, state_dim, gen).items()}
+        self.params = {
+            k: v.requires_grad_(True) for k, v in init_params(config, state_dim, gen).items()
+        }
         self.target = {k: v.detach().clone() for k, v in self.params.items()}
         self.names = sorted(self.params)
-        self.optim = torch.optim.Adam([self.params[n] for n in self.names], lr=config.lr, foreach=True)
+        self.optim = torch.optim.Adam(
+            [self.params[n] for n in self.names], lr=config.lr, foreach=True
+        )
         self.step = 0
 
     # one gradient step on the batch idx [R, B] ------------------------------
@@ -202,13 +238,17 @@ class MQFLearner:
         c = self.config
         s, a, r, s2 = data.states[idx], data.actions[idx], data.rewards[idx], data.next_states[idx]
         need_samples = c.max_method == "sampled" or c.conservative_alpha > 0
-        samples = torch.rand(c.n_action_samples, generator=self.gen) * 2.0 - 1.0 if need_samples else None
+        samples = (
+            torch.rand(c.n_action_samples, generator=self.gen) * 2.0 - 1.0 if need_samples else None
+        )
 
         with torch.no_grad():
             next_total = None
             if c.gamma > 0:  # with gamma = 0 the target is the reward; skip the target forward
                 coeffs2 = networks.coefficients(self.target, s2, c.activation)
-                next_max = compute_next_max(coeffs2, self.basis, c.max_method, samples=samples, support=data.support)
+                next_max = compute_next_max(
+                    coeffs2, self.basis, c.max_method, samples=samples, support=data.support
+                )
                 next_total = networks.mix(c.mixer, self.target, next_max, s2)
             y = compute_target(r, next_total, c.gamma)
 
@@ -227,7 +267,9 @@ class MQFLearner:
             self._clip_per_replicate(c.grad_clip)
         self.optim.step()
         with torch.no_grad():  # soft target update after every gradient step
-            torch._foreach_lerp_([self.target[n] for n in self.names], [self.params[n] for n in self.names], c.tau)
+            torch._foreach_lerp_(
+                [self.target[n] for n in self.names], [self.params[n] for n in self.names], c.tau
+            )
         self.step += 1
         out = {"td": td.detach(), "q": q_total.detach().mean(-1), "y": y.mean(-1)}
         if cons is not None:
@@ -269,7 +311,9 @@ class MQFLearner:
         return self.state_dict()
 
 
-def greedy_stats(config: MQFConfig, basis: Basis, params: Params, states: torch.Tensor, scaling: Scaling) -> dict[str, float]:
+def greedy_stats(
+    config: MQFConfig, basis: Basis, params: Params, states: torch.Tensor, scaling: Scaling
+) -> dict[str, float]:
     """Mean/std of the greedy thresholds (device units, all replicates) on a batch of states [R, B, S]."""
     with torch.no_grad():
         coeffs = networks.coefficients(params, states, config.activation)
@@ -294,9 +338,13 @@ def converged(history: list[dict[str, tuple[float, float]]], window: int, tol: f
     return True
 
 
-def iter_train(learner: MQFLearner, data: TrainData, scaling: Scaling,
-               evaluate_recommendation: Callable[[Params], dict[str, tuple[float, float]]],
-               should_stop: Callable[[], bool] | None = None) -> Iterator[tuple[int, dict[str, Any]]]:
+def iter_train(
+    learner: MQFLearner,
+    data: TrainData,
+    scaling: Scaling,
+    evaluate_recommendation: Callable[[Params], dict[str, tuple[float, float]]],
+    should_stop: Callable[[], bool] | None = None,
+) -> Iterator[tuple[int, dict[str, Any]]]:
     """Training loop as a generator of ``(step, metrics)``.
 
     Yields every ``log_interval`` steps, after every recommendation
@@ -333,7 +381,9 @@ def iter_train(learner: MQFLearner, data: TrainData, scaling: Scaling,
         if do_eval:
             rec = evaluate_recommendation(learner.eval_params())
             history.append(rec)
-            is_converged = step >= c.min_steps and converged(history, c.converge_window, c.converge_tolerance)
+            is_converged = step >= c.min_steps and converged(
+                history, c.converge_window, c.converge_tolerance
+            )
         if do_log:
             now = time.perf_counter()
             metrics = {
@@ -349,7 +399,11 @@ def iter_train(learner: MQFLearner, data: TrainData, scaling: Scaling,
             }
             if "conservative" in acc:
                 metrics["losses/conservative"] = float((acc["conservative"] / n_acc).mean())
-            metrics.update(greedy_stats(c, learner.basis, learner.eval_params(), data.states[last_idx], scaling))
+            metrics.update(
+                greedy_stats(
+                    c, learner.basis, learner.eval_params(), data.states[last_idx], scaling
+                )
+            )
             if history:
                 for task, (tb, tt) in history[-1].items():
                     metrics[f"recommendation/{task}/biceps"] = float(tb)
@@ -363,8 +417,17 @@ def iter_train(learner: MQFLearner, data: TrainData, scaling: Scaling,
         if is_converged:
             break
     final = dict(metrics)
-    final.update({"done": True, "converged": is_converged, "stop_reason": stop_reason,
-                  "progress/step": learner.step, "progress/max_steps": c.max_steps,
-                  "time/elapsed_s": time.perf_counter() - t0,
-                  "recommendation/history": [{t: [float(x) for x in p] for t, p in h.items()} for h in history]})
+    final.update(
+        {
+            "done": True,
+            "converged": is_converged,
+            "stop_reason": stop_reason,
+            "progress/step": learner.step,
+            "progress/max_steps": c.max_steps,
+            "time/elapsed_s": time.perf_counter() - t0,
+            "recommendation/history": [
+                {t: [float(x) for x in p] for t, p in h.items()} for h in history
+            ],
+        }
+    )
     yield learner.step, final

@@ -32,7 +32,9 @@ def _uniform(shape: tuple[int, ...], bound: float, gen: torch.Generator) -> torc
     return (torch.rand(shape, generator=gen) * 2.0 - 1.0) * bound
 
 
-def init_linear(params: Params, name: str, groups: int, fan_in: int, fan_out: int, gen: torch.Generator) -> None:
+def init_linear(
+    params: Params, name: str, groups: int, fan_in: int, fan_out: int, gen: torch.Generator
+) -> None:
     bound = 1.0 / math.sqrt(fan_in)
     params[f"{name}.W"] = _uniform((groups, fan_in, fan_out), bound, gen)
     params[f"{name}.b"] = _uniform((groups, 1, fan_out), bound, gen)
@@ -43,8 +45,14 @@ def linear(params: Params, name: str, x: torch.Tensor) -> torch.Tensor:
     return torch.baddbmm(params[f"{name}.b"], x, params[f"{name}.W"])
 
 
-def init_coefficient_nets(replicates: int, state_dim: int, k: int, hidden_layers: int, hidden_width: int,
-                          gen: torch.Generator) -> Params:
+def init_coefficient_nets(
+    replicates: int,
+    state_dim: int,
+    k: int,
+    hidden_layers: int,
+    hidden_width: int,
+    gen: torch.Generator,
+) -> Params:
     """Per-agent coefficient networks C_i(s), stacked over G = 2R groups."""
     params: Params = {}
     sizes = [state_dim] + [hidden_width] * hidden_layers + [k]
@@ -77,7 +85,9 @@ def coefficients(params: Params, states: torch.Tensor, activation: str = "tanh")
 # --- mixers ------------------------------------------------------------------
 
 
-def init_qmix(replicates: int, state_dim: int, embed: int, hyper: int, gen: torch.Generator) -> Params:
+def init_qmix(
+    replicates: int, state_dim: int, embed: int, hyper: int, gen: torch.Generator
+) -> Params:
     """QMIX hypernetworks (Rashid et al. 2018): mixing weights are functions of the state."""
     p: Params = {}
     init_linear(p, "mix.w1a", replicates, state_dim, hyper, gen)
@@ -98,7 +108,11 @@ def mix_vdn(agent_q: torch.Tensor) -> torch.Tensor:
 def qmix_weights(params: Params, states: torch.Tensor) -> tuple[torch.Tensor, ...]:
     """Hypernetwork outputs for states ``[R, B, S]``: |W1| [R, B, 2, E], b1 [R, B, E], |W2| [R, B, E], V [R, B]."""
     r, b, _ = states.shape
-    w1 = linear(params, "mix.w1b", torch.relu(linear(params, "mix.w1a", states))).abs().reshape(r, b, N_AGENTS, -1)
+    w1 = (
+        linear(params, "mix.w1b", torch.relu(linear(params, "mix.w1a", states)))
+        .abs()
+        .reshape(r, b, N_AGENTS, -1)
+    )
     b1 = linear(params, "mix.b1", states)
     w2 = linear(params, "mix.w2b", torch.relu(linear(params, "mix.w2a", states))).abs()
     v = linear(params, "mix.vb", torch.relu(linear(params, "mix.va", states)))[..., 0]
@@ -131,8 +145,15 @@ def expected_shapes(config, state_dim: int) -> dict[str, tuple[int, ...]]:  # no
         out[f"coef.{layer}.W"], out[f"coef.{layer}.b"] = (g, fi, fo), (g, 1, fo)
     if config.mixer == "qmix":
         e, h = config.qmix_embed_dim, config.qmix_hyper_width
-        for name, fi, fo in (("w1a", state_dim, h), ("w1b", h, N_AGENTS * e), ("b1", state_dim, e),
-                             ("w2a", state_dim, h), ("w2b", h, e), ("va", state_dim, e), ("vb", e, 1)):
+        for name, fi, fo in (
+            ("w1a", state_dim, h),
+            ("w1b", h, N_AGENTS * e),
+            ("b1", state_dim, e),
+            ("w2a", state_dim, h),
+            ("w2b", h, e),
+            ("va", state_dim, e),
+            ("vb", e, 1),
+        ):
             out[f"mix.{name}.W"], out[f"mix.{name}.b"] = (r, fi, fo), (r, 1, fo)
     return out
 
@@ -141,8 +162,12 @@ def init_params_shapes_check(config, state_dim: int, tensors: Params) -> None:  
     """Raise ValueError unless ``tensors`` has exactly the float32 parameters the config implies."""
     exp = expected_shapes(config, state_dim)
     if set(exp) != set(tensors):
-        raise ValueError(f"weights do not match the config: expected {sorted(exp)}, got {sorted(tensors)}")
+        raise ValueError(
+            f"weights do not match the config: expected {sorted(exp)}, got {sorted(tensors)}"
+        )
     for name, shape in exp.items():
         t = tensors[name]
         if tuple(t.shape) != shape or t.dtype != torch.float32:
-            raise ValueError(f"weight {name}: expected float32 {shape}, got {t.dtype} {tuple(t.shape)}")
+            raise ValueError(
+                f"weight {name}: expected float32 {shape}, got {t.dtype} {tuple(t.shape)}"
+            )

@@ -40,8 +40,15 @@ def threshold_grid(lo: float, hi: float, step: float) -> np.ndarray:
     return lo + step * np.arange(n + 1)
 
 
-def grid_values(config: MQFConfig, basis: Basis, params: Params, states: torch.Tensor, scaling: Scaling,
-                grid_b: np.ndarray, grid_t: np.ndarray) -> np.ndarray:
+def grid_values(
+    config: MQFConfig,
+    basis: Basis,
+    params: Params,
+    states: torch.Tensor,
+    scaling: Scaling,
+    grid_b: np.ndarray,
+    grid_t: np.ndarray,
+) -> np.ndarray:
     """Mean over ``states [n, S]`` of Q_total(s, (b, t)) for every replicate and grid pair: ``[R, nb, nt]``."""
     r = config.replicates
     ab = torch.from_numpy(scaling.scale_actions(grid_b, scaling.biceps_range[0])[:, 0].copy())
@@ -63,8 +70,11 @@ def grid_values(config: MQFConfig, basis: Basis, params: Params, states: torch.T
         for i in range(0, n, CHUNK_STATES):
             sl = slice(i, i + CHUNK_STATES)
             # hidden[r, m, b, t, e] = elu(Q_b * |W1_b| + Q_t * |W1_t| + b1), all grid pairs at once
-            hidden = F.elu(qb[:, sl, :, None, None] * w1[:, sl, None, None, 0, :]
-                           + qt[:, sl, None, :, None] * w1[:, sl, None, None, 1, :] + b1[:, sl, None, None, :])
+            hidden = F.elu(
+                qb[:, sl, :, None, None] * w1[:, sl, None, None, 0, :]
+                + qt[:, sl, None, :, None] * w1[:, sl, None, None, 1, :]
+                + b1[:, sl, None, None, :]
+            )
             q_tot = (hidden * w2[:, sl, None, None, :]).sum(-1) + v[:, sl, None, None]
             total += q_tot.sum(1).double()
         return (total / n).numpy()
@@ -83,12 +93,21 @@ def data_support(pair: tuple[float, float], episodes: list[EpisodeArrays]) -> di
     d = [math.hypot(pair[0] - p[0], pair[1] - p[1]) for p in recorded]
     j = int(np.argmin(d))
     near = recorded[j]
-    return {"nearest_recorded": [float(near[0]), float(near[1])], "distance": float(d[j]),
-            "episodes_at_nearest": int(counts[near]), "never_recorded": bool(d[j] > 1e-9)}
+    return {
+        "nearest_recorded": [float(near[0]), float(near[1])],
+        "distance": float(d[j]),
+        "episodes_at_nearest": int(counts[near]),
+        "never_recorded": bool(d[j] > 1e-9),
+    }
 
 
-def recommend_from_values(values: np.ndarray, grid_b: np.ndarray, grid_t: np.ndarray, config: MQFConfig,
-                          episodes: list[EpisodeArrays]) -> dict[str, Any]:
+def recommend_from_values(
+    values: np.ndarray,
+    grid_b: np.ndarray,
+    grid_t: np.ndarray,
+    config: MQFConfig,
+    episodes: list[EpisodeArrays],
+) -> dict[str, Any]:
     """Static recommendation, confidence, support and alternatives from ``values [R, nb, nt]``."""
     ens = values.mean(axis=0)
     ib, it = np.unravel_index(int(np.argmax(ens)), ens.shape)
@@ -97,7 +116,10 @@ def recommend_from_values(values: np.ndarray, grid_b: np.ndarray, grid_t: np.nda
     for r in range(values.shape[0]):
         jb, jt = np.unravel_index(int(np.argmax(values[r])), ens.shape)
         rep_pairs.append([float(grid_b[jb]), float(grid_t[jt])])
-    agree = [math.hypot(p[0] - best[0], p[1] - best[1]) <= config.confidence_radius + 1e-9 for p in rep_pairs]
+    agree = [
+        math.hypot(p[0] - best[0], p[1] - best[1]) <= config.confidence_radius + 1e-9
+        for p in rep_pairs
+    ]
     order = np.argsort(-ens, axis=None, kind="stable")
     chosen: list[tuple[float, float]] = [best]
     alts: list[dict[str, Any]] = []
@@ -106,18 +128,29 @@ def recommend_from_values(values: np.ndarray, grid_b: np.ndarray, grid_t: np.nda
             break
         jb, jt = np.unravel_index(int(flat), ens.shape)
         cand = (float(grid_b[jb]), float(grid_t[jt]))
-        if all(math.hypot(cand[0] - c[0], cand[1] - c[1]) >= config.alternative_min_distance - 1e-9 for c in chosen):
+        if all(
+            math.hypot(cand[0] - c[0], cand[1] - c[1]) >= config.alternative_min_distance - 1e-9
+            for c in chosen
+        ):
             chosen.append(cand)
-            alts.append({"biceps_threshold": cand[0], "triceps_threshold": cand[1], "value": float(ens[jb, jt]),
-                         "support": data_support(cand, episodes)})
+            alts.append(
+                {
+                    "biceps_threshold": cand[0],
+                    "triceps_threshold": cand[1],
+                    "value": float(ens[jb, jt]),
+                    "support": data_support(cand, episodes),
+                }
+            )
     return {
         "biceps_threshold": best[0],
         "triceps_threshold": best[1],
         "value": float(ens[ib, it]),
         "value_definition": "mean over the task's recorded states of Q_total(s, pair), replicate average",
         "confidence": float(np.mean(agree)),
-        "confidence_definition": (f"share of {values.shape[0]} replicates whose own best pair lies within "
-                                  f"{config.confidence_radius:g} threshold units (Euclidean) of this pair"),
+        "confidence_definition": (
+            f"share of {values.shape[0]} replicates whose own best pair lies within "
+            f"{config.confidence_radius:g} threshold units (Euclidean) of this pair"
+        ),
         "replicate_pairs": rep_pairs,
         "support": data_support(best, episodes),
         "alternatives": alts,
@@ -125,7 +158,9 @@ def recommend_from_values(values: np.ndarray, grid_b: np.ndarray, grid_t: np.nda
     }
 
 
-def policy_thresholds(config: MQFConfig, basis: Basis, params: Params, scaling: Scaling, states: torch.Tensor) -> np.ndarray:
+def policy_thresholds(
+    config: MQFConfig, basis: Basis, params: Params, scaling: Scaling, states: torch.Tensor
+) -> np.ndarray:
     """Dynamic policy ``th_i(s) = argmax_a Q_i(s, a)`` (replicate-averaged Q_i) in device units: ``[n, 2]``."""
     with torch.no_grad():
         x = states[None].expand(config.replicates, *states.shape)
@@ -146,14 +181,23 @@ def _discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
     return out
 
 
-def offline_evaluation(config: MQFConfig, basis: Basis, params: Params, ts: TransitionSet, positions: np.ndarray,
-                       held_out: bool) -> dict[str, Any]:
+def offline_evaluation(
+    config: MQFConfig,
+    basis: Basis,
+    params: Params,
+    ts: TransitionSet,
+    positions: np.ndarray,
+    held_out: bool,
+) -> dict[str, Any]:
     """d3rlpy-style evaluators on the transitions of ``positions`` (episode positions)."""
     sub = ts.subset(positions)
     method = (
         "Offline evaluation only: no new sessions were run. "
-        + (f"Scores use {len(positions)} held-out episodes the model never trained on. " if held_out else
-           "There were too few episodes to hold any out, so scores use the training episodes and are optimistic. ")
+        + (
+            f"Scores use {len(positions)} held-out episodes the model never trained on. "
+            if held_out
+            else "There were too few episodes to hold any out, so scores use the training episodes and are optimistic. "
+        )
         + "TD error: mean squared difference between Q_total(s, a) and r + gamma * max Q_total(s'), "
         "lower is more self-consistent. Average value: mean of max_a Q_total(s, a) over the episodes' states. "
         "Per recorded pair: the model's predicted reward (1 - gamma) * Q_total(s, pair) against the mean reward "
@@ -163,8 +207,16 @@ def offline_evaluation(config: MQFConfig, basis: Basis, params: Params, ts: Tran
         "recorded data cannot show. Only a session at the recommended thresholds can confirm it."
     )
     if len(sub) == 0:
-        return {"held_out": held_out, "n_episodes": int(len(positions)), "n_transitions": 0, "td_error": None,
-                "average_value": None, "per_pair": [], "rank_correlation": None, "method": method}
+        return {
+            "held_out": held_out,
+            "n_episodes": int(len(positions)),
+            "n_transitions": 0,
+            "td_error": None,
+            "average_value": None,
+            "per_pair": [],
+            "rank_correlation": None,
+            "method": method,
+        }
     r = config.replicates
     gamma = config.gamma
     with torch.no_grad():
@@ -188,14 +240,20 @@ def offline_evaluation(config: MQFConfig, basis: Basis, params: Params, ts: Tran
         pairs.setdefault(ts.episodes[int(pos)].pair, []).append(int(pos))
     for pair in sorted(pairs):
         mask = np.isin(sub.episode_index, pairs[pair])
-        rets = np.concatenate([_discounted_returns(team_r[sub.episode_index == p], gamma) for p in pairs[pair]])
-        per_pair.append({
-            "biceps_threshold": float(pair[0]), "triceps_threshold": float(pair[1]), "n_episodes": len(pairs[pair]),
-            "predicted_q": float(q_mean[mask].mean()),
-            "predicted_mean_reward": float((1 - gamma) * q_mean[mask].mean()),
-            "observed_mean_reward": float(team_r[mask].mean()),
-            "observed_discounted_return": float(rets.mean()),
-        })
+        rets = np.concatenate(
+            [_discounted_returns(team_r[sub.episode_index == p], gamma) for p in pairs[pair]]
+        )
+        per_pair.append(
+            {
+                "biceps_threshold": float(pair[0]),
+                "triceps_threshold": float(pair[1]),
+                "n_episodes": len(pairs[pair]),
+                "predicted_q": float(q_mean[mask].mean()),
+                "predicted_mean_reward": float((1 - gamma) * q_mean[mask].mean()),
+                "observed_mean_reward": float(team_r[mask].mean()),
+                "observed_discounted_return": float(rets.mean()),
+            }
+        )
     rank = None
     if len(per_pair) >= 3:
         pr = np.array([p["predicted_q"] for p in per_pair])

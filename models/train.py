@@ -84,14 +84,21 @@ ProgressFn = Callable[[int, dict[str, Any]], None]
 def library_versions() -> dict[str, str]:
     import safetensors
 
-    return {"exotune_models": MODELS_VERSION, "torch": torch.__version__, "numpy": np.__version__,
-            "safetensors": safetensors.__version__, "python": platform.python_version()}
+    return {
+        "exotune_models": MODELS_VERSION,
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "safetensors": safetensors.__version__,
+        "python": platform.python_version(),
+    }
 
 
 class TrainedModel:
     """A trained (ensemble of replicate) MQF model with its manifest."""
 
-    def __init__(self, config: MQFConfig, scaling: Scaling, params: Params, manifest: dict[str, Any]) -> None:
+    def __init__(
+        self, config: MQFConfig, scaling: Scaling, params: Params, manifest: dict[str, Any]
+    ) -> None:
         self.config = config
         self.scaling = scaling
         self.params = {k: v.detach() for k, v in params.items()}
@@ -102,17 +109,25 @@ class TrainedModel:
     def _states(self, states: np.ndarray, task: str | None) -> torch.Tensor:
         s = np.asarray(states, dtype=np.float64)
         if s.ndim != 2 or s.shape[1] != 3:
-            raise ValueError(f"states must be [n, 3] (angle_deg, biceps_effort, triceps_effort), got {s.shape}")
+            raise ValueError(
+                f"states must be [n, 3] (angle_deg, biceps_effort, triceps_effort), got {s.shape}"
+            )
         if self.scaling.tasks and task is None:
-            raise ValueError(f"this combined model uses a task one-hot: pass task= one of {list(self.scaling.tasks)}")
+            raise ValueError(
+                f"this combined model uses a task one-hot: pass task= one of {list(self.scaling.tasks)}"
+            )
         return torch.from_numpy(self.scaling.scale_states(s[:, 0], s[:, 1], s[:, 2], task))
 
     def policy(self, states: np.ndarray, task: str | None = None) -> np.ndarray:
         """Dynamic thresholds ``[n, 2]`` (biceps, triceps; device units, inside the trained range)."""
         with torch_runtime(self.config.torch_threads, self.config.deterministic):
-            return policy_thresholds(self.config, self.basis, self.params, self.scaling, self._states(states, task))
+            return policy_thresholds(
+                self.config, self.basis, self.params, self.scaling, self._states(states, task)
+            )
 
-    def q_total(self, states: np.ndarray, thresholds: np.ndarray, task: str | None = None) -> np.ndarray:
+    def q_total(
+        self, states: np.ndarray, thresholds: np.ndarray, task: str | None = None
+    ) -> np.ndarray:
         """Replicate-averaged ``Q_total(s, (th_b, th_t))`` for rows of states ``[n, 3]`` and thresholds ``[n, 2]``."""
         s = self._states(states, task)
         th = np.asarray(thresholds, dtype=np.float64)
@@ -123,8 +138,12 @@ class TrainedModel:
 
             x = s[None].expand(r, *s.shape)
             coeffs = networks.coefficients(self.params, x, self.config.activation)
-            q = networks.mix(self.config.mixer, self.params,
-                             compute_agent_q(coeffs, self.basis, a[None].expand(r, *a.shape)), x)
+            q = networks.mix(
+                self.config.mixer,
+                self.params,
+                compute_agent_q(coeffs, self.basis, a[None].expand(r, *a.shape)),
+                x,
+            )
         return q.mean(0).double().numpy()
 
     def recommend(self, task: str | None = None) -> dict[str, Any]:
@@ -135,8 +154,13 @@ class TrainedModel:
             "recommendations": recs if task is None else {task: recs[task]},
             "reward": m["reward"],
             "trained_range": m["trained_range"],
-            "model": {"kind": m["kind"], "task": m["task"], "tasks": m["tasks"], "config": m["config"],
-                      "dataset_sha256": m["dataset"]["sha256"]},
+            "model": {
+                "kind": m["kind"],
+                "task": m["task"],
+                "tasks": m["tasks"],
+                "config": m["config"],
+                "dataset_sha256": m["dataset"]["sha256"],
+            },
             "training": m["training"],
             "evaluation": m["evaluation"],
         }
@@ -144,13 +168,17 @@ class TrainedModel:
             raise KeyError(f"no recommendation for task {task!r}; model has {sorted(recs)}")
         return plain(out)
 
-    def recommend_for_states(self, states: np.ndarray, episodes: list[EpisodeArrays], task: str | None = None) -> dict[str, Any]:
+    def recommend_for_states(
+        self, states: np.ndarray, episodes: list[EpisodeArrays], task: str | None = None
+    ) -> dict[str, Any]:
         """Recompute a static recommendation over the given states (device units)."""
         c = self.config
         grid_b = threshold_grid(*self.scaling.biceps_range, c.grid_step)
         grid_t = threshold_grid(*self.scaling.triceps_range, c.grid_step)
         with torch_runtime(c.torch_threads, c.deterministic):
-            v = grid_values(c, self.basis, self.params, self._states(states, task), self.scaling, grid_b, grid_t)
+            v = grid_values(
+                c, self.basis, self.params, self._states(states, task), self.scaling, grid_b, grid_t
+            )
         return plain(recommend_from_values(v, grid_b, grid_t, c, episodes))
 
     # --- storage -------------------------------------------------------------
@@ -175,8 +203,14 @@ class TrainedModel:
 class TrainingRun:
     """Iterable training run: ``for step, metrics in run``; then ``run.finish()`` -> TrainedModel."""
 
-    def __init__(self, episodes: list[EpisodeArrays], config: MQFConfig, *, task: str | None = None,
-                 should_stop: Callable[[], bool] | None = None) -> None:
+    def __init__(
+        self,
+        episodes: list[EpisodeArrays],
+        config: MQFConfig,
+        *,
+        task: str | None = None,
+        should_stop: Callable[[], bool] | None = None,
+    ) -> None:
         self.config, self.task, self.should_stop = config, task, should_stop
         eps = select_episodes(episodes, task)
         if task is not None and not eps:
@@ -199,15 +233,31 @@ class TrainingRun:
     def _task_states(self, t: str, rng: np.random.Generator) -> torch.Tensor:
         """All recorded states of the task's episodes (train and held-out), subsampled to eval_max_states."""
         eps = [e for e in self.episodes if str(e.task) == t]
-        s = np.concatenate([self.scaling.scale_states(e.angle_deg, e.biceps_effort, e.triceps_effort,
-                                                      t if self.scaling.tasks else None) for e in eps])
+        s = np.concatenate(
+            [
+                self.scaling.scale_states(
+                    e.angle_deg,
+                    e.biceps_effort,
+                    e.triceps_effort,
+                    t if self.scaling.tasks else None,
+                )
+                for e in eps
+            ]
+        )
         if len(s) > self.config.eval_max_states:
             s = s[np.sort(rng.choice(len(s), self.config.eval_max_states, replace=False))]
         return torch.from_numpy(s)
 
     def _values(self, params: Params, t: str) -> np.ndarray:
-        return grid_values(self.config, self.learner.basis, params, self.eval_states[t], self.scaling,
-                           self.grid_b, self.grid_t)
+        return grid_values(
+            self.config,
+            self.learner.basis,
+            params,
+            self.eval_states[t],
+            self.scaling,
+            self.grid_b,
+            self.grid_t,
+        )
 
     def _current_recommendation(self, params: Params) -> dict[str, tuple[float, float]]:
         out = {}
@@ -220,8 +270,13 @@ class TrainingRun:
     def __iter__(self) -> Iterator[tuple[int, dict[str, Any]]]:
         c = self.config
         with torch_runtime(c.torch_threads, c.deterministic):
-            for step, metrics in iter_train(self.learner, self.data, self.scaling, self._current_recommendation,
-                                            self.should_stop):
+            for step, metrics in iter_train(
+                self.learner,
+                self.data,
+                self.scaling,
+                self._current_recommendation,
+                self.should_stop,
+            ):
                 self.last_metrics = metrics
                 yield step, plain(metrics)
 
@@ -238,10 +293,18 @@ class TrainingRun:
             recs = {}
             for t in self.tasks:
                 task_eps = [e for e in self.episodes if str(e.task) == t]
-                recs[t] = recommend_from_values(self._values(params, t), self.grid_b, self.grid_t, c, task_eps)
+                recs[t] = recommend_from_values(
+                    self._values(params, t), self.grid_b, self.grid_t, c, task_eps
+                )
             held_out = len(self.val_pos) > 0
-            evaluation = offline_evaluation(c, self.learner.basis, params, self.ts,
-                                            self.val_pos if held_out else self.train_pos, held_out)
+            evaluation = offline_evaluation(
+                c,
+                self.learner.basis,
+                params,
+                self.ts,
+                self.val_pos if held_out else self.train_pos,
+                held_out,
+            )
         spec = reward_spec(c)
         history = m.pop("recommendation/history", [])
         manifest = {
@@ -253,15 +316,27 @@ class TrainingRun:
             "config": c.to_dict(),
             "seed": c.seed,
             "scaling": self.scaling.to_dict(),
-            "trained_range": {"biceps": list(self.scaling.biceps_range), "triceps": list(self.scaling.triceps_range)},
-            "reward": {"name": spec.name, "params": dict(spec.params),
-                       "formula": "r = exp(-|dE - th_dominant| / c), dE = |E_b - E_t|; dominant agent gets r"
-                       if spec.name == "paper" else None},
+            "trained_range": {
+                "biceps": list(self.scaling.biceps_range),
+                "triceps": list(self.scaling.triceps_range),
+            },
+            "reward": {
+                "name": spec.name,
+                "params": dict(spec.params),
+                "formula": "r = exp(-|dE - th_dominant| / c), dE = |E_b - E_t|; dominant agent gets r"
+                if spec.name == "paper"
+                else None,
+            },
             "dataset": dataset_fingerprint(self.episodes, self.train_pos, self.val_pos),
-            "training": {"steps": int(self.learner.step), "stop_reason": m.get("stop_reason", "max_steps"),
-                         "converged": bool(m.get("converged", False)), "elapsed_s": m.get("time/elapsed_s"),
-                         "recommendation_history": history, "n_transitions": int(len(self.ts)),
-                         "n_train_transitions": int(self.data.pool_sizes[0])},
+            "training": {
+                "steps": int(self.learner.step),
+                "stop_reason": m.get("stop_reason", "max_steps"),
+                "converged": bool(m.get("converged", False)),
+                "elapsed_s": m.get("time/elapsed_s"),
+                "recommendation_history": history,
+                "n_transitions": int(len(self.ts)),
+                "n_train_transitions": int(self.data.pool_sizes[0]),
+            },
             "metrics": m,
             "recommendations": recs,
             "evaluation": evaluation,
@@ -271,14 +346,25 @@ class TrainingRun:
         return self._model
 
 
-def iter_fit(episodes: list[EpisodeArrays], config: MQFConfig, *, task: str | None = None,
-             should_stop: Callable[[], bool] | None = None) -> TrainingRun:
+def iter_fit(
+    episodes: list[EpisodeArrays],
+    config: MQFConfig,
+    *,
+    task: str | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> TrainingRun:
     """Generator form: iterate for ``(step, metrics)``; call ``.finish()`` for the model."""
     return TrainingRun(episodes, config, task=task, should_stop=should_stop)
 
 
-def fit(episodes: list[EpisodeArrays], config: MQFConfig | None = None, *, task: str | None = None,
-        on_progress: ProgressFn | None = None, should_stop: Callable[[], bool] | None = None) -> TrainedModel:
+def fit(
+    episodes: list[EpisodeArrays],
+    config: MQFConfig | None = None,
+    *,
+    task: str | None = None,
+    on_progress: ProgressFn | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> TrainedModel:
     """Train one model (``task`` = a task name, or None for the combined model over all episodes)."""
     run = TrainingRun(episodes, config or MQFConfig(), task=task, should_stop=should_stop)
     for step, metrics in run:

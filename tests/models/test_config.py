@@ -45,14 +45,23 @@ def test_shipped_defaults_and_public_code_preset():
         "huber",
     )
     # the preset names exactly the settings that differ, and every one is documented
-    differ = {f.name for f in dataclasses.fields(MQFConfig) if getattr(c, f.name) != getattr(p, f.name)}
+    differ = {
+        f.name for f in dataclasses.fields(MQFConfig) if getattr(c, f.name) != getattr(p, f.name)
+    }
     assert differ == set(PUBLIC_CODE)
     docs = config_field_docs()
     assert all("public code" in docs[k] for k in PUBLIC_CODE)
     assert all(f"``{k}" in config_module.__doc__ for k in PUBLIC_CODE)
     # the spec's defaults paragraph (the public code's MQF runs; it names no loss)
     spec = MQFConfig.from_overrides({**PUBLIC_CODE, "loss": "squared"})
-    assert (spec.hidden_layers, spec.hidden_width, spec.lr, spec.batch_size, spec.tau, spec.gamma) == (
+    assert (
+        spec.hidden_layers,
+        spec.hidden_width,
+        spec.lr,
+        spec.batch_size,
+        spec.tau,
+        spec.gamma,
+    ) == (
         3,
         256,
         1e-3,

@@ -167,7 +167,10 @@ def test_model_uses_the_watched_weights(small_episodes, which):
     assert not all(torch.equal(model.params[k], other[k].detach()) for k in other)
     rec = model.manifest["recommendations"]["vertical"]
     last = model.manifest["training"]["recommendation_history"][-1]["vertical"]
-    assert [rec["biceps_threshold"], rec["triceps_threshold"]] == last  # last evaluation == reported pair
+    assert [
+        rec["biceps_threshold"],
+        rec["triceps_threshold"],
+    ] == last  # last evaluation == reported pair
 
 
 @pytest.mark.slow
@@ -179,7 +182,12 @@ def test_shipped_defaults_converge_by_the_rule():
     """
     eps = synth_dataset(0, episodes_per_pair=2, n=300)
     cfg = MQFConfig.from_overrides({"max_steps": 6000})
-    assert (cfg.eval_interval, cfg.converge_window, cfg.converge_tolerance, cfg.replicates) == (500, 5, 1.0, 5)
+    assert (cfg.eval_interval, cfg.converge_window, cfg.converge_tolerance, cfg.replicates) == (
+        500,
+        5,
+        1.0,
+        5,
+    )
     m = fit(eps, cfg, task="vertical")
     t = m.manifest["training"]
     assert t["converged"] is True and t["stop_reason"] == "converged"
@@ -242,7 +250,9 @@ def test_recommendation_structure(small_episodes):
         "formula": out["reward"]["formula"],
     }
     ev = out["evaluation"]
-    assert ev["held_out"] is True and ev["n_episodes"] == 9  # one of the two episodes of each of 9 pairs
+    assert (
+        ev["held_out"] is True and ev["n_episodes"] == 9
+    )  # one of the two episodes of each of 9 pairs
     assert ev["td_error"] > 0 and len(ev["per_pair"]) == 9
     assert all(0 <= p["observed_mean_reward"] <= 1 for p in ev["per_pair"])
     assert "never recorded" in ev["method"] and "held-out" in ev["method"]
