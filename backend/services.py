@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import Select, delete, func, select
+from sqlalchemy import Select, delete, func, insert, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, selectinload
 
@@ -177,33 +177,35 @@ def store_session(
     db.add(s)
     db.flush()
     db.add(SessionFile(session_id=s.id, data=raw))
-    episodes = [
-        Episode(
-            session_id=s.id,
-            patient_id=patient.id,
-            index=e.index,
-            task=e.task,
-            biceps_threshold=e.biceps_threshold,
-            triceps_threshold=e.triceps_threshold,
-            biceps_gain=e.biceps_gain,
-            triceps_gain=e.triceps_gain,
-            samples=e.samples,
-            duration_s=e.duration_s,
-            sample_rate_hz=e.sample_rate_hz,
-            first_row=e.first_row,
-            flags=list(e.flags),
-        )
-        for e in result.episodes
-    ]
-    db.add_all(episodes)
-    db.flush()
-    db.add_all(
+    # Bulk INSERT ... RETURNING: a 1,000-episode upload is two statements, not 2,000
+    # ORM objects (see docs/benchmarks.md, upload of a 1M-row file).
+    episode_ids = db.scalars(
+        insert(Episode).returning(Episode.id, sort_by_parameter_order=True),
         [
-            EpisodeSeries(
-                episode_id=row.id, **{f: encode_array(getattr(e, f)) for f in SERIES_FIELDS}
-            )
-            for row, e in zip(episodes, result.episodes, strict=True)
-        ]
+            {
+                "session_id": s.id,
+                "patient_id": patient.id,
+                "index": e.index,
+                "task": e.task,
+                "biceps_threshold": e.biceps_threshold,
+                "triceps_threshold": e.triceps_threshold,
+                "biceps_gain": e.biceps_gain,
+                "triceps_gain": e.triceps_gain,
+                "samples": e.samples,
+                "duration_s": e.duration_s,
+                "sample_rate_hz": e.sample_rate_hz,
+                "first_row": e.first_row,
+                "flags": list(e.flags),
+            }
+            for e in result.episodes
+        ],
+    ).all()
+    db.execute(
+        insert(EpisodeSeries),
+        [
+            {"episode_id": ep_id, **{f: encode_array(getattr(e, f)) for f in SERIES_FIELDS}}
+            for ep_id, e in zip(episode_ids, result.episodes, strict=True)
+        ],
     )
     db.flush()
     return s

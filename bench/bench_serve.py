@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench.common import machine, peak_rss_mib, server  # noqa: E402
+from bench.common import api_key, machine, peak_rss_mib, server  # noqa: E402
 
 
 def canonical_csv(rows: int, episode_len: int = 1000, seed: int = 0) -> bytes:
@@ -64,6 +64,7 @@ def bench_upload(rows: int, repeat: int) -> dict:
     parse = time_it(lambda: pd.read_csv(io.BytesIO(data)), repeat)
     uploads, statuses = [], []
     with server() as (base, proc), httpx.Client(base_url=base, timeout=600) as c:
+        c.headers["X-API-Key"] = api_key(base)
         for i in range(repeat):
             pid = c.post("/api/v1/patients", json={"code": f"BENCH-{i}"}).json()["id"]
             t0 = time.perf_counter()
@@ -92,6 +93,7 @@ def bench_upload(rows: int, repeat: int) -> dict:
 
 def bench_traces(repeat: int) -> dict:
     with server(demo=True) as (base, _proc), httpx.Client(base_url=base, timeout=120) as c:
+        c.headers["X-API-Key"] = api_key(base)
         pid = c.get("/api/v1/patients", params={"q": "DEMO"}).json()["items"][0]["id"]
         server_ms, wall = [], []
         for _ in range(repeat):
@@ -109,13 +111,31 @@ def bench_traces(repeat: int) -> dict:
             f"/api/v1/patients/{pid}/traces",
             params={"task": "vertical", "pairs": "20-20,20-25,30-30,50-50"},
         )
+        auth = auth_cost(c, pid, repeat=200)
     return {
+        "auth": auth,
         "pairs": 49,
         "server_ms": server_ms,
         "wall_s": wall,
         "json_bytes": size,
         "four_pairs_server_ms": float(four.headers["server-timing"].split("dur=")[1]),
     }
+
+
+def auth_cost(c: httpx.Client, pid: int, repeat: int) -> dict:
+    """Median wall time of a tiny call without credentials (health) and with an API key
+    (guard, key digest lookup, patient check, audit entry), interleaved in one loop."""
+    times: dict[str, list[float]] = {"health (no credentials)": [], "tasks (API key)": []}
+    for _ in range(repeat):
+        for name, path in (
+            ("health (no credentials)", "/api/v1/health"),
+            ("tasks (API key)", f"/api/v1/patients/{pid}/tasks"),
+        ):
+            t0 = time.perf_counter()
+            r = c.get(path)
+            times[name].append(time.perf_counter() - t0)
+            assert r.status_code == 200, r.text
+    return {k: statistics.median(v) * 1000 for k, v in times.items()}
 
 
 def main() -> None:
@@ -149,6 +169,8 @@ def main() -> None:
     )
     print(f"| (b) same, 4 pairs | {tr['four_pairs_server_ms']:.0f} ms | |")
     print(f"| (b) answer size (gzip) | {tr['json_bytes'] / 2**20:.2f} MiB | |")
+    for name, ms in tr["auth"].items():
+        print(f"| auth cost: median wall time of {name} | {ms:.1f} ms | |")
 
 
 if __name__ == "__main__":

@@ -15,6 +15,24 @@ from pathlib import Path
 import httpx
 
 ROOT = Path(__file__).resolve().parent.parent
+ADMIN_PASSWORD = "bench-admin-password-0123456789"
+
+
+def api_key(base: str) -> str:
+    """Sign in as the bootstrap admin and issue an API key with every clinic scope."""
+    from backend.auth.scopes import KEY_SCOPES
+
+    login = httpx.post(
+        f"{base}/api/v1/auth/login", json={"username": "admin", "password": ADMIN_PASSWORD}
+    )
+    login.raise_for_status()
+    r = httpx.post(
+        f"{base}/api/v1/api-keys",
+        json={"name": "bench", "scopes": list(KEY_SCOPES)},
+        headers={"Authorization": f"Bearer {login.json()['access_token']}"},
+    )
+    r.raise_for_status()
+    return r.json()["key"]
 
 
 def machine() -> str:
@@ -52,6 +70,8 @@ def server(env: dict[str, str] | None = None, data_dir: Path | None = None, demo
             **os.environ,
             "EXOTUNE_DATA_DIR": str(data_dir or Path(tmp) / "data"),
             "EXOTUNE_MAX_UPLOAD_MB": "500",
+            "EXOTUNE_ADMIN_PASSWORD": ADMIN_PASSWORD,
+            "EXOTUNE_WORKERS": "0",
             **(env or {}),
         }
         cmd = [sys.executable, "-m", "backend.cli", "serve", "--port", str(port)] + (
