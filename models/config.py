@@ -326,17 +326,30 @@ def _validate(c: MQFConfig) -> None:
 
 
 def config_field_docs() -> dict[str, str]:
-    """Field name -> the comment next to it (for API/CLI help)."""
-    import inspect
+    """Field name -> the comment written with it (for API/CLI help).
 
-    src = inspect.getsource(MQFConfig)
+    Read from the source with ``ast`` and ``tokenize``, so a comment that a
+    formatter moved inside the field's parentheses still belongs to its field.
+    """
+    import ast
+    import inspect
+    import io
+    import textwrap
+    import tokenize
+
+    src = textwrap.dedent(inspect.getsource(MQFConfig))
+    comments: dict[int, str] = {}
+    for tok in tokenize.generate_tokens(io.StringIO(src).readline):
+        if tok.type == tokenize.COMMENT:
+            comments[tok.start[0]] = tok.string.lstrip("#").strip()
+    [cls] = ast.parse(src).body
     out: dict[str, str] = {}
-    for line in src.splitlines():
-        s = line.strip()
-        if ":" in s and "#" in s and not s.startswith("#"):
-            name = s.split(":", 1)[0].strip()
-            if name.isidentifier():
-                out[name] = s.split("#", 1)[1].strip()
+    for node in cls.body:  # type: ignore[attr-defined]
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            lines = range(node.lineno, (node.end_lineno or node.lineno) + 1)
+            text = " ".join(comments[i] for i in lines if i in comments)
+            if text:
+                out[node.target.id] = text
     return out
 
 

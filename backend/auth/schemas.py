@@ -7,6 +7,8 @@ from typing import Annotated, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
+from backend.auth.scopes import KEY_SCOPES
+
 
 def _utc(t: dt.datetime) -> dt.datetime:
     return t.replace(tzinfo=dt.UTC) if t.tzinfo is None else t
@@ -16,17 +18,7 @@ def _utc(t: dt.datetime) -> dt.datetime:
 Utc = Annotated[dt.datetime, AfterValidator(_utc)]
 
 Role = Literal["admin", "clinician", "viewer"]
-KeyScope = Literal[
-    "patients:read",
-    "patients:write",
-    "sessions:read",
-    "sessions:write",
-    "models:read",
-    "models:write",
-    "recommendations:read",
-    "policy:read",
-    "audit:read",
-]
+KeyScope = Literal[KEY_SCOPES]  # type: ignore[valid-type]  # the one list, in backend.auth.scopes
 
 
 class LoginRequest(BaseModel):
