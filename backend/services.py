@@ -8,7 +8,7 @@ from __future__ import annotations
 import datetime as dt
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from sqlalchemy import Select, delete, func, insert, select
 from sqlalchemy.exc import IntegrityError
@@ -41,12 +41,20 @@ def page(
 # --- patients ------------------------------------------------------------------------------
 
 
+T = TypeVar("T")
+
+
+def get_or_404(table: type[T], ident: int, what: str, *, db: Session) -> T:
+    """The row of ``table`` with primary key ``ident``, or a 404 naming ``what``."""
+    row = db.get(table, ident)
+    if row is None:
+        raise not_found(what, ident)
+    return row
+
+
 def get_patient(patient_id: int, *, db: Session) -> Patient:
     """The patient, or a 404."""
-    p = db.get(Patient, patient_id)
-    if p is None:
-        raise not_found("patient", patient_id)
-    return p
+    return get_or_404(Patient, patient_id, "patient", db=db)
 
 
 def get_patient_by_code(code: str, *, db: Session) -> Patient | None:
@@ -248,27 +256,19 @@ def delete_session(s: SessionRecord, *, db: Session) -> None:
 
 
 def raw_file(s: SessionRecord, *, db: Session) -> bytes:
-    f = db.get(SessionFile, s.id)
-    if f is None:
-        raise not_found("raw file of session", s.id)
-    return f.data
+    return get_or_404(SessionFile, s.id, "raw file of session", db=db).data
 
 
 # --- episodes ----------------------------------------------------------------------------------
 
 
 def get_episode(episode_id: int, *, db: Session) -> Episode:
-    e = db.get(Episode, episode_id)
-    if e is None:
-        raise not_found("episode", episode_id)
-    return e
+    """The episode, or a 404."""
+    return get_or_404(Episode, episode_id, "episode", db=db)
 
 
 def episode_arrays(episode: Episode, *, db: Session) -> dict:
-    series = db.get(EpisodeSeries, episode.id)
-    if series is None:
-        raise not_found("samples of episode", episode.id)
-    return series.arrays()
+    return get_or_404(EpisodeSeries, episode.id, "samples of episode", db=db).arrays()
 
 
 def patient_tasks(patient: Patient, *, db: Session) -> list[str]:

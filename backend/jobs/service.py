@@ -19,7 +19,7 @@ from sqlalchemy.orm import Session
 from backend import services
 from backend.analysis import EpisodeData
 from backend.db import JOB_FINAL, AppliedSetting, Episode, Job, Model, Patient, utcnow
-from backend.errors import ApiError, not_found
+from backend.errors import ApiError
 from backend.settings import Settings
 from models.config import ConfigError, MQFConfig
 from models.data import EpisodeArrays
@@ -35,18 +35,12 @@ ALL = "all"
 
 def get_job(job_id: int, *, db: Session) -> Job:
     """The job, or a 404."""
-    job = db.get(Job, job_id)
-    if job is None:
-        raise not_found("job", job_id)
-    return job
+    return services.get_or_404(Job, job_id, "job", db=db)
 
 
 def get_model(model_id: int, *, db: Session) -> Model:
     """The model, or a 404."""
-    model = db.get(Model, model_id)
-    if model is None:
-        raise not_found("model", model_id)
-    return model
+    return services.get_or_404(Model, model_id, "model", db=db)
 
 
 def get_all_jobs(
