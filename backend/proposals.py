@@ -78,6 +78,7 @@ class TaskProposals:
             "episodes_recorded": r.n_episodes,
             "episodes_outside_bounds": self.episodes_outside_bounds,
             "predicted_gap": r.max_expected_improvement,
+            "expected_regret": r.expected_regret,
             "confidence": r.confidence,
             "delta": r.delta,
             "bounds": r.bounds.as_dict(),

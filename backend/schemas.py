@@ -538,6 +538,13 @@ class ProposalsOut(BaseModel):
     predicted_gap: float | None = Field(
         description="expected gap between the best of all pairs and the best so far (score units)"
     )
+    expected_regret: float | None = Field(
+        description=(
+            "what stopping now is expected to cost: predicted_gap over the expected difference "
+            "between the best and the median pair (0 = nothing to gain; the stop rule fires "
+            "below 0.1)"
+        )
+    )
     confidence: float | None = Field(
         description="probability that the best so far is within delta of the best"
     )

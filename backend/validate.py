@@ -227,11 +227,17 @@ def run_adaptive_case(
     pid = pipe.new_patient(f"SIMA-{seed}-{index}-{task[:1].upper()}")
     recorded = 0
     rnd = 0
-    while recorded < budget:
-        count = min(per_round, budget - recorded)
-        prop = pipe.propose(pid, task, count, seed=rnd)
-        if recorded and prop.stop and res.stopped_at is None:
-            res.stopped_at = recorded
+    while True:
+        # seed 0 every round, as the dashboard asks: the start design continues round to round
+        prop = pipe.propose(pid, task, max(1, min(per_round, budget - recorded)), seed=0)
+        if recorded:
+            # what the card said after this round: stop or not, and what stopping would cost
+            res.curve[-1]["stop"] = bool(prop.stop)
+            res.curve[-1]["expected_regret"] = prop.expected_regret
+            if prop.stop and res.stopped_at is None:
+                res.stopped_at = recorded
+        if recorded >= budget:
+            break
         pairs = [(float(p.biceps_threshold), float(p.triceps_threshold)) for p in prop.proposals]
         # each round is a new recording: its own seed, one episode per proposed pair
         a, chosen = record(
@@ -260,8 +266,13 @@ def run_adaptive_case(
     res.regrets["adaptive (proposals)"] = final["regret"]
     res.pairs["adaptive (proposals)"] = final["pair"]
     res.confidence = final["confidence"]
-    # the evenly spread design with the same budget (only at 20 episodes: the 5 x 4 lattice)
-    if budget == len(LATTICE_20):
+    # the evenly spread design with 20 episodes (the 5 x 4 lattice), next to the adaptive
+    # design's recommendation after its first 20 (the same as a run with budget 20)
+    at_20 = [p for p in res.curve if p["episodes"] == len(LATTICE_20)]
+    if at_20 and budget > len(LATTICE_20):
+        res.regrets["adaptive after 20 episodes"] = at_20[0]["regret"]
+        res.pairs["adaptive after 20 episodes"] = at_20[0]["pair"]
+    if at_20:
         lid = pipe.new_patient(f"SIML-{seed}-{index}-{task[:1].upper()}")
         _, chosen = record(
             pipe,
@@ -313,12 +324,20 @@ def summarise(cases: Sequence[CaseResult]) -> dict[str, Any]:
         }
     curves = [c.curve for c in cases if c.curve]
     if curves:
-        by_n: dict[int, list[float]] = {}
+        by_n: dict[int, list[dict[str, Any]]] = {}
         for cv in curves:
             for pt in cv:
-                by_n.setdefault(pt["episodes"], []).append(pt["regret"])
+                by_n.setdefault(pt["episodes"], []).append(pt)
         out["adaptive_curve"] = [
-            {"episodes": n, "mean_regret": float(np.mean(v)), "worst": float(np.max(v))}
+            {
+                "episodes": n,
+                "mean_regret": float(np.mean([p["regret"] for p in v])),
+                "worst": float(np.max([p["regret"] for p in v])),
+                # what the card predicted stopping there would cost, and how often it said stop
+                "mean_expected_regret": float(np.mean([p["expected_regret"] for p in v])),
+                "says_stop": int(sum(p["stop"] for p in v)),
+                "cases": len(v),
+            }
             for n, v in sorted(by_n.items())
         ]
         stops = [c.stopped_at for c in cases if c.curve]
@@ -423,7 +442,11 @@ def render(result: dict[str, Any]) -> str:
             f"delta {s['mean']:.2f} [{s['ci_low']:.2f}, {s['ci_high']:.2f}] over {cal['cases']} cases"
         )
     for pt in result["summary"].get("adaptive_curve", []):
-        lines.append(f"  after {pt['episodes']:3d} episodes: mean regret {pt['mean_regret']:.3f}")
+        lines.append(
+            f"  after {pt['episodes']:3d} episodes: mean regret {pt['mean_regret']:.3f} "
+            f"(predicted {pt['mean_expected_regret']:.3f}; card says stop in "
+            f"{pt['says_stop']} of {pt['cases']})"
+        )
     st = result["summary"].get("stop_rule")
     if st:
         lines.append(

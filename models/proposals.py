@@ -4,9 +4,12 @@
 ``models.surrogate`` (recorded pairs ``[n, 2]``, per-episode scores ``[n]``,
 higher is better, integer bounds) and answers ``Proposals``:
 
-* with no episodes, a space-filling start: the first ``count`` distinct integer
-  pairs of a scrambled Sobol sequence over the bounds (seeded);
-* otherwise a batch chosen by BoTorch's ``qLogNoisyExpectedImprovement`` on the
+* a space-filling start: the first ``START_PAIRS`` distinct integer pairs of a
+  scrambled Sobol sequence over the bounds (seeded); with no episodes the first
+  ``count`` of it, and until that many distinct pairs are recorded the start's
+  pairs not recorded yet come first in every batch (with the same seed, a
+  session of small rounds finishes the same start);
+* the rest of the batch chosen by BoTorch's ``qLogNoisyExpectedImprovement`` on the
   pair surrogate, over every integer pair inside the bounds
   (``optimize_acqf_discrete``: greedy sequential conditioning, no pair twice in
   one batch; recorded pairs stay eligible, since repeating one can be the most
@@ -20,11 +23,19 @@ higher is better, integer bounds) and answers ``Proposals``:
 * ``best_so_far``: the recommendation of ``models.surrogate.assess`` on the
   same fitted surrogate (one estimator for both questions);
 * ``stop`` when the recommended pair is within ``delta`` of the best with
-  probability >= ``STOP_CONFIDENCE``, or when even the best of all candidate
-  pairs (the assessment's lattice and the proposals) is expected to beat it
-  by less than ``delta`` (``E[max_c f(c) - f(best)] < delta``, the expected
-  cost of stopping now; it bounds every single pair's expected improvement,
-  so no proposal is then expected to improve by ``delta``).
+  probability >= ``STOP_CONFIDENCE``, or when stopping now is expected to cost
+  less than ``STOP_REGRET`` in normalised regret: ``expected_regret`` =
+  ``E[max_c f(c) - f(best)] / E[max_c f(c) - median_c f(c)]`` over joint
+  posterior samples of every candidate pair (the assessment's lattice and the
+  proposals): the expected gap to the best pair (``max_expected_improvement``,
+  which bounds every single pair's expected improvement) in units of the
+  expected difference between the best and a middling pair, the yardstick the
+  validation harness scores regret in.  The design's "no proposal is expected
+  to improve by delta" with ``delta`` = 0.05 x (best - median) is this rule at
+  0.05; ``STOP_REGRET`` = 0.1 was chosen on the training population
+  (``docs/benchmarks.md``, "Adaptive design").  Unlike a fixed tolerance in
+  score units it scales with how much the pairs differ for this patient, so a
+  patient whose pairs all score alike is not stopped early for it.
 
 Deterministic for a given seed.  BoTorch is imported inside ``propose``.
 """
@@ -51,6 +62,12 @@ from models.surrogate import (
 )
 
 MAX_COUNT = 10
+START_PAIRS = 8  # distinct pairs of the space-filling start (chosen on the training population)
+START_WHY = (
+    "space-filling start: the first pairs spread evenly over the allowed thresholds, "
+    "before the surrogate chooses"
+)
+STOP_REGRET = 0.1  # stop when stopping now is expected to cost less (normalised regret)
 STOP_CONFIDENCE = 0.9
 MC_SAMPLES = 128  # quasi-Monte Carlo samples of the acquisition
 SCREEN = 256  # choices, best single-pair EI first, searched for the batch
@@ -83,6 +100,7 @@ class Proposals:
     delta: float | None
     confidence: float | None  # of best_so_far (the assessment's confidence)
     max_expected_improvement: float | None  # E[best of all candidates - best so far]
+    expected_regret: float | None  # max_expected_improvement / E[best - median]
     bounds: Bounds
     seed: int
     assessment: Assessment | None  # the full uncertainty behind best_so_far
@@ -162,8 +180,7 @@ def propose(
             Proposal(
                 int(b),
                 int(t),
-                "space-filling start: no episodes recorded yet, so these pairs spread "
-                "evenly over the allowed thresholds",
+                START_WHY,
                 None,
             )
             for b, t in start
@@ -178,6 +195,7 @@ def propose(
             delta=None,
             confidence=None,
             max_expected_improvement=None,
+            expected_regret=None,
             bounds=bnd,
             seed=seed,
             assessment=None,
@@ -185,7 +203,15 @@ def propose(
     if surrogate is None or assessment is None:
         surrogate = fit_surrogate(p, s, bnd)
         assessment = assess(surrogate, min_delta=min_delta, n_samples=n_samples, seed=seed)
-    chosen = _acquire(surrogate, bnd.integer_grid(1), count, seed)
+    start_left = _start_left(bnd, seed, p)
+    taken = start_left[:count]
+    choices = bnd.integer_grid(1)
+    if len(taken):
+        keep = ~(choices[:, None, :] == taken[None, :, :]).all(axis=2).any(axis=1)
+        choices = choices[keep]
+    rest = count - len(taken)
+    chosen = taken if rest == 0 else np.vstack([taken, _acquire(surrogate, choices, rest, seed)])
+    n_start = len(taken)
     rec = assessment.recommended
     best_mean = assessment.score.mean
     mean, sd = surrogate.posterior(chosen)
@@ -195,7 +221,9 @@ def propose(
         Proposal(
             int(b),
             int(t),
-            _why(
+            (START_WHY + f"; expected improvement {ei_all[i]:.3g}")
+            if i < n_start
+            else _why(
                 (int(b), int(t)), rec, mean[i], sd[i], int(counts[i]), best_mean, float(ei_all[i])
             ),
             float(ei_all[i]),
@@ -209,6 +237,8 @@ def propose(
     )
     f = surrogate.sample(np.vstack([others, [rec]]), n_samples=n_samples, seed=seed)
     max_ei = float(np.maximum(f[:, :-1].max(axis=1) - f[:, -1], 0.0).mean())
+    spread = float((f[:, :-1].max(axis=1) - np.median(f[:, :-1], axis=1)).mean())
+    expected_regret = max_ei / spread if spread > 0 else 0.0
     delta = assessment.delta
     if assessment.confidence >= STOP_CONFIDENCE:
         stop = True
@@ -217,33 +247,50 @@ def propose(
             f"probability {assessment.confidence:.0%} (>= {STOP_CONFIDENCE:.0%}): more "
             "recording is unlikely to change the answer"
         )
-    elif max_ei < delta:
+    elif expected_regret < STOP_REGRET:
         stop = True
         reason = (
-            f"recording more is expected to find at most {max_ei:.3g} better than the best so "
-            f"far, less than delta {delta:.3g}: no pair is expected to improve on it by delta"
+            f"stopping now is expected to cost {expected_regret:.0%} of the difference between "
+            f"the best pair and a middling one (stop below {STOP_REGRET:.0%}): recording more "
+            f"is unlikely to find a clearly better pair than ({rec[0]}, {rec[1]})"
         )
     else:
         stop = False
         reason = (
-            f"keep recording: the best pair is within {delta:.3g} of the best with probability "
-            f"{assessment.confidence:.0%} (stop at {STOP_CONFIDENCE:.0%}), and the best of all "
-            f"pairs is expected to beat it by {max_ei:.3g} (stop below delta)"
+            f"keep recording: stopping now is expected to cost {expected_regret:.0%} of the "
+            f"difference between the best pair and a middling one (stop below "
+            f"{STOP_REGRET:.0%}), and the best pair is within {delta:.3g} of the best with "
+            f"probability {assessment.confidence:.0%} (stop at {STOP_CONFIDENCE:.0%})"
         )
     return Proposals(
         proposals=props,
         best_so_far=BestSoFar(rec[0], rec[1], assessment.score),
         stop=stop,
         stop_reason=reason,
-        method="qLogNEI",
+        method="qLogNEI" if n_start < len(chosen) else "space-filling start",
         n_episodes=surrogate.n_episodes,
         delta=float(delta),
         confidence=float(assessment.confidence),
         max_expected_improvement=max_ei,
+        expected_regret=expected_regret,
         bounds=bnd,
         seed=seed,
         assessment=assessment,
     )
+
+
+def _start_left(bounds: Bounds, seed: int, recorded: np.ndarray) -> np.ndarray:
+    """The start design's pairs not recorded yet: ``[k, 2]`` (empty once the start is done).
+
+    The start is the first ``START_PAIRS`` points of ``space_filling(bounds, ..., seed)``;
+    it is done once as many distinct pairs as that are recorded, whichever they are.
+    """
+    done = {(float(a), float(b)) for a, b in np.asarray(recorded, dtype=float).reshape(-1, 2)}
+    if len(done) >= START_PAIRS:
+        return np.zeros((0, 2))
+    start = space_filling(bounds, START_PAIRS, seed)
+    left = [row for row in start if (float(row[0]), float(row[1])) not in done]
+    return np.array(left, dtype=float).reshape(-1, 2)
 
 
 def _acquire(surrogate: PairSurrogate, choices: np.ndarray, count: int, seed: int) -> np.ndarray:

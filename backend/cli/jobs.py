@@ -319,6 +319,7 @@ def cmd_propose(args: argparse.Namespace) -> None:
             f"best so far: biceps {best['biceps_threshold']} / triceps {best['triceps_threshold']},"
             f" score {sc['mean']:.3g} (95% {sc['ci_low']:.3g} to {sc['ci_high']:.3g}),"
             f" predicted gap to the best {out['predicted_gap']:.3g}"
+            f" ({out['expected_regret']:.0%} of the best-to-median difference)"
         )
     print(("STOP: " if out["stop"] else "") + out["stop_reason"])
     print("record next:" if not out["stop"] else "if you record more anyway:")

@@ -88,7 +88,8 @@ def test_best_so_far_is_the_recommendation_and_the_answer_is_deterministic(
     assert out["confidence"] == pytest.approx(rec.confidence)
     assert best["score"]["ci_low"] <= best["score"]["mean"] <= best["score"]["ci_high"]
     assert isinstance(out["stop"], bool) and out["stop_reason"]
-    assert out["predicted_gap"] >= 0
+    assert out["predicted_gap"] >= 0 and out["expected_regret"] >= 0
+    assert (out["expected_regret"] < 0.1 or out["confidence"] >= 0.9) == out["stop"]
     again = ask(client, patient["id"], count=3, bounds=bounds, seed=7).json()
     assert again == out
 

@@ -44,8 +44,14 @@ def test_adaptive_design_records_what_the_proposals_say():
     (case,) = result["cases"]
     assert [p["episodes"] for p in case["curve"]] == [4, 8]
     assert case["regrets"]["adaptive (proposals)"] == case["curve"][-1]["regret"]
+    # after every round, what the card said: stop or not, and the expected cost of stopping
+    for p in case["curve"]:
+        assert isinstance(p["stop"], bool) and p["expected_regret"] >= 0
+    said_stop = [p["episodes"] for p in case["curve"] if p["stop"]]
+    assert case["stopped_at"] == (said_stop[0] if said_stop else None)
     curve = result["summary"]["adaptive_curve"]
     assert curve[-1]["episodes"] == 8
+    assert curve[-1]["says_stop"] == int(case["curve"][-1]["stop"])
 
 
 def test_bad_arguments_are_refused_before_any_work():

@@ -104,7 +104,9 @@ def test_fitting_round_by_round_ends_with_a_recommendation(page, server):
         assert card.get_attribute("data-episodes") == str(recorded)
         progress = p.text_content("[data-testid=progress-line]")
         assert re.search(rf"\b{recorded} episodes recorded", progress), progress
-        assert re.search(r"predicted gap to the best pair [\d.]+ score units", progress), progress
+        assert re.search(r"stopping now is expected to cost \d+% of the difference", progress), (
+            progress
+        )
         best = p.wait_for_selector("[data-testid=best-so-far]")
         assert re.search(r"95% interval -?[\d.]+ to -?[\d.]+", best.text_content())
         assert p.text_content("[data-testid=stop-message]").strip()

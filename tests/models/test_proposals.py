@@ -7,7 +7,14 @@ import pytest
 import torch
 
 from models import surrogate as S
-from models.proposals import MAX_COUNT, STOP_CONFIDENCE, propose, space_filling
+from models.proposals import (
+    MAX_COUNT,
+    START_PAIRS,
+    STOP_CONFIDENCE,
+    STOP_REGRET,
+    propose,
+    space_filling,
+)
 
 PAPER = ((20, 50), (20, 50))
 GRID = np.arange(20, 51, 5, dtype=float)
@@ -107,8 +114,11 @@ def test_full_grid_and_best_so_far_is_the_recommendation():
 
 def test_recorded_pairs_may_be_proposed_again():
     # one pair, recorded many times, is much better than the rest: repeating near it pays
-    pairs = np.array([[35, 25]] * 3 + [[20, 50], [50, 50], [20, 20], [50, 20]], dtype=float)
-    y = np.array([1.0, 1.1, 0.9, 0.0, 0.0, 0.0, 0.0])
+    # (START_PAIRS distinct pairs or more: the start design is done, the acquisition chooses)
+    rim = [[20, 50], [50, 50], [20, 20], [50, 20], [35, 50], [35, 20], [20, 35], [50, 35]]
+    pairs = np.array([[35, 25]] * 3 + rim, dtype=float)
+    assert len(rim) + 1 >= START_PAIRS
+    y = np.array([1.0, 1.1, 0.9] + [0.0] * len(rim))
     r = propose(pairs, y, PAPER, 10, seed=0)
     got = as_pairs(r)
     assert len(got) == len(set(got)) == 10
@@ -121,11 +131,13 @@ def test_stop_rule_on_a_peaked_and_on_a_flat_function():
     # peaked, well measured: the best is known
     r = propose(pairs, peak(pairs) + rng.normal(0, 0.1, len(pairs)), PAPER, 4, seed=0)
     assert r.stop and r.confidence >= STOP_CONFIDENCE and "probability" in r.stop_reason
+    assert r.expected_regret < STOP_REGRET
     assert (r.best_so_far.biceps_threshold, r.best_so_far.triceps_threshold) == (35, 25)
     # peaked, three episodes: far from known
     few = PAIRS[[0, 24, 48]]
     r = propose(few, peak(few) + rng.normal(0, 0.1, 3), PAPER, 4, seed=0)
     assert not r.stop and "keep recording" in r.stop_reason
+    assert r.expected_regret >= STOP_REGRET and f"{r.expected_regret:.0%}" in r.stop_reason
     # flat (noise only): with a relative delta nothing is ever "known" ...
     y = rng.normal(0, 0.1, len(pairs))
     r = propose(pairs, y, PAPER, 4, seed=0)
@@ -195,3 +207,33 @@ def test_answer_is_plain_json():
     assert set(d["best_so_far"]["score"]) == {"mean", "ci_low", "ci_high"}
     assert d["bounds"] == {"biceps": [20, 50], "triceps": [20, 50]}
     json.dumps(r.as_dict(with_assessment=True))
+
+
+def test_stop_on_expected_regret_alone():
+    # one episode a pair: the confidence is held at 0.6, so only the expected regret can stop
+    rng = np.random.default_rng(5)
+    pairs = PAIRS.copy()
+    steep = 10.0 * peak(pairs)  # a peak far above the episode noise
+    r = propose(pairs, steep + rng.normal(0, 0.1, len(pairs)), PAPER, 4, seed=0)
+    assert r.confidence <= 0.6
+    assert r.expected_regret < STOP_REGRET and r.stop and "expected to cost" in r.stop_reason
+    # the same design on noise alone: stopping could cost as much as any pair
+    r = propose(pairs, rng.normal(0, 0.1, len(pairs)), PAPER, 4, seed=0)
+    assert r.expected_regret >= STOP_REGRET and not r.stop
+
+
+def test_the_start_design_is_finished_before_the_surrogate_chooses():
+    start = [tuple(map(int, p)) for p in space_filling(S.Bounds.parse(PAPER), START_PAIRS, 0)]
+    first = as_pairs(propose([], [], PAPER, 2, seed=0))
+    assert first == start[:2]
+    # two of the start recorded: the rest of the start comes first, then the acquisition
+    y = peak(np.array(first, dtype=float))
+    r = propose(first, y, PAPER, START_PAIRS, seed=0)
+    got = as_pairs(r)
+    assert got[: START_PAIRS - 2] == start[2:]
+    assert r.method == "qLogNEI" and "space-filling start" in r.proposals[0].why
+    assert "space-filling" not in r.proposals[-1].why
+    # every start pair recorded (in any order, other pairs too): the acquisition alone
+    done = np.array(start + [(20, 20)], dtype=float)
+    r = propose(done, peak(done), PAPER, 2, seed=0)
+    assert all("space-filling" not in p.why for p in r.proposals)
