@@ -15,10 +15,22 @@ Every recommendation is scored by the simulator's ground truth
 grid, 1 = the median pair.  Fixed rules (always 20/20, always the grid's
 midpoint 35/35) are scored the same way, as yardsticks.  The confidence the
 product states is checked against how often the recommendation is truly within
-delta of the best (calibration).  The MQF estimates (the paper reward's legacy
-pair, the clinical reward's fitted Q evaluation, the closed-loop policy) are not
-run here: they need a training job per patient and task; ``bench/bench_mqf.py``
-and ``bench/closed_loop_policy.py`` measure them (``docs/benchmarks.md``).
+delta of the best (calibration).
+
+With ``mqf=True`` (``exotune validate --mqf``; grid design) every patient-task
+also trains MQF: two training jobs, created by ``backend.jobs.service.create_jobs``
+and run by ``backend.jobs.runner.run_job`` (the worker's code, in this process)
+on the patient's uploaded episodes, with small training settings
+(``MQF_SETTINGS``, overridable, reported with the result).  Scored the same way:
+
+* the clinical model (the shipped reward and estimator): the recorded pair of
+  highest fitted-Q-evaluation value of holding it (``TrainedModel.pair_values``);
+* the paper reward with the legacy estimator (``PAPER_LEGACY``): the earlier
+  product's pair, the argmax of the dynamic Q;
+* the clinical model's dynamic policy held with the device limits
+  (``models.policy`` defaults) and run in closed loop on the simulated patient
+  (``TrueValues.closed_loop``), its true value put on the pairs' regret scale by
+  ``models.validation.value_regret`` (negative: it beats the best static pair).
 
 Populations: the objective's defaults were chosen on ``TRAINING_SEED`` and
 confirmed on ``HELDOUT_SEED`` (``bench/choose_objective.py``); the figures this
@@ -31,7 +43,7 @@ import datetime as dt
 import math
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -39,7 +51,7 @@ from typing import Any
 import numpy as np
 
 from models.simulator import PatientProfile, paper_grid, sample_population, simulate_episodes
-from models.validation import REPORT_SEED, TrueValues, regret
+from models.validation import REPORT_SEED, TRUTH_EPISODES, TrueValues, regret, value_regret
 
 TASKS = ("vertical", "horizontal")
 GRID_BOUNDS = {"biceps": [20, 50], "triceps": [20, 50]}
@@ -50,6 +62,19 @@ RULES: dict[str, tuple[float, float]] = {
     "fixed midpoint 35/35": (35.0, 35.0),
 }
 DATA_SEED_OFFSET = 50_000
+#: Training settings of the harness's MQF jobs (``mqf=True``) on top of the shipped config,
+#: overridable (``--set``): one MQF replicate instead of two and one torch thread (the
+#: shipped 3,000 steps and 5 FQE replicates are kept: the FQE pair and its interval as a
+#: model has them).  On 49 pairs x 4 episodes of 40 s, two shared cores at load 3-7, the
+#: clinical job took 68-152 s and the paper-reward job 19-50 s (docs/benchmarks.md).
+MQF_SETTINGS: dict[str, Any] = {"max_steps": 3000, "replicates": 1, "torch_threads": 1}
+#: What the paper-reward job adds: the wave-1 recommendation (``models.config.LEGACY``'s
+#: reward and estimator; its 20,000 steps and 5 replicates are not used here).
+PAPER_LEGACY: dict[str, Any] = {"reward": "paper", "estimator": "legacy"}
+SURROGATE = "clinical objective (surrogate)"
+MQF_FQE = "clinical objective (MQF's FQE pair)"
+PAPER = "paper reward (legacy MQF pair)"
+CLOSED_LOOP = "closed-loop policy (clinical MQF, held)"
 
 Progress = Callable[[str], None]
 
@@ -67,6 +92,7 @@ class CaseResult:
     flags: list[str] = field(default_factory=list)
     curve: list[dict[str, Any]] = field(default_factory=list)  # adaptive: per round
     stopped_at: int | None = None  # adaptive: episodes when the stop rule fired
+    mqf: dict[str, Any] = field(default_factory=dict)  # mqf=True: per job, what it trained
     seconds: float = 0.0
 
 
@@ -90,17 +116,31 @@ def _share_interval(hits: Sequence[bool]) -> dict[str, float | None]:
     return {"mean": p, "ci_low": centre - half, "ci_high": centre + half}
 
 
+def mqf_settings(overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The harness's MQF training settings with ``overrides`` (``--set``) applied, checked:
+    ``ValueError`` (``models.config.ConfigError``) naming a bad key or value, before any work."""
+    from models.config import MQFConfig
+
+    settings = {**MQF_SETTINGS, **dict(overrides or {})}
+    for extra in ({}, PAPER_LEGACY):
+        MQFConfig.from_overrides({**settings, **extra})
+    return settings
+
+
 class Pipeline:
     """A temporary exotune database and the use cases the API runs on it."""
 
     def __init__(self, root: Path) -> None:
         from backend import migrate
         from backend.db import Database
+        from backend.settings import Settings
 
         self.path = root / "validate.db"
         url = f"sqlite:///{self.path}"
         migrate.upgrade(url)
         self.db = Database(url)
+        # what a worker would run jobs with, on this database (torch threads: the job's config)
+        self.settings = Settings(env="test", data_dir=root, database_url=url)
 
     def close(self) -> None:
         self.db.dispose()
@@ -134,6 +174,38 @@ class Pipeline:
         with self.db.session() as s:
             patient = services.get_patient(patient_id, db=s)
             return recommend.estimate(patient, task, db=s, bounds=bounds)
+
+    def train(self, patient_id: int, task: str, overrides: Mapping[str, Any]) -> Any:
+        """Train the task's model as ``POST /models/train`` and a worker do (a job row by
+        ``jobs.service.create_jobs``, run by ``jobs.runner.run_job`` in this process):
+        answers ``(models.train.TrainedModel, the job's seconds)``."""
+        from sqlalchemy import select
+
+        from backend import services
+        from backend.db import Job, Model
+        from backend.jobs import service as jobs
+        from backend.jobs.runner import run_job
+        from models.train import TrainedModel
+
+        with self.db.session() as s:
+            patient = services.get_patient(patient_id, db=s)
+            (job,) = jobs.create_jobs(
+                patient, task, dict(overrides), db=s, requested_by="exotune validate"
+            )
+            s.commit()
+            job_id = job.id
+        t0 = time.perf_counter()
+        status = run_job(self.db, self.settings, job_id)
+        seconds = time.perf_counter() - t0
+        with self.db.session() as s:
+            if status != "succeeded":
+                row = s.get(Job, job_id)
+                raise RuntimeError(
+                    f"training job {job_id} ({task}, {dict(overrides)}) {status}: "
+                    f"{row.error if row else 'no job row'}"
+                )
+            blob = s.scalars(select(Model.artifact).where(Model.job_id == job_id)).one()
+        return TrainedModel.from_bytes(blob), seconds
 
     def propose(self, patient_id: int, task: str, count: int, seed: int) -> Any:
         """What ``POST /proposals`` answers (``models.proposals.Proposals``)."""
@@ -178,8 +250,10 @@ def run_grid_case(
     seed: int,
     duration_s: float,
     index: int,
+    mqf: Mapping[str, Any] | None = None,
 ) -> CaseResult:
-    """Record the paper's grid with ``episodes`` a pair, recommend, score."""
+    """Record the paper's grid with ``episodes`` a pair, recommend, score; with ``mqf``
+    (training settings, ``mqf_settings()``) also train and score the MQF estimates."""
     t0 = time.perf_counter()
     grid = paper_grid()
     truth = TrueValues(profile, task, duration_s=duration_s)
@@ -196,16 +270,68 @@ def run_grid_case(
         duration_s=duration_s,
         name=f"{profile.name}-{task}.csv",
     )
-    res.regrets["clinical objective (surrogate)"] = regret(truth, grid, chosen)
-    res.pairs["clinical objective (surrogate)"] = list(chosen)
+    res.regrets[SURROGATE] = regret(truth, grid, chosen)
+    res.pairs[SURROGATE] = list(chosen)
     for name, pair in RULES.items():
         res.regrets[name] = regret(truth, grid, pair)
         res.pairs[name] = list(pair)
     res.confidence = float(a.confidence)
-    res.within_delta = res.regrets["clinical objective (surrogate)"] <= 0.05 + 1e-12
+    res.within_delta = res.regrets[SURROGATE] <= 0.05 + 1e-12
     res.flags = list(a.flags)
+    if mqf is not None:
+        score_mqf(pipe, pid, profile, task, truth, grid, res, mqf)
     res.seconds = time.perf_counter() - t0
     return res
+
+
+def _training(model: Any, seconds: float) -> dict[str, Any]:
+    """What one job trained: steps, why it stopped, its seconds (reported with the figures)."""
+    t = model.manifest["training"]
+    return {
+        "steps": t["steps"],
+        "stop_reason": t["stop_reason"],
+        "reward": model.manifest["reward"]["name"],
+        "estimator": t["estimator"],
+        "seconds": round(seconds, 1),
+    }
+
+
+def score_mqf(
+    pipe: Pipeline,
+    patient_id: int,
+    profile: PatientProfile,
+    task: str,
+    truth: TrueValues,
+    grid: Sequence[tuple[float, float]],
+    res: CaseResult,
+    settings: Mapping[str, Any],
+) -> None:
+    """Train the clinical and the paper-reward model on the patient's episodes and add
+    their pairs' regrets and the closed-loop policy's to ``res``."""
+    clinical, secs = pipe.train(patient_id, task, settings)
+    values = clinical.pair_values(task)
+    top = max(values, key=lambda v: v["mean"])
+    pair = (float(top["biceps_threshold"]), float(top["triceps_threshold"]))
+    res.regrets[MQF_FQE] = regret(truth, grid, pair)
+    res.pairs[MQF_FQE] = list(pair)
+    res.mqf["clinical"] = _training(clinical, secs) | {
+        "fqe_value": {k: top[k] for k in ("mean", "ci_low", "ci_high")},
+        "fqe_p_within_delta": top.get("p_within_delta"),
+    }
+
+    legacy, secs = pipe.train(patient_id, task, {**settings, **PAPER_LEGACY})
+    rec = legacy.manifest["recommendations"][task]
+    pair = (float(rec["biceps_threshold"]), float(rec["triceps_threshold"]))
+    res.regrets[PAPER] = regret(truth, grid, pair)
+    res.pairs[PAPER] = list(pair)
+    res.mqf["paper"] = _training(legacy, secs)
+
+    t0 = time.perf_counter()
+    value = truth.closed_loop(clinical.policy, trained_range=clinical.manifest["trained_range"])
+    if value["mean"] is None:
+        raise RuntimeError(f"closed loop of {profile.name} {task}: no episode scored")
+    res.regrets[CLOSED_LOOP] = value_regret(truth, grid, value["mean"])
+    res.mqf["closed_loop"] = {"value": value, "seconds": round(time.perf_counter() - t0, 1)}
 
 
 def run_adaptive_case(
@@ -311,6 +437,29 @@ def summarise(cases: Sequence[CaseResult]) -> dict[str, Any]:
             "share_within_delta": _share_interval(hits),
             "cases": len(confs),
         }
+    jobs: dict[str, list[dict[str, Any]]] = {}
+    for c in cases:
+        for kind, info in c.mqf.items():
+            jobs.setdefault(kind, []).append(info)
+    if jobs:
+        out["mqf_jobs"] = {
+            kind: {
+                "mean_seconds": float(np.mean([i["seconds"] for i in infos])),
+                "cases": len(infos),
+            }
+            | (
+                {
+                    "steps": sorted({i["steps"] for i in infos}),
+                    "stop_reasons": {
+                        r: sum(i["stop_reason"] == r for i in infos)
+                        for r in sorted({i["stop_reason"] for i in infos})
+                    },
+                }
+                if kind != "closed_loop"
+                else {}
+            )
+            for kind, infos in jobs.items()
+        }
     curves = [c.curve for c in cases if c.curve]
     if curves:
         by_n: dict[int, list[float]] = {}
@@ -350,13 +499,24 @@ def run(
     per_round: int = 4,
     duration_s: float = 40.0,
     tasks: Sequence[str] = TASKS,
+    mqf: bool = False,
+    mqf_overrides: Mapping[str, Any] | None = None,
     progress: Progress | None = None,
 ) -> dict[str, Any]:
-    """Run the harness; answers the summary and every case (JSON-able)."""
+    """Run the harness; answers the summary and every case (JSON-able).
+
+    ``mqf``: also train MQF per patient-task and score its estimates (grid design),
+    with ``MQF_SETTINGS`` and ``mqf_overrides`` (training settings, as ``--set``).
+    """
     if design not in ("grid", "adaptive"):
         raise ValueError(f"unknown design {design!r}: use grid or adaptive")
     if profiles < 1 or episodes < 1 or budget < 1 or per_round < 1:
         raise ValueError("profiles, episodes, budget and per_round must be at least 1")
+    if mqf_overrides and not mqf:
+        raise ValueError("MQF training settings were given without mqf (--set needs --mqf)")
+    if mqf and design != "grid":
+        raise ValueError("mqf scores the MQF estimates on the grid design only")
+    settings = mqf_settings(mqf_overrides) if mqf else None
     t0 = time.perf_counter()
     cases: list[CaseResult] = []
     with tempfile.TemporaryDirectory(prefix="exotune-validate-") as tmp:
@@ -373,6 +533,7 @@ def run(
                             seed=seed,
                             duration_s=duration_s,
                             index=i,
+                            mqf=settings,
                         )
                     else:
                         c = run_adaptive_case(
@@ -400,6 +561,9 @@ def run(
         "budget": budget if design == "adaptive" else None,
         "seed": seed,
         "duration_s": duration_s,
+        "tasks": list(tasks),
+        "mqf_settings": settings,
+        "paper_legacy": PAPER_LEGACY if settings is not None else None,
         "seconds": time.perf_counter() - t0,
         "summary": summarise(cases),
         "cases": [c.__dict__ for c in cases],
@@ -409,12 +573,26 @@ def run(
 def render(result: dict[str, Any]) -> str:
     """The summary as a plain-text table."""
     lines = [
-        f"design {result['design']}, {result['profiles']} profiles x {len(TASKS)} tasks, "
-        f"seed {result['seed']}, {result['seconds']:.0f} s",
-        f"{'method':34s} {'mean regret':>11s} {'worst':>7s}",
+        f"design {result['design']}, {result['profiles']} profiles x {len(result['tasks'])} "
+        f"tasks, seed {result['seed']}, {result['seconds']:.0f} s",
+        f"{'method':40s} {'mean regret':>11s} {'worst':>7s}",
     ]
     for m, v in sorted(result["summary"]["methods"].items(), key=lambda kv: kv[1]["mean"]):
-        lines.append(f"{m:34s} {v['mean']:11.3f} {v['worst']:7.3f}")
+        lines.append(f"{m:40s} {v['mean']:11.3f} {v['worst']:7.3f}")
+    settings = result.get("mqf_settings")
+    if settings is not None:
+        given = ", ".join(f"{k}={v}" for k, v in settings.items())
+        extra = ", ".join(f"{k}={v}" for k, v in result["paper_legacy"].items())
+        lines.append(
+            f"MQF jobs: the shipped config with {given}; the paper-reward job also {extra}"
+        )
+        for kind, j in result["summary"].get("mqf_jobs", {}).items():
+            what = (
+                f"steps {j['steps']}, stopped by {j['stop_reasons']}, "
+                if kind != "closed_loop"
+                else f"{TRUTH_EPISODES}-episode closed loop, "
+            )
+            lines.append(f"  {kind}: {what}{j['mean_seconds']:.1f} s on average")
     cal = result["summary"].get("calibration")
     if cal:
         s = cal["share_within_delta"]

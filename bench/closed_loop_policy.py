@@ -6,7 +6,9 @@ torch thread, the config's default reward), then run the policy in closed loop
 on the simulator, held by the device limits (``models.policy`` defaults) and
 free (``min_dwell_s=0, max_step=None``), and score both like the static pairs
 (``models.validation.TrueValues``: 20 common-random-number episodes).  Regret is
-``(best grid pair - value) / (best - median)``, as ``models.validation.regret``.
+``(best grid pair - value) / (best - median)`` (``models.validation.value_regret``, the
+scale ``models.validation.regret`` puts a static pair on; ``exotune validate --mqf`` uses
+the same functions).
 
     .venv/bin/python -m bench.closed_loop_policy [profiles] [--json]
 """
@@ -21,10 +23,9 @@ import numpy as np
 
 from models.config import MQFConfig
 from models.episode import Episode
-from models.policy import closed_loop_value
 from models.simulator import paper_grid, sample_population, simulate_episodes
 from models.train import fit
-from models.validation import HELDOUT_SEED, TrueValues
+from models.validation import HELDOUT_SEED, TrueValues, value_regret
 
 
 def main() -> None:
@@ -42,13 +43,13 @@ def main() -> None:
             cfg = MQFConfig.from_overrides({"max_steps": 1000, "replicates": 1, "torch_threads": 1})
             model = fit(eps, cfg, task=task)
             t1 = time.perf_counter()
-            grid = TrueValues(prof, task).of(paper_grid())
+            truth = TrueValues(prof, task)
+            grid = truth.of(paper_grid())
             best = max(grid, key=lambda p: grid[p])
-            span = grid[best] - float(np.median(list(grid.values())))
             rng = model.manifest["trained_range"]
-            held = closed_loop_value(model.policy, prof, task, trained_range=rng)
-            free = closed_loop_value(
-                model.policy, prof, task, min_dwell_s=0.0, max_step=None, trained_range=rng
+            held = truth.closed_loop(model.policy, trained_range=rng)
+            free = truth.closed_loop(
+                model.policy, min_dwell_s=0.0, max_step=None, trained_range=rng
             )
             t2 = time.perf_counter()
             assert held["mean"] is not None and free["mean"] is not None
@@ -59,8 +60,8 @@ def main() -> None:
                 "best": grid[best],
                 "held": held,
                 "free": free,
-                "regret_held": (grid[best] - held["mean"]) / span,
-                "regret_free": (grid[best] - free["mean"]) / span,
+                "regret_held": value_regret(truth, paper_grid(), held["mean"]),
+                "regret_free": value_regret(truth, paper_grid(), free["mean"]),
                 "train_s": round(t1 - t0, 1),
                 "closed_loop_s": round(t2 - t1, 1),
             }

@@ -8,7 +8,11 @@
 * **regret** of a chosen pair = ``(best - chosen) / (best - median)`` over the
   true values of the grid the harness records on: 0 is the best grid pair, 1 the
   median pair.  A chosen pair off the grid (an unrecorded pair) is simulated the
-  same way.
+  same way;
+* a **value** that is not a grid pair's (the closed-loop dynamic policy's true
+  score, ``TrueValues.closed_loop``) is put on the same scale by
+  ``value_regret``: ``(best - value) / (best - median)``, negative when it beats
+  the best static pair.
 
 These definitions were fixed before any tuning and are never changed to suit a
 method.  Populations (``models.simulator.sample_population``) for choosing
@@ -22,10 +26,14 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from models.simulator import PatientProfile, simulate_episodes, true_score
+
+if TYPE_CHECKING:
+    from models.policy import PolicyFn
 
 TRUTH_EPISODES = 20
 TRUTH_SEED = 7_000_001
@@ -70,17 +78,44 @@ class TrueValues:
                 self.values[p] = float(np.mean(v))
         return {p: self.values[p] for p in wanted}
 
+    def closed_loop(self, policy_fn: PolicyFn, **limits: Any) -> dict[str, float | None]:
+        """The true value of running ``policy_fn`` in closed loop (``models.policy.closed_loop_value``,
+        ``limits``: its ``min_dwell_s``, ``max_step``, ``trained_range``), on this truth's
+        episodes, seed and duration: episode ``k`` meets the user of episode ``k`` of every
+        static pair here, so the value compares with ``of()``'s episode for episode."""
+        from models.policy import closed_loop_value
 
-def regret(truth: TrueValues, grid: Sequence[Pair], chosen: Pair) -> float:
-    """Normalised regret of ``chosen`` on ``grid``: 0 = the best grid pair, 1 = the median."""
+        return closed_loop_value(
+            policy_fn,
+            self.profile,
+            self.task,
+            episodes=self.episodes,
+            seed=self.seed,
+            duration_s=self.duration_s,
+            **limits,
+        )
+
+
+def value_regret(truth: TrueValues, grid: Sequence[Pair], value: float) -> float:
+    """A true value on the regret scale of ``grid``: ``(best - value) / (best - median)``.
+
+    0 = the best grid pair's value, 1 = the median's; negative when ``value`` beats
+    the best grid pair (a dynamic policy may).
+    """
     grid_values = np.array(list(truth.of(grid).values()))
     best = float(grid_values.max())
     median = float(np.median(grid_values))
-    value = truth.of([chosen])[(float(chosen[0]), float(chosen[1]))]
     span = best - median
     if span <= 1e-12:
         return 0.0
-    return (best - value) / span
+    return (best - float(value)) / span
+
+
+def regret(truth: TrueValues, grid: Sequence[Pair], chosen: Pair) -> float:
+    """Normalised regret of ``chosen`` on ``grid``: 0 = the best grid pair, 1 = the median."""
+    truth.of(grid)  # the grid first, as before (cached): a chosen pair off it is simulated after
+    value = truth.of([chosen])[(float(chosen[0]), float(chosen[1]))]
+    return value_regret(truth, grid, value)
 
 
 def within_delta(

@@ -7,6 +7,7 @@ import json
 import sys
 
 from backend.cli.common import CliError
+from backend.validate import MQF_SETTINGS
 from models.validation import REPORT_SEED
 
 
@@ -37,17 +38,38 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         default=REPORT_SEED,
         help=f"population seed (default {REPORT_SEED}, the reporting population)",
     )
+    s.add_argument(
+        "--mqf",
+        action="store_true",
+        help="also train MQF per patient-task (two training jobs, 1-3 minutes together on "
+        "this machine) and score its "
+        "FQE pair, the paper reward's legacy pair and the closed-loop policy (grid design)",
+    )
+    s.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="training setting of the --mqf jobs (repeatable; default "
+        + ", ".join(f"{k}={v}" for k, v in MQF_SETTINGS.items())
+        + " on the shipped config; see exotune train --help)",
+    )
     s.add_argument("--json", action="store_true", help="print the whole result as JSON")
     s.set_defaults(func=cmd_validate)
 
 
 def cmd_validate(args: argparse.Namespace) -> None:
     from backend import validate
+    from models.config import ConfigError, parse_set_args
 
     def say(line: str) -> None:
         if not args.json:
             print(line, file=sys.stderr, flush=True)
 
+    try:
+        overrides = parse_set_args(args.set)
+    except ConfigError as exc:
+        raise CliError(f"--set {exc}") from exc
     try:
         result = validate.run(
             profiles=args.profiles,
@@ -57,6 +79,8 @@ def cmd_validate(args: argparse.Namespace) -> None:
             budget=args.budget,
             per_round=args.per_round,
             duration_s=args.duration,
+            mqf=args.mqf,
+            mqf_overrides=overrides,
             progress=say,
         )
     except ValueError as exc:

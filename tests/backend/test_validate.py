@@ -7,6 +7,8 @@ metrics, the objective or the surrogate moves these numbers.
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from backend import validate
@@ -53,3 +55,94 @@ def test_bad_arguments_are_refused_before_any_work():
         validate.run(design="random")
     with pytest.raises(ValueError, match="at least 1"):
         validate.run(profiles=0)
+    with pytest.raises(ValueError, match="grid design only"):
+        validate.run(design="adaptive", mqf=True)
+    with pytest.raises(ValueError, match="needs --mqf"):
+        validate.run(mqf_overrides={"max_steps": 200})
+    with pytest.raises(ValueError, match="max_stepz"):
+        validate.run(mqf=True, mqf_overrides={"max_stepz": 200})
+
+
+#: Tiny training for the --mqf path: what is checked is the wiring, not the figures.
+TINY = {"max_steps": 200, "fqe_replicates": 2}
+
+
+def test_mqf_path_scores_the_models_the_training_jobs_make(tmp_path):
+    from backend import services
+    from backend.jobs import dataset
+    from models.config import MQFConfig
+    from models.simulator import paper_grid, sample_population
+    from models.train import fit
+    from models.validation import TrueValues, value_regret
+
+    duration = 10.0
+    result = validate.run(
+        profiles=1,
+        episodes=1,
+        duration_s=duration,
+        seed=REPORT_SEED,
+        tasks=("vertical",),
+        mqf=True,
+        mqf_overrides=TINY,
+    )
+    settings = {**validate.MQF_SETTINGS, **TINY}
+    assert result["mqf_settings"] == settings
+    methods = result["summary"]["methods"]
+    assert set(methods) == {
+        validate.SURROGATE,
+        validate.MQF_FQE,
+        validate.PAPER,
+        validate.CLOSED_LOOP,
+        *validate.RULES,
+    }
+    assert all(v["n"] == 1 and math.isfinite(v["mean"]) for v in methods.values())
+    (case,) = result["cases"]
+    assert case["mqf"]["clinical"]["steps"] == 200
+    assert case["mqf"]["clinical"]["reward"] == "clinical"
+    assert case["mqf"]["paper"]["reward"] == "paper"
+    assert case["mqf"]["paper"]["estimator"] == "legacy"
+    text = validate.render(result)
+    assert validate.CLOSED_LOOP in text and "max_steps=200" in text and "reward=paper" in text
+
+    # The same data trained directly (models.train.fit, no job): the same pairs, so the
+    # harness scores the models' own estimates (not the surrogate the job stores beside them).
+    profile = sample_population(1, REPORT_SEED)[0]
+    pipe = validate.Pipeline(tmp_path)
+    try:
+        pid = pipe.new_patient("DIRECT")
+        validate.record(
+            pipe,
+            pid,
+            profile,
+            "vertical",
+            paper_grid(),
+            episodes=1,
+            seed=REPORT_SEED + validate.DATA_SEED_OFFSET + 0,  # the harness's first profile
+            duration_s=duration,
+            name="direct.csv",
+        )
+        with pipe.db.session() as s:
+            eps = dataset.training_set(services.get_patient(pid, db=s), "vertical", db=s)
+    finally:
+        pipe.close()
+    legacy = fit(
+        eps, MQFConfig.from_overrides({**settings, **validate.PAPER_LEGACY}), task="vertical"
+    )
+    rec = legacy.manifest["recommendations"]["vertical"]
+    assert case["pairs"][validate.PAPER] == [rec["biceps_threshold"], rec["triceps_threshold"]]
+    clinical = fit(eps, MQFConfig.from_overrides(settings), task="vertical")
+    top = max(clinical.pair_values("vertical"), key=lambda v: v["mean"])
+    assert case["pairs"][validate.MQF_FQE] == [top["biceps_threshold"], top["triceps_threshold"]]
+    assert case["mqf"]["clinical"]["fqe_value"]["mean"] == top["mean"]
+
+    # The closed-loop regret: the clinical model's policy, held by the default limits, on
+    # the truth's episodes, on the static pairs' scale; a constant policy at the best
+    # grid pair scores 0 on that scale, so the scale is the pairs' own.
+    truth = TrueValues(profile, "vertical", duration_s=duration)
+    value = truth.closed_loop(clinical.policy, trained_range=clinical.manifest["trained_range"])
+    assert case["mqf"]["closed_loop"]["value"] == value
+    assert case["regrets"][validate.CLOSED_LOOP] == value_regret(truth, paper_grid(), value["mean"])
+    values = truth.of(paper_grid())
+    best = max(values, key=lambda p: values[p])
+    held_best = truth.closed_loop(lambda st: [best] * len(st))
+    assert value_regret(truth, paper_grid(), held_best["mean"]) == 0.0
