@@ -66,7 +66,7 @@ DATA_SEED_OFFSET = 50_000
 #: overridable (``--set``): one MQF replicate instead of two and one torch thread (the
 #: shipped 3,000 steps and 5 FQE replicates are kept: the FQE pair and its interval as a
 #: model has them).  On 49 pairs x 4 episodes of 40 s, two shared cores at load 3-7, the
-#: clinical job took 68-152 s and the paper-reward job 19-50 s (docs/benchmarks.md).
+#: clinical job took 68-254 s and the paper-reward job 19-53 s (docs/benchmarks.md).
 MQF_SETTINGS: dict[str, Any] = {"max_steps": 3000, "replicates": 1, "torch_threads": 1}
 #: What the paper-reward job adds: the wave-1 recommendation (``models.config.LEGACY``'s
 #: reward and estimator; its 20,000 steps and 5 replicates are not used here).
