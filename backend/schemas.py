@@ -436,7 +436,10 @@ class AppliedOut(BaseModel):
     source: str
     model_id: int | None
     notes: str | None
-    applied_by: str | None
+    applied_by: str | None = Field(description="who recorded it: user:<id> or key:<id>")
+    applied_by_name: str | None = Field(
+        None, description="the user's name or 'API key <name>' (null when not recorded)"
+    )
     created_at: dt.datetime
 
 

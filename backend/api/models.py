@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Annotated
 
 import numpy as np
@@ -13,7 +14,8 @@ from sqlalchemy.orm import Session
 from backend import recommend
 from backend.api.deps import ModelDep, PageDep, PatientDep, SessionDep
 from backend.api.responses import errors, from_row
-from backend.db import Model
+from backend.auth.principal import actor_names
+from backend.db import AppliedSetting, Model
 from backend.errors import ApiError
 from backend.jobs import registry
 from backend.schemas import (
@@ -173,7 +175,18 @@ def record_applied(
         notes=body.notes,
         applied_by=getattr(principal, "actor", None),
     )
-    return AppliedOut.model_validate(row)
+    return applied_out([row], db=db)[0]
+
+
+def applied_out(rows: Sequence[AppliedSetting], *, db: Session) -> list[AppliedOut]:
+    """Applied settings as the API answers them: with the display name of who applied each."""
+    names = actor_names((r.applied_by for r in rows), db=db)
+    return [
+        AppliedOut.model_validate(r).model_copy(
+            update={"applied_by_name": names.get(r.applied_by or "", r.applied_by)}
+        )
+        for r in rows
+    ]
 
 
 @applied_router.get(
@@ -189,4 +202,4 @@ def list_applied(
     rows, total = registry.get_all_applied(
         patient, db=db, task=task, limit=page.limit, offset=page.offset
     )
-    return Page(items=[AppliedOut.model_validate(r) for r in rows], total=total)
+    return Page(items=applied_out(rows, db=db), total=total)

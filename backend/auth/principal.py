@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as dt
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from sqlalchemy import select
@@ -39,6 +40,35 @@ class Principal:
     def sees_all_patients(self) -> bool:
         """Admins and API keys see every patient; clinicians and viewers their granted ones."""
         return self.kind == "key" or self.role == "admin"
+
+
+def actor_names(actors: Iterable[str | None], *, db: Session) -> dict[str, str]:
+    """Display names of actors (:attr:`Principal.actor`), in one query per kind.
+
+    ``user:3`` -> the user's name, ``key:2`` -> "API key <name>"; deleted ones say so.
+    Actors of another shape are left out (callers show them as they are).
+    """
+    ids: dict[str, set[int]] = {"user": set(), "key": set()}
+    for a in actors:
+        kind, _, ident = (a or "").partition(":")
+        if kind in ids and ident.isdigit():
+            ids[kind].add(int(ident))
+    users: dict[int, str] = {}
+    keys: dict[int, str] = {}
+    if ids["user"]:
+        users = dict(
+            db.execute(select(User.id, User.username).where(User.id.in_(ids["user"]))).all()
+        )
+    if ids["key"]:
+        keys = dict(
+            db.execute(select(ApiKey.id, ApiKey.name).where(ApiKey.id.in_(ids["key"]))).all()
+        )
+    out = {}
+    for uid in ids["user"]:
+        out[f"user:{uid}"] = users.get(uid, f"a deleted user (id {uid})")
+    for kid in ids["key"]:
+        out[f"key:{kid}"] = f"API key {keys[kid]}" if kid in keys else f"a deleted API key ({kid})"
+    return out
 
 
 class AuthFailure(Exception):

@@ -28,7 +28,8 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend import __version__, analysis, recommend, services
-from backend.db import ApiKey, AppliedSetting, Episode, Model, Patient, SessionRecord, User, utcnow
+from backend.auth.principal import actor_names
+from backend.db import AppliedSetting, Episode, Model, Patient, SessionRecord, utcnow
 from backend.errors import ApiError
 from backend.jobs import registry
 from backend.schemas import Recommendation
@@ -324,23 +325,6 @@ def evidence_at(
 
 
 # --- gathering --------------------------------------------------------------------------------------
-
-
-def actor_names(actors: Iterable[str | None], *, db: Session) -> dict[str, str]:
-    """``user:3`` -> the user's name, ``key:2`` -> "API key <name>" (deleted ones say so)."""
-    ids: dict[str, set[int]] = {"user": set(), "key": set()}
-    for a in actors:
-        kind, _, ident = (a or "").partition(":")
-        if kind in ids and ident.isdigit():
-            ids[kind].add(int(ident))
-    users = dict(db.execute(select(User.id, User.username).where(User.id.in_(ids["user"]))).all())
-    keys = dict(db.execute(select(ApiKey.id, ApiKey.name).where(ApiKey.id.in_(ids["key"]))).all())
-    out = {}
-    for uid in ids["user"]:
-        out[f"user:{uid}"] = users.get(uid, f"a deleted user (id {uid})")
-    for kid in ids["key"]:
-        out[f"key:{kid}"] = f"API key {keys[kid]}" if kid in keys else f"a deleted API key ({kid})"
-    return out
 
 
 def _name(actor: str | None, names: dict[str, str]) -> str:

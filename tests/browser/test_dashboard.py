@@ -524,6 +524,14 @@ def test_recommendation_card_from_the_estimate(page, server):
     p.wait_for_selector(f"{sel} [data-testid=changes] >> text=Now (35/35)", timeout=60_000)
     changes = p.text_content(f"{sel} [data-testid=changes]")
     assert "better" in changes or "worse" in changes
+    # who set it: the user's name, on the card and in the history, never the actor id
+    last = p.text_content(f"{sel} [data-testid=last-applied]")
+    assert "set manually by admin" in last and "user:" not in last, last
+    p.wait_for_selector("[data-testid=applied-table] tbody tr")
+    by = p.eval_on_selector_all(
+        "[data-testid=applied-table] tbody tr td:last-child", "els => els.map(e => e.textContent)"
+    )
+    assert by == ["admin"], by
     w.shot("recommendation", docs="recommendation")
     # the objective, changed on the card: saved, then the card is recomputed with it
     p.select_option(f"{sel} [data-testid=objective-preset]", "least_effort")

@@ -196,7 +196,7 @@ function recommendationCard(patient, r, appliedList, onApplied, refresh) {
     const a = appliedList.find((x) => x.task === r.task);
     replace(last, h("h4", {}, "Applied most recently"),
       a ? h("p", {}, pair(a.biceps_threshold, a.triceps_threshold),
-        h("span", { class: "muted small" }, ` on ${fmtDate(a.created_at)}, ${a.source === "recommendation" ? `from the recommendation${a.model_id ? ` of model #${a.model_id}` : ""}` : "set manually"}${a.applied_by ? ` by ${a.applied_by}` : ""}`))
+        h("span", { class: "muted small" }, ` on ${fmtDate(a.created_at)}, ${a.source === "recommendation" ? `from the recommendation${a.model_id ? ` of model #${a.model_id}` : ""}` : "set manually"}${a.applied_by_name ? ` by ${a.applied_by_name}` : ""}`))
         : h("p", { class: "muted" }, "Nothing recorded as applied for this task yet."));
   };
   drawLast();
@@ -276,6 +276,6 @@ function drawHistory(box, list) {
         h("td", {}, fmtDate(a.created_at)), h("td", {}, a.task), h("td", { class: "num" }, fmt(a.biceps_threshold, 1)),
         h("td", { class: "num" }, fmt(a.triceps_threshold, 1)),
         h("td", {}, a.source === "recommendation" ? `recommendation${a.model_id ? ` (model #${a.model_id})` : ""}` : "manual"),
-        h("td", {}, a.applied_by || "–"))))))
+        h("td", {}, a.applied_by_name || "–"))))))
       : empty("Nothing recorded as applied yet."));
 }
