@@ -24,8 +24,6 @@ from __future__ import annotations
 import datetime as dt
 import hashlib
 import math
-import threading
-from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -37,6 +35,7 @@ from backend import services
 from backend.db import AppliedSetting, Episode, Model, ObjectiveSetting, Patient, SessionRecord
 from backend.errors import ApiError
 from backend.jobs import registry
+from backend.lru import LRU
 from backend.outcomes import StoredOutcome, episode_outcomes_of
 from models.objective import (
     MIN_DELTA,
@@ -78,24 +77,7 @@ def _pair_counts(outs: Sequence[Any]) -> dict[tuple[float, float], int]:
     return counts
 
 
-_ESTIMATES: OrderedDict[str, Assessment] = OrderedDict()
-_LOCK = threading.Lock()
-
-
-def _remember(cache: OrderedDict, key: Any, value: Any) -> None:  # noqa: ANN401
-    with _LOCK:
-        cache[key] = value
-        cache.move_to_end(key)
-        while len(cache) > _CACHE_MAX:
-            cache.popitem(last=False)
-
-
-def _recall(cache: OrderedDict, key: Any) -> Any:  # noqa: ANN401
-    with _LOCK:
-        if key in cache:
-            cache.move_to_end(key)
-            return cache[key]
-    return None
+_ESTIMATES: LRU[Assessment] = LRU(_CACHE_MAX)
 
 
 def episode_outcomes(patient: Patient, task: str, *, db: Session) -> list[EpisodeOutcome]:
@@ -313,7 +295,7 @@ def estimate(
             ]
         )
     ).hexdigest()
-    cached = _recall(_ESTIMATES, key)
+    cached = _ESTIMATES.get(key)
     if cached is not None:
         return cached
     surrogate = fit_surrogate(pairs, scores, fit_bounds)
@@ -331,7 +313,7 @@ def estimate(
             column="bounds",
         )
     result = assess(surrogate, lattice[inside], min_delta=MIN_DELTA, seed=seed)
-    _remember(_ESTIMATES, key, result)
+    _ESTIMATES.put(key, result)
     return result
 
 

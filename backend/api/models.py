@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import threading
-from collections import OrderedDict
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Annotated
 
@@ -18,6 +16,7 @@ from backend.auth.principal import actor_names
 from backend.db import AppliedSetting, Model
 from backend.errors import ApiError
 from backend.jobs import registry
+from backend.lru import LRU
 from backend.schemas import (
     AppliedCreate,
     AppliedOut,
@@ -93,25 +92,17 @@ def get_recommendations(
     return Recommendations(items=[Recommendation.model_validate(r) for r in items])
 
 
-_LOADED: OrderedDict[str, TrainedModel] = OrderedDict()
-_LOADED_MAX = 16
-_LOADED_LOCK = threading.Lock()
+_LOADED: LRU[TrainedModel] = LRU(16)
 
 
 def _loaded(model: Model) -> TrainedModel:
     """The model's weights, loaded once per artifact (by content hash) and kept for the next call."""
-    key = model.artifact_sha256
-    with _LOADED_LOCK:
-        if key in _LOADED:
-            _LOADED.move_to_end(key)
-            return _LOADED[key]
-    from models.train import TrainedModel
+    trained = _LOADED.get(model.artifact_sha256)
+    if trained is None:
+        from models.train import TrainedModel
 
-    trained = TrainedModel.from_bytes(model.artifact)
-    with _LOADED_LOCK:
-        _LOADED[key] = trained
-        while len(_LOADED) > _LOADED_MAX:
-            _LOADED.popitem(last=False)
+        trained = TrainedModel.from_bytes(model.artifact)
+        _LOADED.put(model.artifact_sha256, trained)
     return trained
 
 
