@@ -76,6 +76,39 @@ def band(matrix: np.ndarray) -> dict[str, np.ndarray]:
     return {"mean": mean, "lo": mean - half, "hi": mean + half, "n": n}
 
 
+def downsample(
+    step: np.ndarray, bands: Mapping[str, Mapping[str, np.ndarray]], points: int
+) -> tuple[np.ndarray, dict[str, dict[str, np.ndarray]]]:
+    """At most ``points`` contiguous bins of consecutive steps (widths differ by at most one).
+
+    Per bin: ``step`` its middle (the mean of its steps); ``mean`` the mean of the per-step
+    means over the bin's steps that have one; ``lo``/``hi`` the envelope of the per-step
+    95% intervals (smallest ``lo``, largest ``hi``: the band drawn contains every step's
+    interval), NaN when a step of the bin has none; ``n`` the fewest episodes covering a
+    step of the bin. Nothing changes when there are no more steps than ``points``.
+    """
+    width = len(step)
+    if width <= points:
+        return step, {k: dict(b) for k, b in bands.items()}
+    starts = np.arange(points) * width // points  # strictly increasing: width > points
+    size = np.diff(np.append(starts, width))
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for key, b in bands.items():
+        mean = b["mean"]
+        has = ~np.isnan(mean)
+        total = np.add.reduceat(np.where(has, mean, 0.0), starts)
+        count = np.add.reduceat(has.astype(np.int64), starts)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            bin_mean = np.where(count > 0, total / np.maximum(count, 1), np.nan)
+        out[key] = {
+            "mean": bin_mean,
+            "lo": np.minimum.reduceat(b["lo"], starts),  # NaN propagates: no band in the bin
+            "hi": np.maximum.reduceat(b["hi"], starts),
+            "n": np.minimum.reduceat(b["n"], starts),
+        }
+    return np.add.reduceat(step.astype(np.float64), starts) / size, out
+
+
 def _resample(e: Episode, field: str) -> np.ndarray:
     t = e.time_s
     grid = np.linspace(t[0], t[-1], NORMALIZED_POINTS)
@@ -86,28 +119,37 @@ def traces(
     episodes: Iterable[Episode],
     align: Literal["step", "normalized"] = "step",
     decimals: int = 3,
+    points: int | None = None,
 ) -> list[dict]:
-    """Per pair: mean and 95% band of angle, biceps and triceps per step (or per % of duration)."""
+    """Per pair: mean and 95% band of angle, biceps and triceps per step (or per % of duration).
+
+    ``points``: at most this many points per pair (:func:`downsample`), for small panels;
+    ``steps`` is the number of steps at full resolution either way.
+    """
     out = []
     for (th_b, th_t, g_b, g_t), group in group_by_pair(episodes).items():
+        bands = {}
+        for name, field in SIGNALS:
+            if align == "normalized":
+                m = np.vstack([_resample(e, field) for e in group])
+            else:
+                m = _pad([getattr(e, field) for e in group])
+            bands[name] = band(m)
+        width = bands["angle"]["n"].shape[0]
+        step = np.linspace(0, 100, NORMALIZED_POINTS) if align == "normalized" else np.arange(width)
+        if points is not None:
+            step, bands = downsample(step, bands, points)
         entry: dict = {
             "biceps_threshold": th_b,
             "triceps_threshold": th_t,
             "biceps_gain": g_b,
             "triceps_gain": g_t,
             "episodes": len(group),
+            "steps": width,
+            "step": np.round(step, decimals) if step.dtype.kind == "f" else step,
         }
-        for name, field in SIGNALS:
-            if align == "normalized":
-                m = np.vstack([_resample(e, field) for e in group])
-            else:
-                m = _pad([getattr(e, field) for e in group])
-            b = band(m)
+        for name, b in bands.items():
             entry[name] = {k: (np.round(v, decimals) if k != "n" else v) for k, v in b.items()}
-        width = entry["angle"]["n"].shape[0]
-        entry["step"] = (
-            np.linspace(0, 100, NORMALIZED_POINTS) if align == "normalized" else np.arange(width)
-        )
         out.append(entry)
     return out
 

@@ -138,6 +138,7 @@ class PairTrace(BaseModel):
     biceps_gain: float | None
     triceps_gain: float | None
     episodes: int
+    steps: int = Field(description="steps at full resolution (more than len(step) when binned)")
     step: list[float]
     angle: Band
     biceps: Band

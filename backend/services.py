@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
-from sqlalchemy import Select, delete, func, insert, select
+from sqlalchemy import Select, delete, func, insert, select, tuple_
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, selectinload
 
@@ -374,6 +374,71 @@ def patient_tasks(patient: Patient, *, db: Session) -> list[str]:
     )
 
 
+#: What identifies a stored episode's data: its id, pair and gains (:func:`episode_keys`).
+EpisodeKey = tuple[int, float, float, float | None, float | None]
+
+
+def episode_key(e: DataEpisode) -> EpisodeKey:
+    """The :data:`EpisodeKey` of an episode :func:`load_episodes` loaded."""
+    return (int(e.id or 0), e.biceps_threshold, e.triceps_threshold, e.biceps_gain, e.triceps_gain)
+
+
+_S = TypeVar("_S", bound=Select)
+
+
+def _where_episodes(
+    stmt: _S,
+    patient: Patient,
+    *,
+    task: str | None,
+    pairs: set[tuple[float, float]] | None,
+    session_ids: Sequence[int] | None,
+    since: dt.date | None,
+) -> _S:
+    stmt = stmt.where(Episode.patient_id == patient.id)
+    if task is not None:
+        stmt = stmt.where(Episode.task == task)
+    if pairs is not None:
+        stmt = stmt.where(
+            tuple_(Episode.biceps_threshold, Episode.triceps_threshold).in_(sorted(pairs))
+        )
+    if session_ids is not None:
+        stmt = stmt.where(Episode.session_id.in_(session_ids))
+    if since is not None:
+        stmt = stmt.join(SessionRecord, SessionRecord.id == Episode.session_id).where(
+            (SessionRecord.recorded_at >= since)
+            | (SessionRecord.recorded_at.is_(None) & (SessionRecord.created_at >= since))
+        )
+    return stmt.order_by(Episode.session_id, Episode.index)
+
+
+def episode_keys(
+    patient: Patient,
+    *,
+    db: Session,
+    task: str | None = None,
+    pairs: set[tuple[float, float]] | None = None,
+    session_ids: Sequence[int] | None = None,
+    since: dt.date | None = None,
+) -> list[EpisodeKey]:
+    """(id, biceps and triceps thresholds, gains) of the episodes :func:`load_episodes` loads.
+
+    Cheap (no arrays): a key for answers computed from those episodes. Stored samples are
+    never changed and ids are never reused, so the same keys mean the same data.
+    """
+    cols = (
+        Episode.id,
+        Episode.biceps_threshold,
+        Episode.triceps_threshold,
+        Episode.biceps_gain,
+        Episode.triceps_gain,
+    )
+    stmt = _where_episodes(
+        select(*cols), patient, task=task, pairs=pairs, session_ids=session_ids, since=since
+    )
+    return [tuple(row) for row in db.execute(stmt)]  # type: ignore[misc]
+
+
 def load_episodes(
     patient: Patient,
     *,
@@ -398,25 +463,17 @@ def load_episodes(
         EpisodeSeries.channels,
     )
     # Core rows, not ORM objects: this is the hot path of traces and training.
-    stmt = (
-        select(*cols)
-        .join(EpisodeSeries, EpisodeSeries.episode_id == Episode.id)
-        .where(Episode.patient_id == patient.id)
+    stmt = _where_episodes(
+        select(*cols).join(EpisodeSeries, EpisodeSeries.episode_id == Episode.id),
+        patient,
+        task=task,
+        pairs=pairs,
+        session_ids=session_ids,
+        since=since,
     )
-    if task is not None:
-        stmt = stmt.where(Episode.task == task)
-    if session_ids is not None:
-        stmt = stmt.where(Episode.session_id.in_(session_ids))
-    if since is not None:
-        stmt = stmt.join(SessionRecord, SessionRecord.id == Episode.session_id).where(
-            (SessionRecord.recorded_at >= since)
-            | (SessionRecord.recorded_at.is_(None) & (SessionRecord.created_at >= since))
-        )
     out = []
-    for row in db.execute(stmt.order_by(Episode.session_id, Episode.index)):
+    for row in db.execute(stmt):
         ep_id, index, ep_task, th_b, th_t, g_b, g_t, first_row, flags, *blobs, chans = row
-        if pairs is not None and (th_b, th_t) not in pairs:
-            continue
         t, angle, e_b, e_t = (decode_array(b) for b in blobs)  # SERIES_FIELDS order
         ep = DataEpisode(
             ep_task,

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import hashlib
 import re
 from typing import Annotated, Literal
 
+import orjson
 from fastapi import APIRouter, Query, Response
 
 from backend import analysis, outcomes, services
@@ -12,6 +14,7 @@ from backend.api.deps import PatientDep, SessionDep
 from backend.api.responses import FastJSON, errors
 from backend.db import Patient
 from backend.errors import ApiError
+from backend.lru import LRU
 from backend.report import tables
 from backend.schemas import Summary, TaskList, Traces
 from models.rewards import DEFAULT_C
@@ -70,6 +73,13 @@ def list_tasks(patient: PatientDep, db: SessionDep) -> TaskList:
     return TaskList(tasks=services.patient_tasks(patient, db=db))
 
 
+#: Rendered traces answers by what they are computed from (the episodes' keys, the
+#: alignment and the resolution): the same selection asked again, by this view or
+#: another, is not recomputed. Stored samples never change and ids are never reused,
+#: so new data is a new key. A 49-pair answer at full resolution is about 3 MB.
+_TRACES: LRU[bytes] = LRU(16)
+
+
 @router.get(
     "/patients/{patient_id}/traces",
     response_model=Traces,
@@ -85,11 +95,36 @@ def get_traces(
         Query(max_length=2000, description="e.g. 20-25,30-30; default all pairs of the task"),
     ] = None,
     align: Literal["step", "normalized"] = "step",
-) -> FastJSON:
+    points: Annotated[
+        int | None,
+        Query(
+            ge=2,
+            le=100_000,
+            description="at most this many points per pair: consecutive steps binned "
+            "(mean of the means, envelope of the 95% intervals); default every step",
+        ),
+    ] = None,
+) -> Response:
     """Mean and 95% t-interval of angle and efforts per step, per threshold pair of a task."""
     task = resolve_task(patient, task, db=db)
-    episodes = services.load_episodes(patient, db=db, task=task, pairs=parse_pairs(pairs))
-    return FastJSON({"task": task, "align": align, "pairs": analysis.traces(episodes, align)})
+    selected = parse_pairs(pairs)
+    keys = services.episode_keys(patient, db=db, task=task, pairs=selected)
+    key = (task, align, points, tuple(keys))  # the task: the answer names it
+    body = _TRACES.get(key)
+    if body is not None:
+        return Response(body, media_type=FastJSON.media_type)
+    episodes = services.load_episodes(patient, db=db, task=task, pairs=selected)
+    answer = FastJSON(
+        {"task": task, "align": align, "pairs": analysis.traces(episodes, align, points=points)}
+    )
+    if [services.episode_key(e) for e in episodes] == keys:  # else an upload came in between
+        _TRACES.put(key, bytes(answer.body))
+    return answer
+
+
+#: Per-pair summaries by what they are computed from (see get_summary).
+_SUMMARIES: LRU[list[dict]] = LRU(32)
+_SORTED = orjson.OPT_SORT_KEYS | orjson.OPT_NON_STR_KEYS
 
 
 @router.get(
@@ -111,16 +146,21 @@ def get_summary(
 ) -> Response:
     """Per threshold pair: mean efforts, range of motion, moving share, smoothness, paper reward."""
     task = resolve_task(patient, task, db=db)
-    episodes = services.load_episodes(patient, db=db, task=task)
-    stored = outcomes.metrics_by_episode([e.id for e in episodes], db=db)
+    keys = services.episode_keys(patient, db=db, task=task)
+    stored = outcomes.metrics_by_episode([k[0] for k in keys], db=db)
+    # The episodes' keys and their stored outcome metrics (which a refresh may change) say
+    # what the summary is computed from.
+    key = (c, tuple(keys), hashlib.sha256(orjson.dumps(stored, option=_SORTED)).digest())
+    pairs = _SUMMARIES.get(key)
+    if pairs is None:
+        episodes = services.load_episodes(patient, db=db, task=task)
+        if [services.episode_key(e) for e in episodes] == keys:
+            pairs = analysis.summary(episodes, c, stored)
+            _SUMMARIES.put(key, pairs)
+        else:  # an upload came in between
+            pairs = analysis.summary(
+                episodes, c, outcomes.metrics_by_episode([e.id for e in episodes], db=db)
+            )
     if format == "csv":
-        return tables.csv_response(
-            tables.summary_csv(task, analysis.summary(episodes, c, stored)), f"summary-{task}"
-        )
-    return FastJSON(
-        {
-            "task": task,
-            "reward": {"name": "paper", "params": {"c": c}},
-            "pairs": analysis.summary(episodes, c, stored),
-        }
-    )
+        return tables.csv_response(tables.summary_csv(task, pairs), f"summary-{task}")
+    return FastJSON({"task": task, "reward": {"name": "paper", "params": {"c": c}}, "pairs": pairs})

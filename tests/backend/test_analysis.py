@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from backend.analysis import band, episode_metrics, summary, traces
+from backend.analysis import band, downsample, episode_metrics, summary, traces
 from models.episode import Episode
 from models.rewards import paper_reward
 
@@ -72,6 +72,63 @@ def test_pairs_and_gains_are_never_pooled():
         for p in out
     ]
     assert keys == [(20, 25, None, 2), (20, 25, 2.0, 1), (30, 30, None, 1)]
+
+
+@pytest.mark.parametrize("align", ["step", "normalized"])
+@pytest.mark.parametrize("points", [7, 13, 49])
+def test_downsampled_traces_are_bins_of_the_full_ones(align, points):
+    """Each bin: the mean of the full trace's means over its steps, the envelope of their
+    95% intervals (none if a step has none), the fewest episodes; every step in one bin."""
+    eps = [_ep(0, 30), _ep(1, 40), _ep(2, 50), _ep(3, 50), _ep(4, 60)]  # 50-59: one episode
+    [full] = traces(eps, align, decimals=12)
+    [small] = traces(eps, align, decimals=12, points=points)
+    steps = np.asarray(full["step"], dtype=float)
+    assert small["steps"] == full["steps"] == len(steps)
+    assert len(small["step"]) == points
+    # the bins partition the steps in order: recover them from the bin middles
+    edges = [0]
+    for middle in small["step"]:
+        lo = edges[-1]
+        hi = next(j for j in range(lo + 1, len(steps) + 1) if steps[lo:j].mean() >= middle - 1e-9)
+        assert steps[lo:hi].mean() == pytest.approx(middle, abs=1e-9)
+        edges.append(hi)
+    assert edges[-1] == len(steps)
+    sizes = np.diff(edges)
+    assert sizes.max() - sizes.min() <= 1
+    for name in ("angle", "biceps", "triceps"):
+        f, b = full[name], small[name]
+        for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
+            assert b["mean"][i] == pytest.approx(np.nanmean(f["mean"][lo:hi]), abs=1e-9)
+            assert b["n"][i] == min(f["n"][lo:hi])
+            if np.isnan(f["lo"][lo:hi]).any():
+                assert np.isnan(b["lo"][i]) and np.isnan(b["hi"][i])
+            else:
+                assert b["lo"][i] == pytest.approx(min(f["lo"][lo:hi]), abs=1e-9)
+                assert b["hi"][i] == pytest.approx(max(f["hi"][lo:hi]), abs=1e-9)
+                assert b["lo"][i] <= b["mean"][i] <= b["hi"][i]
+        if align == "step":
+            assert np.isnan(b["lo"][-1]), "the last bin has a step with one episode"
+
+
+def test_downsampling_to_as_many_points_as_steps_changes_nothing():
+    eps = [_ep(0, 30), _ep(1, 40)]
+    [full] = traces(eps, "step")
+    for points in (40, 1000):
+        [same] = traces(eps, "step", points=points)
+        assert list(same["step"]) == list(full["step"]) and same["steps"] == 40
+        for name in ("angle", "biceps", "triceps"):
+            for k in ("mean", "lo", "hi", "n"):
+                np.testing.assert_array_equal(same[name][k], full[name][k])
+
+
+def test_downsample_of_a_step_without_episodes_keeps_the_others_mean():
+    step = np.arange(4)
+    b = band(np.array([[1.0, 3.0, np.nan, 5.0], [3.0, 5.0, np.nan, np.nan]]))
+    x, out = downsample(step, {"angle": b}, 2)
+    assert list(x) == [0.5, 2.5]
+    assert list(out["angle"]["mean"]) == [3.0, 5.0]  # (2 + 4) / 2; step 2 has no mean
+    assert list(out["angle"]["n"]) == [2, 0]
+    assert np.isnan(out["angle"]["lo"][1])
 
 
 def test_band_single_row_has_mean_but_no_interval():
