@@ -17,13 +17,16 @@ holds every recorded pair, ``backend.recommend``); they are reported in
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
+import numpy as np
 from sqlalchemy.orm import Session
 
 from backend.db import Patient
 from backend.errors import ApiError
+from backend.lru import LRU
 from backend.recommend import (
     DEFAULT_BOUNDS,
     check_bounds,
@@ -38,6 +41,7 @@ if TYPE_CHECKING:  # models.proposals and models.surrogate import torch: loaded 
     from models.proposals import Proposals
 
 BoundsSource = Literal["request", "objective", "default"]
+_PROPOSED: LRU[Proposals] = LRU(32)
 
 
 @dataclass(frozen=True)
@@ -112,26 +116,43 @@ def proposals_for(
 
     bnd = Bounds.parse(clinical)
     pairs, scores, _ids = scored_episodes(patient, task, db=db, objective=objective)
-    surrogate = assessment = None
-    if len(scores):
-        from models.surrogate import fit_surrogate
-
-        assessment = estimate(patient, task, db=db, objective=objective, bounds=clinical, seed=seed)
-        # the estimate's surrogate: the same episodes in the same fit box (deterministic)
-        surrogate = fit_surrogate(pairs, scores, fit_box(bnd, pairs))
-    try:
-        result = propose(
-            pairs,
-            scores,
-            bnd,
-            count,
-            seed,
-            min_delta=MIN_DELTA,
-            surrogate=surrogate,
-            assessment=assessment,
+    # A pure function of the scored pairs (which carry the data, ratings and objective),
+    # the bounds, the count and the seed, as the estimate it rests on: kept for the next
+    # view of the same data (the task view asks for it on every visit).
+    key = hashlib.sha256(
+        b"|".join(
+            [
+                np.asarray(pairs, dtype=np.float64).tobytes(),
+                np.asarray(scores, dtype=np.float64).tobytes(),
+                repr((bnd.as_dict(), count, seed, MIN_DELTA)).encode(),
+            ]
         )
-    except ValueError as exc:  # count out of range (the schema checks it first)
-        raise ApiError(422, "invalid", str(exc), column="count") from exc
+    ).hexdigest()
+    result = _PROPOSED.get(key)
+    if result is None:
+        surrogate = assessment = None
+        if len(scores):
+            from models.surrogate import fit_surrogate
+
+            assessment = estimate(
+                patient, task, db=db, objective=objective, bounds=clinical, seed=seed
+            )
+            # the estimate's surrogate: the same episodes in the same fit box (deterministic)
+            surrogate = fit_surrogate(pairs, scores, fit_box(bnd, pairs))
+        try:
+            result = propose(
+                pairs,
+                scores,
+                bnd,
+                count,
+                seed,
+                min_delta=MIN_DELTA,
+                surrogate=surrogate,
+                assessment=assessment,
+            )
+        except ValueError as exc:  # count out of range (the schema checks it first)
+            raise ApiError(422, "invalid", str(exc), column="count") from exc
+        _PROPOSED.put(key, result)
     return TaskProposals(
         task=task,
         result=result,
