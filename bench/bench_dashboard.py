@@ -148,8 +148,11 @@ def load(
         f'[data-testid=traces-plot][data-state="drawn"][data-pairs="{len(pairs)}"]', timeout=60_000
     )
     dt = time.perf_counter() - t0
-    n_traces = page.evaluate("document.querySelector('[data-testid=traces-plot]').data.length")
-    assert n_traces == 6 * len(pairs), n_traces
+    drawn = page.evaluate(
+        """() => document.querySelector('[data-testid=traces-plot]').data
+            .filter(t => t.meta && t.meta.signal).map(t => t.meta.pairs.length)"""
+    )
+    assert drawn == [len(pairs)] * 6, drawn  # a band and a mean per signal, every pair in each
     if timeline is not None:
         timeline.append(page.evaluate(TIMELINE_JS))
     if js is not None:

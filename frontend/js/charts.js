@@ -152,43 +152,13 @@ export async function heatmap(el, pairs, opts) {
 }
 
 // --- traces with 95% bands, one panel per pair (the paper's Figures 6 and 7) ------------------
+//
+// The panels share one pair of axes, each panel offset to its place in the grid, so that the
+// figure has the same few traces (per signal a band and a mean, holding every pair, one pair
+// after another) whatever the number of pairs. Plotly's drawing time grows with subplots and
+// traces: 49 subplots of six traces each took about a second (docs/adr/0008).
 
-/** Downsample to at most `max` points: mean by stride, band as the bucket's envelope. */
-function decimate(step, band, max) {
-  const n = step.length;
-  if (n <= max) return { x: step, mean: band.mean, lo: band.lo, hi: band.hi };
-  const k = Math.ceil(n / max);
-  const x = [], mean = [], lo = [], hi = [];
-  for (let i = 0; i < n; i += k) {
-    const end = Math.min(n, i + k);
-    let m = 0, mc = 0, l = Infinity, u = -Infinity, lc = 0;
-    for (let j = i; j < end; j++) {
-      if (band.mean[j] !== null) { m += band.mean[j]; mc++; }
-      if (band.lo[j] !== null && band.hi[j] !== null) { l = Math.min(l, band.lo[j]); u = Math.max(u, band.hi[j]); lc++; }
-    }
-    x.push(step[i]);
-    mean.push(mc ? m / mc : null);
-    lo.push(lc === end - i ? l : null);
-    hi.push(lc === end - i ? u : null);
-  }
-  return { x, mean, lo, hi };
-}
-
-/** The band as closed polygons, one per run of steps where lo and hi exist (null elsewhere). */
-function bandPolygon(x, lo, hi) {
-  const px = [], py = [];
-  let i = 0;
-  while (i < x.length) {
-    if (lo[i] === null || hi[i] === null) { i++; continue; }
-    let j = i;
-    while (j < x.length && lo[j] !== null && hi[j] !== null) j++;
-    if (px.length) { px.push(null); py.push(null); }
-    for (let k = i; k < j; k++) { px.push(x[k]); py.push(hi[k]); }
-    for (let k = j - 1; k >= i; k--) { px.push(x[k]); py.push(lo[k]); }
-    i = j;
-  }
-  return { px, py };
-}
+const TRACE_GEOMETRY = { l: 64, r: 12, t: 40, b: 60, titlePx: 22, gapPx: 26, gapXPx: 18 };
 
 export function traceGrid(n, width) {
   const maxCols = Math.max(1, Math.floor(width / 150));
@@ -196,39 +166,46 @@ export function traceGrid(n, width) {
   return { cols, rows: Math.ceil(n / cols) };
 }
 
+/**
+ * Points per pair to ask the traces answer for, drawing `n` pairs `width` px wide: about one
+ * per pixel of a panel, rounded up to 100, 200, 400, 800... so that an estimate of the width
+ * made before the page is laid out asks for what the drawing then needs.
+ */
+export function tracePoints(n, width) {
+  const g = TRACE_GEOMETRY;
+  const { cols } = traceGrid(n, width);
+  const inner = (width - g.l - g.r) / cols - g.gapXPx;
+  return 100 * 2 ** Math.max(0, Math.ceil(Math.log2(inner / 100)));
+}
+
+function niceStep(span, count) {
+  const raw = span / Math.max(1, count);
+  const p = 10 ** Math.floor(Math.log10(raw));
+  return [1, 2, 2.5, 5, 10].map((m) => m * p).find((s) => s >= raw);
+}
+
+const clamp = (v, lo, hi) => (v === null ? null : Math.min(hi, Math.max(lo, v)));
+const stepText = (x, align) => (align === "normalized" ? `${Math.round(x)}% of the episode` : `step ${Math.round(x)}`);
+
 /** Draw the traces answer: angle, biceps and triceps mean with 95% band per pair panel. */
 export async function traces(el, answer, { align }) {
   const Plotly = await loadPlotly();
   const pairs = answer.pairs;
+  const g = TRACE_GEOMETRY;
   const width = el.clientWidth || 900;
   const { cols, rows } = traceGrid(pairs.length, width);
-  const panelW = (width - 80) / cols;
+  const plotW = width - g.l - g.r;
+  const panelW = plotW / cols, innerW = panelW - g.gapXPx;
   const panelH = Math.max(150, Math.min(300, panelW * 0.62));
-  const titlePx = 22, gapPx = 26;
-  const height = rows * (panelH + titlePx + gapPx) + 90;
-  const plotH = height - 40 - 60; // minus top and bottom margins
-  const maxPts = Math.max(120, Math.round(panelW * 1.2));
-  const data = [];
-  const annotations = [];
-  const layout = {
-    font: FONT,
-    height,
-    margin: { l: 64, r: 12, t: 40, b: 60 },
-    hovermode: "x unified",
-    hoverlabel: { namelength: -1 },
-    showlegend: true,
-    legend: { orientation: "h", x: 0, y: 1, yanchor: "bottom", yref: "paper", xanchor: "left", font: { size: 12 } },
-    paper_bgcolor: "rgba(0,0,0,0)",
-    plot_bgcolor: "#ffffff",
-    annotations,
-  };
-  const xLabel = align === "normalized" ? "Normalised time (% of episode)" : "Step number";
-  const fx = 9 / (width - 76); // horizontal gap, in paper fraction
-  // The shared y range covers the means and the physical range (angle 0-135 deg, efforts
-  // 0-100); a band wider than that (few episodes) is cut at the edge rather than squashing
-  // every mean line.
-  let lo = 0, hi = 100;
+  const rowPx = panelH + g.titlePx + g.gapPx;
+  const height = rows * rowPx + 90;
+  const plotH = height - g.t - g.b;
+  // Shared ranges: every step recorded (as one x axis for all panels did), and the means and
+  // the physical range (angle 0-135 deg, efforts 0-100); a band wider than that (few episodes)
+  // is cut at the panel's edge rather than squashing every mean line.
+  let xMax = align === "normalized" ? 100 : 1, lo = 0, hi = 100;
   for (const p of pairs) {
+    if (p.step.length) xMax = Math.max(xMax, p.step[p.step.length - 1]);
     for (const s of SIGNALS) {
       for (const v of p[s.key].mean) {
         if (v === null) continue;
@@ -237,50 +214,101 @@ export async function traces(el, answer, { align }) {
       }
     }
   }
-  const yRange = [Math.min(-5, lo - 5), Math.max(hi + 10, 140)];
+  const yLo = Math.min(-5, lo - 5), yHi = Math.max(hi + 10, 140);
+  // Data units per pixel, and each panel's origin (its x = 0 and its y = yLo) in axis units.
+  const ux = xMax / innerW, uy = (yHi - yLo) / panelH;
+  const origin = (i) => {
+    const r = Math.floor(i / cols), c = i % cols;
+    return [ux * (c * panelW + g.gapXPx / 2), uy * (plotH - r * rowPx - g.titlePx - panelH)];
+  };
+  const xStep = niceStep(xMax, Math.max(2, Math.floor(innerW / 70)));
+  const yTicks = [];
+  for (let v = Math.ceil(yLo / 50) * 50; v <= yHi; v += 50) yTicks.push(v);
+
+  const label = (p) => (panelW >= 260 ? `bi-th ${p.biceps_threshold}, tri-th ${p.triceps_threshold} · ${p.episodes} episodes`
+    : `${p.biceps_threshold} / ${p.triceps_threshold} (n=${p.episodes})`);
+  const band = Object.fromEntries(SIGNALS.map((s) => [s.key, { x: [], y: [] }]));
+  const mean = Object.fromEntries(SIGNALS.map((s) => [s.key, { x: [], y: [] }]));
+  const hover = [];
+  const grid = { x: [], y: [] }, frame = { x: [], y: [] };
+  // Titles and tick labels as text traces: Plotly measures every axis tick label one by
+  // one (a layout each), which for a dozen rows of panels took longer than the curves.
+  const titles = { x: [], y: [], text: [] }, xTicks = { x: [], y: [], text: [] }, yLabels = { x: [], y: [], text: [] };
+  const seg = (t, x0, y0, x1, y1) => { t.x.push(x0, x1, null); t.y.push(y0, y1, null); };
   pairs.forEach((p, i) => {
-    const r = Math.floor(i / cols), c = i % cols, k = i + 1;
-    const xa = k === 1 ? "x" : `x${k}`, ya = k === 1 ? "y" : `y${k}`;
-    const top = 1 - (r * (panelH + titlePx + gapPx) + titlePx) / plotH;
-    const bottom = top - panelH / plotH;
-    const bottomRow = i + cols >= pairs.length;
-    layout[`xaxis${k === 1 ? "" : k}`] = {
-      domain: [c / cols + fx, (c + 1) / cols - fx], anchor: ya,
-      matches: k === 1 ? undefined : "x", showticklabels: bottomRow,
-      title: bottomRow && c === 0 ? { text: xLabel, standoff: 6 } : undefined,
-      zeroline: false, gridcolor: "#eceff2", linecolor: "#9aa4ad", ticks: "outside", ticklen: 3,
-    };
-    layout[`yaxis${k === 1 ? "" : k}`] = {
-      domain: [Math.max(0, bottom), Math.min(1, top)], anchor: xa,
-      matches: k === 1 ? undefined : "y", showticklabels: c === 0,
-      title: c === 0 ? { text: "Angle (°) · effort (0–100)", standoff: 4, font: { size: 11 } } : undefined,
-      range: k === 1 ? yRange : undefined,
-      zeroline: false, gridcolor: "#eceff2", linecolor: "#9aa4ad", ticks: "outside", ticklen: 3,
-    };
-    annotations.push({
-      text: panelW >= 260 ? `bi-th ${p.biceps_threshold}, tri-th ${p.triceps_threshold} · ${p.episodes} episodes`
-        : `${p.biceps_threshold} / ${p.triceps_threshold} (n=${p.episodes})`,
-      xref: "paper", yref: "paper", x: (c + 0.5) / cols, y: top, xanchor: "center", yanchor: "bottom",
-      showarrow: false, font: { size: 12 },
-    });
+    const [ox, oy] = origin(i);
+    const X = (x) => ox + x, Y = (v) => (v === null ? null : oy + clamp(v, yLo, yHi) - yLo);
+    const name = `biceps ${p.biceps_threshold} / triceps ${p.triceps_threshold}`;
     for (const s of SIGNALS) {
-      const d = decimate(p.step, p[s.key], maxPts);
-      const poly = bandPolygon(d.x, d.lo, d.hi);
-      data.push({
-        type: "scatter", mode: "lines", xaxis: xa, yaxis: ya, x: poly.px, y: poly.py,
-        fill: "toself", fillcolor: rgba(COLORS[s.key], BAND_ALPHA), line: { width: 0 },
-        hoverinfo: "skip", name: `${s.name}: 95% CI`, legendgroup: `${s.key}-band`, showlegend: i === 0,
-        meta: { pair: [p.biceps_threshold, p.triceps_threshold], signal: s.key, band: true },
-      });
-      data.push({
-        type: "scatter", mode: "lines", xaxis: xa, yaxis: ya, x: d.x, y: d.mean,
-        line: { color: COLORS[s.key], width: 1.8 }, connectgaps: false,
-        name: s.name, legendgroup: s.key, showlegend: i === 0,
-        hovertemplate: `${s.short} %{y:.1f}${s.unit}<extra></extra>`,
-        meta: { pair: [p.biceps_threshold, p.triceps_threshold], signal: s.key, band: false },
-      });
+      const b = p[s.key], m = mean[s.key], bd = band[s.key];
+      for (let k = 0; k < p.step.length; k++) { m.x.push(X(p.step[k])); m.y.push(Y(b.mean[k])); }
+      m.x.push(null); m.y.push(null);
+      // the band as closed polygons, one per run of steps where it exists
+      let k = 0;
+      while (k < p.step.length) {
+        if (b.lo[k] === null || b.hi[k] === null) { k++; continue; }
+        let j = k;
+        while (j < p.step.length && b.lo[j] !== null && b.hi[j] !== null) j++;
+        for (let q = k; q < j; q++) { bd.x.push(X(p.step[q])); bd.y.push(Y(b.hi[q])); }
+        for (let q = j - 1; q >= k; q--) { bd.x.push(X(p.step[q])); bd.y.push(Y(b.lo[q])); }
+        bd.x.push(null); bd.y.push(null);
+        k = j;
+      }
+    }
+    const num = (v, d = 1) => (v === null ? "–" : v.toFixed(d));
+    for (let k = 0; k < p.step.length; k++) {
+      hover.push(`${name}<br>${stepText(p.step[k], align)}<br>angle ${num(p.angle.mean[k])}°`
+        + `<br>biceps ${num(p.biceps.mean[k])} · triceps ${num(p.triceps.mean[k])}`);
+    }
+    hover.push(null);
+    // frame, grid lines, title; tick labels under the lowest panel of each column
+    const x1 = X(xMax), y0 = oy, y1 = oy + (yHi - yLo);
+    frame.x.push(ox, x1, x1, ox, ox, null);
+    frame.y.push(y0, y0, y1, y1, y0, null);
+    for (let x = xStep; x < xMax; x += xStep) seg(grid, X(x), y0, X(x), y1);
+    for (const v of yTicks) seg(grid, ox, Y(v), x1, Y(v));
+    titles.x.push((ox + x1) / 2); titles.y.push(y1); titles.text.push(label(p));
+    if (i + cols >= pairs.length) {
+      for (let x = 0; x <= xMax + 1e-9; x += xStep) { xTicks.x.push(X(x)); xTicks.y.push(y0); xTicks.text.push(String(Math.round(x))); }
+    }
+    if (i % cols === 0) {
+      for (const v of yTicks) { yLabels.x.push(ox - 4 * ux); yLabels.y.push(Y(v)); yLabels.text.push(String(v)); }
     }
   });
+  const meta = (signal, isBand) => ({ signal, band: isBand, pairs: pairs.map((p) => [p.biceps_threshold, p.triceps_threshold]) });
+  const plain = { type: "scatter", hoverinfo: "skip", showlegend: false, cliponaxis: false };
+  const data = [
+    { ...plain, mode: "lines", x: grid.x, y: grid.y, line: { color: "#eceff2", width: 1 } },
+    ...SIGNALS.map((s) => ({
+      type: "scatter", mode: "lines", x: band[s.key].x, y: band[s.key].y,
+      fill: "toself", fillcolor: rgba(COLORS[s.key], BAND_ALPHA), line: { width: 0 },
+      hoverinfo: "skip", name: `${s.name}: 95% CI`, legendgroup: `${s.key}-band`, meta: meta(s.key, true),
+    })),
+    ...SIGNALS.map((s) => ({
+      type: "scatter", mode: "lines", x: mean[s.key].x, y: mean[s.key].y,
+      line: { color: COLORS[s.key], width: 1.8 }, connectgaps: false, name: s.name, legendgroup: s.key,
+      text: hover, hovertemplate: "%{text}<extra></extra>", meta: meta(s.key, false),
+    })),
+    { ...plain, mode: "lines", x: frame.x, y: frame.y, line: { color: "#9aa4ad", width: 1 } },
+    { ...plain, mode: "text", x: titles.x, y: titles.y, text: titles.text, textposition: "top center", textfont: { size: 12, color: COLORS.ink } },
+    { ...plain, mode: "text", x: xTicks.x, y: xTicks.y, text: xTicks.text, textposition: "bottom center", textfont: { size: 11, color: "#57606a" } },
+    { ...plain, mode: "text", x: yLabels.x, y: yLabels.y, text: yLabels.text, textposition: "middle left", textfont: { size: 11, color: "#57606a" } },
+  ];
+  const layout = {
+    font: FONT,
+    height,
+    margin: { l: g.l, r: g.r, t: g.t, b: g.b },
+    hovermode: "closest",
+    hoverlabel: { namelength: -1 },
+    showlegend: true,
+    legend: { orientation: "h", x: 0, y: 1, yanchor: "bottom", yref: "paper", xanchor: "left", font: { size: 12 } },
+    paper_bgcolor: "rgba(0,0,0,0)",
+    plot_bgcolor: "rgba(0,0,0,0)",
+    xaxis: { range: [0, ux * plotW], showgrid: false, zeroline: false, showticklabels: false, ticks: "",
+      title: { text: align === "normalized" ? "Normalised time (% of episode)" : "Step number", standoff: 16, font: { size: 12 } } },
+    yaxis: { range: [0, uy * plotH], showgrid: false, zeroline: false, showticklabels: false, ticks: "",
+      title: { text: "Angle (°) · effort (0–100)", standoff: 30, font: { size: 11 } } },
+  };
   await Plotly.react(el, data, layout, CONFIG);
 }
 

@@ -46,13 +46,17 @@ export function newId(prefix = "id") {
 
 // --- formatting -----------------------------------------------------------------------------
 
+const FORMATS = new Map(); // one Intl.NumberFormat per option set: making one per call is slow
+
 export function fmt(value, digits = 1) {
   if (value === null || value === undefined || Number.isNaN(value)) return "–";
   if (typeof value !== "number") return String(value);
-  return value.toLocaleString("en-GB", {
-    minimumFractionDigits: Number.isInteger(value) ? 0 : Math.min(digits, 3),
-    maximumFractionDigits: digits,
-  });
+  const min = Number.isInteger(value) ? 0 : Math.min(digits, 3);
+  const key = `${min}|${digits}`;
+  if (!FORMATS.has(key)) {
+    FORMATS.set(key, new Intl.NumberFormat("en-GB", { minimumFractionDigits: min, maximumFractionDigits: digits }));
+  }
+  return FORMATS.get(key).format(value);
 }
 
 /** A threshold pair as clinicians say it: "biceps 20 / triceps 25". */

@@ -21,9 +21,17 @@ def plot_data(page, testid: str) -> list[dict]:
             type: t.type, fill: t.fill || null, name: t.name || null, meta: t.meta || null,
             nx: (t.x || []).length, ny: (t.y || []).length,
             z: t.z || null,
-            finite: (t.y || []).filter(v => typeof v === 'number' && isFinite(v)).length }))""",
+            finite: (t.y || []).filter(v => typeof v === 'number' && isFinite(v)).length,
+            runs: (t.y || []).reduce((r, v) => { if (v === null) { if (r.at(-1) !== 0) r.push(0); }
+              else r[r.length - 1] += 1; return r; }, [0]).filter(n => n > 0) }))""",
         testid,
     )
+
+
+def signal_traces(page) -> tuple[list[dict], list[dict]]:
+    """The traces plot's bands and means (not its frames, grid lines and labels)."""
+    drawn = [t for t in plot_data(page, "traces-plot") if (t["meta"] or {}).get("signal")]
+    return [t for t in drawn if t["meta"]["band"]], [t for t in drawn if not t["meta"]["band"]]
 
 
 @pytest.mark.slow
@@ -97,15 +105,16 @@ def test_whole_flow(page, server):
     z = heat[0]["z"]
     assert len(z) == 3 and all(len(r) == 3 for r in z)
     assert all(isinstance(v, (int, float)) for r in z for v in r)
-    traces = plot_data(p, "traces-plot")
-    bands = [t for t in traces if t["fill"] == "toself"]
-    means = [t for t in traces if t["fill"] is None]
+    bands, means = signal_traces(p)
     n_pairs = int(p.get_attribute("[data-testid=traces-plot]", "data-pairs"))
     assert n_pairs == 4
-    assert len(bands) == len(means) == 3 * n_pairs
+    assert len(bands) == len(means) == 3  # one band and one mean per signal, all pairs in each
+    assert all(len(t["meta"]["pairs"]) == n_pairs for t in bands + means)
     assert {t["meta"]["signal"] for t in bands} == {"angle", "biceps", "triceps"}
-    assert all(t["finite"] > 100 for t in bands), "every band has a drawn outline"
-    assert all(t["finite"] == t["ny"] == 200 for t in means), (
+    assert all(len(t["runs"]) == n_pairs and min(t["runs"]) > 100 for t in bands), (
+        "every pair's band has a drawn outline"
+    )
+    assert all(t["runs"] == [200] * n_pairs for t in means), (
         "means cover every step of 10 s at 20 Hz"
     )
     # keyboard way of adding a pair: the picker
@@ -116,7 +125,7 @@ def test_whole_flow(page, server):
     # normalised time
     p.check("input[name=align][value=normalized]")
     p.wait_for_selector('[data-testid=traces-plot][data-align="normalized"][data-state="drawn"]')
-    assert all(t["ny"] == 101 for t in plot_data(p, "traces-plot") if t["fill"] is None)
+    assert all(t["runs"] == [101] * 5 for t in signal_traces(p)[1])
     w.shot("03-task-view")
 
     # 5. training: start, watch the progress reach the end, the loss curve drawn
@@ -223,6 +232,20 @@ def test_demo_task_view(page, server):
     p.mouse.move(5, 5)  # no hover label in the screenshot
     p.wait_for_timeout(300)
     w.shot("task-view", docs="task-view")
+    # all 49 pairs: small panels, drawn from an answer binned to about a point per pixel
+    p.click("text=Select all 49")
+    p.wait_for_selector('[data-testid=traces-plot][data-state="drawn"][data-pairs="49"]')
+    bands, means = signal_traces(p)
+    assert all(len(t["runs"]) == 49 for t in bands + means), "every pair has its band and mean"
+    assert all(max(t["runs"]) <= 400 for t in means), "binned: fewer points than 800 steps"
+    asked = p.evaluate(
+        """() => performance.getEntriesByType('resource').map(r => new URL(r.name))
+            .filter(u => u.pathname.endsWith('/traces')).map(u => u.searchParams.get('points'))"""
+    )
+    assert asked and all(n is not None and int(n) <= 400 for n in asked), asked
+    p.mouse.move(5, 5)
+    p.wait_for_timeout(300)
+    w.shot("task-view-49", docs="task-view-49")
 
 
 def test_the_upload_asks_for_the_pair_only_without_threshold_columns(page, server):

@@ -55,7 +55,7 @@ def test_no_plotly_before_a_view_draws_and_the_task_view_draws_with_the_cartesia
     scripts = p.evaluate("[...document.scripts].map(s => s.src).filter(s => s.includes('plotly'))")
     assert scripts == fetched  # one script element, no second copy
 
-    # What it drew: the 7x7 heatmap as an image layer, and per pair three bands and three means.
+    # What it drew: the 7x7 heatmap as an image layer, and per signal a band and a mean.
     heat = p.evaluate(
         """() => { const el = document.querySelector('[data-testid=heatmap-plot]');
           return { types: el.data.map(t => t.type), z: el.data[0].z,
@@ -67,17 +67,23 @@ def test_no_plotly_before_a_view_draws_and_the_task_view_draws_with_the_cartesia
     assert heat["cellText"] == 49  # texttemplate: one value per cell
     traces = p.evaluate(
         """() => { const el = document.querySelector('[data-testid=traces-plot]');
-          return { data: el.data.map(t => ({ type: t.type, fill: t.fill || null })),
-                   fills: el.querySelectorAll('.scatterlayer path.js-fill').length,
-                   lines: el.querySelectorAll('.scatterlayer path.js-line').length,
+          const subpaths = (sel) => [...el.querySelectorAll(sel)].map(
+            (e) => (e.getAttribute('d').match(/M/g) || []).length);
+          return { data: el.data.filter(t => t.meta && t.meta.signal).map(t => ({
+                     type: t.type, fill: t.fill || null, pairs: t.meta.pairs.length })),
+                   fills: subpaths('.scatterlayer path.js-fill'),
+                   lines: el.data.map((t, i) => [t, el.querySelectorAll('.scatterlayer > .trace')[i]])
+                     .filter(([t]) => t.meta && t.meta.signal && !t.meta.band)
+                     .map(([, g]) => g.querySelectorAll('path.js-line').length),
                    panels: el.querySelectorAll('.cartesianlayer > .subplot').length }; }"""
     )
-    assert len(traces["data"]) == 4 * 6
-    assert all(t["type"] == "scatter" for t in traces["data"])
-    assert sum(t["fill"] == "toself" for t in traces["data"]) == 4 * 3
-    assert traces["fills"] >= 4 * 3, "the 95% bands are drawn as filled areas"
-    assert traces["lines"] >= 4 * 3, "the mean lines are drawn"
-    assert traces["panels"] == 4
+    # one band and one mean per signal, each holding the four pairs, on one pair of axes
+    assert len(traces["data"]) == 6
+    assert all(t["type"] == "scatter" and t["pairs"] == 4 for t in traces["data"])
+    assert sum(t["fill"] == "toself" for t in traces["data"]) == 3
+    assert traces["fills"] == [4, 4, 4], "the 95% bands are drawn as filled areas, one per pair"
+    assert traces["lines"] == [4, 4, 4], "the mean lines are drawn, one per pair"
+    assert traces["panels"] == 1
 
     # Back to a page without charts and to the task view again: no second fetch.
     p.goto(server.base + "/#/patients/1")

@@ -51,6 +51,17 @@ export function outcomeMetrics(registry) {
 const DEFAULT_METRIC = "paper_reward_mean";
 const DEFAULT_PAIRS = 4;
 
+/**
+ * The traces' width before the page is laid out, for the first request's resolution: the
+ * main column less its padding and the card's, and from 1100 px on the traces' share beside
+ * the pair panels (css/app.css). An estimate: too small costs one more request, not a
+ * coarser drawing.
+ */
+function tracesWidthEstimate(main) {
+  const inner = main.clientWidth - 48 - 40;
+  return window.innerWidth >= 1100 ? ((inner - 13) * 1.6) / 2.6 : inner;
+}
+
 function parsePairs(text) {
   if (!text) return null;
   return text.split(",").map((s) => s.split("-").map(Number)).filter((p) => p.length === 2 && p.every(Number.isFinite));
@@ -71,7 +82,8 @@ export async function renderTask(main, route) {
   const urlPairs = parsePairs(route.query.pairs);
   if (urlPairs?.length) {
     early.traces = api.traces(route.params.patientId, task, urlPairs.map(([b, t]) => `${b}-${t}`),
-      route.query.align === "normalized" ? "normalized" : "step", { signal });
+      route.query.align === "normalized" ? "normalized" : "step",
+      charts.tracePoints(urlPairs.length, tracesWidthEstimate(main)), { signal });
     early.traces.catch(() => {});
   }
   charts.loadPlotly().catch(() => {});
@@ -135,24 +147,33 @@ export async function renderTask(main, route) {
       replace(tracesStatus, empty("Select one or more cells of the grid to see their traces."));
       return;
     }
-    const cacheKey = (k) => `${view.align}|${k}`;
-    const missing = want.filter(([b, t]) => !view.cache.has(cacheKey(pairKey(b, t))));
-    if (missing.length) {
+    // The cache holds each pair's traces at the finest resolution fetched so far; a pair is
+    // fetched (again) when it has fewer points than its panel now needs.
+    const align = view.align;
+    const cacheKey = (k) => `${align}|${k}`;
+    const points = charts.tracePoints(want.length, tracesEl.clientWidth || 900);
+    const fine = (p) => p && p.step.length >= Math.min(p.steps, points);
+    const keep = (p) => {
+      const k = cacheKey(pairKey(p.biceps_threshold, p.triceps_threshold));
+      if (!(view.cache.get(k)?.step.length >= p.step.length)) view.cache.set(k, p);
+    };
+    const missing = () => want.filter(([b, t]) => !fine(view.cache.get(cacheKey(pairKey(b, t)))));
+    if (missing().length) {
       inflight?.abort();
       inflight = new AbortController();
       const abort = inflight;
       signal.addEventListener("abort", () => abort.abort(), { once: true });
       tracesEl.dataset.state = "loading";
-      replace(tracesStatus, loading(`Loading traces of ${plural(missing.length, "pair")}…`));
+      replace(tracesStatus, loading(`Loading traces of ${plural(missing().length, "pair")}…`));
       try {
-        const pending = early.traces && view.align === (route.query.align === "normalized" ? "normalized" : "step") ? early.traces : null;
+        const pending = early.traces && align === (route.query.align === "normalized" ? "normalized" : "step") ? early.traces : null;
         early.traces = null; // used once, for the first drawing
-        let answer = pending ? await pending : null;
-        const got = new Set((answer?.pairs || []).map((p) => pairKey(p.biceps_threshold, p.triceps_threshold)));
-        if (!answer || missing.some(([b, t]) => !got.has(pairKey(b, t)))) {
-          answer = await api.traces(patient.id, task, missing.map(([b, t]) => `${b}-${t}`), view.align, { signal: abort.signal });
+        if (pending) (await pending).pairs.forEach(keep);
+        const still = missing();
+        if (still.length) {
+          const answer = await api.traces(patient.id, task, still.map(([b, t]) => `${b}-${t}`), align, points, { signal: abort.signal });
+          answer.pairs.forEach(keep);
         }
-        for (const p of answer.pairs) view.cache.set(cacheKey(pairKey(p.biceps_threshold, p.triceps_threshold)), p);
       } catch (err) {
         if (err.name === "AbortError") return;
         replace(tracesStatus, errorBlock("The traces could not be loaded", err));
@@ -162,11 +183,11 @@ export async function renderTask(main, route) {
     }
     const shown = want.map(([b, t]) => view.cache.get(cacheKey(pairKey(b, t)))).filter(Boolean);
     replace(tracesStatus);
-    await charts.traces(tracesEl, { pairs: shown }, { align: view.align });
+    await charts.traces(tracesEl, { pairs: shown }, { align });
     tracesEl.dataset.state = "drawn";
     performance.mark("exotune:traces-drawn");
     tracesEl.dataset.pairs = String(shown.length);
-    tracesEl.dataset.align = view.align;
+    tracesEl.dataset.align = align;
   };
   const scheduleTraces = () => {
     clearTimeout(timer);
