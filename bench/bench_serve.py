@@ -125,33 +125,42 @@ def bench_big_upload(mb: int) -> dict:
 
 
 def bench_traces(repeat: int) -> dict:
+    """Server time (``Server-Timing``) of the 49-pair traces answer, at full resolution and
+    binned to 200 points per pair (the dashboard's small panels): the first request computes
+    it, the next ``repeat`` are answered from the kept answer (same data, same key)."""
     with server(demo=True) as (base, _proc), httpx.Client(base_url=base, timeout=120) as c:
         c.headers["X-API-Key"] = api_key(base)
         pid = c.get("/api/v1/patients", params={"q": "DEMO"}).json()["items"][0]["id"]
-        server_ms, wall = [], []
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            r = c.get(
-                f"/api/v1/patients/{pid}/traces",
-                params={"task": "vertical"},
-                headers={"Accept-Encoding": "gzip"},
-            )
-            wall.append(time.perf_counter() - t0)
-            server_ms.append(float(r.headers["server-timing"].split("dur=")[1]))
-            assert r.status_code == 200 and len(r.json()["pairs"]) == 49
-        size = r.num_bytes_downloaded
-        four = c.get(
-            f"/api/v1/patients/{pid}/traces",
-            params={"task": "vertical", "pairs": "20-20,20-25,30-30,50-50"},
-        )
+
+        def timed(params: dict) -> tuple[list[float], int]:
+            ms, size = [], 0
+            for _ in range(repeat + 1):
+                r = c.get(
+                    f"/api/v1/patients/{pid}/traces",
+                    params={"task": "vertical", **params},
+                    headers={"Accept-Encoding": "gzip"},
+                )
+                assert r.status_code == 200, r.text
+                ms.append(float(r.headers["server-timing"].split("dur=")[1]))
+                size = r.num_bytes_downloaded
+            assert len(r.json()["pairs"]) == (4 if "pairs" in params else 49)
+            return ms, size
+
+        full_ms, full_bytes = timed({})
+        binned_ms, binned_bytes = timed({"points": 200})
+        four_ms, _ = timed({"pairs": "20-20,20-25,30-30,50-50"})
         auth = auth_cost(c, pid, repeat=200)
     return {
         "auth": auth,
         "pairs": 49,
-        "server_ms": server_ms,
-        "wall_s": wall,
-        "json_bytes": size,
-        "four_pairs_server_ms": float(four.headers["server-timing"].split("dur=")[1]),
+        "full_first_ms": full_ms[0],
+        "full_kept_ms": full_ms[1:],
+        "full_json_bytes": full_bytes,
+        "binned_first_ms": binned_ms[0],
+        "binned_kept_ms": binned_ms[1:],
+        "binned_json_bytes": binned_bytes,
+        "four_pairs_first_ms": four_ms[0],
+        "four_pairs_kept_ms": four_ms[1:],
     }
 
 
@@ -212,12 +221,23 @@ def main() -> None:
             f"{big['server_peak_rss_mib']:.0f} MiB (before: {big['server_rss_before_mib']:.0f}) | "
             "< 1536 MiB |"
         )
+    med = statistics.median
     print(
-        f"| (b) traces, one demo task, 49 pairs: server time | median {statistics.median(tr['server_ms']):.0f} ms "
-        f"(min {min(tr['server_ms']):.0f}) | < 100 ms |"
+        f"| (b) traces, one demo task, 49 pairs: server time, computed / kept | "
+        f"{tr['full_first_ms']:.0f} ms / median {med(tr['full_kept_ms']):.0f} ms | < 100 ms |"
     )
-    print(f"| (b) same, 4 pairs | {tr['four_pairs_server_ms']:.0f} ms | |")
-    print(f"| (b) answer size (gzip) | {tr['json_bytes'] / 2**20:.2f} MiB | |")
+    print(
+        f"| (b) the same binned to 200 points per pair, computed / kept | "
+        f"{tr['binned_first_ms']:.0f} ms / median {med(tr['binned_kept_ms']):.0f} ms | |"
+    )
+    print(
+        f"| (b) 4 pairs, computed / kept | {tr['four_pairs_first_ms']:.0f} ms / "
+        f"median {med(tr['four_pairs_kept_ms']):.0f} ms | |"
+    )
+    print(
+        f"| (b) answer size (gzip), full / binned | {tr['full_json_bytes'] / 2**20:.2f} / "
+        f"{tr['binned_json_bytes'] / 2**20:.2f} MiB | |"
+    )
     for name, ms in tr["auth"].items():
         print(f"| auth cost: median wall time of {name} | {ms:.1f} ms | |")
 
