@@ -156,7 +156,7 @@ export async function heatmap(el, pairs, opts) {
 // The panels share one pair of axes, each panel offset to its place in the grid, so that the
 // figure has the same few traces (per signal a band and a mean, holding every pair, one pair
 // after another) whatever the number of pairs. Plotly's drawing time grows with subplots and
-// traces: 49 subplots of six traces each took about a second (docs/adr/0008).
+// traces: 49 subplots of six traces each took about a second (docs/adr/0009).
 
 const TRACE_GEOMETRY = { l: 64, r: 12, t: 40, b: 60, titlePx: 22, gapPx: 26, gapXPx: 18 };
 
