@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass, field
+import math
+from dataclasses import InitVar, dataclass, field
 
 import numpy as np
 
@@ -59,8 +60,15 @@ class Episode:
     first_row: int | None = None
     flags: list[str] = field(default_factory=list)
     channels: dict[str, np.ndarray] = field(default_factory=dict)
+    #: the caller guarantees what ``__post_init__`` checks: 1-D float64 arrays of one
+    #: length, the four series finite (ingestion, which checked every value)
+    checked: InitVar[bool] = False
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, checked: bool = False) -> None:
+        if checked:
+            self.biceps_threshold = float(self.biceps_threshold)
+            self.triceps_threshold = float(self.triceps_threshold)
+            return
         for name in ARRAYS:
             setattr(self, name, np.asarray(getattr(self, name), dtype=np.float64).reshape(-1))
         self.channels = {
@@ -73,7 +81,9 @@ class Episode:
                     f"episode {self.label}: {name} has {len(a)} samples, time_s has {n}"
                 )
         for name in ARRAYS:
-            if not np.all(np.isfinite(getattr(self, name))):
+            a = getattr(self, name)
+            # a finite sum proves every value finite, without a mask per array
+            if not math.isfinite(a.sum()) and not np.isfinite(a).all():
                 raise ValueError(f"episode {self.label}: {name} has NaN or infinite values")
         self.biceps_threshold = float(self.biceps_threshold)
         self.triceps_threshold = float(self.triceps_threshold)
@@ -100,9 +110,15 @@ class Episode:
 
     @property
     def sample_rate_hz(self) -> float | None:
-        if self.samples < 2:
+        n = self.samples
+        if n < 2:
             return None
-        dt = float(np.median(np.diff(self.time_s)))
+        # the median of the steps (as np.median: the middle one, or the mean of the two
+        # middle ones), by one partition: np.median's own overhead was most of an upload's
+        # cost for this with a thousand episodes
+        lo, hi = (n - 2) // 2, (n - 1) // 2
+        part = np.partition(np.diff(self.time_s), (lo, hi))
+        dt = float(part[lo]) if lo == hi else (float(part[lo]) + float(part[hi])) / 2
         return 1.0 / dt if dt > 0 else None
 
     def content_hash(self) -> str:

@@ -183,20 +183,68 @@ def to_label_codes(
     return table[inv]
 
 
+#: a column of the file as parsed: float64, or object (text, or cells that are no number)
+Columns = dict[int, np.ndarray]
+
+#: rows parsed at a time by :func:`read_float_columns`
+CHUNK_ROWS = 1 << 17
+
+
+def frame_columns(df: pd.DataFrame) -> Columns:
+    """The frame's columns as arrays (no copy for numeric columns)."""
+    return {int(c): df[c].to_numpy() for c in df.columns}
+
+
+def read_float_columns(
+    buf: bytes, rows: int, text: set[int], header: int | None = None, **kw: object
+) -> Columns | None:
+    """Parse ``buf`` (``rows`` data lines) straight into one float64 array per column
+    (``text``: the columns kept as text), a chunk of rows at a time, so that no parsed
+    frame or chunk concatenation outlives its chunk.
+
+    None when this fast reading does not apply: a cell that is not a number (the caller
+    reads the file again and reports each such cell), a row too many or too long (pandas'
+    ``ParserError``).
+    """
+    names = kw["names"]
+    assert isinstance(names, list)
+    dtype = {c: (str if c in text else np.float64) for c in names}
+    out: Columns = {c: np.empty(rows, dtype=object if c in text else np.float64) for c in names}
+    pos = 0
+    try:
+        with _reader(buf, header, dtype=dtype, chunksize=CHUNK_ROWS, **kw) as chunks:
+            for df in chunks:
+                k = len(df)
+                if pos + k > rows:
+                    return None
+                for c in names:
+                    out[c][pos : pos + k] = df[c].to_numpy()
+                pos += k
+    except (ValueError, pd.errors.ParserError):  # ParserError is a ValueError
+        return None
+    if pos != rows:
+        return None
+    return out
+
+
+def _reader(buf: bytes, header: int | None, **kw: object):  # noqa: ANN202 - pandas' reader
+    return pd.read_csv(
+        io.BytesIO(buf),
+        header=header,
+        skip_blank_lines=False,
+        keep_default_na=False,
+        na_values=[""],
+        engine="c",
+        encoding="utf-8",
+        **kw,  # type: ignore[call-overload]
+    )
+
+
 def read_csv(
     buf: bytes, raise_parser: bool = False, header: int | None = None, **kw: object
 ) -> pd.DataFrame:
     try:
-        return pd.read_csv(
-            io.BytesIO(buf),
-            header=header,
-            skip_blank_lines=False,
-            keep_default_na=False,
-            na_values=[""],
-            engine="c",
-            encoding="utf-8",
-            **kw,  # type: ignore[arg-type]
-        )
+        return _reader(buf, header, **kw)
     except pd.errors.ParserError as e:
         if raise_parser:
             raise

@@ -10,7 +10,17 @@ import numpy as np
 import pandas as pd
 
 from backend.ingest.aliases import ALIASES, REQUIRED, TEXT, HeaderMap, map_header
-from backend.ingest.columns import NONFINITE_WORDS, Table, align, read_csv, to_float, to_label_codes
+from backend.ingest.columns import (
+    NONFINITE_WORDS,
+    Columns,
+    Table,
+    align,
+    frame_columns,
+    read_csv,
+    read_float_columns,
+    to_float,
+    to_label_codes,
+)
 from backend.ingest.detect import NON_SPACE, is_number, sniff_delimiter, split_header
 from backend.ingest.problems import Problems, fail, warn_truncated
 from backend.ingest.text import MAX_COLUMNS, Lines, line_table
@@ -45,46 +55,48 @@ def _line_start(buf: bytes, k: int) -> int:
 
 def _read_body(
     buf: bytes, body_start: int, delim: str, hn: int, hm: HeaderMap, dtype: dict[int, type[str]]
-) -> tuple[pd.DataFrame, np.ndarray, np.ndarray, np.ndarray]:
-    """Parse the data lines (from byte ``body_start``); return the frame and
-    per-row blank / wrong-field-count masks.
+) -> tuple[Columns, np.ndarray, np.ndarray, np.ndarray]:
+    """Parse the data lines (from byte ``body_start``); return the columns and
+    per-row blank / wrong-field-count masks and field counts.
 
-    Fast path (every column mapped, no quotes): pandas parses all columns and
-    itself rejects rows with too many fields; a single delimiter count over the
-    bytes then proves no row has too few. Anything else takes the full path: a
-    vectorised per-line field count, then pandas on the mapped columns only.
+    Fast path (every column mapped, no quotes): every column is parsed straight to
+    float64 (text columns as text, see ``read_float_columns``), or, when some cell is
+    not a number, with pandas' type inference; pandas itself rejects rows with too
+    many fields, and a single delimiter count over the bytes then proves no row has
+    too few. Anything else takes the full path: a vectorised per-line field count,
+    then pandas on the mapped columns only.
     """
     opts: dict[str, Any] = {"sep": r"\s+" if delim == " " else delim}
     if delim == ";" and buf.find(b",", body_start) >= 0:
         opts["decimal"] = ","  # European spreadsheets: 0,05;30;...
     if len(hm.fields) == hn and delim != " " and buf.find(b'"', body_start) < 0:
-        try:
-            if body_start and buf[:body_start].count(b"\n") == 1:
-                # header on line 1: let the parser skip it, no copy of the body
+        # bytes.count: no temporary array the size of the file
+        n_lines = buf.count(b"\n", body_start) + (1 if buf[-1:] != b"\n" else 0)
+        if body_start and buf.count(b"\n", 0, body_start) == 1:
+            src, header = buf, 0  # header on line 1: the parser skips it, no copy of the body
+        else:
+            src, header = buf[body_start:], None
+        names = list(range(hn))
+        cols = read_float_columns(src, n_lines, set(dtype), header, names=names, **opts)
+        if cols is None:
+            try:
                 df = read_csv(
-                    buf, header=0, names=list(range(hn)), dtype=dtype, raise_parser=True, **opts
+                    src, header=header, names=names, dtype=dtype, raise_parser=True, **opts
                 )
-            else:
-                df = read_csv(
-                    buf[body_start:],
-                    names=list(range(hn)),
-                    **opts,
-                    dtype=dtype,
-                    raise_parser=True,
-                )
-        except pd.errors.ParserError:
-            df = None
-        if df is not None:
-            # bytes.count: no temporary array the size of the file
-            n_lines = buf.count(b"\n", body_start) + (1 if buf[-1:] != b"\n" else 0)
-            tcol = df[hm.fields["time_s"]]
-            if (
-                len(df) == n_lines
-                and not tcol.isna().any()
-                and buf.count(delim.encode(), body_start) == (hn - 1) * n_lines
-            ):
-                z = np.zeros(n_lines, dtype=bool)
-                return df, z, z.copy(), np.full(n_lines, hn, dtype=np.int64)
+                cols = frame_columns(df)
+                del df
+            except pd.errors.ParserError:
+                cols = None
+        if (
+            cols is not None
+            and len(cols[0]) == n_lines
+            and not pd.isna(cols[hm.fields["time_s"]]).any()
+            and buf.count(delim.encode(), body_start) == (hn - 1) * n_lines
+        ):
+            z = np.zeros(n_lines, dtype=bool)
+            # every row has hn fields: one value broadcast, not an array per row
+            return cols, z, z.copy(), np.broadcast_to(np.int64(hn), (n_lines,))
+        del cols
     body = buf[body_start:]
     lines = line_table(
         body,
@@ -109,7 +121,7 @@ def _read_body(
         **opts,
     )
     n = align(df, lines, 0)
-    return df, blank[:n], wrong[:n], nf[:n]
+    return frame_columns(df), blank[:n], wrong[:n], nf[:n]
 
 
 def _blank_lines(buf: bytes, lines: Lines, idx: np.ndarray) -> np.ndarray:
@@ -190,7 +202,7 @@ def read_header_table(
         raise fail("header_only", "The file has a header row but no data rows.", row=hdr_row)
     dtype = {hm.fields[f]: str for f in TEXT if f in hm.fields}
     df, blank, wrong, nf = _read_body(buf, body_start, delim, hn, hm, dtype)
-    n = len(df)
+    n = blank.shape[0]
     if blank.all():
         raise fail("header_only", "The file has a header row but no data rows.", row=hdr_row)
     line_no = np.arange(first + 2, first + 2 + n, dtype=np.int64)  # 1-based file lines
@@ -209,7 +221,7 @@ def read_header_table(
     keep = ~(blank | wrong)
 
     if "device_type" in hm.fields:
-        dev_codes, dev_labels = _text_codes(df[hm.fields["device_type"]].to_numpy(), " \t\x00")
+        dev_codes, dev_labels = _text_codes(df[hm.fields["device_type"]], " \t\x00")
         elbow = np.array([lab.upper() == "E" for lab in dev_labels], dtype=bool)
         sel = keep & elbow[dev_codes]
         if keep.any() and not sel.any():
@@ -225,7 +237,7 @@ def read_header_table(
     rows = line_no if everything else line_no[sel]
 
     def col(f: str) -> np.ndarray:
-        v = df[hm.fields[f]].to_numpy()
+        v = df[hm.fields[f]]
         return v if everything else v[sel]
 
     cols: dict[str, np.ndarray] = {}
@@ -289,7 +301,7 @@ def _first_data_row(blank: np.ndarray) -> int:
 
 
 def _skip_marker_row(
-    time_col: pd.Series,
+    time_col: np.ndarray,
     blank: np.ndarray,
     wrong: np.ndarray,
     line_no: np.ndarray,
@@ -301,7 +313,7 @@ def _skip_marker_row(
     if time_col.dtype.kind != "O":
         return
     i = _first_data_row(blank)
-    v = time_col.iloc[i]
+    v = time_col[i]
     if not isinstance(v, str):
         return
     word = v.strip().strip('"')

@@ -135,11 +135,26 @@ def build_episodes(
     bi, tri = c["biceps_effort"], c["triceps_effort"]
     thb, tht = c["biceps_threshold"], c["triceps_threshold"]
     gb, gt = c.get("biceps_gain"), c.get("triceps_gain")
-    dt = np.diff(time)
-    episodes: list[Episode] = []
-    rate_off: list[tuple[int, float]] = []
-    short: list[int] = []
+    # sampling rate, before the times are rebased below: a vectorised mean-rate screen,
+    # then the median step for the suspects
     lo_rate, hi_rate = NOMINAL_RATE_HZ / RATE_FACTOR, NOMINAL_RATE_HZ * RATE_FACTOR
+    cnt = ends - starts
+    dur = time[ends - 1] - time[starts]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mean_rate = np.where(dur > 0, (cnt - 1) / dur, np.inf)
+    suspects = np.flatnonzero((cnt >= 2) & ~((mean_rate >= lo_rate) & (mean_rate <= hi_rate)))
+    rate_off: list[tuple[int, float]] = []
+    for k in suspects.tolist():
+        s, e = int(starts[k]), int(ends[k])
+        med = float(np.median(np.diff(time[s:e])))
+        rate = 1.0 / med if med > 0 else float("inf")
+        if not lo_rate <= rate <= hi_rate:
+            rate_off.append((k, rate))
+
+    if not time.flags.writeable:  # a parsed frame's column (pandas' copy-on-write)
+        time = time.copy()
+    episodes: list[Episode] = []
+    short: list[int] = []
     for k, (s, e) in enumerate(zip(starts.tolist(), ends.tolist(), strict=True)):
         if t.task_codes is not None:
             task = t.task_labels[int(t.task_codes[s])]
@@ -147,7 +162,9 @@ def build_episodes(
             task = (meta.task or "").strip()
         g_b = None if gb is None or np.isnan(gb[s]) else float(gb[s])
         g_t = None if gt is None or np.isnan(gt[s]) else float(gt[s])
-        ts = time[s:e] - time[s]
+        # each episode's times from 0, in place: the table's time column is not used after
+        ts = time[s:e]
+        np.subtract(ts, ts[0], out=ts)
         ep = Episode(
             index=k,
             task=task,
@@ -161,25 +178,15 @@ def build_episodes(
             triceps_gain=g_t,
             first_row=int(t.rows[s]),
             channels={f: v[s:e] for f, v in t.channels.items()},
+            checked=True,  # float64 columns of one length, every series value checked
         )
         if float(ts[-1]) < meta.min_episode_s:
             ep.flags.append("short")
             short.append(k)
         episodes.append(ep)
 
-    # sampling rate: a vectorised mean-rate screen, then the median for the suspects
-    cnt = ends - starts
-    dur = time[ends - 1] - time[starts]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mean_rate = np.where(dur > 0, (cnt - 1) / dur, np.inf)
-    suspects = np.flatnonzero((cnt >= 2) & ~((mean_rate >= lo_rate) & (mean_rate <= hi_rate)))
-    for k in suspects.tolist():
-        s, e = int(starts[k]), int(ends[k])
-        med = float(np.median(dt[s : e - 1]))
-        rate = 1.0 / med if med > 0 else float("inf")
-        if not lo_rate <= rate <= hi_rate:
-            episodes[k].flags.append("sampling_rate")
-            rate_off.append((k, rate))
+    for k, _rate in rate_off:
+        episodes[k].flags.append("sampling_rate")
 
     _rate_warnings(episodes, rate_off, warnings)
     for k in short:

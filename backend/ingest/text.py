@@ -79,9 +79,26 @@ class LineBounds:
         self.current = 0  # bytes of the line in progress
 
     def feed(self, chunk: bytes | bytearray | memoryview) -> None:
+        if isinstance(chunk, bytes) and len(chunk) <= self.limit:
+            self._feed_short(chunk)
+            return
         view = memoryview(chunk).cast("B")
         for off in range(0, len(view), _SLICE):  # bounded scratch memory
             self._feed(np.frombuffer(view[off : off + _SLICE], dtype=np.uint8))
+
+    def _feed_short(self, chunk: bytes) -> None:
+        """A chunk no longer than the bound (a network read): no line inside it can be
+        over the bound, only the one it continues and the one it leaves open."""
+        first = chunk.find(b"\n")
+        if first < 0:
+            self.current += len(chunk)
+        else:
+            if self.current + first > self.limit:
+                self._fail(self.lines + 1)
+            self.lines += chunk.count(b"\n")
+            self.current = len(chunk) - chunk.rfind(b"\n") - 1
+        if self.current > self.limit:
+            self._fail(self.lines + 1)
 
     def _feed(self, a: np.ndarray) -> None:
         nl = np.flatnonzero(a == 10)
