@@ -114,8 +114,8 @@ class Episode:
         if n < 2:
             return None
         # the median of the steps (as np.median: the middle one, or the mean of the two
-        # middle ones), by one partition: np.median's own overhead was most of an upload's
-        # cost for this with a thousand episodes
+        # middle ones), by one partition: np.median's overhead, a thousand times for a
+        # 1,000-episode upload, was 0.1-0.4 s of it
         lo, hi = (n - 2) // 2, (n - 1) // 2
         part = np.partition(np.diff(self.time_s), (lo, hi))
         dt = float(part[lo]) if lo == hi else (float(part[lo]) + float(part[hi])) / 2
