@@ -61,18 +61,39 @@ class StoredOutcome:
 # --- computing -------------------------------------------------------------------------
 
 
+#: ``compute`` runs ``outcomes_many`` on batches of episodes of about this many samples:
+#: its few dozen temporaries per sample then stay small (a 1,000,000-row upload's were
+#: ~100 MB at once), for the same results (each episode's outcomes are its own).
+BATCH_SAMPLES = 1 << 17
+
+
 def compute(episodes: Sequence[DataEpisode]) -> list[om.EpisodeOutcomes]:
-    """Outcomes of ``episodes`` in one batch (``models.outcomes.outcomes_many``).
+    """Outcomes of ``episodes`` (``models.outcomes.outcomes_many``, in batches of about
+    ``BATCH_SAMPLES`` samples).
 
     The ``fighting`` channel is passed when every episode has one (1 is True; 0 and an empty cell, NaN, are not).
     """
     if not episodes:
         return []
+    with_fighting = all(FIGHTING in e.channels for e in episodes)
+    out: list[om.EpisodeOutcomes] = []
+    lo, size = 0, 0
+    for hi, e in enumerate(episodes, 1):
+        size += e.samples
+        if size >= BATCH_SAMPLES or hi == len(episodes):
+            out.extend(_compute_batch(episodes[lo:hi], with_fighting))
+            lo, size = hi, 0
+    return out
+
+
+def _compute_batch(
+    episodes: Sequence[DataEpisode], with_fighting: bool
+) -> list[om.EpisodeOutcomes]:
     counts = np.fromiter((e.samples for e in episodes), dtype=np.int64, count=len(episodes))
     starts = np.zeros(len(episodes), dtype=np.int64)
     np.cumsum(counts[:-1], out=starts[1:])
     fighting = None
-    if all(FIGHTING in e.channels for e in episodes):
+    if with_fighting:
         fighting = np.concatenate([e.channels[FIGHTING] for e in episodes]) > 0.5  # NaN: unknown
     return om.outcomes_many(
         np.concatenate([e.time_s for e in episodes]),
@@ -84,21 +105,30 @@ def compute(episodes: Sequence[DataEpisode]) -> list[om.EpisodeOutcomes]:
     )
 
 
-def outcome_rows(episode_ids: Sequence[int], episodes: Sequence[DataEpisode]) -> list[dict]:
-    """``episode_outcome`` rows for stored episodes (ids in the same order as ``episodes``)."""
+def serialised_rows(episodes: Sequence[DataEpisode]) -> list[dict]:
+    """``episode_outcome`` rows of ``episodes`` but their ``episode_id``, the JSON columns
+    as text (``_FAST``)."""
     now = utcnow()
     results = compute(episodes)
     return [
         {
-            "episode_id": ep_id,
             "outcomes_version": o.outcomes_version,
-            "metrics": o.metrics,
-            "flexion": o.flexion,
-            "extension": o.extension,
-            "movements": table,
+            "metrics": orjson.dumps(o.metrics).decode(),
+            "flexion": orjson.dumps(o.flexion).decode(),
+            "extension": orjson.dumps(o.extension).decode(),
+            "movements": table.decode(),
             "computed_at": now,
         }
-        for ep_id, o, table in zip(episode_ids, results, om.movement_tables(results), strict=True)
+        for o, table in zip(results, om.movement_json(results), strict=True)
+    ]
+
+
+def outcome_rows(episode_ids: Sequence[int], episodes: Sequence[DataEpisode]) -> list[dict]:
+    """``episode_outcome`` rows for stored episodes (ids in the same order as ``episodes``)
+    with the JSON columns as values (migration 0007 inserts them through JSON columns)."""
+    return [
+        {**r, "episode_id": ep_id, **{c: orjson.loads(r[c]) for c in _JSON_COLUMNS}}
+        for ep_id, r in zip(episode_ids, serialised_rows(episodes), strict=True)
     ]
 
 
@@ -125,12 +155,18 @@ _FAST = table(
 )
 
 
-def store(episode_ids: Sequence[int], episodes: Sequence[DataEpisode], *, db: Session) -> None:
-    """Compute and insert the outcomes of just-stored episodes (the caller's transaction)."""
-    rows = outcome_rows(episode_ids, episodes)
-    for r in rows:
-        for c in _JSON_COLUMNS:
-            r[c] = orjson.dumps(r[c]).decode()
+def store(
+    episode_ids: Sequence[int],
+    episodes: Sequence[DataEpisode],
+    *,
+    db: Session,
+    rows: list[dict] | None = None,
+) -> None:
+    """Insert the outcomes of just-stored episodes (the caller's transaction): ``rows``,
+    their ``serialised_rows`` when the caller computed them already, else computed now."""
+    rows = serialised_rows(episodes) if rows is None else rows
+    for ep_id, r in zip(episode_ids, rows, strict=True):
+        r["episode_id"] = ep_id
     if rows:
         db.execute(_FAST.insert(), rows)
 
