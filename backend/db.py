@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import datetime as dt
 import json
+import sqlite3
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -27,6 +29,8 @@ from sqlalchemy import (
     UniqueConstraint,
     create_engine,
     event,
+    func,
+    insert,
 )
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import (
@@ -232,8 +236,35 @@ class Rating(Base):
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
 
-def encode_array(a: np.ndarray) -> bytes:
-    return np.ascontiguousarray(a, dtype="<f8").tobytes()
+#: pieces in which ``insert_session_file`` writes a file into SQLite
+_BLOB_PIECE = 1 << 20
+
+
+def insert_session_file(db: Session, session_id: int, data: bytes) -> None:
+    """Insert an upload's bytes (``SessionFile``) in the session's transaction.
+
+    On SQLite the row is inserted with a zero-filled value of the right length, then
+    written in 1 MiB pieces through the blob interface: the driver would otherwise
+    hold a whole copy of the file, and SQLite another while it builds the row (two
+    more times the file in memory at once).
+    """
+    conn = db.connection()
+    if conn.dialect.name != "sqlite" or not data:
+        conn.execute(insert(SessionFile).values(session_id=session_id, data=data))
+        return
+    conn.execute(insert(SessionFile).values(session_id=session_id, data=func.zeroblob(len(data))))
+    raw = conn.connection.driver_connection
+    assert isinstance(raw, sqlite3.Connection)
+    # session_file's integer primary key is its rowid
+    view = memoryview(data)
+    with raw.blobopen("session_file", "data", session_id) as blob:
+        for off in range(0, len(view), _BLOB_PIECE):
+            blob.write(view[off : off + _BLOB_PIECE])
+
+
+def encode_array(a: np.ndarray) -> memoryview:
+    """The array's bytes as little-endian float64, without a copy when it is already so."""
+    return np.ascontiguousarray(a, dtype="<f8").data.cast("B")
 
 
 def decode_array(b: bytes) -> np.ndarray:
@@ -510,24 +541,100 @@ def _sqlite_pragmas(dbapi_conn: Any, _record: Any) -> None:
     cur.close()
 
 
-def make_engine(url: str, **kwargs: Any) -> Engine:
-    """An engine for ``url``; SQLite connections enforce foreign keys and use WAL."""
+def _no_autocheckpoint(dbapi_conn: Any, _record: Any) -> None:
+    dbapi_conn.execute("PRAGMA wal_autocheckpoint=0")
+
+
+def make_engine(url: str, *, background_checkpoints: bool = False, **kwargs: Any) -> Engine:
+    """An engine for ``url``; SQLite connections enforce foreign keys and use WAL.
+
+    ``background_checkpoints`` (SQLite): commits do not copy the write-ahead log into the
+    database file themselves (SQLite's automatic checkpoint, about 1 s for a 60 MB
+    upload); a :class:`Checkpointer` thread does it after them (ADR 0001).
+    """
     if url.startswith("sqlite"):
         kwargs.setdefault("connect_args", {"check_same_thread": False, "timeout": 30})
         engine = create_engine(url, **kwargs)
         event.listen(engine, "connect", _sqlite_pragmas)
+        if background_checkpoints:
+            event.listen(engine, "connect", _no_autocheckpoint)
         return engine
     kwargs.setdefault("pool_pre_ping", True)
     return create_engine(url, **kwargs)
 
 
+class Checkpointer:
+    """Copies a SQLite database's write-ahead log into the database file after commits,
+    in a thread of its own, so that no request waits for it.
+
+    Each commit of a session of ``sessions`` wakes the thread, which runs a ``PASSIVE``
+    checkpoint (it takes no lock: readers and the next writer go on) on a connection of
+    its own, and again while a reader keeps frames from being copied. Other processes
+    (workers, the CLI) keep SQLite's automatic checkpoints.
+    """
+
+    #: seconds between attempts while a reader keeps frames from being copied
+    RETRY_S = 0.5
+
+    def __init__(self, path: str, sessions: sessionmaker) -> None:
+        self.path = path
+        self.done = 0  # checkpoints that copied every frame
+        self._wake = threading.Event()
+        self._idle = threading.Condition()
+        self._stop = False
+        event.listen(sessions, "after_commit", self._committed)
+        self._thread = threading.Thread(target=self._run, name="sqlite-checkpoint", daemon=True)
+        self._thread.start()
+
+    def _committed(self, _session: Session) -> None:
+        self._wake.set()
+
+    def _run(self) -> None:
+        conn = sqlite3.connect(self.path, timeout=30, check_same_thread=False)
+        pending = False
+        try:
+            while True:
+                self._wake.wait(timeout=self.RETRY_S if pending else None)
+                if self._stop:
+                    return
+                self._wake.clear()
+                # (busy, frames in the log, frames copied)
+                _busy, log, copied = conn.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchone()
+                pending = log > copied
+                if not pending:
+                    with self._idle:
+                        self.done += 1
+                        self._idle.notify_all()
+        finally:
+            conn.close()
+
+    def wait(self, done: int, timeout: float) -> bool:
+        """Whether ``done`` complete checkpoints have happened (waits up to ``timeout`` s)."""
+        with self._idle:
+            return self._idle.wait_for(lambda: self.done >= done, timeout)
+
+    def stop(self) -> None:
+        self._stop = True
+        self._wake.set()
+        self._thread.join(timeout=30)
+
+
 class Database:
     """An engine plus its session factory."""
 
-    def __init__(self, url: str):
+    def __init__(self, url: str, *, background_checkpoints: bool = False):
         self.url = url
-        self.engine = make_engine(url)
+        self.engine = make_engine(url, background_checkpoints=background_checkpoints)
         self.sessionmaker = sessionmaker(self.engine, expire_on_commit=False)
+        path = self.engine.url.database
+        self.checkpointer = (
+            Checkpointer(path, self.sessionmaker)
+            if background_checkpoints
+            and self.engine.dialect.name == "sqlite"
+            and path
+            and path != ":memory:"
+            else None
+        )
 
     @contextmanager
     def session(self) -> Iterator[Session]:
@@ -541,4 +648,6 @@ class Database:
                 raise
 
     def dispose(self) -> None:
+        if self.checkpointer is not None:
+            self.checkpointer.stop()
         self.engine.dispose()

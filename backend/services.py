@@ -8,6 +8,7 @@ from __future__ import annotations
 import datetime as dt
 import hashlib
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
@@ -27,6 +28,7 @@ from backend.db import (
     decode_channels,
     encode_array,
     encode_channels,
+    insert_session_file,
 )
 from backend.errors import ApiError, not_found
 from backend.ingest import UploadMeta, ingest
@@ -193,6 +195,10 @@ def find_duplicate(patient: Patient, sha256: str, *, db: Session) -> SessionReco
     )
 
 
+#: threads that compute alongside an upload's own (``store_session``)
+_HELPERS = ThreadPoolExecutor(max_workers=2, thread_name_prefix="exotune-upload")
+
+
 def store_session(
     patient: Patient,
     result: IngestResult,
@@ -227,11 +233,16 @@ def store_session(
         if is_foreign_key_violation(exc):
             raise not_found("patient", patient.id) from None
         raise
-    db.add(SessionFile(session_id=s.id, data=raw))
-    # Bulk INSERT ... RETURNING: a 1,000-episode upload is two statements, not 2,000
-    # ORM objects (see docs/benchmarks.md, upload of a 1M-row file).
-    episode_ids = db.scalars(
-        insert(Episode).returning(Episode.id, sort_by_parameter_order=True),
+    insert_session_file(db, s.id, raw)
+    # The outcome metrics are computed in a thread while the rows below are written (numpy
+    # and the database driver release the GIL for their heavy parts).
+    outcome_rows = _HELPERS.submit(outcomes.serialised_rows, result.episodes)
+    # Core bulk INSERTs: a 1,000-episode upload is a few statements, not 2,000 ORM objects,
+    # and the ids come back in one SELECT (INSERT ... RETURNING in parameter order was one
+    # statement per row on SQLite); see docs/benchmarks.md, upload of a 1M-row file.
+    conn = db.connection()
+    conn.execute(
+        insert(Episode),
         [
             {
                 "session_id": s.id,
@@ -250,8 +261,11 @@ def store_session(
             }
             for e in result.episodes
         ],
+    )
+    episode_ids = db.scalars(
+        select(Episode.id).where(Episode.session_id == s.id).order_by(Episode.index)
     ).all()
-    db.execute(
+    conn.execute(
         insert(EpisodeSeries),
         [
             {
@@ -262,7 +276,8 @@ def store_session(
             for ep_id, e in zip(episode_ids, result.episodes, strict=True)
         ],
     )
-    outcomes.store(episode_ids, result.episodes, db=db)  # all episodes of the file in one batch
+    # all episodes of the file in one call
+    outcomes.store(episode_ids, result.episodes, db=db, rows=outcome_rows.result())
     db.flush()
     return s
 
@@ -277,15 +292,17 @@ def import_session(
     recorded_at: dt.date | None = None,
     device_side: str | None = None,
     notes: str | None = None,
+    sha256: str | None = None,
 ) -> tuple[SessionRecord, bool]:
     """The one upload use case: ``(session, duplicate)``.
 
-    The file is hashed once; a file the patient already has is not parsed again
+    The file is hashed once (``sha256``: its hex digest, when the caller hashed it as
+    it arrived); a file the patient already has is not parsed again
     and its session comes back with ``duplicate=True``. Otherwise it is ingested
     (``IngestError`` lists every problem, nothing is stored) and stored in a
     savepoint, so a concurrent upload of the same file that wins leaves no trace.
     """
-    sha = hashlib.sha256(content).hexdigest()
+    sha = sha256 or hashlib.sha256(content).hexdigest()
     existing = find_duplicate(patient, sha, db=db)
     if existing is not None:
         return existing, True

@@ -27,6 +27,7 @@ from backend.errors import ApiError
 from backend.ingest import UploadMeta
 from backend.ingest.writers import to_canonical_csv
 from backend.labels import check_task
+from backend.memory import release_free_memory
 from backend.schemas import DuplicateUpload, Page, Samples, SessionOut
 
 router = APIRouter(tags=["sessions"])
@@ -127,19 +128,24 @@ async def upload_session(
         min_episode_s=settings.min_episode_s,
         on_bad_rows=form.on_bad_rows,
     )
-    s, duplicate = await run_in_threadpool(
-        partial(
-            services.import_session,
-            patient,
-            body.filename,
-            body.content,
-            meta,
-            db=db,
-            recorded_at=form.recorded_at,
-            device_side=form.device_side,
-            notes=form.notes,
-        )
-    )  # raises IngestError (422) listing every problem
+    try:
+        s, duplicate = await run_in_threadpool(
+            partial(
+                services.import_session,
+                patient,
+                body.filename,
+                body.content,
+                meta,
+                db=db,
+                sha256=body.sha256,
+                recorded_at=form.recorded_at,
+                device_side=form.device_side,
+                notes=form.notes,
+            )
+        )  # raises IngestError (422) listing every problem
+    finally:
+        del body  # the file's bytes, freed before the memory is handed back
+        release_free_memory()
     if not duplicate:
         return SessionOut.model_validate(s)
     out = DuplicateUpload(duplicate=True, session=SessionOut.model_validate(s))

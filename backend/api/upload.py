@@ -5,11 +5,14 @@ The upload route declares no body parameters, so FastAPI runs the guard
 only then :func:`read_multipart` pulls the body, keeps the small form fields and
 collects the file's bytes. While they arrive, every line is checked against the
 ingestion bound (``backend.ingest.text.LineBounds``): a runaway header or field
-is a 422 naming its row as soon as it is seen, not after the whole body.
+is a 422 naming its row as soon as it is seen, not after the whole body. The file's
+SHA-256 is computed on the way too.
 """
 
 from __future__ import annotations
 
+import hashlib
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 from fastapi import Request
@@ -26,11 +29,32 @@ MAX_PARTS = 32
 
 @dataclass
 class Upload:
-    """The file part (name, bytes) and the text fields of one multipart body."""
+    """The file part (name, bytes, SHA-256 hex digest) and the text fields of one multipart
+    body."""
 
     filename: str | None = None
-    content: bytes | None = None
+    content: bytes | None = field(default=None, repr=False)  # never a file in a log line
+    sha256: str | None = None
     fields: dict[str, str] = field(default_factory=dict)
+
+
+class _Digest:
+    """The file's SHA-256, computed as the pieces arrive in a thread of its own (hashlib
+    lets go of the GIL), so that reading the body does not wait for it."""
+
+    def __init__(self) -> None:
+        self._hash = hashlib.sha256()
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="upload-sha256")
+
+    def update(self, piece: bytes) -> None:
+        self._pool.submit(self._hash.update, piece)  # one thread: in order
+
+    def hexdigest(self) -> str:
+        self._pool.shutdown(wait=True)
+        return self._hash.hexdigest()
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
 
 
 class _Reader:
@@ -45,6 +69,7 @@ class _Reader:
         self._name: str | None = None
         self._is_file = False
         self._chunks: list[bytes] = []
+        self._digest = _Digest()  # hashed as it arrives: no pass over the file later
         self._size = 0
         self._bounds = LineBounds()
         self._field = bytearray()
@@ -94,6 +119,7 @@ class _Reader:
                     column="file",
                 )
             self._bounds.feed(piece)  # IngestError (422) naming the row of a runaway line
+            self._digest.update(piece)
             self._chunks.append(piece)
         else:
             self._field += data[start:end]
@@ -102,9 +128,13 @@ class _Reader:
                     422, "invalid", f"{self._name}: the value is too long", column=self._name
                 )
 
+    def close(self) -> None:
+        self._digest.close()
+
     def on_part_end(self) -> None:
         if self._is_file:
             self.upload.content = b"".join(self._chunks)
+            self.upload.sha256 = self._digest.hexdigest()
             self._chunks = []
         elif self._name is not None:
             self.upload.fields[self._name] = self._field.decode("utf-8", "replace")
@@ -141,6 +171,8 @@ async def read_multipart(request: Request, *, limit: int, file_field: str = "fil
         parser.finalize()
     except MultipartParseError:
         raise ApiError(422, "invalid", "the upload is not a well-formed multipart form") from None
+    finally:
+        r.close()
     if r.parts == 0:
         raise ApiError(422, "invalid", "the upload is not a well-formed multipart form")
     return r.upload

@@ -24,8 +24,11 @@ def cmd_serve(args: argparse.Namespace) -> None:
     from backend.demo import seed_demo
     from backend.jobs.reaper import Reaper
     from backend.jobs.worker import WorkerSupervisor
+    from backend.memory import tune_allocator
 
-    settings, db = database()
+    tune_allocator()
+    # SQLite: checkpoints after commits, in a thread, not in the requests (backend.db)
+    settings, db = database(background_checkpoints=True)
     refresh_outcomes(db)
     if args.demo and seed_demo(db, settings.data_dir, progress=progress("loading demo patient")):
         print("demo patient DEMO-001 loaded", file=sys.stderr)

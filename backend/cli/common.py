@@ -55,15 +55,15 @@ def settings() -> Settings:
         raise CliError("invalid settings: " + "; ".join(e["msg"] for e in exc.errors())) from exc
 
 
-def database() -> tuple[Settings, Database]:
-    """The settings and the migrated database."""
+def database(*, background_checkpoints: bool = False) -> tuple[Settings, Database]:
+    """The settings and the migrated database (``backend.db.Database`` for the flag)."""
     from backend import migrate
     from backend.db import Database
 
     s = settings()
     s.ensure_data_dir()
     migrate.upgrade(s.database_url)
-    return s, Database(s.database_url)
+    return s, Database(s.database_url, background_checkpoints=background_checkpoints)
 
 
 def refresh_outcomes(db: Database) -> int:

@@ -1,0 +1,216 @@
+"""How an upload is stored cheaply: the raw bytes written in pieces, WAL checkpoints off the
+request, outcomes in batches and their JSON from arrays, the line bound on network reads.
+
+Each fast path is checked against the plain computation it replaces.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import random
+
+import numpy as np
+import orjson
+import pytest
+from sqlalchemy import select
+
+from backend import migrate, outcomes, services
+from backend.db import (
+    Database,
+    EpisodeSeries,
+    Patient,
+    SessionFile,
+    SessionRecord,
+    decode_array,
+    insert_session_file,
+)
+from backend.ingest import IngestError, UploadMeta, ingest
+from backend.ingest.text import LineBounds
+from backend.ingest.writers import to_canonical_csv
+from models import outcomes as om
+from models.episode import Episode
+from models.simulator import simulate_episodes
+
+
+def _episodes(n_pairs: int = 3, per_pair: int = 4, seconds: float = 20.0) -> list[Episode]:
+    pairs = [(20.0 + 5 * i, 25.0) for i in range(n_pairs)]
+    return list(
+        simulate_episodes("vertical", pairs, episodes_per_pair=per_pair, duration_s=seconds, seed=3)
+    )
+
+
+def _import(db: Database, data: bytes, code: str = "P1") -> int:
+    with db.session() as s:
+        p = Patient(code=code)
+        s.add(p)
+        s.flush()
+        session, duplicate = services.import_session(
+            p, "f.csv", data, UploadMeta(task="vertical"), db=s
+        )
+        assert not duplicate
+        return session.id
+
+
+@pytest.fixture
+def canonical() -> bytes:
+    return to_canonical_csv(_episodes())
+
+
+def test_raw_file_written_in_pieces_comes_back_exactly(database):
+    # longer than one piece of the blob interface, and not a multiple of it
+    data = b"time_s,angle_deg,biceps_effort,triceps_effort\n" + bytes(
+        random.Random(1).choices(b"0123456789,.\n", k=(1 << 20) * 2 + 12345)
+    )
+    with database.session() as s:
+        p = Patient(code="P1")
+        s.add(p)
+        s.flush()
+        rec = SessionRecord(
+            patient_id=p.id, file_size=len(data), sha256="0" * 64, format="canonical", warnings=[]
+        )
+        s.add(rec)
+        s.flush()
+        insert_session_file(s, rec.id, data)
+        sid = rec.id
+    with database.session() as s:
+        assert s.get(SessionFile, sid).data == data
+
+
+def test_upload_keeps_the_bytes_the_series_and_the_outcomes(database, canonical):
+    sid = _import(database, canonical)
+    with database.session() as s:
+        assert s.get(SessionFile, sid).data == canonical
+        rec = services.get_session(sid, db=s)
+        eps = services.load_episodes(rec.patient, db=s, session_ids=[sid])
+        stored = {
+            r.episode_id: r.metrics
+            for r in s.execute(
+                select(outcomes.EpisodeOutcome.episode_id, outcomes.EpisodeOutcome.metrics)
+            )
+        }
+    fresh = ingest(canonical, UploadMeta(task="vertical")).episodes
+    assert [e.samples for e in eps] == [e.samples for e in fresh]
+    for a, b in zip(eps, fresh, strict=True):
+        for f in ("time_s", "angle_deg", "biceps_effort", "triceps_effort"):
+            assert np.array_equal(getattr(a, f), getattr(b, f))  # bit for bit
+    # the outcomes stored at upload are those of one batch over every episode
+    for e, o in zip(eps, om.outcomes_many(*_concat(fresh)), strict=True):
+        assert stored[e.id] == o.metrics
+
+
+def _concat(eps: list[Episode]) -> tuple[np.ndarray, ...]:
+    starts = np.cumsum([0] + [e.samples for e in eps[:-1]])
+    series = ("time_s", "angle_deg", "biceps_effort", "triceps_effort")
+    return (*(np.concatenate([getattr(e, f) for e in eps]) for f in series), starts)
+
+
+def test_outcomes_in_batches_equal_one_batch(monkeypatch):
+    eps = _episodes(n_pairs=4, per_pair=5)
+    whole = outcomes.compute(eps)
+    monkeypatch.setattr(outcomes, "BATCH_SAMPLES", 1500)  # a few episodes a batch
+    parts = outcomes.compute(eps)
+    assert len(parts) == len(whole)
+    for a, b in zip(parts, whole, strict=True):
+        assert (a.metrics, a.flexion, a.extension) == (b.metrics, b.flexion, b.extension)
+        for c in om.MOVEMENT_COLUMNS:
+            x, y = a.movements[c], b.movements[c]
+            assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f")
+
+
+def test_movement_json_is_what_orjson_makes_of_the_tables():
+    res = outcomes.compute(_episodes())
+    assert any(np.isnan(o.movements["sparc"]).any() for o in res)  # nulls are covered
+    assert om.movement_json(res) == [orjson.dumps(t) for t in om.movement_tables(res)]
+
+
+def test_sample_rate_is_the_median_step():
+    rng = np.random.default_rng(0)
+    for n in [*range(2, 30), 999, 1000]:
+        t = np.cumsum(rng.choice([0.05, 0.0500001, 0.049, 0.1, 1 / 3], n))
+        e = Episode("vertical", 20, 25, t, t, t, t)
+        step = float(np.median(np.diff(t)))
+        assert e.sample_rate_hz == 1.0 / step
+
+
+def test_episode_checked_skips_only_the_checks():
+    t = np.arange(5, dtype=float)
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        Episode("v", 20, 25, t, t * np.nan, t, t)
+    e = Episode("v", np.float64(20), 25, t, t, t, t, checked=True)
+    assert type(e.biceps_threshold) is float and e.samples == 5
+
+
+def _bounds(chunks: list[bytes], limit: int) -> tuple:
+    lb = LineBounds(limit=limit)
+    try:
+        for c in chunks:
+            lb.feed(c)
+    except IngestError as e:
+        return ("refused", e.problems[0].row)
+    return ("ok", lb.lines, lb.current)
+
+
+def test_line_bound_on_network_reads_matches_the_array_scan():
+    rng = random.Random(0)
+    for _ in range(2000):
+        lines = [
+            b"x" * rng.choice([0, 1, 5, 30, 49, 50, 51, 60]) for _ in range(rng.randint(1, 12))
+        ]
+        data = b"\n".join(lines) + (b"\n" if rng.random() < 0.5 else b"")
+        cuts, pos = [], 0
+        while pos < len(data):
+            n = rng.choice([1, 3, 7, 20, 50, 80])
+            cuts.append(data[pos : pos + n])
+            pos += n
+        # bytes no longer than the bound take the short path; bytearray always the scan
+        assert _bounds(cuts, 50) == _bounds([bytearray(c) for c in cuts], 50)
+
+
+def test_checkpoints_run_after_commits_not_in_them(tmp_path):
+    url = f"sqlite:///{tmp_path / 'c.db'}"
+    migrate.upgrade(url)
+    db = Database(url, background_checkpoints=True)
+    try:
+        assert db.checkpointer is not None
+        with db.engine.connect() as conn:
+            assert conn.exec_driver_sql("PRAGMA wal_autocheckpoint").scalar() == 0
+        done = db.checkpointer.done
+        data = to_canonical_csv(_episodes(n_pairs=1, per_pair=2))
+        _import(db, data)
+        assert db.checkpointer.wait(done + 1, timeout=60)
+        with db.engine.connect() as conn:
+            _busy, log, copied = conn.exec_driver_sql("PRAGMA wal_checkpoint(PASSIVE)").one()
+        assert log == copied  # every frame of the upload is in the database file
+    finally:
+        db.dispose()
+    plain = Database(url)  # other processes keep SQLite's own checkpoints
+    try:
+        assert plain.checkpointer is None
+        with plain.engine.connect() as conn:
+            assert conn.exec_driver_sql("PRAGMA wal_autocheckpoint").scalar() == 1000
+    finally:
+        plain.dispose()
+
+
+def test_upload_on_postgresql_keeps_the_bytes_and_series(pg_url, canonical):
+    migrate.upgrade(pg_url)
+    db = Database(pg_url)
+    try:
+        sid = _import(db, canonical)
+        with db.session() as s:
+            assert s.get(SessionFile, sid).data == canonical
+            blobs = s.scalars(select(EpisodeSeries.angle_deg)).all()
+        fresh = ingest(canonical, UploadMeta(task="vertical")).episodes
+        assert [decode_array(b).tolist() for b in blobs] == [e.angle_deg.tolist() for e in fresh]
+    finally:
+        db.dispose()
+
+
+def test_streamed_digest_is_the_files(client, patient, canonical):
+    r = client.post(
+        f"/api/v1/patients/{patient['id']}/sessions",
+        files={"file": ("c.csv", canonical, "text/csv")},
+        data={"task": "vertical"},
+    )
+    assert r.status_code == 201, r.text
+    assert r.json()["sha256"] == hashlib.sha256(canonical).hexdigest()
