@@ -117,8 +117,10 @@ class Episode:
         # middle ones), by one partition: np.median's overhead, a thousand times for a
         # 1,000-episode upload, was 0.1-0.4 s of it
         lo, hi = (n - 2) // 2, (n - 1) // 2
-        part = np.partition(np.diff(self.time_s), (lo, hi))
-        dt = float(part[lo]) if lo == hi else (float(part[lo]) + float(part[hi])) / 2
+        t = self.time_s
+        steps = t[1:] - t[:-1]
+        steps.partition((lo, hi))
+        dt = float(steps[lo]) if lo == hi else (float(steps[lo]) + float(steps[hi])) / 2
         return 1.0 / dt if dt > 0 else None
 
     def content_hash(self) -> str:

@@ -212,7 +212,10 @@ def read_float_columns(
     out: Columns = {c: np.empty(rows, dtype=object if c in text else np.float64) for c in names}
     pos = 0
     try:
-        with _reader(buf, header, dtype=dtype, chunksize=CHUNK_ROWS, **kw) as chunks:
+        # low_memory=False: a chunk is parsed in one piece, not in pieces joined again
+        with _reader(
+            buf, header, dtype=dtype, chunksize=CHUNK_ROWS, low_memory=False, **kw
+        ) as chunks:
             for df in chunks:
                 k = len(df)
                 if pos + k > rows:
