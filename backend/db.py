@@ -255,9 +255,11 @@ def insert_session_file(db: Session, session_id: int, data: bytes) -> None:
     conn.execute(insert(SessionFile).values(session_id=session_id, data=func.zeroblob(len(data))))
     raw = conn.connection.driver_connection
     assert isinstance(raw, sqlite3.Connection)
-    # session_file's integer primary key is its rowid
+    (rowid,) = raw.execute(
+        "SELECT rowid FROM session_file WHERE session_id = ?", (session_id,)
+    ).fetchone()
     view = memoryview(data)
-    with raw.blobopen("session_file", "data", session_id) as blob:
+    with raw.blobopen("session_file", "data", rowid) as blob:
         for off in range(0, len(view), _BLOB_PIECE):
             blob.write(view[off : off + _BLOB_PIECE])
 
