@@ -116,10 +116,10 @@ def serialised_rows(episodes: Sequence[DataEpisode]) -> list[dict]:
             "metrics": orjson.dumps(o.metrics).decode(),
             "flexion": orjson.dumps(o.flexion).decode(),
             "extension": orjson.dumps(o.extension).decode(),
-            "movements": table.decode(),
+            "movements": orjson.dumps(table, option=orjson.OPT_SERIALIZE_NUMPY).decode(),
             "computed_at": now,
         }
-        for o, table in zip(results, om.movement_json(results), strict=True)
+        for o, table in zip(results, om.movement_arrays(results), strict=True)
     ]
 
 

@@ -344,13 +344,12 @@ def movement_tables(outs: Sequence[EpisodeOutcomes]) -> list[dict[str, list[Any]
     return out
 
 
-def movement_json(outs: Sequence[EpisodeOutcomes]) -> list[bytes]:
-    """Each episode's per-movement table as JSON text: what ``orjson.dumps`` makes of its
-    ``movement_tables`` entry (NaN is null), written from the batch's arrays without a
-    Python value per cell (those lists were most of an upload's outcome cost).
+def movement_arrays(outs: Sequence[EpisodeOutcomes]) -> list[dict[str, Any]]:
+    """Each episode's per-movement table as array slices of the batch's columns (text as a
+    list, numbers as float64, flags as bool): what a JSON writer with numpy support (the
+    backend's ``orjson``) turns into the same text as ``movement_tables`` without a Python
+    value per cell (those lists were most of an upload's outcome cost).
     """
-    import orjson
-
     prepared: dict[int, dict[str, Any]] = {}
     out = []
     for o in outs:
@@ -359,14 +358,13 @@ def movement_json(outs: Sequence[EpisodeOutcomes]) -> list[bytes]:
             cols = {c: _json_array(o._columns[c]) for c in MOVEMENT_COLUMNS}
             prepared[id(o._columns)] = cols
         lo, hi = o._rows
-        out.append(
-            orjson.dumps({c: v[lo:hi] for c, v in cols.items()}, option=orjson.OPT_SERIALIZE_NUMPY)
-        )
+        out.append({c: v[lo:hi] for c, v in cols.items()})
     return out
 
 
 def _json_array(values: np.ndarray) -> Any:
-    """A column as orjson writes it like ``_json_list``: text as a list, numbers as float64."""
+    """A column in the form a numpy-aware JSON writer writes like ``_json_list``: text as a
+    list, numbers as float64."""
     if values.dtype == object:
         return [str(v) for v in values.tolist()]
     if values.dtype == bool:

@@ -117,10 +117,11 @@ def test_outcomes_in_batches_equal_one_batch(monkeypatch):
             assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f")
 
 
-def test_movement_json_is_what_orjson_makes_of_the_tables():
+def test_movement_arrays_serialise_as_the_tables_do():
     res = outcomes.compute(_episodes())
     assert any(np.isnan(o.movements["sparc"]).any() for o in res)  # nulls are covered
-    assert om.movement_json(res) == [orjson.dumps(t) for t in om.movement_tables(res)]
+    got = [orjson.dumps(a, option=orjson.OPT_SERIALIZE_NUMPY) for a in om.movement_arrays(res)]
+    assert got == [orjson.dumps(t) for t in om.movement_tables(res)]
 
 
 def test_sample_rate_is_the_median_step():
