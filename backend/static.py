@@ -10,10 +10,10 @@ URLs and caching:
   (``./api.js``), which resolve under the same ``<build>`` prefix, so imports are
   cache-busted with no rewriting of JavaScript and no import map (which would be an
   inline script under the CSP). A request for another build's hash is a 404.
-- ``/static/vendor/<name>`` in the index page (the vendored Plotly.js cartesian bundle,
+- ``/static/vendor/<name>`` in the index page (the vendored partial Plotly.js bundle,
   ``frontend/vendor/``, see its README) becomes ``/static/vendor/<hash>/<name>``, where
   ``<hash>`` is that file's own content hash: an edit of the dashboard's modules leaves
-  the 1.5 MB library cached in the browser. It is served immutable, gzip-compressed once at
+  the 1.2 MB library cached in the browser. It is served immutable, gzip-compressed once at
   level 9 per content (the GZip middleware skips answers that already carry a
   Content-Encoding); the first page load starts the compression in the background.
 

@@ -203,9 +203,14 @@ def main() -> None:
                 )
 
             # One throw-away load: the server's first requests (imports, caches) are not measured.
+            # Every visit is left until the network is idle before the next one starts: the
+            # view's later requests (the proposals card's acquisition, the recommendation) would
+            # otherwise still hold the server's CPU while the next cold load is timed.
             c = context(0)
             results["chromium_version"] = c.browser.version if c.browser else "?"
-            load(c.pages[0] if c.pages else c.new_page(), base, FOUR)
+            warmup = c.pages[0] if c.pages else c.new_page()
+            load(warmup, base, FOUR)
+            warmup.wait_for_load_state("networkidle", timeout=120_000)
             c.close()
             n = 0
             for label, pairs in (("4 pairs", FOUR), ("49 pairs", ALL)):
@@ -220,6 +225,7 @@ def main() -> None:
                     load(page, base, pairs)
                     dt, _ = load(page, base, pairs, warm_tl)  # third visit: V8's code cache
                     warm.append(dt)
+                    page.wait_for_load_state("networkidle", timeout=120_000)
                     c.close()
                 results["runs"][label] = {
                     "cold_s": cold,

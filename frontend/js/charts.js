@@ -1,4 +1,4 @@
-// The one module that draws charts, with Plotly.js's cartesian bundle (vendored in
+// The one module that draws charts, with exotune's partial Plotly.js bundle (scatter, heatmap; vendored in
 // frontend/vendor/), loaded when a view first draws: no page without a chart fetches it.
 // Colours: Okabe-Ito, safe for colour-blind readers; heatmaps in viridis.
 

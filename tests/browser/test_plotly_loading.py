@@ -1,4 +1,4 @@
-"""Plotly in Chromium: none of it before a view draws; the task view draws with the cartesian bundle."""
+"""Plotly in Chromium: none of it before a view draws; the task view draws with the vendored partial bundle."""
 
 from __future__ import annotations
 
@@ -20,12 +20,12 @@ def settled(p) -> None:
     p.wait_for_load_state("networkidle")
 
 
-def test_no_plotly_before_a_view_draws_and_the_task_view_draws_with_the_cartesian_bundle(
+def test_no_plotly_before_a_view_draws_and_the_task_view_draws_with_the_vendored_bundle(
     page, server
 ):
     w, p = page, page.page
     name, sha = pinned_plotly()
-    version = re.fullmatch(r"plotly-cartesian-(.+)\.min\.js", name).group(1)
+    version = re.fullmatch(r"plotly-exotune-(.+)\.min\.js", name).group(1)
 
     # The sign-in page, the patient list and a patient's page fetch no Plotly.
     w.expect(401, "/api/v1/auth/me")
@@ -44,7 +44,7 @@ def test_no_plotly_before_a_view_draws_and_the_task_view_draws_with_the_cartesia
     assert plotly_requests(w) == [], "Plotly was fetched before any view drew a chart"
     assert p.evaluate("typeof window.Plotly") == "undefined"
 
-    # The task view loads the vendored cartesian bundle, once, by its content hash.
+    # The task view loads the vendored partial bundle, once, by its content hash.
     p.goto(server.base + "/#/patients/1/task/vertical?pairs=20-25,30-30,40-35,50-50")
     p.wait_for_selector('[data-testid=heatmap-plot][data-state="drawn"]')
     p.wait_for_selector('[data-testid=traces-plot][data-state="drawn"][data-pairs="4"]')

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 import re
 from pathlib import Path
 
@@ -56,23 +57,31 @@ def test_a_stale_or_unknown_path_is_404(client):
 def pinned_plotly() -> tuple[str, str]:
     """(file name, sha256) of the vendored Plotly bundle, as recorded in its README."""
     readme = (FRONTEND / "vendor" / "README.md").read_text()
-    name = re.search(r"- file: `(plotly-cartesian-[\w.-]+\.min\.js)`", readme)
+    name = re.search(r"- file: `(plotly-exotune-[\w.-]+\.min\.js)`", readme)
     sha = re.search(r"- sha256: `([0-9a-f]{64})`", readme)
     assert name and sha, "frontend/vendor/README.md records the file and its sha256"
     return name.group(1), sha.group(1)
 
 
 def test_the_vendored_plotly_is_the_pinned_file():
-    """The cartesian bundle of plotly.js-cartesian-dist-min, byte for byte, with its licence."""
+    """The partial bundle built by tools/plotly-bundle, byte for byte, with its licence."""
     name, sha = pinned_plotly()
     body = (FRONTEND / "vendor" / name).read_bytes()
     assert hashlib.sha256(body).hexdigest() == sha, f"frontend/vendor/{name} is not the pinned file"
-    version = re.fullmatch(r"plotly-cartesian-(.+)\.min\.js", name).group(1)
-    assert f"plotly.js (cartesian - minified) v{version}".encode() in body[:200]
-    assert "MIT License" in (FRONTEND / "vendor" / "LICENSE.plotly").read_text()
+    version = re.fullmatch(r"plotly-exotune-(.+)\.min\.js", name).group(1)
     assert (
-        f"plotly.js-cartesian-dist-min@{version}" in (FRONTEND / "vendor" / "README.md").read_text()
+        f"plotly.js (exotune partial: scatter, heatmap - minified) v{version}".encode()
+        in body[:200]
     )
+    assert "MIT License" in (FRONTEND / "vendor" / "LICENSE.plotly").read_text()
+    assert f"plotly.js@{version}" in (FRONTEND / "vendor" / "README.md").read_text()
+    # The recipe pins that version, and its lock file the sources it was built from.
+    recipe = FRONTEND.parent / "tools" / "plotly-bundle"
+    assert (
+        json.loads((recipe / "package.json").read_text())["devDependencies"]["plotly.js"] == version
+    )
+    lock = json.loads((recipe / "package-lock.json").read_text())
+    assert lock["packages"]["node_modules/plotly.js"]["version"] == version
     # Only that bundle of Plotly in the frontend, and index.html names it.
     assert sorted(p.name for p in FRONTEND.rglob("*plotly*.js")) == [name]
     assert f'content="/static/vendor/{name}"' in (FRONTEND / "index.html").read_text()
@@ -92,7 +101,7 @@ def test_plotly_is_served_by_its_content_hash_and_compressed(client):
     assert r.headers["content-type"].startswith("text/javascript")
     assert r.headers["cache-control"] == "public, max-age=31536000, immutable"
     assert r.content == body  # httpx decodes the gzip
-    assert int(r.headers["content-length"]) < len(body) / 3  # level 9: about 3.4x
+    assert int(r.headers["content-length"]) < len(body) / 2.5  # level 9: about 2.9x
     plain = client.get(m.group(1), headers={"Accept-Encoding": "identity"})
     assert plain.content == body and "content-encoding" not in plain.headers
     # Another content's hash, or a file that is not vendored: 404.
