@@ -220,7 +220,10 @@ class JobOut(BaseModel):
     cancel_requested: bool
     attempts: int
     worker: str | None = Field(description="host:pid of the worker that ran it last")
-    requested_by: str | None
+    requested_by: str | None = Field(description="who asked: user:<id>, key:<id>, cli, ...")
+    requested_by_name: str | None = Field(
+        None, description="the user's name or 'API key <name>'; other requesters as recorded"
+    )
     model_id: int | None
     created_at: dt.datetime
     started_at: dt.datetime | None

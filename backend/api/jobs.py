@@ -7,6 +7,7 @@ from sqlalchemy.orm import Session
 
 from backend.api.deps import JobDep, PageDep, PatientDep, SessionDep, SettingsDep
 from backend.api.responses import errors, from_row
+from backend.auth.principal import actor_names
 from backend.db import Job
 from backend.jobs import registry
 from backend.jobs import service as jobs
@@ -16,9 +17,19 @@ router = APIRouter(tags=["jobs"])
 
 
 def job_out(rows: list[Job], *, db: Session) -> list[JobOut]:
-    """The jobs as answered, each with the id of the model it made (one query for all)."""
+    """The jobs as answered, each with the id of the model it made and the display name of
+    who asked for it (one query each for all)."""
     model_ids = registry.model_ids_of_jobs([j.id for j in rows], db=db)
-    return [from_row(JobOut, j, model_id=model_ids.get(j.id)) for j in rows]
+    names = actor_names((j.requested_by for j in rows), db=db)
+    return [
+        from_row(
+            JobOut,
+            j,
+            model_id=model_ids.get(j.id),
+            requested_by_name=names.get(j.requested_by or "", j.requested_by),
+        )
+        for j in rows
+    ]
 
 
 @router.post(

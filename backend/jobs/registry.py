@@ -41,7 +41,7 @@ def get_all_models(
 def model_ids_of_jobs(job_ids: Sequence[int], *, db: Session) -> dict[int, int]:
     if not job_ids:
         return {}
-    rows = db.execute(select(Model.job_id, Model.id).where(Model.job_id.in_(job_ids))).tuples()
+    rows = db.execute(select(Model.job_id, Model.id).where(Model.job_id.in_(job_ids))).all()
     return {int(j): int(m) for j, m in rows if j is not None}
 
 

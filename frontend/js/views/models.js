@@ -177,7 +177,7 @@ function updateCard(card, job) {
   card.el.dataset.status = job.status;
   const bits = [];
   if (job.steps_done !== undefined && job.max_steps) bits.push(`step ${fmt(job.steps_done, 0)} of at most ${fmt(job.max_steps, 0)}`);
-  if (job.created_at) bits.push(`queued ${fmtDate(job.created_at)}`);
+  if (job.created_at) bits.push(`queued ${fmtDate(job.created_at)}${job.requested_by_name ? ` by ${job.requested_by_name}` : ""}`);
   if (job.finished_at) bits.push(`finished ${fmtDate(job.finished_at)}`);
   card.detail.textContent = bits.join(" · ");
   card.cancel.hidden = FINAL.has(job.status) || job.cancel_requested;

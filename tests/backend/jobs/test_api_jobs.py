@@ -253,3 +253,27 @@ def test_a_model_download_loads_without_the_service(client, trained):
     assert r.status_code == 200
     model = TrainedModel.from_bytes(r.content)
     assert model.manifest["task"] == "vertical"
+
+
+def test_a_job_names_who_asked_for_it(client, anon_client, patient):
+    """``requested_by`` is the actor id; ``requested_by_name`` what a person reads."""
+    _upload(client, patient["id"])
+    url = f"/api/v1/patients/{patient['id']}/models"
+    r = client.post(url, json={"scope": "vertical", "config": TINY})
+    assert r.status_code == 202, r.text
+    by_admin = client.get(f"/api/v1/jobs/{r.json()['jobs'][0]['id']}").json()
+    assert by_admin["requested_by"].startswith("user:")
+    assert by_admin["requested_by_name"] == "admin"
+
+    key = client.post(
+        "/api/v1/api-keys", json={"name": "clinic tool", "scopes": ["models:write", "models:read"]}
+    ).json()
+    r = anon_client.post(
+        url,
+        json={"scope": "vertical", "config": TINY},
+        headers={"Authorization": f"Bearer {key['key']}"},
+    )
+    assert r.status_code == 202, r.text
+    listing = client.get(f"/api/v1/patients/{patient['id']}/jobs").json()["items"]
+    names = {j["requested_by"]: j["requested_by_name"] for j in listing}
+    assert names == {by_admin["requested_by"]: "admin", f"key:{key['id']}": "API key clinic tool"}
