@@ -16,7 +16,7 @@ episodes; see docs/benchmarks.md ("Outcomes at upload") for the measurement.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -360,13 +360,25 @@ def pair_outcomes_of(patient: Patient, task: str, *, db: Session) -> list[dict[s
     return out
 
 
-def outcomes_answer(patient: Patient, task: str, *, db: Session) -> dict[str, Any]:
-    """The outcomes answer: ``{"task", "metrics": [registry], "pairs": [...]}``."""
-    return {
-        "task": task,
-        "metrics": om.metric_registry(),
-        "pairs": pair_outcomes_of(patient, task, db=db),
-    }
+def outcomes_answer(
+    patient: Patient,
+    task: str,
+    *,
+    db: Session,
+    scores: Mapping[tuple, dict[str, float | None]] | None = None,
+    objective: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The outcomes answer: ``{"task", "metrics": [registry], "objective", "pairs": [...]}``.
+
+    ``scores``: per (thresholds, gains), the objective's score of the pair
+    (``backend.recommend.pair_scores``), set as each pair's ``score`` (None for a pair
+    without trainable episodes); ``objective`` says which objective scored them.
+    """
+    pairs = pair_outcomes_of(patient, task, db=db)
+    for p in pairs:
+        key = (p["biceps_threshold"], p["triceps_threshold"], p["biceps_gain"], p["triceps_gain"])
+        p["score"] = (scores or {}).get(key)
+    return {"task": task, "metrics": om.metric_registry(), "objective": objective, "pairs": pairs}
 
 
 def metrics_by_episode(episode_ids: Sequence[Any], *, db: Session) -> dict[int, dict]:
@@ -399,6 +411,7 @@ def outcomes_csv(answer: dict[str, Any]) -> str:
             "triceps_gain": p["triceps_gain"],
             "episodes": p["episodes"],
             "rating": p["rating"],
+            "score": p.get("score"),
             **p["metrics"],
         }
         for p in answer["pairs"]

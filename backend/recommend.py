@@ -43,7 +43,7 @@ from models.objective import (
     ObjectiveError,
     presets,
 )
-from models.outcomes import metric_registry, pair_outcomes
+from models.outcomes import interval, metric_registry, pair_outcomes
 from models.recommendation import support_of
 
 if TYPE_CHECKING:  # models.surrogate imports torch: the web process loads it on first use
@@ -224,17 +224,66 @@ def objective_answer(patient: Patient, task: str, *, db: Session) -> dict[str, A
 # --------------------------------------------------------------------------- estimate
 
 
+def _scored(
+    patient: Patient, task: str, *, db: Session, objective: Objective | None = None
+) -> tuple[list[EpisodeOutcome], np.ndarray]:
+    """The task's trainable episodes' stored outcomes and their scores by ``objective``
+    (default: the patient's for the task), ratings blended in."""
+    if objective is None:
+        objective, _ = objective_of(patient, task, db=db)
+    outs = episode_outcomes(patient, task, db=db)
+    scores = objective.scores([o.metrics for o in outs], [o.ratings for o in outs])
+    return outs, np.asarray(scores, dtype=float).reshape(-1)
+
+
 def scored_episodes(
     patient: Patient, task: str, *, db: Session, objective: Objective | None = None
 ) -> tuple[np.ndarray, np.ndarray, list[int]]:
     """``(pairs [n, 2], scores [n], episode_ids)`` of the task's trainable episodes, each
     scored by ``objective`` (default: the patient's for the task), ratings blended in."""
-    if objective is None:
-        objective, _ = objective_of(patient, task, db=db)
-    outs = episode_outcomes(patient, task, db=db)
+    outs, scores = _scored(patient, task, db=db, objective=objective)
     pairs = np.array([pair_of(o) for o in outs], dtype=float).reshape(-1, 2)
-    scores = objective.scores([o.metrics for o in outs], [o.ratings for o in outs])
-    return pairs, np.asarray(scores, dtype=float).reshape(-1), [o.episode_id for o in outs]
+    return pairs, scores, [o.episode_id for o in outs]
+
+
+def objective_summary(objective: Objective) -> dict[str, Any]:
+    """Which objective scored: its preset, weights and rating weight (as answers show it)."""
+    return {
+        "preset": objective.preset,
+        "weights": dict(objective.weights),
+        "rating_weight": objective.rating_weight,
+    }
+
+
+def outcomes_with_scores(patient: Patient, task: str, *, db: Session) -> dict[str, Any]:
+    """The outcomes answer (``backend.outcomes.outcomes_answer``) with each pair's score
+    under the patient's objective for the task: what ``GET .../outcomes`` and
+    ``exotune outcomes`` answer."""
+    from backend.outcomes import outcomes_answer
+
+    objective, _ = objective_of(patient, task, db=db)
+    scores = pair_scores(patient, task, db=db, objective=objective)
+    return outcomes_answer(
+        patient, task, db=db, scores=scores, objective=objective_summary(objective)
+    )
+
+
+def pair_scores(
+    patient: Patient, task: str, *, db: Session, objective: Objective | None = None
+) -> dict[tuple[float, float, float | None, float | None], dict[str, float | None]]:
+    """Per recorded pair and gains: the mean score of its trainable episodes under the
+    patient's objective for the task (or ``objective``), with its 95% t-interval.
+
+    The episodes' scores as the recommendation's estimator receives them, averaged per
+    pair as recorded (the estimator then smooths them across pairs): what the evidence
+    heatmap shows by default. Pairs with no trainable episode are absent.
+    """
+    outs, scores = _scored(patient, task, db=db, objective=objective)
+    groups: dict[tuple[float, float, float | None, float | None], list[float]] = {}
+    for o, s in zip(outs, scores, strict=True):
+        key = (o.biceps_threshold, o.triceps_threshold, o.biceps_gain, o.triceps_gain)
+        groups.setdefault(key, []).append(float(s))
+    return {key: interval(values) for key, values in groups.items()}
 
 
 def _fit_bounds(clinical: Bounds, pairs: np.ndarray) -> Bounds:
@@ -502,11 +551,7 @@ def stored_recommendation(
         "support": support_of(rec, counts),
         "alternatives": _alternatives(a, estimates, counts),
         "estimator": "surrogate",
-        "objective": {
-            "preset": objective.preset,
-            "weights": dict(objective.weights),
-            "rating_weight": objective.rating_weight,
-        },
+        "objective": objective_summary(objective),
         "score": a.score.as_dict(),
         "p_best": a.p_best,
         "delta": a.delta,

@@ -591,11 +591,27 @@ class PairOutcomes(BaseModel):
     episodes: int
     metrics: dict[str, MetricInterval]
     rating: RatingSummary
+    score: Interval | None = Field(
+        None,
+        description=(
+            "the objective's score of the pair: mean and 95% t-interval of its trainable "
+            "episodes' scores (higher is better, 0 is a typical patient); null without any"
+        ),
+    )
+
+
+class ObjectiveInfo(BaseModel):
+    preset: str | None
+    weights: dict[str, float]
+    rating_weight: float
 
 
 class Outcomes(BaseModel):
     task: str
     metrics: list[MetricInfo]
+    objective: ObjectiveInfo | None = Field(
+        None, description="the patient's objective for the task, which scored the pairs"
+    )
     pairs: list[PairOutcomes]
 
 

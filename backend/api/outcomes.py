@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Request, Response, status
 
-from backend import outcomes
+from backend import outcomes, recommend
 from backend.api.analysis import TaskQuery, resolve_task
 from backend.api.deps import EpisodeDep, PageDep, PatientDep, SessionDep
 from backend.api.responses import FastJSON, errors
@@ -40,9 +40,12 @@ def get_outcomes(
     format: Annotated[Literal["json", "csv"], Query(description="json (default) or csv")] = "json",
 ) -> Response:
     """Per threshold pair and gains: each outcome metric's mean and 95% t-interval across
-    the pair's episodes (per direction where it applies), and the clinicians' ratings."""
+    the pair's episodes (per direction where it applies), the clinicians' ratings, and the
+    pair's score under the patient's objective for the task (mean and 95% t-interval of its
+    trainable episodes' scores: what the recommendation ranks, before it smooths across
+    pairs; null for a pair without trainable episodes)."""
     task = resolve_task(patient, task, db=db)
-    answer = outcomes.outcomes_answer(patient, task, db=db)
+    answer = recommend.outcomes_with_scores(patient, task, db=db)
     if format == "csv":
         return tables.csv_response(outcomes.outcomes_csv(answer), f"outcomes-{task}")
     return FastJSON(answer)

@@ -120,7 +120,8 @@ def _fmt(v: float | None) -> str:
 
 
 def outcome_lines(answer: dict) -> list[str]:
-    """The outcomes answer as text: per pair, each metric's mean and 95% interval."""
+    """The outcomes answer as text: per pair, its objective score and each metric's mean
+    and 95% interval."""
     units = {m["name"]: m["unit"] for m in answer["metrics"]}
     lines = [f"task {answer['task']}: {len(answer['pairs'])} pairs"]
     for p in answer["pairs"]:
@@ -133,14 +134,16 @@ def outcome_lines(answer: dict) -> list[str]:
             f"{p['biceps_threshold']:g}/{p['triceps_threshold']:g}{gains}: "
             f"{p['episodes']} episodes{rated}"
         )
-        for name, m in p["metrics"].items():
+        for name, m in [("score", p.get("score")), *p["metrics"].items()]:
+            if m is None:
+                continue
             ci = f" [{_fmt(m['ci_low'])}, {_fmt(m['ci_high'])}]" if m["ci_low"] is not None else ""
-            lines.append(f"   {name:22} {_fmt(m['mean']):>8}{ci} {units[name]}")
+            lines.append(f"   {name:22} {_fmt(m['mean']):>8}{ci} {units.get(name, '')}")
     return lines
 
 
 def cmd_outcomes(args: argparse.Namespace) -> None:
-    from backend import outcomes
+    from backend import recommend
     from backend.api.analysis import resolve_task
     from backend.cli.common import patient, run
 
@@ -148,7 +151,7 @@ def cmd_outcomes(args: argparse.Namespace) -> None:
     with db.session() as s:
         p = patient(args.code, db=s)
         task = run(lambda: resolve_task(p, args.task, db=s))
-        answer = outcomes.outcomes_answer(p, task, db=s)
+        answer = recommend.outcomes_with_scores(p, task, db=s)
     if args.json:
         print(json.dumps(answer, indent=1))
         return

@@ -39,8 +39,9 @@ from models.episode import Episode as DataEpisode
 PAIR_KEYS = frozenset(
     {"biceps_threshold", "triceps_threshold", "biceps_gain", "triceps_gain", "episodes", "task"}
 )
-#: The metric the evidence heatmap shows (the dashboard's default view), if the pairs have it.
-HEATMAP_METRIC = "paper_reward_mean"
+#: The metric the evidence heatmap shows (the dashboard's default view), if the pairs have it:
+#: the objective's score, which the recommendation ranks.
+HEATMAP_METRIC = "score"
 #: Applied settings listed in the report (newest first).
 APPLIED_ROWS = 6
 
@@ -57,12 +58,13 @@ class MetricInfo:
 
 #: Today's summary metrics, labelled as on the dashboard (frontend/js/views/task.js).
 SUMMARY_METRICS = (
+    MetricInfo("score", "Objective score (what the recommendation ranks)", "", "higher", 2),
     MetricInfo("biceps_mean", "Mean biceps effort", "0-100", "lower", 1),
     MetricInfo("triceps_mean", "Mean triceps effort", "0-100", "lower", 1),
     MetricInfo("range_of_motion_deg", "Range of motion", "deg", "higher", 0),
     MetricInfo("moving_share", "Moving share", "%", "higher", 0, 100.0),
     MetricInfo("smoothness_sparc", "Smoothness (SPARC, nearer 0 smoother)", "", "higher", 2),
-    MetricInfo("paper_reward_mean", "Mean reward (paper)", "", "higher", 2),
+    MetricInfo("paper_reward_mean", "Paper's reward (not the objective)", "", "higher", 2),
 )
 
 
@@ -465,6 +467,15 @@ def collect(
             model = models[mid]
         episodes = services.load_episodes(patient, db=db, task=t)
         rows = pair_metrics(episodes, db=db)
+        scores = recommend.pair_scores(patient, t, db=db)
+        for row in rows:
+            key = (
+                row["biceps_threshold"],
+                row["triceps_threshold"],
+                row.get("biceps_gain"),
+                row.get("triceps_gain"),
+            )
+            row["score"] = scores.get(key)
         pairs = evidence_of(rows)
         infos = metric_definitions(rows)
         by_pair = {p.pair: p for p in pairs}

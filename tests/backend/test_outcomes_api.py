@@ -89,6 +89,54 @@ def test_outcomes_answer_per_pair_with_t_intervals(client, patient, uploaded):
     assert "flexion" not in p["metrics"]["range_deg"]  # a whole-episode metric
 
 
+def test_each_pair_carries_its_score_under_the_patients_objective(client, patient, uploaded):
+    """The score is the objective applied to each episode's stored metrics, then averaged
+    with a t-interval per pair; storing another objective changes it, and the CSV has it."""
+    from models.objective import Objective
+
+    base = f"/api/v1/patients/{patient['id']}/outcomes"
+
+    def scores_by_pair(body):
+        return {(p["biceps_threshold"], p["triceps_threshold"]): p["score"] for p in body["pairs"]}
+
+    def expected(objective, pair):
+        mine = [
+            e["outcomes"]["metrics"]
+            for e in uploaded["episodes"]
+            if (e["biceps_threshold"], e["triceps_threshold"]) == pair
+        ]
+        return om.interval(list(objective.scores(mine)))
+
+    body = client.get(base, params={"task": "vertical"}).json()
+    assert body["objective"]["preset"] == "balanced"
+    got = scores_by_pair(body)
+    for pair in PAIRS:
+        want = expected(Objective.make(preset="balanced"), pair)
+        assert got[pair] == pytest.approx(want)
+        assert got[pair]["ci_low"] < got[pair]["mean"] < got[pair]["ci_high"]
+    assert len({round(s["mean"], 6) for s in got.values()}) == 3  # the pairs differ
+
+    r = client.put(
+        f"/api/v1/patients/{patient['id']}/objective",
+        json={"task": "vertical", "weights": {"range_deg": 1}},
+    )
+    assert r.status_code == 200, r.text
+    body = client.get(base, params={"task": "vertical"}).json()
+    assert body["objective"]["weights"] == {"range_deg": 1.0}
+    custom = Objective.make(weights={"range_deg": 1})
+    for pair, score in scores_by_pair(body).items():
+        assert score == pytest.approx(expected(custom, pair))
+        assert score != pytest.approx(got[pair])
+
+    rows = list(
+        csv.DictReader(
+            io.StringIO(client.get(base, params={"task": "vertical", "format": "csv"}).text)
+        )
+    )
+    first = body["pairs"][0]
+    assert float(rows[0]["score.mean"]) == pytest.approx(first["score"]["mean"])
+
+
 def test_outcomes_task_is_checked(client, patient, uploaded):
     r = client.get(f"/api/v1/patients/{patient['id']}/outcomes", params={"task": "horizontal"})
     assert r.status_code == 404 and "vertical" in r.text

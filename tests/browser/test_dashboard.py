@@ -182,6 +182,9 @@ def test_demo_task_view(page, server):
     assert "/task/vertical" in p.url, "after sign-in the user lands where they were going"
     heat = plot_data(p, "heatmap-plot")
     assert len(heat[0]["z"]) == 7 and all(len(r) == 7 for r in heat[0]["z"])
+    # the heatmap opens on what the recommendation ranks: the objective's score
+    assert p.get_attribute("[data-testid=heatmap-plot]", "data-metric") == "score"
+    assert p.input_value("select[name=metric]") == "score"
     # every outcome metric is offered once; the summary's range is the outcome range_deg
     options = p.eval_on_selector_all("select[name=metric] option", "els => els.map(e => e.value)")
     assert {"o:range_deg", "o:sparc", "o:unintended_motion", "o:effort_to_move"} <= set(options)
@@ -208,7 +211,8 @@ def test_demo_task_view(page, server):
     panels = p.query_selector_all("[data-testid=pair-panel]")
     assert len(panels) == 4
     rows = panels[0].query_selector_all("tbody tr")
-    assert len(rows) == len([o for o in options if o.startswith("o:")])
+    assert len(rows) == 1 + len([o for o in options if o.startswith("o:")])
+    assert rows[0].get_attribute("data-metric") == "score", "the objective's score comes first"
     ci = panels[0].query_selector("tr[data-metric=rom_deg] td:nth-child(3)").text_content()
     assert " – " in ci, ci
     first = panels[0].get_attribute("data-pair")

@@ -12,11 +12,12 @@ import { patientShell } from "./shell.js";
 // The summary's own quantities. Range of motion and SPARC are outcome metrics (range_deg,
 // sparc), listed once, from the outcomes answer with every other outcome metric.
 export const METRICS = {
+  score: { label: "Objective score", digits: 2, better: "higher", note: "the patient's objective for this task, which the recommendation ranks: the mean of the pair's episode scores with its 95% interval (0 is a typical patient)" },
   biceps_mean: { label: "Mean biceps effort", digits: 1, better: "lower", note: "0–100; lower means less effort for the patient" },
   triceps_mean: { label: "Mean triceps effort", digits: 1, better: "lower", note: "0–100; lower means less effort for the patient" },
   moving_share: { label: "Moving share (%)", digits: 0, scale: 100, note: "share of the time the elbow was moving" },
   episodes: { label: "Episodes", digits: 0, note: "recorded episodes per pair" },
-  paper_reward_mean: { label: "Mean reward", digits: 2, better: "higher", note: "the paper's reward, higher is better" },
+  paper_reward_mean: { label: "Paper's reward (not the objective)", digits: 2, better: "higher", note: "the reward of the paper's offline training, which pays for effort: shown for comparison, not what exotune recommends by" },
 };
 const UNIT_DISPLAY = {
   share: { unit: "%", scale: 100, digits: 0 },
@@ -48,7 +49,7 @@ export function outcomeMetrics(registry) {
   }
   return out;
 }
-const DEFAULT_METRIC = "paper_reward_mean";
+const DEFAULT_METRIC = "score";
 const DEFAULT_PAIRS = 4;
 
 /**
@@ -97,11 +98,13 @@ export async function renderTask(main, route) {
   let ALL = { ...METRICS };
 
   const metricSel = h("select", { name: "metric" });
+  const option = ([k, m]) => h("option", { value: k, selected: k === view.metric }, m.label);
   const fillMetrics = () => replace(metricSel,
+    h("optgroup", { label: "What the recommendation ranks" }, option(["score", ALL.score])),
     h("optgroup", { label: "Outcomes (what each pair did)" },
-      Object.entries(ALL).filter(([k]) => k.startsWith("o:")).map(([k, m]) => h("option", { value: k, selected: k === view.metric }, m.label))),
+      Object.entries(ALL).filter(([k]) => k.startsWith("o:")).map(option)),
     h("optgroup", { label: "Summary" },
-      Object.entries(METRICS).map(([k, m]) => h("option", { value: k, selected: k === view.metric }, m.label))));
+      Object.entries(METRICS).filter(([k]) => k !== "score").map(option)));
   fillMetrics();
   const alignBox = h("fieldset", { class: "radios" }, h("legend", {}, "Align episodes by"),
     ...[["step", "step number"], ["normalized", "normalised time"]].map(([v, label]) => h("label", {},
@@ -230,6 +233,8 @@ export async function renderTask(main, route) {
     view.outcomes = { metrics: [], pairs: [] };
   }
   ALL = { ...outcomeMetrics(view.outcomes.metrics), ...METRICS };
+  const preset = view.outcomes.objective?.preset;
+  if (preset) ALL.score = { ...METRICS.score, label: `Objective score (${preset.replaceAll("_", " ")})` };
   if (!ALL[view.metric]) view.metric = DEFAULT_METRIC;
   fillMetrics();
   const attachOutcomes = () => {
@@ -237,11 +242,16 @@ export async function renderTask(main, route) {
     for (const p of pairs) p.outcome = byPair.get(`${pairKey(p.biceps_threshold, p.triceps_threshold)}|${p.biceps_gain}|${p.triceps_gain}`) || null;
   };
   attachOutcomes();
-  const valueOf = (p, key = view.metric) => (key.startsWith("o:") ? p?.outcome?.metrics?.[ALL[key].name]?.mean : p?.[key]);
+  // Outcome metrics ("o:<name>") and the objective's score come from the outcomes answer,
+  // with intervals; the rest from the summary.
+  const fromOutcomes = (p, key) => (key === "score" ? p?.outcome?.score : p?.outcome?.metrics?.[ALL[key].name]);
+  const hasInterval = (key) => key.startsWith("o:") || key === "score";
+  const valueOf = (p, key = view.metric) => (hasInterval(key) ? fromOutcomes(p, key)?.mean : p?.[key]);
   const intervalOf = (p, key = view.metric) => {
-    const m = key.startsWith("o:") ? p?.outcome?.metrics?.[ALL[key].name] : null;
+    const m = hasInterval(key) ? fromOutcomes(p, key) : null;
     return m ? [m.ci_low, m.ci_high] : null;
   };
+
   if (!pairs.length) {
     replace(heatEl, empty(`No episodes of task ${task} yet.`));
     return;
@@ -252,7 +262,7 @@ export async function renderTask(main, route) {
     for (const k of [...view.selected.keys()]) if (!known.has(k)) view.selected.delete(k);
     if (view.selected.size !== before) scheduleTraces(); // pairs of the URL that were never recorded
   } else {
-    [...pairs].sort((a, b) => (b.paper_reward_mean ?? -Infinity) - (a.paper_reward_mean ?? -Infinity))
+    [...pairs].sort((a, b) => (valueOf(b, "score") ?? -Infinity) - (valueOf(a, "score") ?? -Infinity))
       .slice(0, DEFAULT_PAIRS).sort((a, b) => a.biceps_threshold - b.biceps_threshold || a.triceps_threshold - b.triceps_threshold)
       .forEach((p) => view.selected.set(pairKey(p.biceps_threshold, p.triceps_threshold), [p.biceps_threshold, p.triceps_threshold]));
   }
@@ -265,7 +275,7 @@ export async function renderTask(main, route) {
     heatEl.querySelector(":scope > .loading")?.remove();
     await charts.heatmap(heatEl, pairs, {
       metric: view.metric, label: m.label, digits: m.digits, scale: m.scale, better: m.better,
-      value: (p) => valueOf(p), interval: view.metric.startsWith("o:") ? (p) => intervalOf(p) : null,
+      value: (p) => valueOf(p), interval: hasInterval(view.metric) ? (p) => intervalOf(p) : null,
       selected: new Set(view.selected.keys()), marks: view.marks, onToggle: toggle,
     });
     heatEl.dataset.state = "drawn";
@@ -344,11 +354,11 @@ export async function renderTask(main, route) {
     const rating = o?.rating;
     const rated = h("p", { class: "small", "data-testid": "pair-rating" }, rating?.count
       ? `Rated ${fmt(rating.mean, 1)} of 5 (${plural(rating.count, "rating")})` : "Not rated yet");
-    const rows = outcomeKeys.map((k) => {
-      const m = ALL[k], iv = o?.metrics?.[m.name];
+    const rows = ["score", ...outcomeKeys].map((k) => {
+      const m = ALL[k], iv = fromOutcomes(p, k);
       const ci = iv && iv.ci_low !== null && iv.ci_high !== null ? `${num(iv.ci_low, m)} – ${num(iv.ci_high, m)}` : "–";
       const dirs = iv?.flexion ? `${num(iv.flexion.mean, m)} / ${num(iv.extension?.mean, m)}` : "";
-      return h("tr", { dataset: { metric: m.name } },
+      return h("tr", { dataset: { metric: m.name || k } },
         h("th", { scope: "row", title: m.note }, m.label, h("span", { class: "muted small" }, m.better === "lower" ? " ↓" : " ↑")),
         h("td", { class: "num" }, num(iv?.mean, m)), h("td", { class: "num muted" }, ci), h("td", { class: "num muted small" }, dirs));
     });
