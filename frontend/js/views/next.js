@@ -74,7 +74,7 @@ export function nextCard(patient, task, { recommendation = Promise.resolve(null)
       ? "No episodes of this task yet: record the pairs below to start."
       : `${plural(a.episodes_recorded, "episode")} recorded` +
         (a.episodes_outside_bounds ? ` (${a.episodes_outside_bounds} outside the thresholds allowed: they count, nothing is proposed there)` : "") +
-        (a.expected_regret !== null ? `; predicted gap to the best pair ${fmt(a.predicted_gap, 3)} score units: stopping now is expected to cost ${fmt(a.expected_regret * 100, 0)}% of the difference between the best and a middling pair` : "") + ".";
+        (a.predicted_gap !== null ? `; predicted gap to the best pair ${fmt(a.predicted_gap, 3)} score units` : "") + "."; // what stopping costs is in the stop message above
     replace(body,
       best
         ? h("div", { class: "next-best", "data-testid": "best-so-far", dataset: { b: best.biceps_threshold, t: best.triceps_threshold } },
