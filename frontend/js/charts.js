@@ -24,6 +24,18 @@ const CONFIG = {
 };
 
 let plotlyPromise = null;
+const plotlySrc = () => document.querySelector('meta[name="exotune-plotly"]')?.content;
+
+/**
+ * Start downloading Plotly without running it (a `preload` link), for an address that opens
+ * a view with charts: the bytes arrive while the sign-in is checked, and `loadPlotly` then
+ * runs them from the cache. A page without charts never calls this.
+ */
+export function prefetchPlotly() {
+  const src = plotlySrc();
+  if (window.Plotly || plotlyPromise || !src || document.querySelector(`link[rel=preload][href="${src}"]`)) return;
+  document.head.append(Object.assign(document.createElement("link"), { rel: "preload", as: "script", href: src }));
+}
 /**
  * Plotly, loaded once by a script element (not an inline script: the CSP is script-src
  * 'self') from the content-hashed URL in index.html. Views with charts call it as they open,
@@ -33,9 +45,8 @@ export function loadPlotly() {
   if (window.Plotly) return Promise.resolve(window.Plotly);
   if (!plotlyPromise) {
     plotlyPromise = new Promise((resolve, reject) => {
-      const src = document.querySelector('meta[name="exotune-plotly"]')?.content;
       const s = document.createElement("script");
-      s.src = src;
+      s.src = plotlySrc();
       s.async = true;
       s.addEventListener("load", () => {
         performance.mark("exotune:plotly-ready");

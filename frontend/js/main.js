@@ -1,6 +1,7 @@
 // Boot: sign-in state, the router and the top bar. Views live in ./views/.
 
 import * as api from "./api.js";
+import { prefetchPlotly } from "./charts.js";
 import { h, replace } from "./dom.js";
 import { leaveView, navigate, parseHash, rememberReturn, state, takeReturn } from "./state.js";
 import { showError, toast } from "./ui.js";
@@ -23,6 +24,8 @@ const VIEWS = {
 };
 
 const main = document.getElementById("main");
+// Views that always draw a chart: their address is enough to start fetching Plotly.
+const CHART_VIEWS = new Set(["task", "policy"]);
 
 // Nothing fails only in the console: unexpected errors are shown too.
 window.addEventListener("error", (e) => {
@@ -91,6 +94,10 @@ async function route() {
   const r = parseHash();
   state.route = r;
   if (r.name !== "signin") {
+    // A tab that holds a sign-in (its CSRF token) and opens at a chart view's address (a
+    // reload, a bookmark) downloads Plotly while the sign-in is checked; a signed-out tab
+    // never fetches it on the sign-in page.
+    if (CHART_VIEWS.has(r.name) && !state.user && api.csrfToken()) prefetchPlotly();
     const signedIn = await ensureUser();
     if (!signedIn) {
       rememberReturn(location.hash);

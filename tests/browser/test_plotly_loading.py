@@ -92,6 +92,17 @@ def test_no_plotly_before_a_view_draws_and_the_task_view_draws_with_the_vendored
     p.wait_for_selector('[data-testid=traces-plot][data-state="drawn"][data-pairs="1"]')
     assert len(plotly_requests(w)) == 1
 
+    # A reload at the task view's address in this signed-in tab: Plotly is preloaded while
+    # the sign-in is checked, then run once from that download.
+    p.reload()
+    p.wait_for_selector('[data-testid=traces-plot][data-state="drawn"][data-pairs="1"]')
+    preloads = p.evaluate(
+        "[...document.querySelectorAll('link[rel=preload][as=script]')].map(l => l.href)"
+    )
+    assert preloads == fetched
+    scripts = p.evaluate("[...document.scripts].map(s => s.src).filter(s => s.includes('plotly'))")
+    assert scripts == fetched
+
 
 def test_the_sign_in_page_at_a_task_address_fetches_no_plotly(page, server):
     """Signed out at a chart page's address: Plotly comes with the chart, after sign-in."""
