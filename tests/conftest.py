@@ -46,6 +46,18 @@ def settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     return Settings(data_dir=tmp_path / "data", env="test", _env_file=None)
 
 
+@pytest.fixture
+def cli_env(settings, monkeypatch):
+    """The CLI's environment: the test's data directory, settings read afresh around the test."""
+    monkeypatch.setenv("EXOTUNE_DATA_DIR", str(settings.data_dir))
+    monkeypatch.setenv("EXOTUNE_ENV", "test")
+    from backend.settings import get_settings
+
+    get_settings.cache_clear()
+    yield settings
+    get_settings.cache_clear()
+
+
 @pytest.fixture(scope="session")
 def migrated_template(tmp_path_factory) -> Path:
     """One SQLite file migrated to head per test run; each test gets a copy."""

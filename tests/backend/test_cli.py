@@ -25,17 +25,6 @@ TINY = [
 ]
 
 
-@pytest.fixture
-def cli_env(settings, monkeypatch):
-    monkeypatch.setenv("EXOTUNE_DATA_DIR", str(settings.data_dir))
-    monkeypatch.setenv("EXOTUNE_ENV", "test")
-    from backend.settings import get_settings
-
-    get_settings.cache_clear()
-    yield settings
-    get_settings.cache_clear()
-
-
 def run(capsys, *argv: str) -> tuple[int, str, str]:  # noqa: ANN001
     rc = main(list(argv))
     out = capsys.readouterr()

@@ -5,20 +5,7 @@ from __future__ import annotations
 import hashlib
 import io
 
-import pytest
-
 from backend.cli import main
-
-
-@pytest.fixture
-def cli_env(settings, monkeypatch):
-    monkeypatch.setenv("EXOTUNE_DATA_DIR", str(settings.data_dir))
-    monkeypatch.setenv("EXOTUNE_ENV", "test")
-    from backend.settings import get_settings
-
-    get_settings.cache_clear()
-    yield settings
-    get_settings.cache_clear()
 
 
 def run(capsys, *argv: str, stdin: str | None = None, monkeypatch=None) -> tuple[int, str, str]:  # noqa: ANN001

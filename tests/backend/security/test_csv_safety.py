@@ -131,17 +131,6 @@ def test_export_then_import_is_identical_and_negative_numbers_stay_numbers(clien
     assert client.get(f"/api/v1/sessions/{s2['id']}/export").content == exported
 
 
-@pytest.fixture
-def cli_env(settings, monkeypatch):
-    monkeypatch.setenv("EXOTUNE_DATA_DIR", str(settings.data_dir))
-    monkeypatch.setenv("EXOTUNE_ENV", "test")
-    from backend.settings import get_settings
-
-    get_settings.cache_clear()
-    yield settings
-    get_settings.cache_clear()
-
-
 @pytest.mark.parametrize(
     "argv",
     [["P\tX", "--task", "vertical"], ["P-CLI", "--task", "=cmd"], ["P\u202e", "--task", "v"]],
