@@ -40,6 +40,7 @@ command reports by default come from ``REPORT_SEED``, used for nothing else.
 from __future__ import annotations
 
 import datetime as dt
+import logging
 import math
 import tempfile
 import time
@@ -194,8 +195,16 @@ class Pipeline:
             )
             s.commit()
             job_id = job.id
+        # the harness reports the job itself (the error below, its figures in the result):
+        # the worker's log lines (INFO per job, a failure's traceback) stay out of its output
+        jobs_log = logging.getLogger("exotune.jobs")
+        level = jobs_log.level
+        jobs_log.setLevel(logging.CRITICAL)
         t0 = time.perf_counter()
-        status = run_job(self.db, self.settings, job_id)
+        try:
+            status = run_job(self.db, self.settings, job_id)
+        finally:
+            jobs_log.setLevel(level)
         seconds = time.perf_counter() - t0
         with self.db.session() as s:
             if status != "succeeded":

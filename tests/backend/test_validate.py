@@ -152,3 +152,39 @@ def test_mqf_path_scores_the_models_the_training_jobs_make(tmp_path):
     best = max(values, key=lambda p: values[p])
     held_best = truth.closed_loop(lambda st: [best] * len(st))
     assert value_regret(truth, paper_grid(), held_best["mean"]) == 0.0
+
+
+def test_a_failed_training_job_is_one_readable_error_without_the_workers_log(
+    tmp_path, monkeypatch, caplog
+):
+    import logging
+
+    from models.simulator import paper_grid, sample_population
+
+    def broken(*args, **kwargs):
+        raise FloatingPointError("the critic diverged")
+
+    monkeypatch.setattr("models.train.iter_fit", broken)  # the fault: training itself fails
+    pipe = validate.Pipeline(tmp_path)
+    try:
+        pid = pipe.new_patient("FAILS")
+        validate.record(
+            pipe,
+            pid,
+            sample_population(1, REPORT_SEED)[0],
+            "vertical",
+            paper_grid(),
+            episodes=1,
+            seed=0,
+            duration_s=10.0,
+            name="fails.csv",
+        )
+        with (
+            caplog.at_level(logging.DEBUG),
+            pytest.raises(RuntimeError, match="failed: FloatingPointError: the critic"),
+        ):
+            pipe.train(pid, "vertical", TINY)
+    finally:
+        pipe.close()
+    assert not [r for r in caplog.records if r.name.startswith("exotune.jobs")]
+    assert logging.getLogger("exotune.jobs").level == logging.NOTSET  # put back
