@@ -12,7 +12,8 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
-from sqlalchemy import Select, delete, func, insert, select, tuple_
+import orjson
+from sqlalchemy import Select, Text, cast, delete, func, insert, select, tuple_
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, selectinload
 
@@ -20,6 +21,7 @@ from backend import outcomes
 from backend.db import (
     SERIES_FIELDS,
     Episode,
+    EpisodeOutcome,
     EpisodeSeries,
     Patient,
     SessionFile,
@@ -33,6 +35,7 @@ from backend.db import (
 from backend.errors import ApiError, not_found
 from backend.ingest import UploadMeta, ingest
 from backend.ingest.types import IngestResult
+from backend.schemas import SessionOut
 from models.episode import Episode as DataEpisode
 
 
@@ -337,6 +340,57 @@ def get_session(session_id: int, *, db: Session) -> SessionRecord:
     if s is None:
         raise not_found("session", session_id)
     return s
+
+
+#: the episode columns of a session's answer (``SessionOut.episodes``)
+_EPISODE_OUT = (
+    Episode.id,
+    Episode.index,
+    Episode.task,
+    Episode.biceps_threshold,
+    Episode.triceps_threshold,
+    Episode.biceps_gain,
+    Episode.triceps_gain,
+    Episode.samples,
+    Episode.duration_s,
+    Episode.sample_rate_hz,
+    Episode.first_row,
+)
+_OUTCOME_JSON = ("metrics", "flexion", "extension")
+
+
+def session_answer(s: SessionRecord, *, db: Session) -> SessionOut:
+    """The session's answer (``SessionOut``), its episodes and their outcomes read in one
+    Core query: what ``SessionOut.model_validate(s)`` gives, without loading an ORM object
+    per episode and per outcome (a 1,000-episode upload's answer took 0.2-1 s that way)."""
+    stmt = (
+        select(
+            *_EPISODE_OUT,
+            cast(Episode.flags, Text),
+            EpisodeOutcome.outcomes_version,
+            *(cast(getattr(EpisodeOutcome, c), Text) for c in _OUTCOME_JSON),
+        )
+        .outerjoin(EpisodeOutcome, EpisodeOutcome.episode_id == Episode.id)
+        .where(Episode.session_id == s.id)
+        .order_by(Episode.index)
+    )
+    names = [c.key for c in _EPISODE_OUT]
+    episodes = []
+    for row in db.execute(stmt):
+        ep = dict(zip(names, row[: len(names)], strict=True))
+        flags, version, *blobs = row[len(names) :]
+        ep["flags"] = orjson.loads(flags) if flags is not None else []
+        ep["outcome"] = (
+            None
+            if version is None
+            else {
+                "outcomes_version": version,
+                **{c: orjson.loads(b) for c, b in zip(_OUTCOME_JSON, blobs, strict=True)},
+            }
+        )
+        episodes.append(ep)
+    fields = {f: getattr(s, f) for f in SessionOut.model_fields if f != "episodes"}
+    return SessionOut.model_validate({**fields, "episodes": episodes})
 
 
 def get_all_sessions(

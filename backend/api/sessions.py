@@ -146,9 +146,10 @@ async def upload_session(
     finally:
         del body  # the file's bytes, freed before the memory is handed back
         release_free_memory()
+    answer = services.session_answer(s, db=db)
     if not duplicate:
-        return SessionOut.model_validate(s)
-    out = DuplicateUpload(duplicate=True, session=SessionOut.model_validate(s))
+        return answer
+    out = DuplicateUpload(duplicate=True, session=answer)
     return JSONResponse(out.model_dump(mode="json"), status_code=200)
 
 
@@ -162,9 +163,9 @@ def list_sessions(patient: PatientDep, db: SessionDep, page: PageDep) -> Page[Se
 
 
 @router.get("/sessions/{session_id}", response_model=SessionOut, responses=errors(404, 422))
-def get_session(session: SessionRecordDep) -> SessionOut:
+def get_session(session: SessionRecordDep, db: SessionDep) -> SessionOut:
     """Read one session with its episodes and warnings."""
-    return SessionOut.model_validate(session)
+    return services.session_answer(session, db=db)
 
 
 @router.delete(

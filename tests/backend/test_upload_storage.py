@@ -12,7 +12,7 @@ import random
 import numpy as np
 import orjson
 import pytest
-from sqlalchemy import select
+from sqlalchemy import delete, select
 
 from backend import migrate, outcomes, services
 from backend.db import (
@@ -24,9 +24,11 @@ from backend.db import (
     decode_array,
     insert_session_file,
 )
+from backend.db import Episode as EpisodeRow
 from backend.ingest import IngestError, UploadMeta, ingest
 from backend.ingest.text import LineBounds
 from backend.ingest.writers import to_canonical_csv
+from backend.schemas import SessionOut
 from models import outcomes as om
 from models.episode import Episode
 from models.simulator import simulate_episodes
@@ -96,6 +98,29 @@ def test_upload_keeps_the_bytes_the_series_and_the_outcomes(database, canonical)
     # the outcomes stored at upload are those of one batch over every episode
     for e, o in zip(eps, om.outcomes_many(*_concat(fresh)), strict=True):
         assert stored[e.id] == o.metrics
+
+
+def _answer_equals_the_orm_answer(db: Database, sid: int) -> SessionOut:
+    """``session_answer`` (one Core query) is what validating the ORM session gives."""
+    with db.session() as s:
+        rec = services.get_session(sid, db=s)
+        fast = services.session_answer(rec, db=s)
+        assert fast == SessionOut.model_validate(rec)
+        assert fast.episodes
+        return fast
+
+
+def test_session_answer_is_the_orm_answer(database, canonical):
+    sid = _import(database, canonical)
+    answer = _answer_equals_the_orm_answer(database, sid)
+    assert all(e.outcomes is not None and e.outcomes.metrics for e in answer.episodes)
+    # an episode whose outcomes are not computed (yet) answers null, as before
+    with database.session() as s:
+        first = s.scalars(select(EpisodeRow.id).where(EpisodeRow.session_id == sid)).first()
+        s.execute(
+            delete(outcomes.EpisodeOutcome).where(outcomes.EpisodeOutcome.episode_id == first)
+        )
+    assert _answer_equals_the_orm_answer(database, sid).episodes[0].outcomes is None
 
 
 def _concat(eps: list[Episode]) -> tuple[np.ndarray, ...]:
@@ -198,6 +223,7 @@ def test_upload_on_postgresql_keeps_the_bytes_and_series(pg_url, canonical):
     db = Database(pg_url)
     try:
         sid = _import(db, canonical)
+        _answer_equals_the_orm_answer(db, sid)
         with db.session() as s:
             assert s.get(SessionFile, sid).data == canonical
             blobs = s.scalars(select(EpisodeSeries.angle_deg)).all()
