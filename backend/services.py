@@ -377,8 +377,9 @@ def session_answer(s: SessionRecord, *, db: Session) -> SessionOut:
     names = [c.key for c in _EPISODE_OUT]
     episodes = []
     for row in db.execute(stmt):
-        ep = dict(zip(names, row[: len(names)], strict=True))
-        flags, version, *blobs = row[len(names) :]
+        ep: dict[str, Any] = dict(zip(names, row[: len(names)], strict=True))
+        rest: tuple[Any, ...] = tuple(row[len(names) :])  # flags, version, the JSON texts
+        flags, version, *blobs = rest
         ep["flags"] = orjson.loads(flags) if flags is not None else []
         ep["outcome"] = (
             None
