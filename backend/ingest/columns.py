@@ -195,6 +195,18 @@ def frame_columns(df: pd.DataFrame) -> Columns:
     return {int(c): df[c].to_numpy() for c in df.columns}
 
 
+def implicit_index(df: pd.DataFrame) -> bool:
+    """Whether pandas took a file's leading field as the frame's index: what it does,
+    instead of refusing the row, when the first row it reads has one field more than the
+    names (its other rows then shift into the wrong columns or come out short)."""
+    return not isinstance(df.index, pd.RangeIndex)
+
+
+def float_dtypes(names: list[int], text: set[int] | frozenset[int]) -> dict[int, type]:
+    """The parser's dtype per column: float64, ``str`` for the ``text`` columns."""
+    return {c: (str if c in text else np.float64) for c in names}
+
+
 def read_float_columns(
     buf: bytes, rows: int, text: set[int], header: int | None = None, **kw: object
 ) -> Columns | None:
@@ -204,11 +216,11 @@ def read_float_columns(
 
     None when this fast reading does not apply: a cell that is not a number (the caller
     reads the file again and reports each such cell), a row too many or too long (pandas'
-    ``ParserError``).
+    ``ParserError``), a first row too long (:func:`implicit_index`).
     """
     names = kw["names"]
     assert isinstance(names, list)
-    dtype = {c: (str if c in text else np.float64) for c in names}
+    dtype = float_dtypes(names, text)
     out: Columns = {c: np.empty(rows, dtype=object if c in text else np.float64) for c in names}
     pos = 0
     try:
@@ -218,7 +230,7 @@ def read_float_columns(
         ) as chunks:
             for df in chunks:
                 k = len(df)
-                if pos + k > rows:
+                if pos + k > rows or implicit_index(df):
                     return None
                 for c in names:
                     out[c][pos : pos + k] = df[c].to_numpy()
@@ -228,6 +240,23 @@ def read_float_columns(
     if pos != rows:
         return None
     return out
+
+
+def read_float_block(
+    buf: bytes, names: list[int], text: frozenset[int], sep: str
+) -> Columns | None:
+    """Complete data lines (no header) parsed as :func:`read_float_columns` parses them, in
+    one piece: what ``backend.ingest.stream`` runs on each block of a file as it arrives.
+    None where :func:`read_float_columns` would give None."""
+    try:
+        df = _reader(
+            buf, None, dtype=float_dtypes(names, text), low_memory=False, names=names, sep=sep
+        )
+    except (ValueError, pd.errors.ParserError):
+        return None
+    if implicit_index(df):
+        return None
+    return {c: df[c].to_numpy() for c in names}
 
 
 def _reader(buf: bytes, header: int | None, **kw: object):  # noqa: ANN202 - pandas' reader
