@@ -168,8 +168,16 @@ class BodyStream:
         del parts
         if sum(len(b[0]) for b in blocks) != rows:
             return None
-        out: Columns = {}
-        for c in list(blocks[0]):
-            out[c] = np.concatenate([b.pop(c) for b in blocks])  # each block's column freed
+        # filled a block at a time, each block freed once copied: the columns are not
+        # held twice (np.empty's pages become resident only as they are written)
+        out: Columns = {c: np.empty(rows, dtype=a.dtype) for c, a in blocks[0].items()}
+        pos = 0
+        for i in range(len(blocks)):
+            block, blocks[i] = blocks[i], {}
+            k = len(block[0])
+            for c, a in block.items():
+                out[c][pos : pos + k] = a
+            pos += k
+            del block
         self.taken = True
         return out
