@@ -34,7 +34,6 @@ from backend.db import (
 )
 from backend.errors import ApiError, not_found
 from backend.ingest import UploadMeta, ingest
-from backend.ingest.stream import BodyStream
 from backend.ingest.types import IngestResult
 from backend.schemas import SessionOut
 from models.episode import Episode as DataEpisode
@@ -297,13 +296,11 @@ def import_session(
     device_side: str | None = None,
     notes: str | None = None,
     sha256: str | None = None,
-    stream: BodyStream | None = None,
 ) -> tuple[SessionRecord, bool]:
     """The one upload use case: ``(session, duplicate)``.
 
     The file is hashed once (``sha256``: its hex digest, when the caller hashed it as
-    it arrived; ``stream``: its body parsed as it arrived, ``backend.ingest.stream``); a
-    file the patient already has is not parsed again
+    it arrived); a file the patient already has is not parsed again
     and its session comes back with ``duplicate=True``. Otherwise it is ingested
     (``IngestError`` lists every problem, nothing is stored) and stored in a
     savepoint, so a concurrent upload of the same file that wins leaves no trace.
@@ -312,7 +309,7 @@ def import_session(
     existing = find_duplicate(patient, sha, db=db)
     if existing is not None:
         return existing, True
-    result = ingest(content, meta, sha256=sha, stream=stream)
+    result = ingest(content, meta, sha256=sha)
     try:
         with db.begin_nested():
             s = store_session(

@@ -118,17 +118,17 @@ async def upload_session(
     read, which then streams into memory once, checked as it arrives (upload.py).
     """
     body = await read_multipart(request, limit=settings.max_upload_bytes)
+    form = _parse_form(body.fields)
+    if body.content is None:
+        raise ApiError(422, "invalid", "file: the form has no file part", column="file")
+    meta = UploadMeta(
+        task=form.task,  # stripped and checked by the form (backend.labels); blank is None
+        biceps_threshold=form.biceps_threshold,
+        triceps_threshold=form.triceps_threshold,
+        min_episode_s=settings.min_episode_s,
+        on_bad_rows=form.on_bad_rows,
+    )
     try:
-        form = _parse_form(body.fields)
-        if body.content is None:
-            raise ApiError(422, "invalid", "file: the form has no file part", column="file")
-        meta = UploadMeta(
-            task=form.task,  # stripped and checked by the form (backend.labels); blank is None
-            biceps_threshold=form.biceps_threshold,
-            triceps_threshold=form.triceps_threshold,
-            min_episode_s=settings.min_episode_s,
-            on_bad_rows=form.on_bad_rows,
-        )
         s, duplicate = await run_in_threadpool(
             partial(
                 services.import_session,
@@ -138,17 +138,15 @@ async def upload_session(
                 meta,
                 db=db,
                 sha256=body.sha256,
-                stream=body.stream,
                 recorded_at=form.recorded_at,
                 device_side=form.device_side,
                 notes=form.notes,
             )
         )  # raises IngestError (422) listing every problem
     finally:
-        body.stream.cancel()  # its thread ends; nothing of it is needed any more
         del body  # the file's bytes, freed before the memory is handed back
         release_free_memory()
-    answer = await run_in_threadpool(partial(services.session_answer, s, db=db))
+    answer = services.session_answer(s, db=db)
     if not duplicate:
         return answer
     out = DuplicateUpload(duplicate=True, session=answer)

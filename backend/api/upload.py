@@ -6,8 +6,7 @@ only then :func:`read_multipart` pulls the body, keeps the small form fields and
 collects the file's bytes. While they arrive, every line is checked against the
 ingestion bound (``backend.ingest.text.LineBounds``): a runaway header or field
 is a 422 naming its row as soon as it is seen, not after the whole body. The file's
-SHA-256 is computed on the way too, and a header file's data lines are parsed as they
-arrive (``backend.ingest.stream``), for ingestion to take instead of parsing them again.
+SHA-256 is computed on the way too.
 """
 
 from __future__ import annotations
@@ -21,7 +20,6 @@ from python_multipart.exceptions import MultipartParseError
 from python_multipart.multipart import MultipartParser, parse_options_header
 
 from backend.errors import ApiError
-from backend.ingest.stream import BodyStream
 from backend.ingest.text import LineBounds
 
 #: a form field (task, notes, ...) is never longer than this
@@ -31,14 +29,13 @@ MAX_PARTS = 32
 
 @dataclass
 class Upload:
-    """The file part (name, bytes, SHA-256 hex digest, the body as parsed while it arrived)
-    and the text fields of one multipart body."""
+    """The file part (name, bytes, SHA-256 hex digest) and the text fields of one multipart
+    body."""
 
     filename: str | None = None
     content: bytes | None = field(default=None, repr=False)  # never a file in a log line
     sha256: str | None = None
     fields: dict[str, str] = field(default_factory=dict)
-    stream: BodyStream = field(default_factory=BodyStream, repr=False)
 
 
 class _Digest:
@@ -123,7 +120,6 @@ class _Reader:
                 )
             self._bounds.feed(piece)  # IngestError (422) naming the row of a runaway line
             self._digest.update(piece)
-            self.upload.stream.feed(piece)
             self._chunks.append(piece)
         else:
             self._field += data[start:end]
@@ -139,7 +135,6 @@ class _Reader:
         if self._is_file:
             self.upload.content = b"".join(self._chunks)
             self.upload.sha256 = self._digest.hexdigest()
-            self.upload.stream.close()
             self._chunks = []
         elif self._name is not None:
             self.upload.fields[self._name] = self._field.decode("utf-8", "replace")
@@ -149,8 +144,7 @@ async def read_multipart(request: Request, *, limit: int, file_field: str = "fil
     """The body of a ``multipart/form-data`` request, read once, as it arrives.
 
     413 when the file exceeds ``limit`` bytes, 422 (``IngestError``) at the first
-    line over the ingestion bound, 422 when the body is not a multipart form. The
-    caller cancels the answer's ``stream`` when it is done with the upload.
+    line over the ingestion bound, 422 when the body is not a multipart form.
     """
     ctype, params = parse_options_header(request.headers.get("content-type", ""))
     boundary = params.get(b"boundary")
@@ -175,13 +169,8 @@ async def read_multipart(request: Request, *, limit: int, file_field: str = "fil
         async for chunk in request.stream():
             parser.write(chunk)
         parser.finalize()
-    except BaseException as exc:
-        r.upload.stream.cancel()
-        if isinstance(exc, MultipartParseError):
-            raise ApiError(
-                422, "invalid", "the upload is not a well-formed multipart form"
-            ) from None
-        raise
+    except MultipartParseError:
+        raise ApiError(422, "invalid", "the upload is not a well-formed multipart form") from None
     finally:
         r.close()
     if r.parts == 0:

@@ -202,11 +202,6 @@ def implicit_index(df: pd.DataFrame) -> bool:
     return not isinstance(df.index, pd.RangeIndex)
 
 
-def float_dtypes(names: list[int], text: set[int] | frozenset[int]) -> dict[int, type]:
-    """The parser's dtype per column: float64, ``str`` for the ``text`` columns."""
-    return {c: (str if c in text else np.float64) for c in names}
-
-
 def read_float_columns(
     buf: bytes, rows: int, text: set[int], header: int | None = None, **kw: object
 ) -> Columns | None:
@@ -220,7 +215,7 @@ def read_float_columns(
     """
     names = kw["names"]
     assert isinstance(names, list)
-    dtype = float_dtypes(names, text)
+    dtype = {c: (str if c in text else np.float64) for c in names}
     out: Columns = {c: np.empty(rows, dtype=object if c in text else np.float64) for c in names}
     pos = 0
     try:
@@ -240,23 +235,6 @@ def read_float_columns(
     if pos != rows:
         return None
     return out
-
-
-def read_float_block(
-    buf: bytes, names: list[int], text: frozenset[int], sep: str
-) -> Columns | None:
-    """Complete data lines (no header) parsed as :func:`read_float_columns` parses them, in
-    one piece: what ``backend.ingest.stream`` runs on each block of a file as it arrives.
-    None where :func:`read_float_columns` would give None."""
-    try:
-        df = _reader(
-            buf, None, dtype=float_dtypes(names, text), low_memory=False, names=names, sep=sep
-        )
-    except (ValueError, pd.errors.ParserError):
-        return None
-    if implicit_index(df):
-        return None
-    return {c: df[c].to_numpy() for c in names}
 
 
 def _reader(buf: bytes, header: int | None, **kw: object):  # noqa: ANN202 - pandas' reader

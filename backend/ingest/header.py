@@ -24,7 +24,6 @@ from backend.ingest.columns import (
 )
 from backend.ingest.detect import NON_SPACE, is_number, sniff_delimiter, split_header
 from backend.ingest.problems import Problems, fail, warn_truncated
-from backend.ingest.stream import BodyStream, fast_key
 from backend.ingest.text import MAX_COLUMNS, Lines, line_table
 from backend.ingest.types import UploadMeta
 from models.episode import CHANNEL_LABELS, CHANNELS
@@ -56,13 +55,7 @@ def _line_start(buf: bytes, k: int) -> int:
 
 
 def _read_body(
-    buf: bytes,
-    body_start: int,
-    delim: str,
-    hn: int,
-    hm: HeaderMap,
-    dtype: dict[int, type[str]],
-    stream: BodyStream | None = None,
+    buf: bytes, body_start: int, delim: str, hn: int, hm: HeaderMap, dtype: dict[int, type[str]]
 ) -> tuple[Columns, np.ndarray, np.ndarray, np.ndarray]:
     """Parse the data lines (from byte ``body_start``); return the columns and
     per-row blank / wrong-field-count masks and field counts.
@@ -72,17 +65,12 @@ def _read_body(
     not a number, with pandas' type inference; pandas itself rejects rows with too
     many fields, and a single delimiter count over the bytes then proves no row has
     too few. Anything else takes the full path: a vectorised per-line field count,
-    then pandas on the mapped columns only. ``stream``: the same fast parse done while
-    the file arrived (``backend.ingest.stream``), taken when its options are these.
+    then pandas on the mapped columns only.
     """
     opts: dict[str, Any] = {"sep": r"\s+" if delim == " " else delim}
     if delim == ";" and buf.find(b",", body_start) >= 0:
         opts["decimal"] = ","  # European spreadsheets: 0,05;30;...
-    fast = len(hm.fields) == hn and delim != " " and buf.find(b'"', body_start) < 0
-    if stream is not None and not (fast and "decimal" not in opts):
-        stream.cancel()  # of no use here: its thread stops now, not at the end of the upload
-        stream = None
-    if fast:
+    if len(hm.fields) == hn and delim != " " and buf.find(b'"', body_start) < 0:
         # bytes.count: no temporary array the size of the file
         n_lines = buf.count(b"\n", body_start) + (1 if buf[-1:] != b"\n" else 0)
         if body_start and buf.count(b"\n", 0, body_start) == 1:
@@ -90,11 +78,7 @@ def _read_body(
         else:
             src, header = buf[body_start:], None
         names = list(range(hn))
-        cols = None
-        if stream is not None:
-            cols = stream.columns(fast_key(body_start, delim, hn, set(dtype)), n_lines)
-        if cols is None:
-            cols = read_float_columns(src, n_lines, set(dtype), header, names=names, **opts)
+        cols = read_float_columns(src, n_lines, set(dtype), header, names=names, **opts)
         if cols is None:
             try:
                 df = read_csv(
@@ -154,12 +138,10 @@ def read_header_table(
     problems: Problems,
     bad: Problems,
     warnings: Problems,
-    stream: BodyStream | None = None,
 ) -> Table:
     """The elbow rows of a canonical or model-data file. Damaged rows (wrong field
     count, unreadable cells) are reported in ``bad`` (skippable, see ``parse``),
-    everything else in ``problems``. ``stream``: the body as parsed while it arrived
-    (``_read_body``)."""
+    everything else in ``problems``."""
     delim = sniff_delimiter(header)
     names = split_header(header, delim)
     if len(names) > MAX_COLUMNS:
@@ -220,7 +202,7 @@ def read_header_table(
     if NON_SPACE.search(buf, body_start) is None:
         raise fail("header_only", "The file has a header row but no data rows.", row=hdr_row)
     dtype = {hm.fields[f]: str for f in TEXT if f in hm.fields}
-    df, blank, wrong, nf = _read_body(buf, body_start, delim, hn, hm, dtype, stream)
+    df, blank, wrong, nf = _read_body(buf, body_start, delim, hn, hm, dtype)
     n = blank.shape[0]
     if blank.all():
         raise fail("header_only", "The file has a header row but no data rows.", row=hdr_row)

@@ -16,7 +16,6 @@ from backend.ingest.header import read_header_table
 from backend.ingest.problems import Problems
 from backend.ingest.raw import read_raw
 from backend.ingest.segment import build_episodes, check_ranges, segment
-from backend.ingest.stream import BodyStream
 from backend.ingest.text import LineBounds, prepare
 from backend.ingest.types import IngestResult, UploadMeta
 from backend.labels import task_problem
@@ -92,15 +91,8 @@ def _bad_rows(
     return table.drop(rows)
 
 
-def ingest(
-    data: bytes,
-    meta: UploadMeta,
-    *,
-    sha256: str | None = None,
-    stream: BodyStream | None = None,
-) -> IngestResult:
-    """Parse, validate and segment ``data``; ``sha256`` is its digest when the caller has it,
-    ``stream`` its body parsed while it arrived (``backend.ingest.stream``), if it was."""
+def ingest(data: bytes, meta: UploadMeta, *, sha256: str | None = None) -> IngestResult:
+    """Parse, validate and segment ``data``; ``sha256`` is its digest when the caller has it."""
     problems = Problems()
     warnings = Problems()
     _check_meta(meta, problems)
@@ -112,14 +104,10 @@ def ingest(
     buf = prepare(data)
     first, line = first_line(buf)
     bad = Problems()  # damaged rows: refused, or skipped on request (on_bad_rows)
-    if stream is not None and buf is not data:
-        # the stream parsed the bytes as received: of no use once prepare() changed them
-        stream.cancel()
-        stream = None
     if raw_delimiter(line) is not None:
         table = read_raw(buf, raw_delimiter_of(buf, line), meta, problems, bad, warnings)
     else:
-        table = read_header_table(buf, first, line, meta, problems, bad, warnings, stream)
+        table = read_header_table(buf, first, line, meta, problems, bad, warnings)
     table = _bad_rows(table, bad, meta, problems, warnings)
 
     _check_task_labels(table, problems)

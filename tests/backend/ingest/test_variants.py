@@ -124,6 +124,21 @@ def test_short_row_inside_stays_an_error_but_a_short_last_row_is_dropped():
     ]
 
 
+def test_a_first_row_with_a_field_too_many_is_named_not_taken_as_an_index():
+    # pandas reads such a first row's leading field as the frame's index and shifts every
+    # row; the delimiter count of the whole file still matched with one short row inside
+    rows = _canonical_rows(300)  # two damaged rows: within skip's 1%
+    damaged = [rows[0] + ",7", *rows[1:30], "1.50,30,20,10,20", *rows[31:]]
+    text = HEADER + "\n".join(damaged) + "\n"
+    assert [(p.code, p.row) for p in problems(text)] == [("field_count", 2), ("field_count", 32)]
+    kept = parse(text, on_bad_rows="skip", min_episode_s=0.5)
+    clean = parse(HEADER + "\n".join(rows[1:30] + rows[31:]) + "\n", min_episode_s=0.5)
+    assert [e.angle_deg.tolist() for e in kept.episodes] == [
+        e.angle_deg.tolist() for e in clean.episodes
+    ]
+    assert [e.first_row for e in kept.episodes] == [3]
+
+
 def _damaged(n: int, bad: list[int]) -> str:
     rows = _canonical_rows(n)
     for i in bad:
