@@ -195,6 +195,13 @@ def frame_columns(df: pd.DataFrame) -> Columns:
     return {int(c): df[c].to_numpy() for c in df.columns}
 
 
+def implicit_index(df: pd.DataFrame) -> bool:
+    """Whether pandas took a file's leading field as the frame's index: what it does,
+    instead of refusing the row, when the first row it reads has one field more than the
+    names (its other rows then shift into the wrong columns or come out short)."""
+    return not isinstance(df.index, pd.RangeIndex)
+
+
 def read_float_columns(
     buf: bytes, rows: int, text: set[int], header: int | None = None, **kw: object
 ) -> Columns | None:
@@ -204,7 +211,7 @@ def read_float_columns(
 
     None when this fast reading does not apply: a cell that is not a number (the caller
     reads the file again and reports each such cell), a row too many or too long (pandas'
-    ``ParserError``).
+    ``ParserError``), a first row too long (:func:`implicit_index`).
     """
     names = kw["names"]
     assert isinstance(names, list)
@@ -218,7 +225,7 @@ def read_float_columns(
         ) as chunks:
             for df in chunks:
                 k = len(df)
-                if pos + k > rows:
+                if pos + k > rows or implicit_index(df):
                     return None
                 for c in names:
                     out[c][pos : pos + k] = df[c].to_numpy()

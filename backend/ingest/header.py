@@ -16,6 +16,7 @@ from backend.ingest.columns import (
     Table,
     align,
     frame_columns,
+    implicit_index,
     read_csv,
     read_float_columns,
     to_float,
@@ -83,7 +84,7 @@ def _read_body(
                 df = read_csv(
                     src, header=header, names=names, dtype=dtype, raise_parser=True, **opts
                 )
-                cols = frame_columns(df)
+                cols = None if implicit_index(df) else frame_columns(df)
                 del df
             except pd.errors.ParserError:
                 cols = None
