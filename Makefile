@@ -8,6 +8,8 @@ STAMP   = $(VENV)/.installed-$(shell cat pyproject.toml | sha256sum | cut -c1-12
 HOST   ?= 127.0.0.1
 PORT   ?= 8000
 PYTEST_ARGS ?=
+# pytest-xdist workers: the tests are independent (their own databases, queues, ports, paths)
+TEST_WORKERS ?= 2
 
 .PHONY: run test lint bench venv clean
 
@@ -25,7 +27,7 @@ run: $(STAMP)
 	$(BIN)/exotune serve --demo --host $(HOST) --port $(PORT)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) $(PYTEST_ARGS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check backend models tests bench migrations
