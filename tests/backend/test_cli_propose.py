@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from tests.backend.test_cli import cli_env, run, simulated  # noqa: F401 - fixtures
+from tests.backend.test_cli import run, simulated  # noqa: F401 - simulated is a fixture
 
 
 def test_propose_from_nothing_then_from_the_grid(cli_env, simulated, capsys):  # noqa: F811
