@@ -375,10 +375,24 @@ def outcomes_answer(
     without trainable episodes); ``objective`` says which objective scored them.
     """
     pairs = pair_outcomes_of(patient, task, db=db)
-    for p in pairs:
-        key = (p["biceps_threshold"], p["triceps_threshold"], p["biceps_gain"], p["triceps_gain"])
-        p["score"] = (scores or {}).get(key)
+    set_scores(pairs, scores or {})
     return {"task": task, "metrics": om.metric_registry(), "objective": objective, "pairs": pairs}
+
+
+def set_scores(
+    pairs: Iterable[dict[str, Any]], scores: Mapping[tuple, dict[str, float | None]]
+) -> None:
+    """Set each pair's ``score`` from ``scores`` (``backend.recommend.pair_scores``: keyed by
+    thresholds and gains), None for a pair without one: for the outcomes answer and the
+    report's evidence rows alike."""
+    for p in pairs:
+        key = (
+            p["biceps_threshold"],
+            p["triceps_threshold"],
+            p.get("biceps_gain"),
+            p.get("triceps_gain"),
+        )
+        p["score"] = scores.get(key)
 
 
 def metrics_by_episode(episode_ids: Sequence[Any], *, db: Session) -> dict[int, dict]:

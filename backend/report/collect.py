@@ -27,7 +27,7 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from backend import __version__, analysis, recommend, services
+from backend import __version__, analysis, outcomes, recommend, services
 from backend.auth.principal import actor_names
 from backend.db import AppliedSetting, Episode, Model, Patient, SessionRecord, utcnow
 from backend.errors import ApiError
@@ -228,8 +228,6 @@ def recommendations(patient: Patient, *, db: Session) -> dict[str, dict[str, Any
 def pair_metrics(episodes: Sequence[DataEpisode], *, db: Session) -> list[dict[str, Any]]:
     """The per-pair rows the summary answers (``GET .../summary``), for the task's episodes
     (range and SPARC read from the stored outcomes, as the summary does)."""
-    from backend import outcomes
-
     return analysis.summary(
         episodes, outcomes=outcomes.metrics_by_episode([e.id for e in episodes], db=db)
     )
@@ -467,15 +465,7 @@ def collect(
             model = models[mid]
         episodes = services.load_episodes(patient, db=db, task=t)
         rows = pair_metrics(episodes, db=db)
-        scores = recommend.pair_scores(patient, t, db=db)
-        for row in rows:
-            key = (
-                row["biceps_threshold"],
-                row["triceps_threshold"],
-                row.get("biceps_gain"),
-                row.get("triceps_gain"),
-            )
-            row["score"] = scores.get(key)
+        outcomes.set_scores(rows, recommend.pair_scores(patient, t, db=db))
         pairs = evidence_of(rows)
         infos = metric_definitions(rows)
         by_pair = {p.pair: p for p in pairs}
