@@ -22,6 +22,7 @@ def cmd_serve(args: argparse.Namespace) -> None:
     from backend.app import create_app
     from backend.auth.web import proxy_options
     from backend.demo import seed_demo
+    from backend.ingest import preload
     from backend.jobs.reaper import Reaper
     from backend.jobs.worker import WorkerSupervisor
     from backend.memory import tune_allocator
@@ -33,6 +34,7 @@ def cmd_serve(args: argparse.Namespace) -> None:
     if args.demo and seed_demo(db, settings.data_dir, progress=progress("loading demo patient")):
         print("demo patient DEMO-001 loaded", file=sys.stderr)
     app = create_app(settings, db)
+    preload()  # the parser, for uploads: not in the first upload's time and memory
     reaper = Reaper(db, settings)
     supervisor = WorkerSupervisor(settings.workers)
     reaper.start()

@@ -6,7 +6,7 @@
 
 from backend.ingest.types import IngestError, IngestResult, Problem, UploadMeta
 
-__all__ = ["IngestError", "IngestResult", "Problem", "UploadMeta", "ingest"]
+__all__ = ["IngestError", "IngestResult", "Problem", "UploadMeta", "ingest", "preload"]
 
 
 def ingest(data: bytes, meta: UploadMeta, *, sha256: str | None = None) -> IngestResult:
@@ -14,3 +14,14 @@ def ingest(data: bytes, meta: UploadMeta, *, sha256: str | None = None) -> Inges
     from backend.ingest.parse import ingest as _ingest
 
     return _ingest(data, meta, sha256=sha256)
+
+
+def preload() -> None:
+    """Import the parser and pandas now rather than in the first upload.
+
+    ``import backend.ingest`` stays light for the commands that never parse; the web
+    process calls this at start, so that a clinician's first upload does not wait
+    0.5-0.7 s for the import and an upload's memory is the upload's own (the import
+    holds ~45 MiB for the life of the process either way; docs/benchmarks.md).
+    """
+    import backend.ingest.parse  # noqa: F401

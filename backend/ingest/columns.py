@@ -32,7 +32,7 @@ class Table:
     """Elbow rows of one file, as float64 columns, with their file line numbers."""
 
     format: str
-    rows: np.ndarray  # int64, 1-based file line of each row
+    rows: np.ndarray  # int32 (int64 past 2**31 lines), 1-based file line of each row
     cols: dict[str, np.ndarray]  # canonical numeric field -> float64 (NaN where invalid)
     colnames: dict[str, str]  # canonical field -> column name for messages
     task_codes: np.ndarray | None = None  # int64 index into task_labels, per row
@@ -57,6 +57,13 @@ class Table:
             {f: v[keep] for f, v in self.channels.items()},
             self.data_rows,
         )
+
+
+def line_numbers(first: int, n: int) -> np.ndarray:
+    """File lines ``first .. first + n - 1``: int32, half the memory of int64 (a table holds
+    one per row through ingestion), int64 only for a file past 2**31 lines."""
+    dtype = np.int32 if first + n < 2**31 else np.int64
+    return np.arange(first, first + n, dtype=dtype)
 
 
 def _show(v: object) -> str:
@@ -187,7 +194,7 @@ def to_label_codes(
 Columns = dict[int, np.ndarray]
 
 #: rows parsed at a time by :func:`read_float_columns`
-CHUNK_ROWS = 1 << 17
+CHUNK_ROWS = 1 << 16  # the parser's buffers for a chunk are its own (~9 MB at 1 << 17)
 
 
 def frame_columns(df: pd.DataFrame) -> Columns:

@@ -17,6 +17,7 @@ from backend.ingest.columns import (
     align,
     frame_columns,
     implicit_index,
+    line_numbers,
     read_csv,
     read_float_columns,
     to_float,
@@ -206,7 +207,7 @@ def read_header_table(
     n = blank.shape[0]
     if blank.all():
         raise fail("header_only", "The file has a header row but no data rows.", row=hdr_row)
-    line_no = np.arange(first + 2, first + 2 + n, dtype=np.int64)  # 1-based file lines
+    line_no = line_numbers(first + 2, n)  # 1-based file lines
     _skip_marker_row(df[hm.fields["time_s"]], blank, wrong, line_no, hm, warnings)
     _drop_truncated_last_row(blank, wrong, nf, hn, line_no, warnings)
     if blank.all():
@@ -340,10 +341,12 @@ def _drop_truncated_last_row(
     warnings: Problems,
 ) -> None:
     """A short last data row is a recording stopped mid-write: dropped, with a warning."""
-    data = np.flatnonzero(~blank)
-    if data.shape[0] < 2:
+    # the last data row, and whether one comes before it, without an index array of the
+    # file's rows (an upload's memory peak: docs/benchmarks.md)
+    n = blank.shape[0]
+    i = n - 1 - int(np.argmin(blank[::-1]))
+    if blank[i] or blank[:i].all():
         return
-    i = int(data[-1])
     if not (wrong[i] and nf[i] < hn):
         return
     blank[i] = True

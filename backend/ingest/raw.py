@@ -10,7 +10,7 @@ from collections.abc import Callable
 import numpy as np
 import pandas as pd
 
-from backend.ingest.columns import Table, align, read_csv, to_float
+from backend.ingest.columns import Table, align, line_numbers, read_csv, to_float
 from backend.ingest.detect import RAW_DATA_FIELDS, RAW_PARAM_FIELDS, is_number
 from backend.ingest.problems import Problems, fail, warn_truncated
 from backend.ingest.text import line_table
@@ -55,7 +55,7 @@ def read_raw(
     )
     n = align(df, lines, 0)
     nf = nf_all[:n]
-    line_no = np.arange(1, n + 1, dtype=np.int64)
+    line_no = line_numbers(1, n)
 
     codes, uniques = pd.factorize(df[0], use_na_sentinel=True)
     kinds = np.empty(len(uniques) + 1, dtype=np.int8)

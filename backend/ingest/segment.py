@@ -88,14 +88,31 @@ def _changes(v: np.ndarray) -> np.ndarray:
     return a != b
 
 
+_STEP_BLOCK = 1 << 17
+
+
+def _time_steps(time: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per step ``time[i+1] - time[i]``: (a gap over ``MAX_GAP_S``, going back, not moving),
+    computed a block at a time: no float64 array of the steps the size of the file (an
+    upload's memory peak, docs/benchmarks.md)."""
+    m = max(time.shape[0] - 1, 0)
+    gap, back, still = (np.empty(m, dtype=bool) for _ in range(3))
+    for s in range(0, m, _STEP_BLOCK):
+        e = min(s + _STEP_BLOCK, m)
+        d = time[s + 1 : e + 1] - time[s:e]
+        np.greater(d, MAX_GAP_S, out=gap[s:e])
+        np.less(d, 0.0, out=back[s:e])
+        np.equal(d, 0.0, out=still[s:e])
+    return gap, back, still
+
+
 def segment(t: Table, problems: Problems) -> tuple[np.ndarray, np.ndarray]:
     """Episode [start, end) row indices; reports time not increasing."""
     time = t.cols["time_s"]
     n = time.shape[0]
     if n == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    dt = np.diff(time)
-    brk = dt > MAX_GAP_S
+    brk, back, still = _time_steps(time)
     brk |= _changes(t.cols["biceps_threshold"])
     brk |= _changes(t.cols["triceps_threshold"])
     for f in ("biceps_gain", "triceps_gain"):
@@ -106,8 +123,8 @@ def segment(t: Table, problems: Problems) -> tuple[np.ndarray, np.ndarray]:
     if t.episode_codes is not None:
         brk |= _changes(t.episode_codes)
     else:
-        brk |= dt < 0  # time going back starts a new recording
-    stuck = ~brk & (dt <= 0)
+        brk |= back  # time going back starts a new recording
+    stuck = ~brk & (back | still)
     if stuck.any():
         idx = np.flatnonzero(stuck) + 1
         prev_rows = t.rows[idx - 1]
