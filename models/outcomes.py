@@ -14,9 +14,10 @@ Entry points
   -> ``list[EpisodeOutcomes]`` for many episodes stored end to end (``starts``: the
   index of each episode's first sample); vectorised, this is the upload path.
 * ``segment_movements(...)`` -> the movement table alone (columnar dict of arrays).
-* ``pair_outcomes(list_of_EpisodeOutcomes)`` and ``interval(values)``: the per-pair
-  mean and 95% **Student t-interval** across episodes.
-* ``METRICS`` / ``metric_registry()``: name, unit, direction, definition, reference.
+* ``pair_outcomes(list_of_EpisodeOutcomes)`` and ``interval(values, support)``: the
+  per-pair mean and 95% **Student t-interval** across episodes, intersected with the
+  metric's support (the values it can take: a range of motion is never negative).
+* ``METRICS`` / ``metric_registry()``: name, unit, direction, definition, reference, support.
 * ``OUTCOMES_VERSION``: bump it whenever a definition or constant below changes.
 
 Movements (segmentation)
@@ -100,6 +101,15 @@ SPARC_PADLEVEL = 2
 DIRECTIONS = ("flexion", "extension")
 _EFFORT_LEVELS = 101
 
+#: The widest angle span a log can hold: the device's 0..135 deg plus the 5 deg of slack
+#: either side that uploads accept (``backend.ingest.segment.ANGLE_RANGE``, ``ANGLE_SLACK``).
+MAX_SPAN_DEG = 145.0
+#: One muscle's effort in device units (``backend.ingest.segment.EFFORT_RANGE``).
+MAX_EFFORT = 100.0
+
+#: A metric's support: (lowest, highest) value it can take, None on an unbounded side.
+Support = tuple[float | None, float | None]
+
 
 @dataclass(frozen=True)
 class Metric:
@@ -111,14 +121,18 @@ class Metric:
     definition: str
     reference: str
     per_direction: bool = True
+    #: The values the metric can take, (lower, upper), None: unbounded on that side.  Its
+    #: per-pair interval is the t-interval intersected with it (``interval``).
+    support: Support = (None, None)
 
-    def as_dict(self) -> dict[str, str]:
+    def as_dict(self) -> dict[str, Any]:
         return {
             "name": self.name,
             "unit": self.unit,
             "direction": self.direction,
             "definition": self.definition,
             "reference": self.reference,
+            "support": {"lower": self.support[0], "upper": self.support[1]},
         }
 
 
@@ -135,6 +149,7 @@ METRICS: tuple[Metric, ...] = (
         "Median excursion (max - min angle) per completed movement "
         f"(not brief: >= {BRIEF_S:g} s and >= {BRIEF_DEG:g} deg).",
         f"Kwakkel et al. 2019 (range of motion); {_SEG}.",
+        support=(BRIEF_DEG, MAX_SPAN_DEG),
     ),
     Metric(
         "range_deg",
@@ -143,6 +158,7 @@ METRICS: tuple[Metric, ...] = (
         "The episode's range of motion: max - min angle over the whole episode.",
         "Kwakkel et al. 2019 (range of motion).",
         per_direction=False,
+        support=(0.0, MAX_SPAN_DEG),
     ),
     Metric(
         "excursion_per_min",
@@ -152,6 +168,7 @@ METRICS: tuple[Metric, ...] = (
         "over the episode's duration): range and count together, so an arm that gets "
         "stuck after one large movement scores low.",
         f"Kwakkel et al. 2019 (range of motion, movement count); {_SEG}.",
+        support=(0.0, None),
     ),
     Metric(
         "path_per_min",
@@ -161,6 +178,7 @@ METRICS: tuple[Metric, ...] = (
         "over the episode's duration): how much the arm moved at all.",
         "Kwakkel et al. 2019 (movement amount); exotune design/outcomes.md (progress).",
         per_direction=False,
+        support=(0.0, None),
     ),
     Metric(
         "effort_mean",
@@ -170,6 +188,7 @@ METRICS: tuple[Metric, ...] = (
         "whether or not the arm moved.",
         "exotune design/outcomes.md (effort spent; the ground truth's effort term).",
         per_direction=False,
+        support=(0.0, 2 * MAX_EFFORT),
     ),
     Metric(
         "movements_per_min",
@@ -177,6 +196,7 @@ METRICS: tuple[Metric, ...] = (
         "higher",
         "Completed (not brief) movements per minute of episode.",
         f"Kwakkel et al. 2019 (movement count/time); {_SEG}.",
+        support=(0.0, None),
     ),
     Metric(
         "sparc",
@@ -185,6 +205,7 @@ METRICS: tuple[Metric, ...] = (
         "Spectral arc length of each completed movement's speed profile (fc 10 Hz, "
         "amplitude threshold 0.05), median; closer to 0 is smoother.",
         "Balasubramanian, Melendez-Calderon, Roby-Brami & Burdet 2015, J NeuroEng Rehabil 12:112.",
+        support=(None, 0.0),
     ),
     Metric(
         "speed_peaks",
@@ -193,6 +214,7 @@ METRICS: tuple[Metric, ...] = (
         "Speed peaks per completed movement (local maxima of speed above "
         f"{PEAK_MIN_SHARE:.0%} of the movement's peak; movement units), median.",
         "Rohrer et al. 2002, J Neurosci 22:8297 (movement units).",
+        support=(1.0, None),
     ),
     Metric(
         "effort_to_move",
@@ -201,6 +223,7 @@ METRICS: tuple[Metric, ...] = (
         "Mean effort of the driving muscle (biceps for flexion, triceps for extension) "
         "over the samples of completed movements.",
         "exotune (device effort, 0..100); design/outcomes.md.",
+        support=(0.0, MAX_EFFORT),
     ),
     Metric(
         "onset_latency_s",
@@ -208,6 +231,7 @@ METRICS: tuple[Metric, ...] = (
         "lower",
         "Median time from the driving effort leaving its resting band to movement onset.",
         "Onset detection as in Hodges & Bui 1996 (EMG onset against a resting baseline).",
+        support=(0.0, None),
     ),
     Metric(
         "effort_without_motion",
@@ -217,6 +241,7 @@ METRICS: tuple[Metric, ...] = (
         "resting level while the arm does not move (|speed| <= onset speed, and more "
         f"than {PUSH_MARGIN_S:g} s from any movement).",
         "exotune; design/outcomes.md (the threshold is out of reach).",
+        support=(0.0, 1.0),
     ),
     Metric(
         "cocontraction",
@@ -226,6 +251,7 @@ METRICS: tuple[Metric, ...] = (
         "over their samples of min(E_b, E_t), the activity both muscles share.",
         "Winter 1990, Biomechanics and Motor Control of Human Movement (common area); "
         "Falconer & Winter 1985's ratio 2*sum(min)/sum(E_b+E_t) ranked pairs inversely.",
+        support=(0.0, MAX_EFFORT),
     ),
     Metric(
         "unintended_motion",
@@ -235,6 +261,7 @@ METRICS: tuple[Metric, ...] = (
         "motion the person did not drive (brief movements and short reversals are "
         "listed per movement but not added: in validation they were mostly corrections).",
         "exotune; design/outcomes.md.",
+        support=(0.0, None),
     ),
     Metric(
         "fighting_share",
@@ -243,14 +270,16 @@ METRICS: tuple[Metric, ...] = (
         "Share of samples annotated 'fighting' (only when the log carries the annotation).",
         "exotune; design/session-data.md (annotated lab logs).",
         per_direction=False,
+        support=(0.0, 1.0),
     ),
 )
 METRIC_NAMES = tuple(m.name for m in METRICS)
 _BY_NAME = {m.name: m for m in METRICS}
 
 
-def metric_registry() -> list[dict[str, str]]:
-    """``[{"name", "unit", "direction", "definition", "reference"}]`` in display order."""
+def metric_registry() -> list[dict[str, Any]]:
+    """``[{"name", "unit", "direction", "definition", "reference", "support"}]`` in display
+    order (``support``: ``{"lower", "upper"}``, null on an unbounded side)."""
     return [m.as_dict() for m in METRICS]
 
 
@@ -940,12 +969,39 @@ def t975(df: int) -> float:
     return z + g1 / df + g2 / df**2 + g3 / df**3 + g4 / df**4
 
 
-def interval(values: Sequence[float | None]) -> dict[str, float | None]:
+def _within(
+    mean: np.ndarray, half: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(ci_low, ci_high)``: the t-interval ``mean +- half`` intersected with the support
+    ``[lower, upper]`` (``-inf`` / ``inf`` on an unbounded side), elementwise.
+
+    The mean of values inside the support lies inside it, so the intersection holds the
+    mean and keeps the interval's coverage; the support is widened to the mean should the
+    values stray outside it (rounding, data from outside the device), so that the mean is
+    always inside its interval and never changed.
+    """
+    low = np.maximum(mean - half, np.minimum(lower, mean))
+    high = np.minimum(mean + half, np.maximum(upper, mean))
+    return low, high
+
+
+def _support_arrays(supports: Sequence[Support]) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper bounds as float arrays, ``-inf`` / ``inf`` for None."""
+    lower = np.array([-math.inf if lo is None else lo for lo, _ in supports], dtype=float)
+    upper = np.array([math.inf if hi is None else hi for _, hi in supports], dtype=float)
+    return lower, upper
+
+
+def interval(
+    values: Sequence[float | None], support: Support = (None, None)
+) -> dict[str, float | None]:
     """``{"mean", "ci_low", "ci_high"}`` over the values that are not None.
 
     The interval is the 95% Student t-interval for the mean across episodes,
-    ``mean +- t_{0.975, n-1} * sd / sqrt(n)`` (``sd`` with ``n - 1``); ``ci_low`` and
-    ``ci_high`` are None with fewer than two values, everything None with none.
+    ``mean +- t_{0.975, n-1} * sd / sqrt(n)`` (``sd`` with ``n - 1``), intersected with
+    ``support`` (``(lower, upper)``, None: unbounded; a metric's ``Metric.support``), see
+    ``_within``; ``ci_low`` and ``ci_high`` are None with fewer than two values,
+    everything None with none.  The mean is the plain mean whatever the support.
     """
     vals = [float(v) for v in values if v is not None and math.isfinite(float(v))]
     if not vals:
@@ -956,12 +1012,17 @@ def interval(values: Sequence[float | None]) -> dict[str, float | None]:
         return {"mean": mean, "ci_low": None, "ci_high": None}
     sd = math.sqrt(math.fsum((v - mean) ** 2 for v in vals) / (n - 1))
     half = t975(n - 1) * sd / math.sqrt(n)
-    return {"mean": mean, "ci_low": mean - half, "ci_high": mean + half}
+    lower, upper = _support_arrays([support])
+    low, high = _within(np.array([mean]), np.array([half]), lower, upper)
+    return {"mean": mean, "ci_low": float(low[0]), "ci_high": float(high[0])}
 
 
-def _intervals(x: np.ndarray) -> list[dict[str, float | None]]:
-    """``interval`` of each column of ``x`` (episodes x quantities, NaN: no value), vectorised:
-    the same t-interval, summed by numpy instead of ``math.fsum`` (equal to ~1e-15)."""
+def _intervals(
+    x: np.ndarray, supports: Sequence[Support] | None = None
+) -> list[dict[str, float | None]]:
+    """``interval`` of each column of ``x`` (episodes x quantities, NaN: no value) with the
+    column's support (``supports``, one per column; None: all unbounded), vectorised: the
+    same t-interval, summed by numpy instead of ``math.fsum`` (equal to ~1e-15)."""
     ok = np.isfinite(x)
     n = ok.sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -970,26 +1031,31 @@ def _intervals(x: np.ndarray) -> list[dict[str, float | None]]:
         sd = np.sqrt((dev * dev).sum(axis=0) / (n - 1))
     tq = np.array([t975(int(k) - 1) if k >= 2 else np.nan for k in n.tolist()])
     half = tq * sd / np.sqrt(np.maximum(n, 1))
+    lower, upper = _support_arrays(supports or [(None, None)] * x.shape[1])
+    with np.errstate(invalid="ignore"):
+        low, high = _within(mean, half, lower, upper)
     out: list[dict[str, float | None]] = []
-    for k, m, h in zip(n.tolist(), mean.tolist(), half.tolist(), strict=True):
+    for k, m, lo, hi in zip(n.tolist(), mean.tolist(), low.tolist(), high.tolist(), strict=True):
         if k == 0:
             out.append({"mean": None, "ci_low": None, "ci_high": None})
         elif k < 2:
             out.append({"mean": m, "ci_low": None, "ci_high": None})
         else:
-            out.append({"mean": m, "ci_low": m - h, "ci_high": m + h})
+            out.append({"mean": m, "ci_low": lo, "ci_high": hi})
     return out
 
 
 _PAIR_COLUMNS = tuple(
     (m.name, d) for m in METRICS for d in ((None, *DIRECTIONS) if m.per_direction else (None,))
 )
+_PAIR_SUPPORTS = tuple(_BY_NAME[name].support for name, _ in _PAIR_COLUMNS)
 
 
 def pair_outcomes(
     episodes: Sequence[EpisodeOutcomes | Mapping[str, Any]],
 ) -> dict[str, dict[str, Any]]:
-    """Per metric, the mean and 95% t-interval across one pair's episodes.
+    """Per metric, the mean and 95% t-interval across one pair's episodes, within the
+    metric's support (``Metric.support``: a range of motion's interval never goes below 0).
 
     Answers ``{name: {"mean", "ci_low", "ci_high", "flexion"?: {...}, "extension"?: {...}}}``
     (``flexion`` / ``extension`` for metrics reported per direction); see ``interval``
@@ -1006,7 +1072,7 @@ def pair_outcomes(
         [[r["metrics" if d is None else d].get(name) for name, d in _PAIR_COLUMNS] for r in rows],
         dtype=float,
     ).reshape(len(rows), len(_PAIR_COLUMNS))
-    ivs = iter(_intervals(x))
+    ivs = iter(_intervals(x, _PAIR_SUPPORTS))
     out: dict[str, dict[str, Any]] = {}
     for name, d in _PAIR_COLUMNS:
         iv = next(ivs)

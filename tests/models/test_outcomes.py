@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from scipy import stats
 
 from models import outcomes as oc
@@ -305,10 +307,13 @@ def test_registry_shape():
     reg = metric_registry()
     assert [r["name"] for r in reg] == list(METRIC_NAMES)
     assert len(set(METRIC_NAMES)) == len(METRIC_NAMES)
-    for r in reg:
-        assert set(r) == {"name", "unit", "direction", "definition", "reference"}
+    for r, m in zip(reg, METRICS, strict=True):
+        assert set(r) == {"name", "unit", "direction", "definition", "reference", "support"}
         assert r["direction"] in ("higher", "lower")
         assert r["definition"] and r["reference"] and r["unit"]
+        assert r["support"] == {"lower": m.support[0], "upper": m.support[1]}
+        lo, hi = m.support
+        assert lo is None or hi is None or lo < hi, m.name
     need = {
         "rom_deg",
         "movements_per_min",
@@ -339,6 +344,145 @@ def test_interval_is_a_t_interval():
     assert interval([]) == {"mean": None, "ci_low": None, "ci_high": None}
 
 
+SUPPORT = {m.name: m.support for m in METRICS}
+
+
+def _stored(metrics: dict[str, float], per_direction: dict[str, float] | None = None) -> dict:
+    """An episode's outcomes in the stored form, only the given metrics known."""
+    d = per_direction or {}
+    return {"metrics": dict(metrics), "flexion": dict(d), "extension": dict(d)}
+
+
+def test_supports_follow_the_definitions():
+    assert SUPPORT["rom_deg"] == (oc.BRIEF_DEG, oc.MAX_SPAN_DEG)  # completed movements only
+    assert SUPPORT["range_deg"] == (0.0, oc.MAX_SPAN_DEG)
+    for name in ("excursion_per_min", "path_per_min", "movements_per_min", "unintended_motion"):
+        assert SUPPORT[name] == (0.0, None), name
+    assert SUPPORT["onset_latency_s"] == (0.0, None)  # the code clips latency at 0
+    assert SUPPORT["effort_mean"] == (0.0, 200.0)  # biceps + triceps
+    assert SUPPORT["effort_to_move"] == SUPPORT["cocontraction"] == (0.0, 100.0)
+    assert SUPPORT["effort_without_motion"] == SUPPORT["fighting_share"] == (0.0, 1.0)
+    assert SUPPORT["sparc"] == (None, 0.0)
+    assert SUPPORT["speed_peaks"] == (1.0, None)
+
+
+def test_max_span_is_the_angle_range_uploads_accept():
+    from backend.ingest.segment import ANGLE_RANGE, ANGLE_SLACK, EFFORT_RANGE
+
+    assert (ANGLE_RANGE[1] + ANGLE_SLACK) - (ANGLE_RANGE[0] - ANGLE_SLACK) == oc.MAX_SPAN_DEG
+    assert (0.0, oc.MAX_EFFORT) == EFFORT_RANGE
+
+
+def test_simulated_metrics_lie_in_their_supports():
+    eps = simulate_episodes(
+        "vertical", [(15, 15), (30, 45), (60, 60)], episodes_per_pair=3, seed=9, duration_s=20
+    )
+    outs = [episode_outcomes(e.time_s, e.angle_deg, e.biceps_effort, e.triceps_effort) for e in eps]
+    seen = 0
+    for o in outs:
+        for part in (o.metrics, o.flexion, o.extension):
+            for name, v in part.items():
+                if v is None:
+                    continue
+                lo, hi = SUPPORT[name]
+                assert (lo is None or v >= lo) and (hi is None or v <= hi), (name, v)
+                seen += 1
+    assert seen > 200
+
+
+def test_two_spread_episodes_of_a_non_negative_metric_keep_ci_low_non_negative():
+    eps = [_stored({"range_deg": 4.0, "path_per_min": 3.0}, {"rom_deg": 6.0})]
+    eps.append(_stored({"range_deg": 120.0, "path_per_min": 900.0}, {"rom_deg": 110.0}))
+    agg = pair_outcomes(eps)
+    for name, values, d in (
+        ("range_deg", [4.0, 120.0], None),
+        ("path_per_min", [3.0, 900.0], None),
+        ("rom_deg", [6.0, 110.0], "flexion"),
+    ):
+        iv = agg[name] if d is None else agg[name][d]
+        plain = interval(values)  # the bare t-interval, t = 12.7: below zero
+        assert plain["ci_low"] < 0, name
+        lo, hi = SUPPORT[name]
+        assert iv["ci_low"] == max(plain["ci_low"], lo) >= 0, name
+        assert iv["ci_high"] == (plain["ci_high"] if hi is None else min(plain["ci_high"], hi))
+        assert iv["mean"] == pytest.approx(np.mean(values), rel=1e-12), name
+    assert agg["range_deg"]["ci_high"] == oc.MAX_SPAN_DEG
+    assert agg["path_per_min"]["ci_high"] > 900.0  # unbounded above: untouched
+
+
+def test_a_share_stays_within_zero_and_one():
+    agg = pair_outcomes(
+        [
+            _stored(
+                {"effort_without_motion": 0.02, "fighting_share": 0.9},
+                {"effort_without_motion": 0.0},
+            ),
+            _stored(
+                {"effort_without_motion": 0.95, "fighting_share": 0.05},
+                {"effort_without_motion": 0.7},
+            ),
+        ]
+    )
+    for iv in (
+        agg["effort_without_motion"],
+        agg["fighting_share"],
+        agg["effort_without_motion"]["extension"],
+    ):
+        assert iv["ci_low"] == 0.0 and iv["ci_high"] == 1.0, iv
+    assert agg["effort_without_motion"]["mean"] == pytest.approx(0.485)
+    assert agg["fighting_share"]["mean"] == pytest.approx(0.475)
+    assert interval([0.02, 0.95])["ci_high"] > 1.0  # what the bare t-interval says
+
+
+def test_a_side_without_a_bound_is_unchanged():
+    # SPARC is bounded above by 0, not below: the low end is the t-interval's
+    values = [-1.6, -9.0]
+    iv = pair_outcomes([_stored({}, {"sparc": v}) for v in values])["sparc"]["flexion"]
+    plain = interval(values)
+    assert iv["ci_low"] == plain["ci_low"] < -30.0
+    assert iv["ci_high"] == 0.0 < plain["ci_high"]
+    assert iv["mean"] == plain["mean"]
+    # an interval inside the support, and one without any support (scores), are the t-interval
+    close = [40.0, 42.0, 41.0]
+    inside = pair_outcomes([_stored({"range_deg": v}) for v in close])["range_deg"]
+    assert inside == pytest.approx(interval(close))
+    assert interval([-3.0, 5.0]) == interval([-3.0, 5.0], (None, None))
+    assert interval([-3.0, 5.0])["ci_low"] < -40.0
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    values=st.lists(
+        st.floats(min_value=-200.0, max_value=400.0, allow_nan=False), min_size=1, max_size=6
+    ),
+    support=st.tuples(
+        st.one_of(st.none(), st.sampled_from([0.0, 1.0, 5.0])),
+        st.one_of(st.none(), st.sampled_from([1.0, 135.0, 145.0, 200.0])),
+    ).filter(lambda s: s[0] is None or s[1] is None or s[0] < s[1]),
+)
+def test_the_mean_is_never_changed_and_stays_inside(values, support):
+    plain = interval(values)
+    iv = interval(values, support)
+    x = np.array(values, dtype=float)[:, None]
+    (vec,) = oc._intervals(x, [support])
+    assert iv["mean"] == plain["mean"]
+    assert vec["mean"] == pytest.approx(plain["mean"], rel=1e-9, abs=1e-9)
+    if len(values) < 2:
+        assert iv["ci_low"] is iv["ci_high"] is vec["ci_low"] is None
+        return
+    lo, hi = support
+    m = iv["mean"]
+    # inside the bare t-interval, holding the mean
+    assert plain["ci_low"] <= iv["ci_low"] <= m <= iv["ci_high"] <= plain["ci_high"]
+    # inside the support whenever the mean is (it is when the values are)
+    if lo is not None and m >= lo:
+        assert iv["ci_low"] >= lo
+    if hi is not None and m <= hi:
+        assert iv["ci_high"] <= hi
+    assert vec["ci_low"] == pytest.approx(iv["ci_low"], rel=1e-9, abs=1e-9)
+    assert vec["ci_high"] == pytest.approx(iv["ci_high"], rel=1e-9, abs=1e-9)
+
+
 def test_pair_outcomes_per_direction_and_stored_form():
     eps = simulate_episodes("vertical", [(25, 25)], episodes_per_pair=3, seed=4, duration_s=20)
     outs = [episode_outcomes(e.time_s, e.angle_deg, e.biceps_effort, e.triceps_effort) for e in eps]
@@ -355,9 +499,11 @@ def test_pair_outcomes_per_direction_and_stored_form():
     assert pair_outcomes([o.as_dict() for o in outs]) == agg
     # the vectorised intervals are ``interval``'s, for every metric and direction
     for m in METRICS:
-        want = {None: interval([o.metrics[m.name] for o in outs])}
+        want = {None: interval([o.metrics[m.name] for o in outs], m.support)}
         if m.per_direction:
-            want |= {d: interval([getattr(o, d)[m.name] for o in outs]) for d in oc.DIRECTIONS}
+            want |= {
+                d: interval([getattr(o, d)[m.name] for o in outs], m.support) for d in oc.DIRECTIONS
+            }
         for d, iv in want.items():
             got = agg[m.name] if d is None else agg[m.name][d]
             for k, v in iv.items():
