@@ -447,6 +447,27 @@ class AppliedOut(BaseModel):
     created_at: dt.datetime
 
 
+class MetricSupport(BaseModel):
+    """The values a metric can take; its intervals never leave them."""
+
+    lower: float | None = Field(description="lowest value (null: unbounded below)")
+    upper: float | None = Field(description="highest value (null: unbounded above)")
+
+
+class MetricInfo(BaseModel):
+    name: str
+    unit: str
+    direction: Literal["higher", "lower"]
+    definition: str
+    reference: str
+    support: MetricSupport = Field(
+        description=(
+            "the metric's support: each pair's 95% interval is the t-interval intersected "
+            "with it (a range of motion is never negative, a share stays within 0..1)"
+        )
+    )
+
+
 class ObjectiveIn(BaseModel):
     """``PUT .../objective``: a preset, or custom weights (which win), and threshold bounds."""
 
@@ -478,7 +499,7 @@ class ObjectiveOut(BaseModel):
     updated_at: dt.datetime | None
     updated_by: str | None
     presets: dict[str, dict[str, float]]
-    metrics: list[dict[str, str]]
+    metrics: list[MetricInfo]
 
 
 # --- proposals: what to record next ---------------------------------------------------------
@@ -563,14 +584,6 @@ class ProposalsOut(BaseModel):
 
 
 # --- outcomes and ratings ------------------------------------------------------------------
-
-
-class MetricInfo(BaseModel):
-    name: str
-    unit: str
-    direction: Literal["higher", "lower"]
-    definition: str
-    reference: str
 
 
 class MetricInterval(Interval):
