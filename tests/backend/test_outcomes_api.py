@@ -73,6 +73,9 @@ def test_outcomes_answer_per_pair_with_t_intervals(client, patient, uploaded):
     assert body["task"] == "vertical"
     assert [m["name"] for m in body["metrics"]] == list(om.METRIC_NAMES)
     assert {m["direction"] for m in body["metrics"]} == {"higher", "lower"}
+    supports = {m["name"]: m["support"] for m in body["metrics"]}
+    assert supports == {m.name: {"lower": m.support[0], "upper": m.support[1]} for m in om.METRICS}
+    assert supports["rom_deg"]["lower"] == om.BRIEF_DEG and supports["sparc"]["lower"] is None
     pairs = {(p["biceps_threshold"], p["triceps_threshold"]): p for p in body["pairs"]}
     assert sorted(pairs) == PAIRS
     p = pairs[(20.0, 40.0)]
@@ -82,8 +85,18 @@ def test_outcomes_answer_per_pair_with_t_intervals(client, patient, uploaded):
     rom = p["metrics"]["rom_deg"]
     assert rom["mean"] == pytest.approx(np.mean(vals))
     half = om.t975(2) * np.std(vals, ddof=1) / math.sqrt(3)
-    assert rom["ci_low"] == pytest.approx(np.mean(vals) - half)
-    assert rom["ci_high"] == pytest.approx(np.mean(vals) + half)
+    # the t-interval within the metric's support
+    assert rom["ci_low"] == pytest.approx(max(np.mean(vals) - half, om.BRIEF_DEG))
+    assert rom["ci_high"] == pytest.approx(min(np.mean(vals) + half, om.MAX_SPAN_DEG))
+    # every interval of every pair lies in its metric's support and holds its mean
+    for q in body["pairs"]:
+        for name, iv in q["metrics"].items():
+            lo, hi = supports[name]["lower"], supports[name]["upper"]
+            for x in [iv] + [iv[d] for d in om.DIRECTIONS if d in iv]:
+                if x["ci_low"] is None:
+                    continue
+                assert x["ci_low"] <= x["mean"] <= x["ci_high"], (name, x)
+                assert (lo is None or x["ci_low"] >= lo) and (hi is None or x["ci_high"] <= hi)
     flex = [e["outcomes"]["flexion"]["rom_deg"] for e in mine]
     assert rom["flexion"]["mean"] == pytest.approx(np.mean(flex))
     assert "flexion" not in p["metrics"]["range_deg"]  # a whole-episode metric

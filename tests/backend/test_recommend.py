@@ -129,6 +129,9 @@ def test_objective_round_trip_and_it_shapes_the_recommendation(client, patient, 
         "largest_range",
     }
     assert "unintended_motion" in {m["name"] for m in default["metrics"]}
+    support = {m["name"]: m["support"] for m in default["metrics"]}
+    assert support["range_deg"] == {"lower": 0.0, "upper": 145.0}
+    assert support["sparc"] == {"lower": None, "upper": 0.0}
     bounds = {"biceps": [20, 40], "triceps": [20, 40]}
     r = client.put(
         url,
