@@ -14,11 +14,18 @@ from typing import Any, Literal
 import numpy as np
 from scipy import stats
 
-from models.episode import Episode
-from models.outcomes import episode_outcomes
+from models.episode import ANGLE_ACCEPTED, EFFORT_RANGE, Episode
+from models.outcomes import episode_outcomes, within_support
 from models.rewards import DEFAULT_C, paper_reward
 
 SIGNALS = (("angle", "angle_deg"), ("biceps", "biceps_effort"), ("triceps", "triceps_effort"))
+#: The values each signal can take (what an upload accepts, ``models.episode``): a band is
+#: its t-interval intersected with them, as the outcome metrics' intervals are.
+SIGNAL_SUPPORT = {
+    "angle": ANGLE_ACCEPTED,
+    "biceps": EFFORT_RANGE,
+    "triceps": EFFORT_RANGE,
+}
 NORMALIZED_POINTS = 101
 #: Angular speed above which the arm counts as moving (deg/s); below it, sensor jitter.
 MOVING_DEG_S = 5.0
@@ -63,8 +70,12 @@ def t975(n: np.ndarray) -> np.ndarray:
     return table[inverse]
 
 
-def band(matrix: np.ndarray) -> dict[str, np.ndarray]:
-    """Mean and 95% t-interval per column; lo/hi NaN where fewer than 2 rows cover it."""
+def band(
+    matrix: np.ndarray, support: tuple[float, float] = (-np.inf, np.inf)
+) -> dict[str, np.ndarray]:
+    """Mean and 95% t-interval per column, within ``support`` (two episodes far apart give
+    t = 12.7: no angle band below the device's range); lo/hi NaN where fewer than 2 rows
+    cover it."""
     n = np.sum(~np.isnan(matrix), axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
         total = np.nansum(matrix, axis=0)
@@ -73,7 +84,8 @@ def band(matrix: np.ndarray) -> dict[str, np.ndarray]:
         sd = np.sqrt(np.sum(dev * dev, axis=0) / np.maximum(n - 1, 1))
         half = t975(n) * sd / np.sqrt(np.maximum(n, 1))
     half = np.where(n >= 2, half, np.nan)
-    return {"mean": mean, "lo": mean - half, "hi": mean + half, "n": n}
+    lo, hi = within_support(mean, half, np.asarray(support[0]), np.asarray(support[1]))
+    return {"mean": mean, "lo": lo, "hi": hi, "n": n}
 
 
 def downsample(
@@ -134,7 +146,7 @@ def traces(
                 m = np.vstack([_resample(e, field) for e in group])
             else:
                 m = _pad([getattr(e, field) for e in group])
-            bands[name] = band(m)
+            bands[name] = band(m, SIGNAL_SUPPORT[name])
         width = bands["angle"]["n"].shape[0]
         step = np.linspace(0, 100, NORMALIZED_POINTS) if align == "normalized" else np.arange(width)
         if points is not None:

@@ -15,6 +15,13 @@ from dataclasses import InitVar, dataclass, field
 
 import numpy as np
 
+#: Device units: effort 0-100 per muscle, the elbow's angle 0-135 degrees; an upload
+#: accepts angles up to ``ANGLE_SLACK`` outside that (sensor offset), ``ANGLE_ACCEPTED``.
+EFFORT_RANGE = (0.0, 100.0)
+ANGLE_RANGE = (0.0, 135.0)
+ANGLE_SLACK = 5.0
+ANGLE_ACCEPTED = (ANGLE_RANGE[0] - ANGLE_SLACK, ANGLE_RANGE[1] + ANGLE_SLACK)
+
 #: The per-sample arrays every episode has, in storage order.
 ARRAYS = ("time_s", "angle_deg", "biceps_effort", "triceps_effort")
 

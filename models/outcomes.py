@@ -69,6 +69,8 @@ from typing import Any
 
 import numpy as np
 
+from models.episode import ANGLE_ACCEPTED, EFFORT_RANGE
+
 #: Bump on any change of a definition or constant below: stored outcomes are recomputed.
 OUTCOMES_VERSION = 1
 
@@ -102,10 +104,10 @@ DIRECTIONS = ("flexion", "extension")
 _EFFORT_LEVELS = 101
 
 #: The widest angle span a log can hold: the device's 0..135 deg plus the 5 deg of slack
-#: either side that uploads accept (``backend.ingest.segment.ANGLE_RANGE``, ``ANGLE_SLACK``).
-MAX_SPAN_DEG = 145.0
-#: One muscle's effort in device units (``backend.ingest.segment.EFFORT_RANGE``).
-MAX_EFFORT = 100.0
+#: either side that uploads accept (``models.episode.ANGLE_ACCEPTED``).
+MAX_SPAN_DEG = ANGLE_ACCEPTED[1] - ANGLE_ACCEPTED[0]
+#: One muscle's effort in device units (``models.episode.EFFORT_RANGE``).
+MAX_EFFORT = EFFORT_RANGE[1]
 
 #: A metric's support: (lowest, highest) value it can take, None on an unbounded side.
 Support = tuple[float | None, float | None]
@@ -969,7 +971,7 @@ def t975(df: int) -> float:
     return z + g1 / df + g2 / df**2 + g3 / df**3 + g4 / df**4
 
 
-def _within(
+def within_support(
     mean: np.ndarray, half: np.ndarray, lower: np.ndarray, upper: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(ci_low, ci_high)``: the t-interval ``mean +- half`` intersected with the support
@@ -1000,7 +1002,7 @@ def interval(
     The interval is the 95% Student t-interval for the mean across episodes,
     ``mean +- t_{0.975, n-1} * sd / sqrt(n)`` (``sd`` with ``n - 1``), intersected with
     ``support`` (``(lower, upper)``, None: unbounded; a metric's ``Metric.support``), see
-    ``_within``; ``ci_low`` and ``ci_high`` are None with fewer than two values,
+    ``within_support``; ``ci_low`` and ``ci_high`` are None with fewer than two values,
     everything None with none.  The mean is the plain mean whatever the support.
     """
     vals = [float(v) for v in values if v is not None and math.isfinite(float(v))]
@@ -1013,7 +1015,7 @@ def interval(
     sd = math.sqrt(math.fsum((v - mean) ** 2 for v in vals) / (n - 1))
     half = t975(n - 1) * sd / math.sqrt(n)
     lower, upper = _support_arrays([support])
-    low, high = _within(np.array([mean]), np.array([half]), lower, upper)
+    low, high = within_support(np.array([mean]), np.array([half]), lower, upper)
     return {"mean": mean, "ci_low": float(low[0]), "ci_high": float(high[0])}
 
 
@@ -1033,7 +1035,7 @@ def _intervals(
     half = tq * sd / np.sqrt(np.maximum(n, 1))
     lower, upper = _support_arrays(supports or [(None, None)] * x.shape[1])
     with np.errstate(invalid="ignore"):
-        low, high = _within(mean, half, lower, upper)
+        low, high = within_support(mean, half, lower, upper)
     out: list[dict[str, float | None]] = []
     for k, m, lo, hi in zip(n.tolist(), mean.tolist(), low.tolist(), high.tolist(), strict=True):
         if k == 0:

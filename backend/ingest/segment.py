@@ -9,11 +9,8 @@ import numpy as np
 from backend.ingest.columns import Table
 from backend.ingest.problems import Problems
 from backend.ingest.types import UploadMeta
-from models.episode import Episode
+from models.episode import ANGLE_RANGE, ANGLE_SLACK, EFFORT_RANGE, Episode
 
-EFFORT_RANGE = (0.0, 100.0)
-ANGLE_RANGE = (0.0, 135.0)
-ANGLE_SLACK = 5.0
 THRESHOLD_RANGE = (0.0, 100.0)
 GAIN_RANGE = (0.2, 20.0)
 MAX_GAP_S = 1.0  # a longer gap between samples starts a new episode

@@ -18,6 +18,7 @@ from reportlab.lib import colors
 from reportlab.pdfbase.pdfmetrics import stringWidth
 
 from backend.report.collect import MetricInfo, PairEvidence, TaskReport, Trace
+from models.episode import ANGLE_ACCEPTED
 
 FONT = "Helvetica"
 BOLD = "Helvetica-Bold"
@@ -44,7 +45,7 @@ VIRIDIS = (
     "#fde725",
 )
 #: The elbow's range on the device (deg) with a little margin: the traces' axis stays inside it.
-ANGLE_RANGE = (-5.0, 140.0)
+ANGLE_RANGE = ANGLE_ACCEPTED  # the angles an upload accepts
 _VIRIDIS_RGB = np.array([[int(h[i : i + 2], 16) for i in (1, 3, 5)] for h in VIRIDIS]) / 255.0
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from backend.analysis import band, downsample, episode_metrics, summary, traces
+from backend.analysis import SIGNAL_SUPPORT, band, downsample, episode_metrics, summary, traces
 from models.episode import Episode
 from models.rewards import paper_reward
 
@@ -45,10 +45,30 @@ def test_band_is_the_t_interval_and_null_below_two_episodes():
                 lo, hi = stats.t.interval(
                     0.95, len(vals) - 1, loc=vals.mean(), scale=stats.sem(vals)
                 )
-                assert got["lo"][step] == pytest.approx(lo, abs=1e-9)
-                assert got["hi"][step] == pytest.approx(hi, abs=1e-9)
+                low, high = SIGNAL_SUPPORT[name]  # the t-interval within the signal's range
+                assert got["lo"][step] == pytest.approx(max(lo, low), abs=1e-9)
+                assert got["hi"][step] == pytest.approx(min(hi, high), abs=1e-9)
             else:
                 assert np.isnan(got["lo"][step]) and np.isnan(got["hi"][step])
+
+
+def test_two_episodes_far_apart_give_a_band_inside_the_devices_range():
+    # t = 12.7 with two episodes: the bare interval of angles 2 and 130 is about -750..880 deg
+    a, b = _ep(0, 20), _ep(1, 20)
+    a.angle_deg[:] = 2.0
+    b.angle_deg[:] = 130.0
+    a.biceps_effort[:] = 0.0
+    b.biceps_effort[:] = 90.0
+    [pair] = traces([a, b], "step", decimals=12)
+    assert np.all(pair["angle"]["lo"] == -5.0) and np.all(pair["angle"]["hi"] == 140.0)
+    assert np.all(pair["biceps"]["lo"] == 0.0) and np.all(pair["biceps"]["hi"] == 100.0)
+    assert np.all(pair["angle"]["mean"] == 66.0) and np.all(pair["biceps"]["mean"] == 45.0)
+    # close episodes keep their own, narrower interval
+    b.angle_deg[:] = 4.0
+    [pair] = traces([a, b], "step", decimals=12)
+    half = stats.t.ppf(0.975, 1) * 1.0  # sd sqrt(2), sem 1
+    assert pair["angle"]["lo"][0] == pytest.approx(max(3.0 - half, -5.0))
+    assert pair["angle"]["hi"][0] == pytest.approx(3.0 + half)
 
 
 def test_normalized_alignment_has_101_points_per_episode_duration():
