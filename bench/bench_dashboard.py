@@ -5,7 +5,7 @@
 Starts ``exotune serve --demo`` on a free loopback port and measures, from navigation
 to ``/#/patients/1/task/vertical?pairs=...`` until the heatmap and the selected pairs'
 traces are drawn (the plot divs' ``data-state="drawn"``, set after ``Plotly.react``
-resolved):
+resolved, or after charts.js drew the heatmap's SVG):
 
 - cold: a fresh browser profile (empty HTTP cache, no compiled-code cache) per run;
 - warm: the same profile, third visit (HTTP cache and V8's code cache warm: Chromium

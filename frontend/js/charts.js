@@ -72,93 +72,191 @@ export function purge(el) {
 }
 
 // --- heatmap over the threshold grid ----------------------------------------------------------
+//
+// Drawn as SVG by this module, not by Plotly: 49 rectangles with their values, a colour bar and
+// the marks need none of Plotly's machinery, and the heatmap then appears as soon as its data
+// arrives instead of after the library is fetched, run and its heatmap code compiled, about
+// 0.3 s of a cold first view (docs/adr/0013). The same viridis table as the report's figures.
+
+const SVG_NS = "http://www.w3.org/2000/svg";
+const VIRIDIS = ["#440154", "#472d7b", "#3b528b", "#2c728e", "#21918c", "#28ae80", "#5ec962", "#addc30", "#fde725"];
+const VIRIDIS_RGB = VIRIDIS.map((c) => [1, 3, 5].map((i) => parseInt(c.slice(i, i + 2), 16)));
+const HEAT = { l: 70, r: 96, t: 10, b: 56, gap: 2, bar: 14, empty: "#e9ecef" };
+
+/** The viridis colour at u in [0, 1], as [r, g, b] 0..255 (interpolated between the table's points). */
+export function viridis(u) {
+  const x = Math.min(Math.max(Number.isFinite(u) ? u : 0, 0), 1) * (VIRIDIS.length - 1);
+  const i = Math.min(Math.floor(x), VIRIDIS.length - 2);
+  return VIRIDIS_RGB[i].map((c, k) => Math.round(c + (x - i) * (VIRIDIS_RGB[i + 1][k] - c)));
+}
+
+function svgEl(tag, attrs = {}, text) {
+  const el = document.createElementNS(SVG_NS, tag);
+  for (const [k, v] of Object.entries(attrs)) if (v !== null && v !== undefined) el.setAttribute(k, String(v));
+  if (text !== undefined) el.textContent = String(text);
+  return el;
+}
+
+/** Ticks between lo and hi at a step of 1, 2 or 5 x 10^k, never finer than `digits` can write. */
+function niceTicks(lo, hi, count, digits) {
+  if (!(hi > lo)) return [lo];
+  const raw = Math.max((hi - lo) / Math.max(1, count), 10 ** -digits);
+  const p = 10 ** Math.floor(Math.log10(raw));
+  const step = [1, 2, 5, 10].map((m) => m * p).find((m) => m >= raw);
+  const out = [];
+  for (let v = Math.ceil(lo / step) * step; v <= hi + step * 1e-9; v += step) out.push(Number(v.toPrecision(12)));
+  return out;
+}
+
+function star(cx, cy, r) {
+  const pts = [];
+  for (let k = 0; k < 10; k++) {
+    const a = -Math.PI / 2 + (k * Math.PI) / 5, rr = k % 2 ? r * 0.45 : r;
+    pts.push(`${(cx + rr * Math.cos(a)).toFixed(1)},${(cy + rr * Math.sin(a)).toFixed(1)}`);
+  }
+  return pts.join(" ");
+}
 
 /**
- * Draw `metric` of the pairs over the biceps x triceps grid.
- * opts: {label, scale (multiply values), digits, better: "higher" | "lower" | null (which end
- * is better: it is always drawn bright, said in the colour bar), interval(pair) -> [lo, hi] |
- * null (shown on hover), selected: Set of "b-t", marks: [{b, t, label}], onToggle(b, t)}.
+ * Draw `metric` of the pairs over the biceps x triceps grid (biceps up the side, lowest at the
+ * bottom; triceps along the bottom), a cell's value written in it, its interval and episodes on
+ * hover. opts: {label, scale (multiply values), digits, better: "higher" | "lower" | null (which
+ * end is better: always drawn bright, said in the colour bar), value(pair), interval(pair) ->
+ * [lo, hi] | null, selected: Set of "b-t", marks: [{b, t, label}], onToggle(b, t)}.
+ * Each cell is a `rect[data-testid=heat-cell]` with data-b, data-t and data-value.
  */
 export async function heatmap(el, pairs, opts) {
-  const Plotly = await loadPlotly();
   const bs = [...new Set(pairs.map((p) => p.biceps_threshold))].sort((a, b) => a - b);
   const ts = [...new Set(pairs.map((p) => p.triceps_threshold))].sort((a, b) => a - b);
   const byKey = new Map(pairs.map((p) => [`${p.biceps_threshold}-${p.triceps_threshold}`, p]));
   const scale = opts.scale ?? 1;
-  const value = typeof opts.value === "function" ? opts.value : (p) => p?.[opts.metric];
-  const z = bs.map((b) => ts.map((t) => {
-    const v = value(byKey.get(`${b}-${t}`));
-    return v === null || v === undefined ? null : v * scale;
-  }));
   const digits = opts.digits ?? 1;
-  const num = (v) => (v === null || v === undefined || !Number.isFinite(v) ? "–" : (v * scale).toFixed(digits));
-  // customdata per cell: [episodes, "95% CI lo – hi" or "no interval (one episode)"]
-  const custom = bs.map((b) => ts.map((t) => {
-    const p = byKey.get(`${b}-${t}`);
-    const iv = p && opts.interval ? opts.interval(p) : null;
-    const ci = iv && iv[0] !== null && iv[1] !== null ? `95% CI ${num(iv[0])} – ${num(iv[1])}` : "no interval (fewer than two episodes)";
-    return [p?.episodes ?? 0, opts.interval ? ci : ""];
-  }));
-  const x = ts.map(String);
-  const y = bs.map(String);
-  // Viridis runs dark (low) to bright (high): reversed when lower is better, so the better
-  // end is always bright.
+  const value = typeof opts.value === "function" ? opts.value : (p) => p?.[opts.metric];
+  const scaled = (v) => (v === null || v === undefined || !Number.isFinite(v) ? null : v * scale);
+  const num = (v) => (v === null ? "–" : v.toFixed(digits));
+  const finite = pairs.map((p) => scaled(value(p))).filter((v) => v !== null);
+  const zMin = finite.length ? Math.min(...finite) : 0, zMax = finite.length ? Math.max(...finite) : 1;
   const better = opts.better === "lower" || opts.better === "higher" ? opts.better : null;
-  const barTitle = better ? `${opts.label}<br>bright = better (${better === "lower" ? "lower" : "higher"})` : opts.label;
-  const data = [{
-    type: "heatmap",
-    name: opts.label,
-    x, y, z,
-    customdata: custom,
-    colorscale: "Viridis",
-    reversescale: better === "lower",
-    xgap: 2,
-    ygap: 2,
-    hoverongaps: false,
-    texttemplate: `%{z:.${digits}f}`,
-    textfont: { size: bs.length > 9 ? 9 : 12 },
-    hovertemplate: `biceps %{y} / triceps %{x}<br>${opts.label}: %{z:.${digits}f}<br>%{customdata[1]}<br>%{customdata[0]} episodes<extra></extra>`,
-    colorbar: { title: { text: barTitle, side: "right" }, thickness: 14, outlinewidth: 0 },
-  }];
+  // Viridis runs dark (low) to bright (high): reversed when lower is better.
+  const colourOf = (v) => {
+    const u = zMax > zMin ? (v - zMin) / (zMax - zMin) : 0.5;
+    return viridis(better === "lower" ? 1 - u : u);
+  };
+
+  const width = Math.max(360, el.clientWidth || 760);
+  const height = Math.max(300, Math.min(460, bs.length * 52 + 80));
+  const g = HEAT;
+  const plotW = width - g.l - g.r, plotH = height - g.t - g.b;
+  const cw = plotW / Math.max(ts.length, 1), ch = plotH / Math.max(bs.length, 1);
+  const cx = (i) => g.l + (i + 0.5) * cw, cy = (j) => g.t + plotH - (j + 0.5) * ch; // j = 0: lowest biceps
+  const fontPx = bs.length > 9 ? 9 : 12;
+
+  const svg = svgEl("svg", { viewBox: `0 0 ${width} ${height}`, width: "100%", class: "heat", "font-size": 13 });
+  svg.append(svgEl("rect", { x: g.l, y: g.t, width: plotW, height: plotH, fill: g.empty }));
+  const cells = svgEl("g", { class: "heat-cells" });
+  bs.forEach((b, j) => ts.forEach((t, i) => {
+    const p = byKey.get(`${b}-${t}`);
+    if (!p) return;
+    const v = scaled(value(p));
+    const x = cx(i) - cw / 2 + g.gap / 2, y = cy(j) - ch / 2 + g.gap / 2;
+    const rgb = v === null ? null : colourOf(v);
+    cells.append(svgEl("rect", {
+      x: x.toFixed(1), y: y.toFixed(1), width: (cw - g.gap).toFixed(1), height: (ch - g.gap).toFixed(1),
+      fill: rgb ? `rgb(${rgb.join(",")})` : g.empty, "data-testid": "heat-cell",
+      "data-b": b, "data-t": t, "data-value": v === null ? "" : v,
+    }));
+    if (v !== null) {
+      // dark text on the bright end, white on the dark end (relative luminance)
+      const lum = (0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]) / 255;
+      cells.append(svgEl("text", { x: cx(i).toFixed(1), y: (cy(j) + fontPx * 0.35).toFixed(1), "text-anchor": "middle",
+        "font-size": fontPx, fill: lum > 0.5 ? "#1b1f24" : "#ffffff", "pointer-events": "none" }, num(v)));
+    }
+  }));
+  svg.append(cells);
+
   // Selected cells: a white frame with a black one inside, visible on every colour.
-  const shapes = [];
-  for (const p of pairs) {
-    if (!opts.selected.has(`${p.biceps_threshold}-${p.triceps_threshold}`)) continue;
-    const i = ts.indexOf(p.triceps_threshold), j = bs.indexOf(p.biceps_threshold);
-    for (const [color, width, pad] of [["#ffffff", 5, 0.42], ["#000000", 2, 0.42]]) {
-      shapes.push({ type: "rect", xref: "x", yref: "y", x0: i - pad, x1: i + pad, y0: j - pad, y1: j + pad,
-        line: { color, width }, fillcolor: "rgba(0,0,0,0)", layer: "above" });
+  for (const key of opts.selected) {
+    const [b, t] = key.split("-").map(Number);
+    const i = ts.indexOf(t), j = bs.indexOf(b);
+    if (i < 0 || j < 0) continue;
+    for (const [stroke, sw] of [["#ffffff", 5], ["#000000", 2]]) {
+      svg.append(svgEl("rect", { x: (cx(i) - cw * 0.42).toFixed(1), y: (cy(j) - ch * 0.42).toFixed(1),
+        width: (cw * 0.84).toFixed(1), height: (ch * 0.84).toFixed(1), fill: "none", stroke, "stroke-width": sw,
+        "pointer-events": "none", "data-selected": key }));
     }
   }
   for (const m of opts.marks || []) {
-    data.push({
-      type: "scatter", mode: "markers+text", name: m.label, showlegend: false,
-      x: [String(m.t)], y: [String(m.b)], text: ["★"], textposition: "top right",
-      textfont: { size: 16, color: "#ffffff" },
-      marker: { symbol: "star", size: 14, color: "#ffffff", line: { width: 1.5, color: "#000" } },
-      hovertemplate: `${m.label}: biceps %{y} / triceps %{x}<extra></extra>`,
-    });
+    const i = ts.indexOf(m.t), j = bs.indexOf(m.b);
+    if (i < 0 || j < 0) continue;
+    // in the cell's upper right corner, clear of its value
+    const mark = svgEl("polygon", { points: star(cx(i) + cw * 0.3, cy(j) - ch * 0.22, Math.min(8, ch * 0.2)), fill: "#ffffff", stroke: "#000000",
+      "stroke-width": 1.5, "data-mark": m.label, "pointer-events": "none" });
+    svg.append(mark);
   }
-  const layout = {
-    font: FONT,
-    margin: { l: 70, r: 10, t: 10, b: 56 },
-    height: Math.max(300, Math.min(460, bs.length * 52 + 80)),
-    xaxis: { title: { text: "Triceps threshold" }, type: "category", fixedrange: true, range: [-0.5, ts.length - 0.5] },
-    yaxis: { title: { text: "Biceps threshold" }, type: "category", fixedrange: true, range: [-0.5, bs.length - 0.5] },
-    plot_bgcolor: "#e9ecef",
-    paper_bgcolor: "rgba(0,0,0,0)",
-    shapes,
-  };
-  await Plotly.react(el, data, layout, { ...CONFIG, displayModeBar: false });
-  if (!el.dataset.clickBound) {
-    el.dataset.clickBound = "1";
-    el.on("plotly_click", (ev) => {
-      const p = ev.points?.[0];
-      if (!p || p.x === undefined || p.y === undefined) return;
-      el._exotuneToggle?.(Number(p.y), Number(p.x));
-    });
+
+  // Axes: the thresholds under and beside the cells, and their titles.
+  const axes = svgEl("g", { fill: FONT.color, "font-family": FONT.family });
+  ts.forEach((t, i) => axes.append(svgEl("text", { x: cx(i).toFixed(1), y: g.t + plotH + 18, "text-anchor": "middle" }, t)));
+  bs.forEach((b, j) => axes.append(svgEl("text", { x: g.l - 8, y: (cy(j) + 4).toFixed(1), "text-anchor": "end" }, b)));
+  axes.append(svgEl("text", { x: g.l + plotW / 2, y: height - 12, "text-anchor": "middle", "font-size": 14 }, "Triceps threshold"));
+  axes.append(svgEl("text", { x: 18, y: g.t + plotH / 2, "text-anchor": "middle", "font-size": 14,
+    transform: `rotate(-90 18 ${g.t + plotH / 2})` }, "Biceps threshold"));
+
+  // The colour bar: values up, colours as in the cells (the better end bright), its title beside.
+  const barX = width - g.r + 18, gradId = `heat-grad-${el.dataset.testid || "plot"}`;
+  const grad = svgEl("linearGradient", { id: gradId, x1: 0, y1: 1, x2: 0, y2: 0 });
+  const n = VIRIDIS.length - 1; // from the bar's foot (the lowest value) up
+  VIRIDIS.forEach((_, k) => grad.append(svgEl("stop", { offset: k / n, "stop-color": VIRIDIS[better === "lower" ? n - k : k] })));
+  const defs = svgEl("defs");
+  defs.append(grad);
+  svg.append(defs);
+  axes.append(svgEl("rect", { x: barX, y: g.t, width: g.bar, height: plotH, fill: `url(#${gradId})` }));
+  if (finite.length) {
+    for (const v of niceTicks(zMin, zMax, Math.max(2, Math.floor(plotH / 45)), digits)) {
+      const y = zMax > zMin ? g.t + plotH - ((v - zMin) / (zMax - zMin)) * plotH : g.t + plotH / 2;
+      axes.append(svgEl("text", { x: barX + g.bar + 4, y: (y + 4).toFixed(1), "font-size": 11 }, num(v)));
+    }
   }
-  el._exotuneToggle = opts.onToggle; // rebound on every draw: the latest handler wins
+  const barTitle = [opts.label, better ? `bright = better (${better})` : null].filter(Boolean);
+  const titleX = width - 14;
+  const title = svgEl("text", { x: titleX, y: g.t + plotH / 2, "text-anchor": "middle", "font-size": 12,
+    transform: `rotate(-90 ${titleX} ${g.t + plotH / 2})`, "data-testid": "heat-bar-title" });
+  barTitle.forEach((line, k) => title.append(svgEl("tspan", { x: titleX, dy: k ? "1.2em" : `${-0.6 * (barTitle.length - 1)}em` }, line)));
+  axes.append(title);
+  svg.append(axes);
+
+  // Hover: the pair, its value with the interval, its episodes.
+  const tip = document.createElement("div");
+  tip.className = "heat-tip";
+  tip.hidden = true;
+  tip.dataset.testid = "heat-tip";
+  el.replaceChildren(svg, tip);
+  const cellAt = (ev) => (ev.target instanceof SVGRectElement && ev.target.dataset.testid === "heat-cell" ? ev.target : null);
+  svg.addEventListener("pointermove", (ev) => {
+    const c = cellAt(ev);
+    if (!c) { tip.hidden = true; return; }
+    const p = byKey.get(`${c.dataset.b}-${c.dataset.t}`);
+    const v = c.dataset.value === "" ? null : Number(c.dataset.value);
+    const iv = opts.interval ? opts.interval(p) : null;
+    const lines = [`biceps ${c.dataset.b} / triceps ${c.dataset.t}`, `${opts.label}: ${num(v)}`];
+    if (opts.interval) {
+      lines.push(iv && iv[0] !== null && iv[1] !== null ? `95% CI ${num(scaled(iv[0]))} – ${num(scaled(iv[1]))}`
+        : "no interval (fewer than two episodes)");
+    }
+    lines.push(`${p?.episodes ?? 0} episodes`);
+    for (const m of opts.marks || []) if (`${m.b}-${m.t}` === `${c.dataset.b}-${c.dataset.t}`) lines.push(m.label);
+    tip.replaceChildren(...lines.flatMap((line, k) => (k ? [document.createElement("br"), line] : [line])));
+    tip.hidden = false;
+    const box = el.getBoundingClientRect();
+    const left = ev.clientX - box.left + 14, top = ev.clientY - box.top + 14;
+    tip.style.left = `${Math.min(left, box.width - tip.offsetWidth - 4)}px`;
+    tip.style.top = `${top}px`;
+  });
+  svg.addEventListener("pointerleave", () => { tip.hidden = true; });
+  svg.addEventListener("click", (ev) => {
+    const c = cellAt(ev);
+    if (c) opts.onToggle?.(Number(c.dataset.b), Number(c.dataset.t));
+  });
   el.dataset.better = better || "";
 }
 

@@ -147,11 +147,16 @@ class Watched:
     console_errors: list[str] = field(default_factory=list)
     page_errors: list[str] = field(default_factory=list)
     expected_4xx: list[tuple[int, str]] = field(default_factory=list)
+    expected_console: list[str] = field(default_factory=list)
     shots: list[Path] = field(default_factory=list)
 
     def expect(self, status: int, path_part: str) -> None:
         """Declare a 4xx answer this test provokes on purpose (status, part of the URL path)."""
         self.expected_4xx.append((status, path_part))
+
+    def expect_console_error(self, part: str) -> None:
+        """Declare a console error this test provokes on purpose (part of its text)."""
+        self.expected_console.append(part)
 
     def shot(self, step: str, *, docs: str | None = None, full_page: bool = True) -> Path:
         """Screenshot into test-artifacts/screenshots/; ``docs``: also copy to docs/screenshots/."""
@@ -186,6 +191,8 @@ class Watched:
             m = BROWSER_4XX_LINE.search(text)
             if m and int(m.group(1)) in budget:
                 budget.remove(int(m.group(1)))  # the browser's own line for a 4xx we accepted
+            elif any(part in text for part in self.expected_console):
+                continue
             else:
                 out.append(f"console error: {text}")
         out += [f"page error: {e}" for e in self.page_errors]

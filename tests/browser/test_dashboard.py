@@ -28,6 +28,31 @@ def plot_data(page, testid: str) -> list[dict]:
     )
 
 
+def heat_grid(page) -> dict:
+    """The task view's heatmap (SVG drawn by charts.js): its values as a grid, biceps rows
+    from the lowest up and triceps columns, with the colour bar's title and the selected cells."""
+    return page.evaluate(
+        """() => { const el = document.querySelector('[data-testid=heatmap-plot]');
+          const cells = [...el.querySelectorAll('[data-testid=heat-cell]')];
+          const bs = [...new Set(cells.map(c => +c.dataset.b))].sort((a, b) => a - b);
+          const ts = [...new Set(cells.map(c => +c.dataset.t))].sort((a, b) => a - b);
+          const z = bs.map(b => ts.map(t => { const c = cells.find(
+            c => +c.dataset.b === b && +c.dataset.t === t); return c && c.dataset.value !== ''
+            ? +c.dataset.value : null; }));
+          return { bs, ts, z, fills: cells.map(c => c.getAttribute('fill')),
+                   bar: el.querySelector('[data-testid=heat-bar-title]').textContent,
+                   selected: [...new Set([...el.querySelectorAll('[data-selected]')].map(
+                     e => e.dataset.selected))],
+                   marks: [...el.querySelectorAll('[data-mark]')].map(e => e.dataset.mark) }; }"""
+    )
+
+
+def heat_cell(page, b: int, t: int):
+    return page.query_selector(
+        f'[data-testid=heatmap-plot] [data-testid=heat-cell][data-b="{b}"][data-t="{t}"]'
+    )
+
+
 def signal_traces(page) -> tuple[list[dict], list[dict]]:
     """The traces plot's bands and means (not its frames, grid lines and labels)."""
     drawn = [t for t in plot_data(page, "traces-plot") if (t["meta"] or {}).get("signal")]
@@ -100,9 +125,7 @@ def test_whole_flow(page, server):
     p.click("nav.tabs >> text=Evidence: vertical")
     p.wait_for_selector('[data-testid=heatmap-plot][data-state="drawn"]')
     p.wait_for_selector('[data-testid=traces-plot][data-state="drawn"]')
-    heat = plot_data(p, "heatmap-plot")
-    assert heat[0]["type"] == "heatmap"
-    z = heat[0]["z"]
+    z = heat_grid(p)["z"]
     assert len(z) == 3 and all(len(r) == 3 for r in z)
     assert all(isinstance(v, (int, float)) for r in z for v in r)
     bands, means = signal_traces(p)
@@ -180,8 +203,13 @@ def test_demo_task_view(page, server):
     p.wait_for_selector('[data-testid=heatmap-plot][data-state="drawn"]')
     p.wait_for_selector('[data-testid=traces-plot][data-state="drawn"][data-pairs="4"]')
     assert "/task/vertical" in p.url, "after sign-in the user lands where they were going"
-    heat = plot_data(p, "heatmap-plot")
-    assert len(heat[0]["z"]) == 7 and all(len(r) == 7 for r in heat[0]["z"])
+    heat = heat_grid(p)
+    assert heat["bs"] == heat["ts"] == [20, 25, 30, 35, 40, 45, 50]
+    assert len(heat["z"]) == 7 and all(len(r) == 7 for r in heat["z"])
+    assert all(v is not None for r in heat["z"] for v in r), "every recorded pair has a score"
+    assert len(set(heat["fills"])) > 10, "the cells are coloured by their values"
+    assert len(heat["selected"]) == 4, "the four pairs whose traces are drawn are framed"
+    assert heat["marks"], "the recommended pair is marked"
     # the heatmap opens on what the recommendation ranks: the objective's score
     assert p.get_attribute("[data-testid=heatmap-plot]", "data-metric") == "score"
     assert p.input_value("select[name=metric]") == "score"
@@ -194,18 +222,35 @@ def test_demo_task_view(page, server):
     p.wait_for_selector(
         '[data-testid=heatmap-plot][data-metric="o:range_deg"][data-better="higher"]'
     )
-    z = plot_data(p, "heatmap-plot")[0]["z"]
+    z = heat_grid(p)["z"]
     assert all(40 < v < 140 for r in z for v in r), "range of motion in degrees"
+    # the brightest cell is the highest value when higher is better
+    bright = p.evaluate(
+        """() => { const cells = [...document.querySelectorAll('[data-testid=heat-cell]')];
+          const lum = c => { const [r, g, b] = c.getAttribute('fill').match(/\\d+/g).map(Number);
+                             return 0.2126 * r + 0.7152 * g + 0.0722 * b; };
+          const top = cells.reduce((a, c) => lum(c) > lum(a) ? c : a);
+          return [+top.dataset.value, Math.max(...cells.map(c => +c.dataset.value))]; }"""
+    )
+    assert bright[0] == bright[1]
     # lower is better: the scale is reversed so better is always the bright end, said in the bar
     p.select_option("select[name=metric]", "o:unintended_motion")
     p.wait_for_selector('[data-testid=heatmap-plot][data-better="lower"]')
-    heat = p.evaluate(
-        """() => { const t = document.querySelector('[data-testid=heatmap-plot]').data[0];
-        return {rev: t.reversescale, bar: t.colorbar.title.text, ci: t.customdata[0][0][1],
-                hover: t.hovertemplate}; }"""
+    assert "bright = better (lower)" in heat_grid(p)["bar"]
+    bright = p.evaluate(
+        """() => { const cells = [...document.querySelectorAll('[data-testid=heat-cell]')];
+          const lum = c => { const [r, g, b] = c.getAttribute('fill').match(/\\d+/g).map(Number);
+                             return 0.2126 * r + 0.7152 * g + 0.0722 * b; };
+          const top = cells.reduce((a, c) => lum(c) > lum(a) ? c : a);
+          return [+top.dataset.value, Math.min(...cells.map(c => +c.dataset.value))]; }"""
     )
-    assert heat["rev"] is True and "bright = better (lower)" in heat["bar"]
-    assert heat["ci"].startswith("95% CI ") and "customdata[1]" in heat["hover"]
+    assert bright[0] == bright[1], "lower is better: the lowest value is the brightest cell"
+    # hovering a cell names the pair, its value with the 95% interval and its episodes
+    heat_cell(p, 30, 35).hover()
+    tip = p.wait_for_selector("[data-testid=heat-tip]:not([hidden])").inner_text()
+    assert tip.startswith("biceps 30 / triceps 35") and "95% CI " in tip and "episodes" in tip
+    p.mouse.move(5, 5)
+    p.wait_for_selector("[data-testid=heat-tip][hidden]", state="attached")
     # pair panels beside the traces: every outcome metric with its interval, and a rating
     p.wait_for_selector("[data-testid=pair-panels] [data-testid=pair-panel]")
     panels = p.query_selector_all("[data-testid=pair-panel]")
@@ -227,10 +272,7 @@ def test_demo_task_view(page, server):
     p.wait_for_selector('[data-testid=heatmap-plot][data-metric="o:range_deg"]')
     # a click on a heatmap cell toggles that pair
     p.query_selector("[data-testid=heatmap-plot]").scroll_into_view_if_needed()
-    box = p.query_selector("[data-testid=heatmap-plot] .nsewdrag").bounding_box()
-    p.mouse.click(
-        box["x"] + box["width"] * (0.5 / 7), box["y"] + box["height"] * (0.5 / 7)
-    )  # top-left: 50/20
+    heat_cell(p, 50, 20).click()  # top-left: 50/20
     p.wait_for_selector('[data-testid=traces-plot][data-state="drawn"][data-pairs="5"]')
     assert "50-20" in p.url
     p.mouse.move(5, 5)  # no hover label in the screenshot

@@ -6,6 +6,7 @@ import re
 
 import pytest
 
+from tests.browser.conftest import sign_in
 from tests.browser.test_static import pinned_plotly
 
 pytestmark = pytest.mark.browser
@@ -55,16 +56,15 @@ def test_no_plotly_before_a_view_draws_and_the_task_view_draws_with_the_vendored
     scripts = p.evaluate("[...document.scripts].map(s => s.src).filter(s => s.includes('plotly'))")
     assert scripts == fetched  # one script element, no second copy
 
-    # What it drew: the 7x7 heatmap as an image layer, and per signal a band and a mean.
+    # What it drew: the 7x7 heatmap as SVG cells with their values (not a Plotly graph), and
+    # per signal a band and a mean.
     heat = p.evaluate(
         """() => { const el = document.querySelector('[data-testid=heatmap-plot]');
-          return { types: el.data.map(t => t.type), z: el.data[0].z,
-                   images: el.querySelectorAll('.heatmaplayer image').length,
-                   cellText: el.querySelectorAll('.heatmaplayer text').length }; }"""
+          return { plotly: el.data !== undefined || !!el.querySelector('.main-svg'),
+                   cells: el.querySelectorAll('svg [data-testid=heat-cell]').length,
+                   cellText: el.querySelectorAll('svg .heat-cells text').length }; }"""
     )
-    assert heat["types"][0] == "heatmap" and heat["images"] == 1
-    assert len(heat["z"]) == 7 and all(len(r) == 7 for r in heat["z"])
-    assert heat["cellText"] == 49  # texttemplate: one value per cell
+    assert heat == {"plotly": False, "cells": 49, "cellText": 49}
     traces = p.evaluate(
         """() => { const el = document.querySelector('[data-testid=traces-plot]');
           const subpaths = (sel) => [...el.querySelectorAll(sel)].map(
@@ -117,3 +117,20 @@ def test_the_sign_in_page_at_a_task_address_fetches_no_plotly(page, server):
     p.click("form.signin button[type=submit]")
     p.wait_for_selector('[data-testid=heatmap-plot][data-state="drawn"]')
     assert len(plotly_requests(w)) == 1
+
+
+def test_the_heatmap_is_drawn_without_plotly(page, server):
+    """The heatmap needs no chart library: with Plotly unreachable it is drawn and clickable,
+    and the traces say what went wrong."""
+    w, p = page, page.page
+    p.route("**/static/vendor/**", lambda route: route.abort())
+    w.expect_console_error("net::ERR_FAILED")  # the blocked request is the point of the test
+    sign_in(w, server, then="#/patients/1/task/vertical?pairs=20-25")
+    p.wait_for_selector('[data-testid=heatmap-plot][data-state="drawn"]')
+    assert len(p.query_selector_all("[data-testid=heat-cell]")) == 49
+    assert p.evaluate("typeof window.Plotly") == "undefined"
+    p.wait_for_selector('[data-testid=traces-plot][data-state="error"]')
+    assert "The chart library could not be loaded" in p.text_content(".traces-status")
+    p.wait_for_selector("[data-testid=heatmap-plot] [data-mark=recommended]")  # the view went on
+    p.click('[data-testid=heat-cell][data-b="30"][data-t="35"]')
+    p.wait_for_function("location.hash.includes('30-35')")

@@ -69,10 +69,7 @@ def test_the_vendored_plotly_is_the_pinned_file():
     body = (FRONTEND / "vendor" / name).read_bytes()
     assert hashlib.sha256(body).hexdigest() == sha, f"frontend/vendor/{name} is not the pinned file"
     version = re.fullmatch(r"plotly-exotune-(.+)\.min\.js", name).group(1)
-    assert (
-        f"plotly.js (exotune partial: scatter, heatmap - minified) v{version}".encode()
-        in body[:200]
-    )
+    assert f"plotly.js (exotune partial: scatter - minified) v{version}".encode() in body[:200]
     assert "MIT License" in (FRONTEND / "vendor" / "LICENSE.plotly").read_text()
     assert f"plotly.js@{version}" in (FRONTEND / "vendor" / "README.md").read_text()
     # The recipe pins that version, and its lock file the sources it was built from.

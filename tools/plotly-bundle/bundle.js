@@ -42,7 +42,7 @@ esbuild
     define: { global: 'window', 'define.amd': 'false' },
     target: 'es2016',
     banner: {
-      js: `/**\n* plotly.js (exotune partial: scatter, heatmap - minified) v${version}\n* Copyright 2012-2026, Plotly, Inc.\n* All rights reserved.\n* Licensed under the MIT license\n*/`,
+      js: `/**\n* plotly.js (exotune partial: scatter - minified) v${version}\n* Copyright 2012-2026, Plotly, Inc.\n* All rights reserved.\n* Licensed under the MIT license\n*/`,
     },
     legalComments: 'external',
     logLevel: 'info',

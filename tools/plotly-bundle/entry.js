@@ -1,8 +1,7 @@
 'use strict';
 // exotune's partial Plotly.js bundle: the core (scatter with fills, shapes, annotations,
-// hover, zoom, the mode bar) and the heatmap trace: what the dashboard draws, nothing else.
+// hover, zoom, the mode bar): what the dashboard draws with Plotly, nothing else. The task
+// view's heatmap is drawn as SVG by frontend/js/charts.js (docs/adr/0013).
 var Plotly = require('plotly.js/lib/core');
-
-Plotly.register([require('plotly.js/lib/heatmap')]);
 
 module.exports = Plotly;

@@ -186,7 +186,15 @@ export async function renderTask(main, route) {
     }
     const shown = want.map(([b, t]) => view.cache.get(cacheKey(pairKey(b, t)))).filter(Boolean);
     replace(tracesStatus);
-    await charts.traces(tracesEl, { pairs: shown }, { align });
+    try {
+      await charts.traces(tracesEl, { pairs: shown }, { align });
+    } catch (err) {
+      // the chart library did not load: said here, and the rest of the view (heatmap, picker,
+      // recommendation) goes on without the traces
+      replace(tracesStatus, errorBlock("The traces could not be drawn", err));
+      tracesEl.dataset.state = "error";
+      return;
+    }
     tracesEl.dataset.state = "drawn";
     performance.mark("exotune:traces-drawn");
     tracesEl.dataset.pairs = String(shown.length);
@@ -199,7 +207,6 @@ export async function renderTask(main, route) {
   onLeave(() => {
     clearTimeout(timer);
     inflight?.abort();
-    charts.purge(heatEl);
     charts.purge(tracesEl);
   });
 
@@ -304,7 +311,7 @@ export async function renderTask(main, route) {
     scheduleTraces();
   }
 
-  // The keyboard way to choose pairs (the heatmap itself is mouse and touch only).
+  // The keyboard way to choose pairs (the heatmap's cells take a click or a touch).
   const bs = [...new Set(pairs.map((p) => p.biceps_threshold))].sort((a, b) => a - b);
   const ts = [...new Set(pairs.map((p) => p.triceps_threshold))].sort((a, b) => a - b);
   const bSel = h("select", { "aria-label": "Biceps threshold of the pair to add" }, bs.map((b) => h("option", { value: b }, `biceps ${b}`)));
