@@ -133,7 +133,8 @@ export async function heatmap(el, pairs, opts) {
   const digits = opts.digits ?? 1;
   const value = typeof opts.value === "function" ? opts.value : (p) => p?.[opts.metric];
   const scaled = (v) => (v === null || v === undefined || !Number.isFinite(v) ? null : v * scale);
-  const num = (v) => (v === null ? "–" : v.toFixed(digits));
+  // (a value that rounds to zero is written 0, not -0.00)
+  const num = (v) => (v === null ? "–" : (Math.abs(v) < 0.5 * 10 ** -digits ? 0 : v).toFixed(digits));
   const finite = pairs.map((p) => scaled(value(p))).filter((v) => v !== null);
   const zMin = finite.length ? Math.min(...finite) : 0, zMax = finite.length ? Math.max(...finite) : 1;
   const better = opts.better === "lower" || opts.better === "higher" ? opts.better : null;
@@ -244,13 +245,14 @@ export async function heatmap(el, pairs, opts) {
         : "no interval (fewer than two episodes)");
     }
     lines.push(`${p?.episodes ?? 0} episodes`);
-    for (const m of opts.marks || []) if (`${m.b}-${m.t}` === `${c.dataset.b}-${c.dataset.t}`) lines.push(m.label);
+    for (const m of opts.marks || []) if (`${m.b}-${m.t}` === `${c.dataset.b}-${c.dataset.t}`) lines.push(`★ ${m.label}`);
     tip.replaceChildren(...lines.flatMap((line, k) => (k ? [document.createElement("br"), line] : [line])));
     tip.hidden = false;
     const box = el.getBoundingClientRect();
-    const left = ev.clientX - box.left + 14, top = ev.clientY - box.top + 14;
-    tip.style.left = `${Math.min(left, box.width - tip.offsetWidth - 4)}px`;
-    tip.style.top = `${top}px`;
+    // beside the pointer, kept inside the grid's box (above the pointer near its foot)
+    const x = ev.clientX - box.left, y = ev.clientY - box.top;
+    tip.style.left = `${Math.max(0, Math.min(x + 14, box.width - tip.offsetWidth - 4))}px`;
+    tip.style.top = `${y + 14 + tip.offsetHeight <= box.height ? y + 14 : Math.max(0, y - 14 - tip.offsetHeight)}px`;
   });
   svg.addEventListener("pointerleave", () => { tip.hidden = true; });
   svg.addEventListener("click", (ev) => {
