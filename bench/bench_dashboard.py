@@ -107,9 +107,15 @@ def api_key(data_dir: Path) -> str:
 
 TIMELINE_JS = """() => {
   const out = {};
-  for (const m of performance.getEntriesByType('mark')) out[m.name.replace('exotune:', '')] = m.startTime;
+  // a view's first drawing (a later mark is a redraw, e.g. the heatmap's star once the
+  // recommendation arrives)
+  for (const m of performance.getEntriesByType('mark')) {
+    const k = m.name.replace('exotune:', '');
+    if (!(k in out)) out[k] = m.startTime;
+  }
   for (const r of performance.getEntriesByType('resource')) {
     const key = r.name.includes('/summary') ? 'summary' : r.name.includes('/traces') ? 'traces'
+      : r.name.includes('/outcomes') ? 'outcomes'
       : r.name.includes('/vendor/') && r.name.includes('plotly') ? 'plotly'
       : r.name.includes('/auth/me') ? 'auth/me' : r.name.endsWith('/js/main.js') ? 'main.js' : null;
     if (key) { out[key + ' request'] = r.startTime; out[key + ' answer'] = r.responseEnd; }
@@ -303,6 +309,7 @@ def main() -> None:
         "plotly-ready",
         "summary request",
         "summary answer",
+        "outcomes answer",
         "traces answer",
         "traces-drawn",
         "heatmap-drawn",
