@@ -342,8 +342,8 @@ def get_session(session_id: int, *, db: Session) -> SessionRecord:
     return s
 
 
-#: the episode columns of a session's answer (``SessionOut.episodes``)
-_EPISODE_OUT = (
+#: what names an episode in every answer: id, place in its session, task, pair and gains
+_EPISODE_KEY = (
     Episode.id,
     Episode.index,
     Episode.task,
@@ -351,6 +351,11 @@ _EPISODE_OUT = (
     Episode.triceps_threshold,
     Episode.biceps_gain,
     Episode.triceps_gain,
+)
+
+#: the episode columns of a session's answer (``SessionOut.episodes``)
+_EPISODE_OUT = (
+    *_EPISODE_KEY,
     Episode.samples,
     Episode.duration_s,
     Episode.sample_rate_hz,
@@ -522,13 +527,7 @@ def load_episodes(
 ) -> list[DataEpisode]:
     """A patient's episodes with their arrays, in one query (optionally one task / some pairs)."""
     cols = (
-        Episode.id,
-        Episode.index,
-        Episode.task,
-        Episode.biceps_threshold,
-        Episode.triceps_threshold,
-        Episode.biceps_gain,
-        Episode.triceps_gain,
+        *_EPISODE_KEY,
         Episode.first_row,
         Episode.flags,
         *(getattr(EpisodeSeries, f) for f in SERIES_FIELDS),
