@@ -22,6 +22,6 @@ def preload() -> None:
     ``import backend.ingest`` stays light for the commands that never parse; the web
     process calls this at start, so that a clinician's first upload does not wait
     0.5-0.7 s for the import and an upload's memory is the upload's own (the import
-    holds ~45 MiB for the life of the process either way; docs/benchmarks.md).
+    holds ~30 MiB for the life of the process either way; docs/benchmarks.md).
     """
     import backend.ingest.parse  # noqa: F401

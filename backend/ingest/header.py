@@ -344,6 +344,8 @@ def _drop_truncated_last_row(
     # the last data row, and whether one comes before it, without an index array of the
     # file's rows (an upload's memory peak: docs/benchmarks.md)
     n = blank.shape[0]
+    if n == 0:
+        return
     i = n - 1 - int(np.argmin(blank[::-1]))
     if blank[i] or blank[:i].all():
         return
