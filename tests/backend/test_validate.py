@@ -115,17 +115,9 @@ def test_mqf_path_scores_the_models_the_training_jobs_make(tmp_path):
     profile = sample_population(1, REPORT_SEED)[0]
     pipe = validate.Pipeline(tmp_path)
     try:
-        pid = pipe.new_patient("DIRECT")
-        validate.record(
-            pipe,
-            pid,
-            profile,
-            "vertical",
-            paper_grid(),
-            episodes=1,
-            seed=REPORT_SEED + validate.DATA_SEED_OFFSET + 0,  # the harness's first profile
-            duration_s=duration,
-            name="direct.csv",
+        # the harness's first profile's data seed
+        pid = _one_episode_a_pair(
+            pipe, "DIRECT", profile, REPORT_SEED + validate.DATA_SEED_OFFSET + 0, duration
         )
         with pipe.db.session() as s:
             eps = dataset.training_set(services.get_patient(pid, db=s), "vertical", db=s)
@@ -154,12 +146,32 @@ def test_mqf_path_scores_the_models_the_training_jobs_make(tmp_path):
     assert value_regret(truth, paper_grid(), held_best["mean"]) == 0.0
 
 
+def _one_episode_a_pair(pipe, code: str, profile, seed: int, duration: float) -> int:
+    """A new patient of ``pipe`` with one vertical episode at each pair of the paper's grid,
+    recorded through the harness's import path; its id."""
+    from models.simulator import paper_grid
+
+    pid = pipe.new_patient(code)
+    validate.record(
+        pipe,
+        pid,
+        profile,
+        "vertical",
+        paper_grid(),
+        episodes=1,
+        seed=seed,
+        duration_s=duration,
+        name=f"{code.lower()}.csv",
+    )
+    return pid
+
+
 def test_a_failed_training_job_is_one_readable_error_without_the_workers_log(
     tmp_path, monkeypatch, caplog
 ):
     import logging
 
-    from models.simulator import paper_grid, sample_population
+    from models.simulator import sample_population
 
     def broken(*args, **kwargs):
         raise FloatingPointError("the critic diverged")
@@ -167,18 +179,7 @@ def test_a_failed_training_job_is_one_readable_error_without_the_workers_log(
     monkeypatch.setattr("models.train.iter_fit", broken)  # the fault: training itself fails
     pipe = validate.Pipeline(tmp_path)
     try:
-        pid = pipe.new_patient("FAILS")
-        validate.record(
-            pipe,
-            pid,
-            sample_population(1, REPORT_SEED)[0],
-            "vertical",
-            paper_grid(),
-            episodes=1,
-            seed=0,
-            duration_s=10.0,
-            name="fails.csv",
-        )
+        pid = _one_episode_a_pair(pipe, "FAILS", sample_population(1, REPORT_SEED)[0], 0, 10.0)
         with (
             caplog.at_level(logging.DEBUG),
             pytest.raises(RuntimeError, match="failed: FloatingPointError: the critic"),
