@@ -534,7 +534,21 @@ event.listen(Base, "refresh", _as_utc_on_load, propagate=True)
 # --- engine -------------------------------------------------------------------------------
 
 
+#: SQLite page size of a new database file (SQLite's default is 4096). An upload writes
+#: tens of MB of blobs, each a chain of overflow pages: 16 KiB pages halved the time of
+#: those writes and of the commit, for about a quarter more per small commit
+#: (docs/benchmarks.md, "Upload and limits"; ADR 0001). A file keeps the size it was
+#: created with: the pragma does nothing to an existing database.
+SQLITE_PAGE_SIZE = 16384
+
+
+def sqlite_page_size(dbapi_conn: Any, _record: Any = None) -> None:
+    """Give a database file that is still empty ``SQLITE_PAGE_SIZE`` pages (connect hook)."""
+    dbapi_conn.execute(f"PRAGMA page_size={SQLITE_PAGE_SIZE}")
+
+
 def _sqlite_pragmas(dbapi_conn: Any, _record: Any) -> None:
+    sqlite_page_size(dbapi_conn)  # before WAL: a database in WAL mode keeps its page size
     cur = dbapi_conn.cursor()
     cur.execute("PRAGMA foreign_keys=ON")
     cur.execute("PRAGMA journal_mode=WAL")

@@ -70,8 +70,15 @@ def peak_rss_mib(pid: int) -> float:
 
 
 @contextmanager
-def server(env: dict[str, str] | None = None, data_dir: Path | None = None, demo: bool = False):
-    """``exotune serve`` in a subprocess on a fresh data directory; yields (base_url, Popen)."""
+def server(
+    env: dict[str, str] | None = None,
+    data_dir: Path | None = None,
+    demo: bool = False,
+    module: str = "backend.cli",
+):
+    """``exotune serve`` in a subprocess on a fresh data directory; yields (base_url, Popen).
+
+    ``module``: what ``python -m`` runs with ``serve`` (a benchmark's instrumented copy)."""
     with tempfile.TemporaryDirectory() as tmp:
         port = free_port()
         full_env = {
@@ -82,7 +89,7 @@ def server(env: dict[str, str] | None = None, data_dir: Path | None = None, demo
             "EXOTUNE_WORKERS": "0",
             **(env or {}),
         }
-        cmd = [sys.executable, "-m", "backend.cli", "serve", "--port", str(port)] + (
+        cmd = [sys.executable, "-m", module, "serve", "--port", str(port)] + (
             ["--demo"] if demo else []
         )
         proc = subprocess.Popen(

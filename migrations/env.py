@@ -5,9 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from alembic import context
-from sqlalchemy import create_engine, pool
+from sqlalchemy import create_engine, event, pool
 
-from backend.db import Base
+from backend.db import Base, sqlite_page_size
 
 config = context.config
 target_metadata = Base.metadata
@@ -37,8 +37,11 @@ def run_migrations_online() -> None:
         _run(connection)
         return
     engine = create_engine(url, poolclass=pool.NullPool)
-    if engine.dialect.name == "sqlite" and engine.url.database not in (None, "", ":memory:"):
-        Path(engine.url.database).parent.mkdir(parents=True, exist_ok=True)
+    if engine.dialect.name == "sqlite":
+        # the first migration creates the file: it gets the product's page size (ADR 0001)
+        event.listen(engine, "connect", sqlite_page_size)
+        if engine.url.database not in (None, "", ":memory:"):
+            Path(engine.url.database).parent.mkdir(parents=True, exist_ok=True)
     with engine.connect() as conn:
         if conn.dialect.name == "sqlite":
             # Batch mode recreates tables; with foreign keys on, the DROP of the old

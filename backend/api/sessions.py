@@ -11,6 +11,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+from sqlalchemy.orm import Session
 
 from backend import services
 from backend.api.deps import (
@@ -96,6 +97,12 @@ def _parse_form(fields: dict[str, str]) -> UploadForm:
         raise RequestValidationError(e.errors()) from None
 
 
+def _import_and_answer(*args: Any, db: Session, **kwargs: Any) -> tuple[SessionOut, bool]:
+    """``services.import_session``, then the session's answer: ``(answer, duplicate)``."""
+    s, duplicate = services.import_session(*args, db=db, **kwargs)
+    return services.session_answer(s, db=db), duplicate
+
+
 @router.post(
     "/patients/{patient_id}/sessions",
     status_code=status.HTTP_201_CREATED,
@@ -129,9 +136,11 @@ async def upload_session(
         on_bad_rows=form.on_bad_rows,
     )
     try:
-        s, duplicate = await run_in_threadpool(
+        # the answer is read in the same worker thread: a 1,000-episode answer is tens of
+        # milliseconds of queries and decoding that the event loop does not wait for
+        answer, duplicate = await run_in_threadpool(
             partial(
-                services.import_session,
+                _import_and_answer,
                 patient,
                 body.filename,
                 body.content,
@@ -146,7 +155,6 @@ async def upload_session(
     finally:
         del body  # the file's bytes, freed before the memory is handed back
         release_free_memory()
-    answer = services.session_answer(s, db=db)
     if not duplicate:
         return answer
     out = DuplicateUpload(duplicate=True, session=answer)

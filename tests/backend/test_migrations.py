@@ -7,7 +7,7 @@ import pytest
 from sqlalchemy import inspect, text
 
 from backend import migrate
-from backend.db import Base, Database
+from backend.db import Base, Database, Patient
 from tests.conftest import table_counts
 
 FIRST = "0001"  # the revision that created patients, sessions and episodes
@@ -125,6 +125,31 @@ def test_empty_sqlite_up_down_up(tmp_path):
     assert _tables(url) == set()
     migrate.upgrade(url)
     assert migrate.current(url) is not None
+
+
+def test_a_new_sqlite_file_gets_the_product_page_size_and_an_old_one_keeps_its_own(tmp_path):
+    """Migrations create the file with ``SQLITE_PAGE_SIZE`` pages (ADR 0001); a database
+    created before (SQLite's 4096) is opened, migrated and written as it is."""
+    import sqlite3
+
+    from backend.db import SQLITE_PAGE_SIZE
+
+    assert SQLITE_PAGE_SIZE != 4096
+    new = tmp_path / "new.db"
+    migrate.upgrade(f"sqlite:///{new}")
+    old = tmp_path / "old.db"
+    with sqlite3.connect(old) as conn:
+        conn.execute("PRAGMA page_size=4096")
+        conn.execute("CREATE TABLE made_before (x)")
+    migrate.upgrade(f"sqlite:///{old}")
+    for path, size in ((new, SQLITE_PAGE_SIZE), (old, 4096)):
+        db = Database(f"sqlite:///{path}")
+        with db.session() as s:
+            s.add(Patient(code=f"P-{path.stem}"))
+        with db.engine.connect() as conn:
+            assert conn.execute(text("PRAGMA page_size")).scalar() == size, path.name
+            assert conn.execute(text("PRAGMA journal_mode")).scalar() == "wal"
+        db.dispose()
 
 
 def test_populated_sqlite_upgrades_and_downgrades_keeping_rows(tmp_path):
