@@ -29,6 +29,11 @@ from backend.ingest.text import MAX_COLUMNS, Lines, line_table
 from backend.ingest.types import UploadMeta
 from models.episode import CHANNEL_LABELS, CHANNELS
 
+#: unknown columns warned about one by one; past this many, one warning names them all
+MAX_UNMAPPED_LISTED = 3
+#: names the one warning spells out (a header may have up to ``MAX_COLUMNS``)
+MAX_UNMAPPED_NAMED = 20
+
 
 def _text_codes(values: np.ndarray, strip: str = " \t") -> tuple[np.ndarray, list[str]]:
     """factorize a text column (empty -> ''), labels stripped."""
@@ -184,12 +189,22 @@ def read_header_table(
             )
     problems.raise_if_any()
 
-    for i in hm.unmapped:
+    if len(hm.unmapped) <= MAX_UNMAPPED_LISTED:
+        for i in hm.unmapped:
+            warnings.add(
+                "unmapped_column",
+                f"The column {names[i]!r} is not used (not a known column name).",
+                None,
+                names[i],
+            )
+    else:  # e.g. a model-data log's IMU columns: one warning, not one a column
+        unused = [repr(names[i]) for i in hm.unmapped]
+        listed = ", ".join(unused[:MAX_UNMAPPED_NAMED])
+        if len(unused) > MAX_UNMAPPED_NAMED:
+            listed += f" and {len(unused) - MAX_UNMAPPED_NAMED} more"
         warnings.add(
-            "unmapped_column",
-            f"The column {names[i]!r} is not used (not a known column name).",
-            None,
-            names[i],
+            "unmapped_columns",
+            f"{len(unused)} columns are not used (not known column names): {listed}.",
         )
     if hm.hand:
         warnings.add(

@@ -254,6 +254,21 @@ def test_raw_gains_change_warns():
 # ------------------------------------------------------------- warnings
 
 
+def test_many_unmapped_columns_are_one_warning_naming_them():
+    extra = [f"x{i}" for i in range(25)]
+    hdr = H + "," + ",".join(extra)
+    rows = "".join(f"{0.05 * i:.2f},30,10,20,20,25" + ",1" * 25 + "\n" for i in range(3))
+    r = parse(canon(rows, header=hdr))
+    assert not any(w.code == "unmapped_column" for w in r.warnings)
+    (w,) = [w for w in r.warnings if w.code == "unmapped_columns"]
+    assert w.row is None and w.column is None
+    assert w.message == (
+        "25 columns are not used (not known column names): "
+        + ", ".join(repr(c) for c in extra[:20])
+        + " and 5 more."
+    )
+
+
 def test_unmapped_column_warning_and_identifiers_dropped():
     hdr = H + ",serial,mac,notes"
     rows = "".join(
@@ -261,7 +276,7 @@ def test_unmapped_column_warning_and_identifiers_dropped():
     )
     r = parse(canon(rows, header=hdr))
     cols = {w.column for w in r.warnings if w.code == "unmapped_column"}
-    assert cols == {"serial", "mac", "notes"}
+    assert cols == {"serial", "mac", "notes"}  # up to three: one warning each
     ep = r.episodes[0]
     assert set(vars(ep)) == {
         "task",

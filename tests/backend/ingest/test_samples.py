@@ -43,8 +43,11 @@ def test_model_data_example():
     assert list(first.triceps_effort[:3]) == [39.0, 50.0, 34.0]
     np.testing.assert_allclose(first.time_s[:2], [0.0, 0.0491], atol=1e-9)
     assert any(w.code == "hand_columns_ignored" for w in r.warnings)
-    unmapped = {w.column for w in r.warnings if w.code == "unmapped_column"}
-    assert "accl_x_E" in unmapped and not any(c.endswith("_H") for c in unmapped)
+    # the ten unused IMU columns: one warning naming them, none of the hand's
+    (unused,) = [w for w in r.warnings if w.code == "unmapped_columns"]
+    assert unused.message.startswith("10 columns are not used")
+    assert "'accl_x_E'" in unused.message and "_H'" not in unused.message
+    assert not any(w.code == "unmapped_column" for w in r.warnings)
     _check_common(r)
 
 

@@ -33,7 +33,7 @@ def test_whitespace_model_data_with_force_sensors():
     # daq_value_0 / daq_value_1 are kept as the daq_0 / daq_1 channels, exactly
     assert set(e0.channels) == {"daq_0", "daq_1"}
     assert e0.channels["daq_0"][0] == -2.781922574 and e0.channels["daq_1"][1] == -3.050189469
-    assert not any(w.code == "unmapped_column" for w in r.warnings)
+    assert not any(w.code in ("unmapped_column", "unmapped_columns") for w in r.warnings)
 
 
 def test_whitespace_raw_stream_last_parameter_line_applies_and_truncated_row_dropped():
