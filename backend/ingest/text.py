@@ -11,8 +11,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from backend.ingest.problems import fail
+from backend.ingest.types import IngestError
 
 BOM = b"\xef\xbb\xbf"
+#: the byte-order marks of UTF-16 text (Excel's "Unicode Text" export: little-endian, tabs)
+UTF16_BOMS = {b"\xff\xfe": "utf-16-le", b"\xfe\xff": "utf-16-be"}
 #: Bounds checked before any parsing: no line (the header included) may be longer,
 #: no header may name more columns. A session row is ~60 bytes; these leave room
 #: for wide research logs and refuse a runaway line or field at once.
@@ -28,11 +31,36 @@ def _line_of(buf: bytes, pos: int) -> int:
     return buf.count(b"\n", 0, pos) + 1
 
 
-def prepare(data: bytes) -> bytes:
-    """Return the text as bytes: BOM and line-leading NUL bytes removed.
+def _from_utf16(data: bytes) -> bytes:
+    """UTF-16 text with its byte-order mark as UTF-8 (``not_text`` when it does not decode)."""
+    encoding = UTF16_BOMS[data[:2]]
+    try:
+        return data[2:].decode(encoding).encode("utf-8")
+    except UnicodeDecodeError as e:
+        row = data[2 : 2 + e.start].decode(encoding, "replace").count("\n") + 1
+        raise fail(
+            "not_text",
+            f"The file starts as UTF-16 text but line {row} is not valid UTF-16. "
+            "Save or export the file as UTF-8 CSV.",
+            row=row,
+        ) from None
 
-    Raises ``empty_file`` or ``not_text``. Line numbers are unchanged.
+
+def _cr_only() -> IngestError:
+    return fail(
+        "cr_line_endings",
+        "The file's lines end in a carriage return only (an old Mac format), so it reads as "
+        "one line. Save or export it as CSV UTF-8 and upload that.",
+    )
+
+
+def prepare(data: bytes) -> bytes:
+    """Return the text as UTF-8 bytes: UTF-16 decoded, BOM and line-leading NUL bytes removed.
+
+    Raises ``empty_file``, ``not_text`` or ``cr_line_endings``. Line numbers are unchanged.
     """
+    if data[:2] in UTF16_BOMS:
+        data = _from_utf16(data)
     buf = data[3:] if data.startswith(BOM) else data
     if b"\x00" in buf:
         # common case first (one NUL opening a line: fast C replace), then the rest
@@ -43,6 +71,8 @@ def prepare(data: bytes) -> bytes:
             buf = _LEADING_NUL.sub(b"", buf)
     if _NON_SPACE.search(buf) is None:
         raise fail("empty_file", "The file is empty: it contains no data.")
+    if b"\n" not in buf and b"\r" in buf.strip():
+        raise _cr_only()
     # a NUL byte anywhere but at a line start means binary content
     pos = buf.find(b"\x00")
     if pos >= 0:
@@ -77,6 +107,7 @@ class LineBounds:
         self.limit = limit
         self.lines = 0  # complete lines seen
         self.current = 0  # bytes of the line in progress
+        self.cr_in_first = False  # a carriage return in the first line (CR-only line ends?)
 
     def feed(self, chunk: bytes | bytearray | memoryview) -> None:
         if isinstance(chunk, bytes) and len(chunk) <= self.limit:
@@ -92,6 +123,8 @@ class LineBounds:
         first = chunk.find(b"\n")
         if first < 0:
             self.current += len(chunk)
+            if not self.lines and not self.cr_in_first:
+                self.cr_in_first = b"\r" in chunk
         else:
             if self.current + first > self.limit:
                 self._fail(self.lines + 1)
@@ -104,6 +137,8 @@ class LineBounds:
         nl = np.flatnonzero(a == 10)
         if nl.shape[0] == 0:
             self.current += a.shape[0]
+            if not self.lines and not self.cr_in_first:
+                self.cr_in_first = bool((a == 13).any())
         else:
             if self.current + int(nl[0]) > self.limit:
                 self._fail(self.lines + 1)
@@ -118,6 +153,8 @@ class LineBounds:
             self._fail(self.lines + 1)
 
     def _fail(self, row: int) -> None:
+        if row == 1 and self.cr_in_first:
+            raise _cr_only()
         what = "The header row" if row == 1 else f"Row {row}"
         raise fail(
             "line_too_long",

@@ -252,6 +252,20 @@ def test_a_200_kb_quoted_field_is_a_422_naming_the_row(client, patient, database
     assert table_counts(database) == before
 
 
+@pytest.mark.parametrize("size", [2_000, 200_000])
+def test_a_file_with_carriage_returns_only_is_a_422_saying_so(client, patient, database, size):
+    """An old-Mac (CR-only) file reads as one line: a small one is refused by ingestion, a
+    large one by the line bound while it streams in; both say why, and nothing is stored."""
+    before = table_counts(database)
+    head = b"time_s,angle_deg,biceps_effort,triceps_effort,biceps_threshold,triceps_threshold\r"
+    rows = b"".join(b"%.2f,30,20,10,20,25\r" % (0.05 * i) for i in range(size // 18))
+    r = upload(client, patient["id"], "mac.csv", head + rows, task="vertical")
+    assert r.status_code == 422, r.text
+    (err,) = r.json()["errors"]
+    assert err["code"] == "cr_line_endings" and "carriage return" in err["message"]
+    assert table_counts(database) == before
+
+
 def test_an_unhandled_error_carries_the_request_id_that_is_logged(
     client, patient, monkeypatch, caplog
 ):

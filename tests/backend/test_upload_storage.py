@@ -192,6 +192,25 @@ def test_line_bound_on_network_reads_matches_the_array_scan():
         assert _bounds(cuts, 50) == _bounds([bytearray(c) for c in cuts], 50)
 
 
+def test_line_bound_names_carriage_return_line_ends():
+    """A first line over the bound that holds carriage returns (a CR-only file) is refused
+    as such, by either path; a long first line without one stays ``line_too_long``."""
+    cr = b"0.05,30,20,10,20,25\r" * 10
+    for chunks in ([cr[i : i + 7] for i in range(0, len(cr), 7)], [bytearray(cr)]):
+        lb = LineBounds(limit=50)
+        with pytest.raises(IngestError) as e:
+            for c in chunks:
+                lb.feed(c)
+        assert e.value.problems[0].code == "cr_line_endings"
+    assert _bounds([b"x" * 80], 50) == ("refused", 1)
+    lb = LineBounds(limit=50)
+    with pytest.raises(IngestError) as e:
+        lb.feed(b"x" * 80)
+    assert e.value.problems[0].code == "line_too_long"
+    # a CR inside a later line does not make a long line a CR-only file
+    assert _bounds([b"ab\n", b"\r" + b"x" * 80], 50) == ("refused", 2)
+
+
 def test_checkpoints_run_after_commits_not_in_them(tmp_path):
     url = f"sqlite:///{tmp_path / 'c.db'}"
     migrate.upgrade(url)

@@ -37,6 +37,7 @@ FILES: dict[str, bytes | str] = {
         + "0.00,30,10,20,20,25,vertical\n"
         + "0.05,31,10,20,20,25,fl\xe9xion\n"
     ).encode("latin-1"),
+    "cr_line_endings.csv": good().replace("\n", "\r"),
     "nul_inside_line.csv": (H + "0.00,30,10,20,20,25\n0.05,3\x001,10,20,20,25\n").encode(),
     "missing_angle.csv": "time_s,biceps_effort,triceps_effort\n0,10,20\n0.05,11,21\n",
     "missing_three.csv": "time,notes\n0,a\n0.05,b\n",

@@ -19,6 +19,7 @@ CASES = {
     "binary_png.csv": ({}, 422, [("not_text", 3, None)], 1),
     "latin1_text.csv": ({}, 422, [("not_text", 3, None)], 1),
     "nul_inside_line.csv": ({}, 422, [("not_text", 3, None)], 1),
+    "cr_line_endings.csv": ({}, 422, [("cr_line_endings", None, None)], 1),
     "missing_angle.csv": (TH, 422, [("missing_column", 1, "angle_deg")], 1),
     "missing_three.csv": (
         TH,

@@ -87,6 +87,27 @@ def test_bom_and_crlf():
     assert [e.first_row for e in r.episodes] == [2, 6]
 
 
+@pytest.mark.parametrize("encoding", ["utf-16-le", "utf-16-be"])
+def test_utf16_with_its_mark_reads_as_utf8(encoding):
+    """Excel's "Unicode Text" export: UTF-16 with a byte-order mark, tab-separated, CRLF."""
+    rows = [f"{0.05 * i:.2f},30,10,20,{20 if i < 4 else 30},25,flexión\n" for i in range(8)]
+    text = canon(*rows, header=H + ",task").replace(",", "\t").replace("\n", "\r\n")
+    mark = b"\xff\xfe" if encoding == "utf-16-le" else b"\xfe\xff"
+    got = parse(mark + text.encode(encoding))
+    want = parse(text.encode())
+    assert [(e.samples, e.first_row, e.task) for e in got.episodes] == [
+        (e.samples, e.first_row, e.task) for e in want.episodes
+    ]
+    assert [e.samples for e in got.episodes] == [4, 4]
+    assert got.episodes[0].task == "flexión"
+
+
+def test_utf16_that_does_not_decode_names_its_line():
+    data = b"\xff\xfe" + "a,b\n1,2\n".encode("utf-16-le") + b"\x00\xd8\x41\x00"  # lone surrogate
+    (p,) = problems(data)
+    assert p.code == "not_text" and p.row == 3 and "UTF-16" in p.message
+
+
 def test_crlf_raw_log_with_bom():
     data = (SAMPLES / "raw-stream-example.csv").read_bytes().replace(b"\n", b"\r\n")
     r = parse(b"\xef\xbb\xbf" + data)
