@@ -63,6 +63,12 @@ RULES: dict[str, tuple[float, float]] = {
     "fixed midpoint 35/35": (35.0, 35.0),
 }
 DATA_SEED_OFFSET = 50_000
+#: ``noise_seed`` moves every recording's seed by this much: the same patients recorded again
+#: with fresh noise (the population and the ground truth do not move)
+NOISE_STRIDE = 10_000_000
+#: the paired comparison the summary gives (same patient-task, same noise seed): the
+#: adaptive design's recommendation at 20 episodes minus the lattice's
+PAIRED = ("adaptive at 20 episodes", "evenly spread 5x4 lattice")
 #: Training settings of the harness's MQF jobs (``mqf=True``) on top of the shipped config,
 #: overridable (``--set``): one MQF replicate instead of two and one torch thread (the
 #: shipped 3,000 steps and 5 FQE replicates are kept: the FQE pair and its interval as a
@@ -260,6 +266,7 @@ def run_grid_case(
     duration_s: float,
     index: int,
     mqf: Mapping[str, Any] | None = None,
+    noise_seed: int = 0,
 ) -> CaseResult:
     """Record the paper's grid with ``episodes`` a pair, recommend, score; with ``mqf``
     (training settings, ``mqf_settings()``) also train and score the MQF estimates."""
@@ -275,7 +282,7 @@ def run_grid_case(
         task,
         grid,
         episodes=episodes,
-        seed=seed + DATA_SEED_OFFSET + index,
+        seed=seed + DATA_SEED_OFFSET + NOISE_STRIDE * noise_seed + index,
         duration_s=duration_s,
         name=f"{profile.name}-{task}.csv",
     )
@@ -353,6 +360,7 @@ def run_adaptive_case(
     seed: int,
     duration_s: float,
     index: int,
+    noise_seed: int = 0,
 ) -> CaseResult:
     """Start with no data; record what the proposals say, round by round, up to ``budget``."""
     t0 = time.perf_counter()
@@ -382,7 +390,7 @@ def run_adaptive_case(
             task,
             pairs,
             episodes=1,
-            seed=seed + DATA_SEED_OFFSET + 1000 * index + rnd,
+            seed=seed + DATA_SEED_OFFSET + NOISE_STRIDE * noise_seed + 1000 * index + rnd,
             duration_s=duration_s,
             name=f"{profile.name}-{task}-round{rnd}.csv",
             bounds=GRID_BOUNDS,
@@ -416,7 +424,7 @@ def run_adaptive_case(
             task,
             LATTICE_20,
             episodes=1,
-            seed=seed + DATA_SEED_OFFSET + 1000 * index + 999,
+            seed=seed + DATA_SEED_OFFSET + NOISE_STRIDE * noise_seed + 1000 * index + 999,
             duration_s=duration_s,
             name=f"{profile.name}-{task}-lattice.csv",
             bounds=GRID_BOUNDS,
@@ -445,6 +453,21 @@ def summarise(cases: Sequence[CaseResult]) -> dict[str, Any]:
             for m, v in methods.items()
         }
     }
+    diffs = []
+    for c in cases:
+        at_20 = [p["regret"] for p in c.curve if p["episodes"] == len(LATTICE_20)]
+        if at_20 and PAIRED[1] in c.regrets:
+            diffs.append(at_20[0] - c.regrets[PAIRED[1]])
+    if diffs:
+        # per patient-task, so that what the patients share cancels (their spread is most
+        # of the methods' own intervals)
+        out["paired"] = {
+            "name": f"{PAIRED[0]} minus {PAIRED[1]}",
+            "cases": len(diffs),
+            "lower": sum(d < 0 for d in diffs),
+            "higher": sum(d > 0 for d in diffs),
+            "difference": _interval(diffs),
+        }
     confs = [c.confidence for c in cases if c.confidence is not None and c.within_delta is not None]
     hits = [
         bool(c.within_delta)
@@ -530,8 +553,12 @@ def run(
     mqf: bool = False,
     mqf_overrides: Mapping[str, Any] | None = None,
     progress: Progress | None = None,
+    noise_seed: int = 0,
 ) -> dict[str, Any]:
     """Run the harness; answers the summary and every case (JSON-able).
+
+    ``noise_seed``: the recordings' noise (``NOISE_STRIDE``); another value records the
+    same population again, to see how much of a figure is the noise of one recording.
 
     ``mqf``: also train MQF per patient-task and score its estimates (grid design),
     with ``MQF_SETTINGS`` and ``mqf_overrides`` (training settings, as ``--set``).
@@ -540,6 +567,8 @@ def run(
         raise ValueError(f"unknown design {design!r}: use grid or adaptive")
     if profiles < 1 or episodes < 1 or budget < 1 or per_round < 1:
         raise ValueError("profiles, episodes, budget and per_round must be at least 1")
+    if not 0 <= noise_seed < 100:
+        raise ValueError("noise_seed must be from 0 to 99")
     if mqf_overrides and not mqf:
         raise ValueError("MQF training settings were given without mqf (--set needs --mqf)")
     if mqf and design != "grid":
@@ -562,6 +591,7 @@ def run(
                             duration_s=duration_s,
                             index=i,
                             mqf=settings,
+                            noise_seed=noise_seed,
                         )
                     else:
                         c = run_adaptive_case(
@@ -573,6 +603,7 @@ def run(
                             seed=seed,
                             duration_s=duration_s,
                             index=i,
+                            noise_seed=noise_seed,
                         )
                     cases.append(c)
                     if progress:
@@ -588,6 +619,7 @@ def run(
         "episodes_per_pair": episodes if design == "grid" else None,
         "budget": budget if design == "adaptive" else None,
         "seed": seed,
+        "noise_seed": noise_seed,
         "duration_s": duration_s,
         "tasks": list(tasks),
         "mqf_settings": settings,
@@ -598,15 +630,28 @@ def run(
     }
 
 
+def _span(iv: Mapping[str, float | None]) -> str:
+    lo, hi = iv.get("ci_low"), iv.get("ci_high")
+    return "" if lo is None or hi is None else f"[{lo:.3f}, {hi:.3f}]"
+
+
 def render(result: dict[str, Any]) -> str:
     """The summary as a plain-text table."""
     lines = [
         f"design {result['design']}, {result['profiles']} profiles x {len(result['tasks'])} "
-        f"tasks, seed {result['seed']}, {result['seconds']:.0f} s",
-        f"{'method':40s} {'mean regret':>11s} {'worst':>7s}",
+        f"tasks, seed {result['seed']}, noise seed {result.get('noise_seed', 0)}, "
+        f"{result['seconds']:.0f} s",
+        f"{'method':40s} {'mean regret':>11s} {'95% interval':>16s} {'worst':>7s}",
     ]
     for m, v in sorted(result["summary"]["methods"].items(), key=lambda kv: kv[1]["mean"]):
-        lines.append(f"{m:40s} {v['mean']:11.3f} {v['worst']:7.3f}")
+        lines.append(f"{m:40s} {v['mean']:11.3f} {_span(v['interval']):>16s} {v['worst']:7.3f}")
+    paired = result["summary"].get("paired")
+    if paired:
+        d = paired["difference"]
+        lines.append(
+            f"paired, {paired['name']}: {d['mean']:+.3f} {_span(d)} "
+            f"(lower in {paired['lower']}, higher in {paired['higher']} of {paired['cases']})"
+        )
     settings = result.get("mqf_settings")
     if settings is not None:
         given = ", ".join(f"{k}={v}" for k, v in settings.items())

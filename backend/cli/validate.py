@@ -54,6 +54,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         + ", ".join(f"{k}={v}" for k, v in MQF_SETTINGS.items())
         + " on the shipped config; see exotune train --help)",
     )
+    s.add_argument(
+        "--noise-seed",
+        type=int,
+        default=0,
+        help="the recordings' noise (0 to 99, default 0): another value records the same "
+        "patients again, to see how much of a figure is one recording's noise",
+    )
     s.add_argument("--json", action="store_true", help="print the whole result as JSON")
     s.set_defaults(func=cmd_validate)
 
@@ -82,6 +89,7 @@ def cmd_validate(args: argparse.Namespace) -> None:
             mqf=args.mqf,
             mqf_overrides=overrides,
             progress=say,
+            noise_seed=args.noise_seed,
         )
     except ValueError as exc:
         raise CliError(str(exc)) from exc

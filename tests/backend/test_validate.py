@@ -56,11 +56,57 @@ def test_adaptive_design_records_what_the_proposals_say():
     assert curve[-1]["says_stop"] == int(case["curve"][-1]["stop"])
 
 
+def test_another_noise_seed_records_the_same_patients_again():
+    """Same population and ground truth (the fixed rules score the same), fresh recordings."""
+    kw = dict(
+        profiles=1,
+        design="adaptive",
+        budget=4,
+        duration_s=20.0,
+        seed=REPORT_SEED,
+        tasks=("vertical",),
+    )
+    a, b = validate.run(**kw), validate.run(**kw, noise_seed=1)
+    assert (a["noise_seed"], b["noise_seed"]) == (0, 1)
+    (ca,), (cb,) = a["cases"], b["cases"]
+    assert ca["profile"] == cb["profile"]
+    for rule in validate.RULES:
+        assert ca["regrets"][rule] == cb["regrets"][rule]
+    # the same four start pairs, other episodes: the card's prediction moves
+    assert ca["curve"][0]["expected_regret"] != cb["curve"][0]["expected_regret"]
+    again = validate.run(**kw)["cases"][0]["curve"][0]["expected_regret"]
+    assert again == ca["curve"][0]["expected_regret"]  # deterministic for a noise seed
+    assert "noise seed 1" in validate.render(b)
+
+
+def test_the_summary_pairs_the_adaptive_design_with_the_lattice_per_case():
+    def case(at_20: float, lattice: float) -> validate.CaseResult:
+        c = validate.CaseResult("p", "vertical")
+        c.curve = [
+            {"episodes": n, "regret": r, "stop": False, "expected_regret": 0.1}
+            for n, r in ((8, 0.9), (20, at_20))
+        ]
+        c.regrets = {"adaptive (proposals)": at_20, validate.PAIRED[1]: lattice}
+        return c
+
+    out = validate.summarise([case(0.1, 0.3), case(0.2, 0.2), case(0.5, 0.1)])
+    p = out["paired"]
+    assert (p["cases"], p["lower"], p["higher"]) == (3, 1, 1)
+    assert p["difference"]["mean"] == pytest.approx((-0.2 + 0.0 + 0.4) / 3)
+    assert p["difference"]["ci_low"] < p["difference"]["mean"] < p["difference"]["ci_high"]
+    # a budget that never reaches 20 episodes has nothing to pair
+    point = {"episodes": 8, "regret": 0.4, "stop": False, "expected_regret": 0.1}
+    short = validate.CaseResult("p", "vertical", curve=[point])
+    assert "paired" not in validate.summarise([short])
+
+
 def test_bad_arguments_are_refused_before_any_work():
     with pytest.raises(ValueError, match="design"):
         validate.run(design="random")
     with pytest.raises(ValueError, match="at least 1"):
         validate.run(profiles=0)
+    with pytest.raises(ValueError, match="noise_seed"):
+        validate.run(noise_seed=100)
     with pytest.raises(ValueError, match="grid design only"):
         validate.run(design="adaptive", mqf=True)
     with pytest.raises(ValueError, match="needs --mqf"):
