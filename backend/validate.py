@@ -569,6 +569,11 @@ def run(
         raise ValueError("profiles, episodes, budget and per_round must be at least 1")
     if not 0 <= noise_seed < 100:
         raise ValueError("noise_seed must be from 0 to 99")
+    # a case's recording seeds are 1000 * index + round (+ 999: the lattice), below NOISE_STRIDE
+    if design == "adaptive" and -(-budget // per_round) >= 999:
+        raise ValueError("budget / per_round: at most 998 rounds")
+    if profiles * 1000 >= NOISE_STRIDE:
+        raise ValueError(f"profiles: at most {NOISE_STRIDE // 1000 - 1}")
     if mqf_overrides and not mqf:
         raise ValueError("MQF training settings were given without mqf (--set needs --mqf)")
     if mqf and design != "grid":

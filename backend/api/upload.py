@@ -4,7 +4,7 @@ The upload route declares no body parameters, so FastAPI runs the guard
 (credentials, scope) and the path lookups *before* a byte of the body is read;
 only then :func:`read_multipart` pulls the body, keeps the small form fields and
 collects the file's bytes. While they arrive, every line is checked against the
-ingestion bound (``backend.ingest.text.LineBounds``): a runaway header or field
+ingestion bound (``backend.ingest.text.StreamBounds``): a runaway header or field
 is a 422 naming its row as soon as it is seen, not after the whole body. The file's
 SHA-256 is computed on the way too.
 """
@@ -20,7 +20,7 @@ from python_multipart.exceptions import MultipartParseError
 from python_multipart.multipart import MultipartParser, parse_options_header
 
 from backend.errors import ApiError
-from backend.ingest.text import LineBounds
+from backend.ingest.text import StreamBounds
 
 #: a form field (task, notes, ...) is never longer than this
 MAX_FIELD_BYTES = 64 * 1024
@@ -71,7 +71,7 @@ class _Reader:
         self._chunks: list[bytes] = []
         self._digest = _Digest()  # hashed as it arrives: no pass over the file later
         self._size = 0
-        self._bounds = LineBounds()
+        self._bounds = StreamBounds()
         self._field = bytearray()
 
     def on_part_begin(self) -> None:

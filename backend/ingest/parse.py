@@ -16,7 +16,7 @@ from backend.ingest.header import read_header_table
 from backend.ingest.problems import Problems
 from backend.ingest.raw import read_raw
 from backend.ingest.segment import build_episodes, check_ranges, segment
-from backend.ingest.text import LineBounds, prepare
+from backend.ingest.text import LineBounds, prepare, to_utf8
 from backend.ingest.types import IngestResult, UploadMeta
 from backend.labels import task_problem
 
@@ -100,8 +100,9 @@ def ingest(data: bytes, meta: UploadMeta, *, sha256: str | None = None) -> Inges
 
     if not isinstance(data, bytes):
         data = bytes(data)
-    LineBounds().feed(data)  # before any parsing: no runaway line or field
-    buf = prepare(data)
+    text = to_utf8(data)  # UTF-16 decoded first: the bound is on the text ingestion reads
+    LineBounds().feed(text)  # before any parsing: no runaway line or field
+    buf = prepare(text)
     first, line = first_line(buf)
     bad = Problems()  # damaged rows: refused, or skipped on request (on_bad_rows)
     if raw_delimiter(line) is not None:

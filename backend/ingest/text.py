@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import codecs
 import csv
 import io
 import re
@@ -31,19 +32,42 @@ def _line_of(buf: bytes, pos: int) -> int:
     return buf.count(b"\n", 0, pos) + 1
 
 
-def _from_utf16(data: bytes) -> bytes:
-    """UTF-16 text with its byte-order mark as UTF-8 (``not_text`` when it does not decode)."""
-    encoding = UTF16_BOMS[data[:2]]
+def utf16_encoding(start: bytes) -> str | None:
+    """The UTF-16 codec named by a file's first two bytes (its byte-order mark), else None."""
+    return UTF16_BOMS.get(bytes(start[:2]))
+
+
+def to_utf8(data: bytes) -> bytes:
+    """A UTF-16 file (by its byte-order mark) as UTF-8; any other file as it is.
+
+    An odd last byte (a recording stopped mid-write) is left out: the row it ends is then
+    a short last row like any other. ``not_text`` names the line that does not decode.
+    """
+    encoding = utf16_encoding(data)
+    if encoding is None:
+        return data
+    body = memoryview(data)[2 : len(data) - (len(data) % 2)]
     try:
-        return data[2:].decode(encoding).encode("utf-8")
+        return bytes(body).decode(encoding).encode("utf-8")
     except UnicodeDecodeError as e:
-        row = data[2 : 2 + e.start].decode(encoding, "replace").count("\n") + 1
+        row = bytes(body[: e.start]).decode(encoding, "replace").count("\n") + 1
         raise fail(
             "not_text",
             f"The file starts as UTF-16 text but line {row} is not valid UTF-16. "
             "Save or export the file as UTF-8 CSV.",
             row=row,
         ) from None
+
+
+def _bare_crs(buf: bytes, end: int) -> int:
+    """How many carriage returns of ``buf[:end]``, part of one line, another byte of the
+    line follows: the line breaks of a file whose lines end in CR only."""
+    return buf.count(b"\r", 0, end - 1)
+
+
+#: bare carriage returns in a first line that ends in LF that make it a CR-only file's
+#: rows (one may be a stray CR in a header cell: that file is read, and refused as it is)
+CR_ONLY_BREAKS = 2
 
 
 def _cr_only() -> IngestError:
@@ -55,12 +79,10 @@ def _cr_only() -> IngestError:
 
 
 def prepare(data: bytes) -> bytes:
-    """Return the text as UTF-8 bytes: UTF-16 decoded, BOM and line-leading NUL bytes removed.
+    """Return the text (UTF-8, ``to_utf8``) as bytes: BOM and line-leading NUL bytes removed.
 
     Raises ``empty_file``, ``not_text`` or ``cr_line_endings``. Line numbers are unchanged.
     """
-    if data[:2] in UTF16_BOMS:
-        data = _from_utf16(data)
     buf = data[3:] if data.startswith(BOM) else data
     if b"\x00" in buf:
         # common case first (one NUL opening a line: fast C replace), then the rest
@@ -71,7 +93,11 @@ def prepare(data: bytes) -> bytes:
             buf = _LEADING_NUL.sub(b"", buf)
     if _NON_SPACE.search(buf) is None:
         raise fail("empty_file", "The file is empty: it contains no data.")
-    if b"\n" not in buf and b"\r" in buf.strip():
+    lf = buf.find(b"\n")
+    if lf < 0:  # one line: any CR inside it but a last one is a break
+        if _bare_crs(buf, len(buf.rstrip()) + 1):
+            raise _cr_only()
+    elif _bare_crs(buf, lf) >= CR_ONLY_BREAKS:
         raise _cr_only()
     # a NUL byte anywhere but at a line start means binary content
     pos = buf.find(b"\x00")
@@ -107,9 +133,12 @@ class LineBounds:
         self.limit = limit
         self.lines = 0  # complete lines seen
         self.current = 0  # bytes of the line in progress
-        self.cr_in_first = False  # a carriage return in the first line (CR-only line ends?)
+        self._bare_crs = 0  # CRs in the first line that no LF follows
+        self._cr_last = False  # the last piece of the first line ended in a CR
 
     def feed(self, chunk: bytes | bytearray | memoryview) -> None:
+        if not self.lines and chunk:
+            self._watch_first_line(chunk if isinstance(chunk, bytes) else bytes(chunk))
         if isinstance(chunk, bytes) and len(chunk) <= self.limit:
             self._feed_short(chunk)
             return
@@ -123,8 +152,6 @@ class LineBounds:
         first = chunk.find(b"\n")
         if first < 0:
             self.current += len(chunk)
-            if not self.lines and not self.cr_in_first:
-                self.cr_in_first = b"\r" in chunk
         else:
             if self.current + first > self.limit:
                 self._fail(self.lines + 1)
@@ -137,8 +164,6 @@ class LineBounds:
         nl = np.flatnonzero(a == 10)
         if nl.shape[0] == 0:
             self.current += a.shape[0]
-            if not self.lines and not self.cr_in_first:
-                self.cr_in_first = bool((a == 13).any())
         else:
             if self.current + int(nl[0]) > self.limit:
                 self._fail(self.lines + 1)
@@ -152,6 +177,19 @@ class LineBounds:
         if self.current > self.limit:
             self._fail(self.lines + 1)
 
+    def _watch_first_line(self, chunk: bytes) -> None:
+        """Note whether the first line, arriving in pieces, breaks at a bare CR (a CRLF split
+        between two pieces is no such break)."""
+        end = chunk.find(b"\n")
+        end = len(chunk) if end < 0 else end
+        self._bare_crs += int(self._cr_last and end > 0) + _bare_crs(chunk, end)
+        self._cr_last = end == len(chunk) and chunk.endswith(b"\r")
+
+    @property
+    def cr_in_first(self) -> bool:
+        """Whether the first line reads as the rows of a file whose lines end in CR only."""
+        return self._bare_crs >= CR_ONLY_BREAKS
+
     def _fail(self, row: int) -> None:
         if row == 1 and self.cr_in_first:
             raise _cr_only()
@@ -162,6 +200,31 @@ class LineBounds:
             "row: a value in it is far too long (or the file is not a session log).",
             row=row,
         )
+
+
+class StreamBounds:
+    """``LineBounds`` over an upload as it arrives; a UTF-16 file (by its byte-order mark) is
+    decoded piece by piece first, so that its lines are bounded as ``ingest`` will see them."""
+
+    def __init__(self) -> None:
+        self.bounds = LineBounds()
+        self._start = b""  # the first bytes, until the mark can be told
+        self._decoder: codecs.IncrementalDecoder | None = None
+        self._decided = False
+
+    def feed(self, piece: bytes) -> None:
+        if not self._decided:
+            self._start += piece
+            if len(self._start) < 2:
+                return
+            piece, self._start, self._decided = self._start, b"", True
+            encoding = utf16_encoding(piece)
+            if encoding is not None:
+                self._decoder = codecs.getincrementaldecoder(encoding)(errors="replace")
+                piece = piece[2:]
+        if self._decoder is not None:
+            piece = self._decoder.decode(piece).encode("utf-8")
+        self.bounds.feed(piece)
 
 
 @dataclass

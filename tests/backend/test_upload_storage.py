@@ -26,7 +26,7 @@ from backend.db import (
 )
 from backend.db import Episode as EpisodeRow
 from backend.ingest import IngestError, UploadMeta, ingest
-from backend.ingest.text import LineBounds
+from backend.ingest.text import LineBounds, StreamBounds
 from backend.ingest.writers import to_canonical_csv
 from backend.schemas import SessionOut
 from models import outcomes as om
@@ -209,6 +209,52 @@ def test_line_bound_names_carriage_return_line_ends():
     assert e.value.problems[0].code == "line_too_long"
     # a CR inside a later line does not make a long line a CR-only file
     assert _bounds([b"ab\n", b"\r" + b"x" * 80], 50) == ("refused", 2)
+
+
+def test_line_bound_tells_a_bare_cr_from_a_crlf_split_between_pieces():
+    cr_only = b"time_s,angle_deg\r" + b"0.05,30\r" * 20_000 + b"\n"  # an LF at the very end
+    crlf_long_header = b"h" * 70_000 + b"\r\n0,1\r\n"
+    for data, code in ((cr_only, "cr_line_endings"), (crlf_long_header, "line_too_long")):
+        cut = data.index(b"\r") + 1  # the first piece ends right after the first CR
+        for pieces in (
+            [data],
+            [data[:cut], data[cut:]],
+            [data[i : i + 4096] for i in range(0, len(data), 4096)],
+        ):
+            lb = LineBounds()
+            with pytest.raises(IngestError) as e:
+                for p in pieces:
+                    lb.feed(p)
+            assert e.value.problems[0].code == code, (code, len(pieces))
+    # an ordinary CRLF file split after a CR passes
+    lb = LineBounds()
+    for p in (b"a,b\r", b"\n1,2\r\n", b"3,4\r\n"):
+        lb.feed(p)
+    assert lb.lines == 3 and not lb.cr_in_first
+
+
+def test_stream_bound_reads_utf16_as_the_text_it_is():
+    """A UTF-16 upload is bounded on its decoded lines, pieces split at odd bytes."""
+
+    def feed(text: str, encoding: str = "utf-16-le", piece: int = 4097) -> StreamBounds:
+        mark = b"\xff\xfe" if encoding == "utf-16-le" else b"\xfe\xff"
+        data = mark + text.encode(encoding)
+        sb = StreamBounds()
+        for i in range(0, len(data), piece):
+            sb.feed(data[i : i + piece])
+        return sb
+
+    # 30,000 of U+4E0A: a 0x0A byte in every character, 90 KB as UTF-8: one line, refused
+    with pytest.raises(IngestError) as e:
+        feed("a,b\n" + "\u4e0a" * 30_000 + "\n")
+    assert (e.value.problems[0].code, e.value.problems[0].row) == ("line_too_long", 2)
+    # 40,000 ASCII characters: 80 KB of UTF-16, 40 KB of text: within the bound
+    for enc in ("utf-16-le", "utf-16-be"):
+        assert feed("a,b\n" + "x" * 40_000 + "\n", enc).bounds.lines == 2
+    sb = StreamBounds()
+    sb.feed(b"a")  # one byte: the mark cannot be told yet
+    sb.feed(b",b\n")
+    assert sb.bounds.lines == 1
 
 
 def test_checkpoints_run_after_commits_not_in_them(tmp_path):

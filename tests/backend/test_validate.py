@@ -107,6 +107,10 @@ def test_bad_arguments_are_refused_before_any_work():
         validate.run(profiles=0)
     with pytest.raises(ValueError, match="noise_seed"):
         validate.run(noise_seed=100)
+    with pytest.raises(ValueError, match="998 rounds"):
+        validate.run(design="adaptive", budget=1000, per_round=1)
+    with pytest.raises(ValueError, match="profiles: at most"):
+        validate.run(profiles=10_000)
     with pytest.raises(ValueError, match="grid design only"):
         validate.run(design="adaptive", mqf=True)
     with pytest.raises(ValueError, match="needs --mqf"):

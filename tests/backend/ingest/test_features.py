@@ -108,6 +108,26 @@ def test_utf16_that_does_not_decode_names_its_line():
     assert p.code == "not_text" and p.row == 3 and "UTF-16" in p.message
 
 
+def test_utf16_is_bounded_as_its_text_and_a_cut_last_character_is_a_short_last_row():
+    mark = b"\xff\xfe"
+    # one line of 30,000 U+4E0A (each has a 0x0A byte): refused as the long line it is
+    (p,) = problems(mark + (H + "\n" + "\u4e0a" * 30_000 + "\n").encode("utf-16-le"))
+    assert (p.code, p.row) == ("line_too_long", 2)
+    # a recording stopped mid-write: an odd last byte, the last row short
+    text = canon(body(5)) + "0.30,31,"
+    r = parse(mark + text.encode("utf-16-le") + b"\x31")
+    assert [e.samples for e in r.episodes] == [5]
+    assert any(w.code == "truncated_row" for w in r.warnings)
+
+
+@pytest.mark.parametrize("tail", [b"", b"\n"])
+@pytest.mark.parametrize("rows", [5, 20_000])
+def test_cr_only_line_ends_are_refused_saying_so(tail, rows):
+    data = (canon(body(rows)).replace("\n", "\r")).encode() + tail
+    (p,) = problems(data)
+    assert p.code == "cr_line_endings"
+
+
 def test_crlf_raw_log_with_bom():
     data = (SAMPLES / "raw-stream-example.csv").read_bytes().replace(b"\n", b"\r\n")
     r = parse(b"\xef\xbb\xbf" + data)
