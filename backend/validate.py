@@ -635,9 +635,10 @@ def run(
     }
 
 
-def _span(iv: Mapping[str, float | None]) -> str:
+def _span(iv: Mapping[str, float | None], digits: int = 3) -> str:
+    """An interval's ``[ci_low, ci_high]``; empty without one."""
     lo, hi = iv.get("ci_low"), iv.get("ci_high")
-    return "" if lo is None or hi is None else f"[{lo:.3f}, {hi:.3f}]"
+    return "" if lo is None or hi is None else f"[{lo:.{digits}f}, {hi:.{digits}f}]"
 
 
 def render(result: dict[str, Any]) -> str:
@@ -676,7 +677,7 @@ def render(result: dict[str, Any]) -> str:
         s = cal["share_within_delta"]
         lines.append(
             f"calibration: mean stated confidence {cal['mean_confidence']:.2f}, truly within "
-            f"delta {s['mean']:.2f} [{s['ci_low']:.2f}, {s['ci_high']:.2f}] over {cal['cases']} cases"
+            f"delta {s['mean']:.2f} {_span(s, 2)} over {cal['cases']} cases"
         )
     for pt in result["summary"].get("adaptive_curve", []):
         lines.append(
