@@ -69,6 +69,14 @@ NOISE_STRIDE = 10_000_000
 #: the paired comparison the summary gives (same patient-task, same noise seed): the
 #: adaptive design's recommendation at 20 episodes minus the lattice's
 PAIRED = ("adaptive at 20 episodes", "evenly spread 5x4 lattice")
+
+
+def recording_seed(seed: int, noise_seed: int, offset: int) -> int:
+    """The seed of one recording of a case: ``offset`` is its place among the population's
+    recordings (``index``, or ``1000 * index + round``, ``+ 999`` for the lattice)."""
+    return seed + DATA_SEED_OFFSET + NOISE_STRIDE * noise_seed + offset
+
+
 #: Training settings of the harness's MQF jobs (``mqf=True``) on top of the shipped config,
 #: overridable (``--set``): one MQF replicate instead of two and one torch thread (the
 #: shipped 3,000 steps and 5 FQE replicates are kept: the FQE pair and its interval as a
@@ -282,7 +290,7 @@ def run_grid_case(
         task,
         grid,
         episodes=episodes,
-        seed=seed + DATA_SEED_OFFSET + NOISE_STRIDE * noise_seed + index,
+        seed=recording_seed(seed, noise_seed, index),
         duration_s=duration_s,
         name=f"{profile.name}-{task}.csv",
     )
@@ -390,7 +398,7 @@ def run_adaptive_case(
             task,
             pairs,
             episodes=1,
-            seed=seed + DATA_SEED_OFFSET + NOISE_STRIDE * noise_seed + 1000 * index + rnd,
+            seed=recording_seed(seed, noise_seed, 1000 * index + rnd),
             duration_s=duration_s,
             name=f"{profile.name}-{task}-round{rnd}.csv",
             bounds=GRID_BOUNDS,
@@ -424,7 +432,7 @@ def run_adaptive_case(
             task,
             LATTICE_20,
             episodes=1,
-            seed=seed + DATA_SEED_OFFSET + NOISE_STRIDE * noise_seed + 1000 * index + 999,
+            seed=recording_seed(seed, noise_seed, 1000 * index + 999),
             duration_s=duration_s,
             name=f"{profile.name}-{task}-lattice.csv",
             bounds=GRID_BOUNDS,
