@@ -1,4 +1,10 @@
-"""One error type for business errors and one renderer for every 4xx/5xx.
+"""Domain errors, the API's error type, and one renderer for every 4xx/5xx.
+
+Use cases (services, recommendations, proposals, training, reports) raise a
+:class:`DomainError`: :class:`NotFound`, :class:`Invalid` (naming the field),
+:class:`NoData`, :class:`Conflict` or :class:`Busy`. They know nothing of HTTP;
+the handler installed here maps each kind to its status (``DOMAIN_STATUS``).
+Routes may raise :class:`ApiError`, which carries its status.
 
 Every error answer has the shape ``{"errors": [{code, message, row?, column?}],
 "request_id": ...}``; no stack trace ever reaches a client.
@@ -34,8 +40,78 @@ class ErrorResponse(BaseModel):
     request_id: str
 
 
+class DomainError(Exception):
+    """What a use case refuses, in words, with the field it is about (no HTTP status)."""
+
+    code = "error"
+
+    def __init__(self, message: str, *, column: str | None = None, code: str | None = None):
+        super().__init__(message)
+        self.message = message
+        self.column = column
+        if code is not None:
+            self.code = code
+
+    @property
+    def problems(self) -> list[Problem]:
+        return [Problem(code=self.code, message=self.message, column=self.column)]
+
+
+class NotFound(DomainError):
+    """The thing asked for does not exist (or the caller may not see it)."""
+
+    code = "not_found"
+
+
+class Invalid(DomainError):
+    """A value that cannot be used; ``column`` names it."""
+
+    code = "invalid"
+
+
+class NoData(Invalid):
+    """Nothing recorded yet to answer from."""
+
+    code = "no_data"
+
+
+class Conflict(DomainError):
+    """The request clashes with what is stored (a duplicate, a stored setting that cannot
+    be used, a state that forbids it)."""
+
+    code = "conflict"
+
+
+class Busy(DomainError):
+    """Too much of this at once for one caller: try again after ``retry_after`` seconds."""
+
+    code = "too_many_requests"
+
+    def __init__(self, message: str, *, retry_after: int = 1, column: str | None = None):
+        super().__init__(message, column=column)
+        self.retry_after = int(retry_after)
+
+
+#: The status each kind of domain error is answered with (the one place that maps them).
+DOMAIN_STATUS: dict[type[DomainError], int] = {
+    NotFound: 404,
+    NoData: 422,
+    Invalid: 422,
+    Conflict: 409,
+    Busy: 429,
+}
+
+
+def domain_status(exc: DomainError) -> int:
+    """The HTTP status of ``exc``: its class's, else the nearest base class's."""
+    for cls in type(exc).__mro__:
+        if cls in DOMAIN_STATUS:
+            return DOMAIN_STATUS[cls]
+    return 400
+
+
 class ApiError(Exception):
-    """A business error that knows its HTTP status."""
+    """An error raised by a route, that knows its HTTP status."""
 
     def __init__(
         self,
@@ -98,6 +174,11 @@ def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(ApiError)
     async def _api_error(_: Request, exc: ApiError) -> JSONResponse:
         return error_response(exc.status, exc.problems)
+
+    @app.exception_handler(DomainError)
+    async def _domain_error(_: Request, exc: DomainError) -> JSONResponse:
+        headers = {"retry-after": str(exc.retry_after)} if isinstance(exc, Busy) else None
+        return error_response(domain_status(exc), exc.problems, headers=headers)
 
     @app.exception_handler(IngestError)
     async def _ingest_error(_: Request, exc: IngestError) -> JSONResponse:

@@ -365,14 +365,14 @@ def outcomes_answer(
     task: str,
     *,
     db: Session,
-    scores: Mapping[tuple, dict[str, float | None]] | None = None,
+    scores: Mapping[tuple[float, float], dict[str, float]] | None = None,
     objective: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The outcomes answer: ``{"task", "metrics": [registry], "objective", "pairs": [...]}``.
 
-    ``scores``: per (thresholds, gains), the objective's score of the pair
-    (``backend.recommend.pair_scores``), set as each pair's ``score`` (None for a pair
-    without trainable episodes); ``objective`` says which objective scored them.
+    ``scores``: per (biceps, triceps), the pair's score in the task's one assessment
+    (``backend.recommendations.answer.pair_scores``), set as each pair's ``score`` (None
+    for a pair without trainable episodes); ``objective`` says which objective scored them.
     """
     pairs = pair_outcomes_of(patient, task, db=db)
     set_scores(pairs, scores or {})
@@ -380,19 +380,13 @@ def outcomes_answer(
 
 
 def set_scores(
-    pairs: Iterable[dict[str, Any]], scores: Mapping[tuple, dict[str, float | None]]
+    pairs: Iterable[dict[str, Any]], scores: Mapping[tuple[float, float], dict[str, float]]
 ) -> None:
-    """Set each pair's ``score`` from ``scores`` (``backend.recommend.pair_scores``: keyed by
-    thresholds and gains), None for a pair without one: for the outcomes answer and the
-    report's evidence rows alike."""
+    """Set each pair's ``score`` from ``scores`` (keyed by the thresholds: the assessment
+    scores a pair, whatever its gains), None for a pair without one: for the outcomes
+    answer and the report's evidence rows alike."""
     for p in pairs:
-        key = (
-            p["biceps_threshold"],
-            p["triceps_threshold"],
-            p.get("biceps_gain"),
-            p.get("triceps_gain"),
-        )
-        p["score"] = scores.get(key)
+        p["score"] = scores.get((float(p["biceps_threshold"]), float(p["triceps_threshold"])))
 
 
 def metrics_by_episode(episode_ids: Sequence[Any], *, db: Session) -> dict[int, dict]:

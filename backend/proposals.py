@@ -1,46 +1,40 @@
-"""What to record next for one patient and task, and when to stop (spec: design/outcomes.md, "Proposals").
+"""What to record next for one patient and task, and when to stop (``docs/design/outcomes.md``, "Proposals").
 
 ``proposals_for(patient, task, *, db, count, bounds, seed)`` is the use case
 behind ``POST /patients/{id}/proposals`` and ``exotune propose``. The bounds
 are those of the request, else the objective's for the task, else
-``backend.recommend.DEFAULT_BOUNDS``. With no episodes of the task yet the
-answer is a space-filling start. Otherwise ``best_so_far`` and the stop rule
-rest on the recommendation's own estimate (``backend.recommend.estimate``,
-same objective, episodes, bounds and seed) and its surrogate, so the card and
-the recommendation never disagree; ``models.proposals.propose`` chooses the
-batch on that surrogate, every pair inside the bounds.
+``backend.recommendations.objective.DEFAULT_BOUNDS``. With no episodes of the task
+yet the answer is a space-filling start. Otherwise ``best_so_far`` and the stop rule
+rest on the task's one assessment (``backend.recommendations.assessment``: the same
+evidence, surface and seed as the recommendation), so the card and the recommendation
+never disagree; ``models.proposals.propose`` chooses the batch on that surface, every
+pair inside the bounds.
 
-Recorded episodes outside the bounds still count (the estimate's fit box
-holds every recorded pair, ``backend.recommend``); they are reported in
-``episodes_outside_bounds``, and nothing outside the bounds is proposed.
+Recorded episodes outside the bounds still count (the surface's fit box holds every
+recorded pair); they are reported in ``episodes_outside_bounds``, and nothing outside
+the bounds is proposed. Results are kept per evidence fingerprint, count and seed; at
+most ``HEAVY_PER_PRINCIPAL`` computations run at once for one caller (a
+:class:`~backend.errors.Busy` past it).
 """
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
 from sqlalchemy.orm import Session
 
 from backend.db import Patient
-from backend.errors import ApiError
+from backend.errors import Invalid
+from backend.limits import heavy
 from backend.lru import LRU
-from backend.recommend import (
-    DEFAULT_BOUNDS,
-    check_bounds,
-    estimate,
-    objective_of,
-    scored_episodes,
-)
-from backend.recommend import _fit_bounds as fit_box
+from backend.recommendations.assessment import PairScore, assess_task
+from backend.recommendations.evidence import BoundsSource, load_evidence
 from models.objective import MIN_DELTA
 
 if TYPE_CHECKING:  # models.proposals and models.surrogate import torch: loaded on first use
     from models.proposals import Proposals
 
-BoundsSource = Literal["request", "objective", "default"]
 _PROPOSED: LRU[Proposals] = LRU(32)
 
 
@@ -53,10 +47,11 @@ class TaskProposals:
     bounds_source: BoundsSource
     episodes_outside_bounds: int  # recorded outside the bounds (in the fit, never proposed)
     objective: str  # the objective's preset name ("custom" for own weights)
+    best: PairScore | None  # the assessment's recommended pair and its score
 
     def as_dict(self) -> dict[str, Any]:
         r = self.result
-        best = r.best_so_far
+        best = self.best
         return {
             "task": self.task,
             "proposals": [
@@ -73,7 +68,7 @@ class TaskProposals:
             else {
                 "biceps_threshold": best.biceps_threshold,
                 "triceps_threshold": best.triceps_threshold,
-                "score": best.score.as_dict(),
+                "score": best.interval(),
             },
             "stop": r.stop,
             "stop_reason": r.stop_reason,
@@ -100,64 +95,54 @@ def proposals_for(
     count: int = 4,
     bounds: Any = None,
     seed: int = 0,
+    principal: str | None = None,
 ) -> TaskProposals:
     """The next ``count`` pairs of ``task`` to record for ``patient``, the best so far, and whether to stop.
 
-    422 naming the field for bad bounds or count.
+    :class:`~backend.errors.Invalid` naming the field for bad bounds or count;
+    :class:`~backend.errors.Busy` when ``principal`` already has its share of proposals
+    being computed.
     """
-    objective, stored = objective_of(patient, task, db=db)
-    if bounds is not None:
-        clinical, source = check_bounds(bounds), "request"
-    elif stored is not None:
-        clinical, source = stored, "objective"
-    else:
-        clinical, source = DEFAULT_BOUNDS, "default"
     from models.proposals import propose
     from models.surrogate import Bounds
 
-    bnd = Bounds.parse(clinical)
-    pairs, scores, _ids = scored_episodes(patient, task, db=db, objective=objective)
-    # A pure function of the scored pairs (which carry the data, ratings and objective),
-    # the bounds, the count and the seed, as the estimate it rests on: kept for the next
-    # view of the same data (the task view asks for it on every visit).
-    key = hashlib.sha256(
-        b"|".join(
-            [
-                np.asarray(pairs, dtype=np.float64).tobytes(),
-                np.asarray(scores, dtype=np.float64).tobytes(),
-                repr((bnd.as_dict(), count, seed, MIN_DELTA)).encode(),
-            ]
-        )
-    ).hexdigest()
+    evidence = load_evidence(patient, task, db=db, bounds=bounds)
+    bnd = Bounds.parse(evidence.bounds)
+    # A pure function of the evidence (the scored pairs carry the data, ratings and
+    # objective; the bounds), the count and the seed, as the assessment it rests on: kept
+    # for the next view of the same data (the task view asks for it on every visit).
+    key = evidence.fingerprint("proposals", count, seed)
     result = _PROPOSED.get(key)
+    assessment = None
     if result is None:
-        surrogate = assessment = None
-        if len(scores):
-            from models.surrogate import fit_surrogate
-
-            assessment = estimate(
-                patient, task, db=db, objective=objective, bounds=clinical, seed=seed
-            )
-            # the estimate's surrogate: the same episodes in the same fit box (deterministic)
-            surrogate = fit_surrogate(pairs, scores, fit_box(bnd, pairs))
-        try:
-            result = propose(
-                pairs,
-                scores,
-                bnd,
-                count,
-                seed,
-                min_delta=MIN_DELTA,
-                surrogate=surrogate,
-                assessment=assessment,
-            )
-        except ValueError as exc:  # count out of range (the schema checks it first)
-            raise ApiError(422, "invalid", str(exc), column="count") from exc
+        with heavy(principal, "proposals"):
+            surrogate = raw = None
+            if evidence.n_episodes:
+                assessment = assess_task(evidence, seed=seed)
+                surrogate, raw = assessment.surrogate, assessment.require()
+            try:
+                result = propose(
+                    evidence.pairs,
+                    evidence.scores,
+                    bnd,
+                    count,
+                    seed,
+                    min_delta=MIN_DELTA,
+                    surrogate=surrogate,
+                    assessment=raw,
+                )
+            except ValueError as exc:  # count out of range (the schema checks it first)
+                raise Invalid(str(exc), column="count") from exc
         _PROPOSED.put(key, result)
+    elif evidence.n_episodes:
+        assessment = assess_task(evidence, seed=seed)  # cached with the result
     return TaskProposals(
         task=task,
         result=result,
-        bounds_source=source,  # type: ignore[arg-type]
-        episodes_outside_bounds=int((~bnd.contains(pairs)).sum()) if len(scores) else 0,
-        objective=objective.preset,
+        bounds_source=evidence.bounds_source,
+        episodes_outside_bounds=int((~bnd.contains(evidence.pairs)).sum())
+        if evidence.n_episodes
+        else 0,
+        objective=evidence.objective.preset,
+        best=assessment.recommended if assessment is not None else None,
     )

@@ -10,6 +10,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationInf
 from backend.ingest.types import Problem
 from backend.labels import check_code, check_task
 from models.config import config_schema
+from models.objective import WEIGHT_MAX
 from models.policy import DEFAULT_DT_S, DEFAULT_MAX_STEP, DEFAULT_MIN_DWELL_S
 
 T = TypeVar("T")
@@ -284,6 +285,9 @@ class Alternative(BaseModel):
     biceps_threshold: float
     triceps_threshold: float
     value: float | None
+    score: Interval | None = Field(
+        None, description="the alternative's expected score with its 95% interval"
+    )
 
 
 class Interval(BaseModel):
@@ -477,10 +481,17 @@ class ObjectiveIn(BaseModel):
     preset: str | None = Field(
         None, max_length=32, description="balanced (default), least_effort, ..."
     )
-    weights: dict[str, float] | None = Field(
-        None, max_length=32, description="metric name -> weight >= 0 (custom objective)"
+    weights: dict[str, Annotated[float, Field(ge=0, le=WEIGHT_MAX)]] | None = Field(
+        None,
+        max_length=32,
+        description=(
+            f"metric name -> weight from 0 to {WEIGHT_MAX:g} (custom objective); weights are "
+            "relative and stored normalised to sum to 1"
+        ),
     )
-    rating_weight: float | None = Field(None, description="share of the score from ratings, [0, 1)")
+    rating_weight: float | None = Field(
+        None, ge=0, lt=1, description="share of the score from ratings, [0, 1)"
+    )
     bounds: dict[str, Any] | None = Field(
         None, description='{"biceps": [lo, hi], "triceps": [lo, hi]}, integers in 0..100'
     )

@@ -5,10 +5,10 @@ patients (``models.simulator.sample_population``) is recorded as the design
 says and sent through the real pipeline on a temporary database of its own
 (never a clinic's): simulated episodes are written as canonical session files
 and imported with ``services.import_session`` (ingestion, storage, outcome
-metrics), then recommended by ``backend.recommend.estimate`` (the clinical
+metrics), then recommended by ``backend.recommendations.assessment`` (the clinical
 objective and the pair surrogate, exactly what the API answers) and, for
 ``--design adaptive``, recorded round by round where
-``backend.recommend.proposals`` (what ``POST /proposals`` answers) says.
+``backend.proposals`` (what ``POST /proposals`` answers) says.
 
 Every recommendation is scored by the simulator's ground truth
 (``models.validation``): normalised regret, 0 = the best pair of the paper's
@@ -183,12 +183,15 @@ class Pipeline:
             s.commit()
 
     def recommend(self, patient_id: int, task: str, bounds: Any = None) -> Any:
-        """What ``GET /recommendations`` answers for the task: the estimator's assessment."""
-        from backend import recommend, services
+        """What ``GET /recommendations`` answers for the task: the surface's assessment
+        behind the task's one assessment (``backend.recommendations.assessment``)."""
+        from backend import services
+        from backend.recommendations.assessment import assess_task
+        from backend.recommendations.evidence import load_evidence
 
         with self.db.session() as s:
             patient = services.get_patient(patient_id, db=s)
-            return recommend.estimate(patient, task, db=s, bounds=bounds)
+            return assess_task(load_evidence(patient, task, db=s, bounds=bounds)).require()
 
     def train(self, patient_id: int, task: str, overrides: Mapping[str, Any]) -> Any:
         """Train the task's model as ``POST /models/train`` and a worker do (a job row by

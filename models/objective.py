@@ -32,7 +32,8 @@ better for the patient::
 * **Presets** ``balanced`` (default; its weights were chosen with the validation
   harness on the training population and confirmed on a held-out one, see
   ``docs/benchmarks.md``), ``least_effort``, ``least_unintended_motion`` and
-  ``largest_range``; a clinician may set custom weights per patient and task.
+  ``largest_range``; a clinician may set custom weights per patient and task,
+  each from 0 to ``WEIGHT_MAX``, kept normalised to sum to 1 (weights are relative).
 
 Pure numpy; nothing here imports ``backend``.
 """
@@ -59,6 +60,9 @@ DEFAULT_PRESET = "balanced"
 #: closer than this, so a flat response keeps a meaningful tolerance (the validation
 #: harness tunes it; ``models.surrogate.assess(min_delta=...)``).
 MIN_DELTA = 0.05
+#: The largest weight a metric may have (weights are relative: they are normalised to sum
+#: to 1, so the bound only keeps numbers sane; 1000:1 is far past any clinical use).
+WEIGHT_MAX = 1000.0
 
 _DIRECTION = {m.name: (1.0 if m.direction == "higher" else -1.0) for m in METRICS}
 #: Metrics standardised on ``log(1 + m)``: all but SPARC (which is negative by definition).
@@ -138,12 +142,15 @@ class Objective:
                     f"unknown metric {k!r} in weights; known: {', '.join(sorted(_DIRECTION))}",
                     f"weights.{k}",
                 )
-            if not (math.isfinite(v) and v >= 0):
+            if not (math.isfinite(v) and 0 <= v <= WEIGHT_MAX):
                 raise ObjectiveError(
-                    f"weight of {k} must be a finite number >= 0, got {v!r}", f"weights.{k}"
+                    f"weight of {k} must be a number from 0 to {WEIGHT_MAX:g}, got {v!r}",
+                    f"weights.{k}",
                 )
-        if sum(chosen.values()) <= 0:
+        total = math.fsum(chosen.values())
+        if total <= 0:
             raise ObjectiveError("at least one weight must be positive", "weights")
+        chosen = {k: v / total for k, v in chosen.items()}  # relative weights, summing to 1
         rw = DEFAULT_RATING_WEIGHT if rating_weight is None else float(rating_weight)
         if not (math.isfinite(rw) and 0.0 <= rw < 1.0):
             raise ObjectiveError("rating_weight must be in [0, 1)", "rating_weight")

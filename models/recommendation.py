@@ -47,6 +47,7 @@ class Alternative:
     biceps_threshold: float
     triceps_threshold: float
     value: float | None = None
+    score: dict[str, float] | None = None  # value with its 95% interval {mean, ci_low, ci_high}
     support: Support | None = None
 
     @classmethod
@@ -73,7 +74,7 @@ class Recommendation:
     value_definition: str | None = None
     confidence_definition: str | None = None
     evaluation: dict[str, Any] = field(default_factory=dict)
-    # The estimate over the clinical objective (``backend.recommend``); absent (the
+    # The estimate over the clinical objective (``backend.recommendations``); absent (the
     # defaults) in a legacy model's stored recommendation, which the MQF's Q chose.
     estimator: str = "mqf"  # "surrogate": the pair surrogate; "mqf": the model's Q (legacy)
     objective: dict[str, Any] | None = None  # preset, weights, rating_weight

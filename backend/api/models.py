@@ -9,7 +9,6 @@ import numpy as np
 from fastapi import APIRouter, Query, Request, Response, status
 from sqlalchemy.orm import Session
 
-from backend import recommend
 from backend.api.deps import ModelDep, PageDep, PatientDep, SessionDep
 from backend.api.responses import errors, from_row
 from backend.auth.principal import actor_names
@@ -17,6 +16,7 @@ from backend.db import AppliedSetting, Model
 from backend.errors import ApiError
 from backend.jobs import registry
 from backend.lru import LRU
+from backend.recommendations import answer
 from backend.schemas import (
     AppliedCreate,
     AppliedOut,
@@ -88,7 +88,7 @@ def get_recommendations(
     patient: PatientDep, db: SessionDep, task: Annotated[str | None, Query(max_length=64)] = None
 ) -> Recommendations:
     """Per task: the recommended pair with its uncertainty, expected outcomes and evaluation."""
-    items = recommend.recommendations(patient, db=db, task=task)
+    items = answer.recommendations(patient, db=db, task=task)
     return Recommendations(items=[Recommendation.model_validate(r) for r in items])
 
 

@@ -6,9 +6,9 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
 
-from backend import recommend
 from backend.api.deps import PatientDep, SessionDep
 from backend.api.responses import errors
+from backend.recommendations import objective
 from backend.schemas import ObjectiveIn, ObjectiveOut
 
 # Read with the recommendations it shapes; setting it is a model write (design: models:write).
@@ -24,7 +24,7 @@ def get_objective(
     task: Annotated[str, Query(min_length=1, max_length=64)],
 ) -> ObjectiveOut:
     """The objective recommendations use for a task (the stored one, else the default)."""
-    return ObjectiveOut(**recommend.objective_answer(patient, task, db=db))
+    return ObjectiveOut(**objective.objective_answer(patient, task, db=db))
 
 
 @router.put(
@@ -35,7 +35,7 @@ def put_objective(
 ) -> ObjectiveOut:
     """Set a task's objective: a preset or custom weights, and the threshold bounds."""
     principal = getattr(request.state, "principal", None)
-    recommend.set_objective(
+    objective.set_objective(
         patient,
         body.task,
         db=db,
@@ -45,4 +45,4 @@ def put_objective(
         bounds=body.bounds,
         updated_by=getattr(principal, "actor", None),
     )
-    return ObjectiveOut(**recommend.objective_answer(patient, body.task, db=db))
+    return ObjectiveOut(**objective.objective_answer(patient, body.task, db=db))

@@ -6,10 +6,11 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Request, Response, status
 
-from backend import outcomes, recommend
+from backend import outcomes
 from backend.api.analysis import TaskQuery, resolve_task
 from backend.api.deps import EpisodeDep, PageDep, PatientDep, SessionDep
 from backend.api.responses import FastJSON, errors
+from backend.recommendations import answer as recommendation_answer
 from backend.report import tables
 from backend.schemas import EpisodeRatingCreate, Outcomes, Page, PairRatingCreate, RatingOut
 
@@ -45,7 +46,7 @@ def get_outcomes(
     trainable episodes' scores: what the recommendation ranks, before it smooths across
     pairs; null for a pair without trainable episodes)."""
     task = resolve_task(patient, task, db=db)
-    answer = recommend.outcomes_with_scores(patient, task, db=db)
+    answer = recommendation_answer.outcomes_with_scores(patient, task, db=db)
     if format == "csv":
         return tables.csv_response(outcomes.outcomes_csv(answer), f"outcomes-{task}")
     return FastJSON(answer)

@@ -51,5 +51,6 @@ def errors(*codes: int) -> dict[int | str, dict[str, Any]]:
         409: "Conflict",
         413: "Upload too large",
         422: "Invalid input: every problem found",
+        429: "Too many at once: try again after Retry-After seconds",
     }
     return {c: {"model": ErrorResponse, "description": text.get(c, "Error")} for c in codes}

@@ -83,12 +83,13 @@ def patient(code: str, *, db: Session) -> Patient:
 
 
 def run(fn: Callable[[], T]) -> T:
-    """``fn()``, with an ApiError from a use case turned into a readable CLI failure."""
-    from backend.errors import ApiError
+    """``fn()``, with a use case's refusal (a domain error, or an ApiError of code shared
+    with the routes) turned into a readable CLI failure."""
+    from backend.errors import ApiError, DomainError
 
     try:
         return fn()
-    except ApiError as exc:
+    except (ApiError, DomainError) as exc:
         raise CliError("; ".join(p.message for p in exc.problems)) from exc
 
 

@@ -241,13 +241,11 @@ def _print_result(r: dict[str, Any]) -> None:
 
 
 def cmd_recommend(args: argparse.Namespace) -> None:
-    from backend import recommend
+    from backend.recommendations import answer
 
     _conf, db = database()
     with db.session() as s:
-        items = run(
-            lambda: recommend.recommendations(patient(args.code, db=s), db=s, task=args.task)
-        )
+        items = run(lambda: answer.recommendations(patient(args.code, db=s), db=s, task=args.task))
     if not items:
         raise CliError(
             f"{args.code} has no usable episodes of {args.task or 'any task'}: import sessions first"

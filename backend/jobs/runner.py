@@ -227,10 +227,10 @@ def _train(db: Database, settings: Settings, job_id: int) -> str:
 
 def _estimates(db: Database, patient_id: int, manifest: dict[str, Any]) -> dict[str, Any]:
     """Per task, what the model recommends: the estimator's answer on the data now
-    (``backend.recommend``), the MQF's own pair kept under ``mqf``; the MQF's alone
+    (``backend.recommendations``), the MQF's own pair kept under ``mqf``; the MQF's alone
     where the estimator cannot answer."""
-    from backend import recommend
-    from backend.errors import ApiError
+    from backend.errors import DomainError
+    from backend.recommendations.answer import stored_recommendation
 
     mqf = manifest.get("recommendations", {})
     out: dict[str, Any] = {}
@@ -239,8 +239,8 @@ def _estimates(db: Database, patient_id: int, manifest: dict[str, Any]) -> dict[
         assert patient is not None  # the job's patient: deleting it cascades to the job
         for task in manifest["tasks"]:
             try:
-                out[task] = recommend.stored_recommendation(patient, task, db=s)
-            except (ApiError, ValueError) as exc:
+                out[task] = stored_recommendation(patient, task, db=s)
+            except (DomainError, ValueError) as exc:
                 log.warning("no estimate for task %s of patient %s: %s", task, patient_id, exc)
                 if task in mqf:
                     out[task] = mqf[task]

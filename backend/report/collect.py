@@ -5,7 +5,7 @@ number comes from is decided in three functions, so that a later change of sourc
 is a change in one place:
 
 * :func:`recommendations` - the recommendation per task (today
-  ``backend.recommend.recommendations`` in the API's shape, read generically:
+  ``backend.recommendations.answer.recommendations`` in the API's shape, read generically:
   flags and any later fields appear when the recommendation carries them);
 * :func:`pair_metrics` - the per-pair metrics (today the summary's,
   ``backend.analysis.summary``; later the outcome metrics). Every numeric field is a
@@ -27,11 +27,12 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from backend import __version__, analysis, outcomes, recommend, services
+from backend import __version__, analysis, outcomes, services
 from backend.auth.principal import actor_names
 from backend.db import AppliedSetting, Episode, Model, Patient, SessionRecord, utcnow
 from backend.errors import ApiError
 from backend.jobs import registry
+from backend.recommendations import answer
 from backend.schemas import Recommendation
 from models.episode import Episode as DataEpisode
 
@@ -221,7 +222,7 @@ def as_dict(obj: Any) -> dict[str, Any]:
 
 def recommendations(patient: Patient, *, db: Session) -> dict[str, dict[str, Any]]:
     """Task -> the recommendation the API answers for it (``GET .../recommendations``)."""
-    items = recommend.recommendations(patient, db=db)
+    items = answer.recommendations(patient, db=db)
     return {(r := as_dict(Recommendation.model_validate(item)))["task"]: r for item in items}
 
 
@@ -465,7 +466,7 @@ def collect(
             model = models[mid]
         episodes = services.load_episodes(patient, db=db, task=t)
         rows = pair_metrics(episodes, db=db)
-        outcomes.set_scores(rows, recommend.pair_scores(patient, t, db=db))
+        outcomes.set_scores(rows, answer.pair_scores(patient, t, db=db))
         pairs = evidence_of(rows)
         infos = metric_definitions(rows)
         by_pair = {p.pair: p for p in pairs}

@@ -2,7 +2,9 @@
 
 Resources: the ``Patient`` (its only identifier the pseudonymous code), the
 ``Device`` (MyoPro 2, with the side when a session gave it), a software ``Device``
-per model, a ``DeviceRequest`` per task for the recommended thresholds, an
+per model and one for exotune's recommender, a ``DeviceRequest`` per task for the
+recommended thresholds whenever there is a recommendation (with its expected score,
+95% interval and confidence, read from the task's one assessment as the card does), an
 ``Observation`` per recorded pair with its metrics as components (and, on request,
 one per pair with the mean angle trace as ``valueSampledData``), and a
 ``Provenance`` per model naming it and its dataset fingerprint. Nothing typed by a
@@ -19,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from backend.recommendations.answer import CONFIDENCE_DEFINITION
 from backend.report.collect import MetricInfo, ModelInfo, PairEvidence, Report, TaskReport, Trace
 
 PATIENT_SYSTEM = "urn:exotune:patient-code"
@@ -37,7 +40,9 @@ PARAMETERS = {
     "biceps-threshold": "Biceps EMG threshold (device effort scale 0-100)",
     "triceps-threshold": "Triceps EMG threshold (device effort scale 0-100)",
     "task": "Task the setting is for",
-    "confidence": "Confidence of the recommendation (share of model replicates agreeing)",
+    "confidence": CONFIDENCE_DEFINITION,
+    "expected-score": "Expected score of holding the pair for a session (higher is better)",
+    "expected-score-range": "95% interval of the expected score",
 }
 _NS = uuid.UUID("5d3f0a4e-8a8f-4c55-9d1e-6f1f3c2b7a10")
 
@@ -189,6 +194,21 @@ def _trace_observation(
     }
 
 
+def _score(value: float) -> dict[str, Any]:
+    """A score on the objective's scale (dimensionless)."""
+    return {"value": float(value), "unit": "score", "system": UCUM, "code": "1"}
+
+
+def _recommender_device(version: str) -> dict[str, Any]:
+    return {
+        "resourceType": "Device",
+        "status": "active",
+        "deviceName": [{"name": "exotune recommender", "type": "user-friendly-name"}],
+        "type": {"text": "Software: threshold recommendation from the recorded sessions (exotune)"},
+        "version": [{"value": version}],
+    }
+
+
 def _model_device(m: ModelInfo, version: str) -> dict[str, Any]:
     return {
         "resourceType": "Device",
@@ -238,6 +258,7 @@ def bundle(report: Report, *, traces: bool = False) -> dict[str, Any]:
             }
         ]
     device = b.add("device", myopro)
+    recommender = None  # exotune's software Device, added with the first recommendation
     models: dict[int, tuple[str, list[str], ModelInfo]] = {}
     for t in report.tasks:
         if t.model is not None and t.model.id not in models:
@@ -269,7 +290,7 @@ def bundle(report: Report, *, traces: bool = False) -> dict[str, Any]:
                     _trace_observation(t.task, tr, patient, device, period),
                 )
         r = t.recommendation
-        if r is None or t.model is None:
+        if r is None:
             continue
         params = [
             {
@@ -294,21 +315,39 @@ def bundle(report: Report, *, traces: bool = False) -> dict[str, Any]:
                     },
                 }
             )
-        model_url, targets, _ = models[t.model.id]
+        if recommender is None:
+            recommender = b.add("recommender", _recommender_device(report.version))
+        score = r.get("score")
+        if score and score.get("mean") is not None:
+            params.append(
+                {"code": _param("expected-score"), "valueQuantity": _score(score["mean"])}
+            )
+            if score.get("ci_low") is not None and score.get("ci_high") is not None:
+                params.append(
+                    {
+                        "code": _param("expected-score-range"),
+                        "valueRange": {
+                            "low": _score(score["ci_low"]),
+                            "high": _score(score["ci_high"]),
+                        },
+                    }
+                )
         request: dict[str, Any] = {
             "resourceType": "DeviceRequest",
             "status": "active",
             "intent": "proposal",
             "codeReference": _ref(device),
             "subject": _ref(patient),
-            "requester": _ref(model_url),
-            "authoredOn": _when(t.model.created_at),
+            "requester": _ref(recommender),
+            "authoredOn": _when(r.get("created_at") or report.generated_at),
             "parameter": params,
         }
         ev = t.recommended_evidence
         if ev is not None and ev.pair in obs:
             request["supportingInfo"] = [_ref(obs[ev.pair])]
-        targets.append(b.add(f"request/{t.task}", request))
+        url = b.add(f"request/{t.task}", request)
+        if t.model is not None:  # the model's provenance covers what it was trained beside
+            models[t.model.id][1].append(url)
     for model_url, targets, m in models.values():
         if not targets:
             continue

@@ -64,7 +64,8 @@ def test_best_so_far_is_the_recommendation_and_the_answer_is_deterministic(
     client, patient, database
 ):
     from backend.db import Patient
-    from backend.recommend import estimate
+    from backend.recommendations.assessment import assess_task
+    from backend.recommendations.evidence import load_evidence
 
     grid = [(b, t) for b in (20, 35, 50) for t in (20, 35, 50)]
     upload_simulated(client, patient["id"], grid)
@@ -81,11 +82,11 @@ def test_best_so_far_is_the_recommendation_and_the_answer_is_deterministic(
         assert p["expected_improvement"] >= 0 and p["why"]
     with database.session() as s:
         pat = s.get(Patient, patient["id"])
-        rec = estimate(pat, TASK, db=s, bounds=bounds, seed=7)
+        a = assess_task(load_evidence(pat, TASK, db=s, bounds=bounds), seed=7)
     best = out["best_so_far"]
-    assert (best["biceps_threshold"], best["triceps_threshold"]) == rec.recommended
-    assert best["score"] == pytest.approx(rec.score.as_dict())
-    assert out["confidence"] == pytest.approx(rec.confidence)
+    assert (best["biceps_threshold"], best["triceps_threshold"]) == a.recommended.pair
+    assert best["score"] == pytest.approx(a.recommended.interval())
+    assert out["confidence"] == pytest.approx(a.confidence)
     assert best["score"]["ci_low"] <= best["score"]["mean"] <= best["score"]["ci_high"]
     assert isinstance(out["stop"], bool) and out["stop_reason"]
     assert out["predicted_gap"] >= 0 and out["expected_regret"] >= 0

@@ -74,7 +74,7 @@ def test_the_validation_is_r4b_and_can_fail(exported: dict) -> None:
     from pydantic import ValidationError
 
     bad = json.loads(json.dumps(exported))
-    (req,) = by_type(bad, "DeviceRequest")
+    req = by_type(bad, "DeviceRequest")[0]
     with pytest.raises(ValidationError):
         R5DeviceRequest.model_validate(req)  # R5 renamed codeReference to code
     del req["intent"]
@@ -87,11 +87,22 @@ def test_the_resources_say_what_was_recommended_from_what(world: World, exported
     (patient,) = by_type(exported, "Patient")
     assert set(patient) == {"resourceType", "identifier"}
     assert patient["identifier"] == [{"system": "urn:exotune:patient-code", "value": t.code}]
-    myopro, model = by_type(exported, "Device")
+    devices = {d["deviceName"][0]["name"]: d for d in by_type(exported, "Device")}
+    assert set(devices) == {
+        "MyoPro 2",
+        "exotune recommender",
+        f"exotune model {t.model_id} (vertical)",
+    }
+    myopro, recommender = devices["MyoPro 2"], devices["exotune recommender"]
+    model = devices[f"exotune model {t.model_id} (vertical)"]
     assert myopro["deviceName"][0]["name"] == "MyoPro 2"
     assert myopro["property"][0]["valueCode"][0]["text"] == "left"
+    assert recommender["deviceName"][0]["name"] == "exotune recommender"
     assert {"system": "urn:exotune:model-id", "value": str(t.model_id)} in model["identifier"]
-    (request,) = by_type(exported, "DeviceRequest")  # horizontal has no model: no request
+    # a request per task with a recommendation, a model or not (horizontal has none)
+    requests = {params(r)["task"]: r for r in by_type(exported, "DeviceRequest")}
+    assert set(requests) == {"vertical", "horizontal"}
+    request = requests["vertical"]
     assert request["intent"] == "proposal"
     rec = t.recommendation
     assert params(request) == {
@@ -99,7 +110,12 @@ def test_the_resources_say_what_was_recommended_from_what(world: World, exported
         "triceps-threshold": rec["triceps_threshold"],
         "task": "vertical",
         "confidence": rec["confidence"],
+        "expected-score": rec["score"]["mean"],
+        "expected-score-range": None,
     }
+    (rng,) = [p["valueRange"] for p in request["parameter"] if "valueRange" in p]
+    assert rng["low"]["value"] == rec["score"]["ci_low"]
+    assert rng["high"]["value"] == rec["score"]["ci_high"]
     observations = by_type(exported, "Observation")
     assert len(observations) == 2 * len(GRID)  # one per recorded pair of each task
     summary = world.client.get(f"/api/v1/patients/{t.patient_id}/summary?task=vertical").json()

@@ -102,9 +102,15 @@ def test_outcomes_answer_per_pair_with_t_intervals(client, patient, uploaded):
     assert "flexion" not in p["metrics"]["range_deg"]  # a whole-episode metric
 
 
-def test_each_pair_carries_its_score_under_the_patients_objective(client, patient, uploaded):
-    """The score is the objective applied to each episode's stored metrics, then averaged
-    with a t-interval per pair; storing another objective changes it, and the CSV has it."""
+def test_each_pair_carries_its_score_under_the_patients_objective(
+    client, patient, uploaded, database
+):
+    """The score is the task's one assessment of the pair: the objective applied to each
+    episode's stored metrics, the surface fitted to those scores, the pair's expected score
+    with its 95% interval; storing another objective changes it, and the CSV has it."""
+    from backend.db import Patient
+    from backend.recommendations.assessment import assess_task
+    from backend.recommendations.evidence import load_evidence
     from models.objective import Objective
 
     base = f"/api/v1/patients/{patient['id']}/outcomes"
@@ -113,12 +119,17 @@ def test_each_pair_carries_its_score_under_the_patients_objective(client, patien
         return {(p["biceps_threshold"], p["triceps_threshold"]): p["score"] for p in body["pairs"]}
 
     def expected(objective, pair):
+        with database.session() as s:
+            ev = load_evidence(s.get(Patient, patient["id"]), "vertical", db=s, objective=objective)
+            want = assess_task(ev).score_at(pair).interval()
         mine = [
             e["outcomes"]["metrics"]
             for e in uploaded["episodes"]
             if (e["biceps_threshold"], e["triceps_threshold"]) == pair
         ]
-        return om.interval(list(objective.scores(mine)))
+        measured = om.interval(list(objective.scores(mine)))["mean"]
+        assert want["ci_low"] - 0.5 < measured < want["ci_high"] + 0.5  # the data's own mean
+        return want
 
     body = client.get(base, params={"task": "vertical"}).json()
     assert body["objective"]["preset"] == "balanced"

@@ -102,6 +102,8 @@ def test_repeated_clear_case_recommends_near_the_true_best(client, patient):
         ({"bounds": {"biceps": [10, 60]}}, "bounds.triceps"),
         ({"bounds": {"biceps": [10, 60], "triceps": [10, 60], "wrist": [0, 1]}}, "bounds.wrist"),
         ({"rating_weight": 1.5}, "rating_weight"),
+        ({"weights": {"effort_mean": 1e308}}, "weights.effort_mean"),
+        ({"weights": {"effort_mean": 1000.5}}, "weights.effort_mean"),
     ],
 )
 def test_bad_objective_is_refused_and_stores_nothing(client, patient, body, column):
@@ -139,7 +141,9 @@ def test_objective_round_trip_and_it_shapes_the_recommendation(client, patient, 
     )
     assert r.status_code == 200, r.text
     got = client.get(url, params={"task": "vertical"}).json()
-    assert got["preset"] == "custom" and got["weights"] == {"effort_mean": 2.0, "range_deg": 1.0}
+    # weights are relative: stored normalised (2:1 is 2/3 and 1/3)
+    assert got["preset"] == "custom"
+    assert got["weights"] == pytest.approx({"effort_mean": 2 / 3, "range_deg": 1 / 3})
     assert got["bounds"] == bounds and got["updated_by"]
     eps = simulate_episodes(
         "vertical",
@@ -151,7 +155,7 @@ def test_objective_round_trip_and_it_shapes_the_recommendation(client, patient, 
     _upload(client, patient["id"], eps)
     rec = _recommendation(client, patient["id"])
     assert rec["objective"]["preset"] == "custom"
-    assert rec["objective"]["weights"] == {"effort_mean": 2.0, "range_deg": 1.0}
+    assert rec["objective"]["weights"] == pytest.approx({"effort_mean": 2 / 3, "range_deg": 1 / 3})
     assert rec["biceps_threshold"] <= 40 and rec["triceps_threshold"] <= 40  # the bounds hold
     # scopes: the objective is read with the recommendations and set as a model write
     reader = key_client(["recommendations:read"])
@@ -161,10 +165,11 @@ def test_objective_round_trip_and_it_shapes_the_recommendation(client, patient, 
     assert writer.put(url, json={"task": "vertical", "preset": "balanced"}).status_code == 200
 
 
-def test_estimate_is_cached_by_data_and_objective(client, patient, database):
-    from backend import recommend
+def test_assessment_is_cached_by_evidence_and_objective(client, patient, database):
     from backend.db import Patient
-    from backend.errors import ApiError
+    from backend.errors import Invalid, NoData
+    from backend.recommendations.assessment import assess_task
+    from backend.recommendations.evidence import load_evidence
     from models.objective import Objective
 
     grid = [(b, t) for b in (20.0, 35.0, 50.0) for t in (20.0, 35.0, 50.0)]
@@ -175,20 +180,25 @@ def test_estimate_is_cached_by_data_and_objective(client, patient, database):
     )
     with database.session() as s:
         p = s.get(Patient, patient["id"])
-        first = recommend.estimate(p, "vertical", db=s)
-        assert recommend.estimate(p, "vertical", db=s) is first  # cached
-        other = recommend.estimate(p, "vertical", db=s, objective=Objective.make("largest_range"))
+        first = assess_task(load_evidence(p, "vertical", db=s))
+        assert assess_task(load_evidence(p, "vertical", db=s)) is first  # cached
+        other = assess_task(
+            load_evidence(p, "vertical", db=s, objective=Objective.make("largest_range"))
+        )
         assert other is not first
-        pairs, scores, ids = recommend.scored_episodes(p, "vertical", db=s)
-        assert pairs.shape == (18, 2) and len(scores) == len(ids) == 18 and first.n_episodes == 18
-        with pytest.raises(ApiError) as exc:
-            recommend.estimate(
-                p, "vertical", db=s, bounds={"biceps": [60, 70], "triceps": [60, 70]}
-            )
-        assert exc.value.problems[0].column == "bounds"
-        with pytest.raises(ApiError) as exc:
-            recommend.estimate(p, "horizontal", db=s)
-        assert exc.value.problems[0].column == "task"
+        ev = first.evidence
+        assert ev.pairs.shape == (18, 2) and len(ev.scores) == ev.n_episodes == 18
+        assert first.require().n_episodes == 18
+        outside = assess_task(
+            load_evidence(p, "vertical", db=s, bounds={"biceps": [60, 70], "triceps": [60, 70]})
+        )
+        assert len(outside.pairs) == 9  # the recorded pairs are still scored ...
+        with pytest.raises(Invalid) as exc:  # ... but none can be recommended
+            outside.require()
+        assert exc.value.column == "bounds"
+        with pytest.raises(NoData) as exc:
+            assess_task(load_evidence(p, "horizontal", db=s))
+        assert exc.value.column == "task"
     # new data: a new estimate over every episode
     _upload(
         client,
@@ -197,14 +207,14 @@ def test_estimate_is_cached_by_data_and_objective(client, patient, database):
         "more.csv",
     )
     with database.session() as s:
-        again = recommend.estimate(s.get(Patient, patient["id"]), "vertical", db=s)
-        assert again is not first and again.n_episodes == 21
+        again = assess_task(load_evidence(s.get(Patient, patient["id"]), "vertical", db=s))
+        assert again is not first and again.evidence.n_episodes == 21
 
 
 def test_fqe_values_are_read_beside_the_recommendation():
     from types import SimpleNamespace
 
-    from backend.recommend import _fqe
+    from backend.recommendations.answer import fqe_at as _fqe
 
     rows = [
         {
@@ -230,3 +240,40 @@ def test_fqe_values_are_read_beside_the_recommendation():
     assert _fqe(model, "horizontal", (20, 20)) is None  # no values for the task
     legacy = SimpleNamespace(id=8, evaluation={"td_error": 0.1})
     assert _fqe(legacy, "vertical", (20, 20)) is None and _fqe(None, "vertical", (20, 20)) is None
+
+
+def test_a_stored_objective_that_cannot_be_used_is_a_409_naming_it_on_every_reader(
+    client, patient, database
+):
+    """An objective stored before the weights were bounded (or a metric retired since)
+    must not turn the patient's pages into 500s: every reader says what to fix."""
+    from sqlalchemy import update
+
+    from backend.db import ObjectiveSetting
+
+    grid = [(b, t) for b in (20.0, 35.0) for t in (20.0, 35.0)]
+    _upload(client, patient["id"], simulate_episodes("vertical", grid, duration_s=12.0, seed=4))
+    url = f"{API}/patients/{patient['id']}/objective"
+    assert (
+        client.put(url, json={"task": "vertical", "weights": {"effort_mean": 1}}).status_code == 200
+    )
+    with database.session() as s:  # what an older version could store
+        s.execute(
+            update(ObjectiveSetting).values(weights={"effort_mean": 1e308, "range_deg": 1e308})
+        )
+        s.commit()
+    pid = patient["id"]
+    for r in (
+        client.get(f"{API}/patients/{pid}/recommendations"),
+        client.get(f"{API}/patients/{pid}/outcomes", params={"task": "vertical"}),
+        client.post(f"{API}/patients/{pid}/proposals", json={"task": "vertical"}),
+        client.get(f"{API}/patients/{pid}/report"),
+        client.get(f"{API}/patients/{pid}/fhir"),
+        client.get(url, params={"task": "vertical"}),
+    ):
+        assert r.status_code == 409, (r.request.url, r.status_code, r.text)
+        err = r.json()["errors"][0]
+        assert err["column"].startswith("objective") and "vertical" in err["message"]
+    # storing a valid objective again makes every page answer
+    assert client.put(url, json={"task": "vertical", "preset": "balanced"}).status_code == 200
+    assert client.get(f"{API}/patients/{pid}/recommendations").status_code == 200
