@@ -222,3 +222,23 @@ def test_the_web_process_runs_torch_on_the_configured_threads(settings, database
         assert torch.get_num_threads() == 3
     finally:
         torch.set_num_threads(before)
+
+
+def test_a_caller_computing_two_proposals_at_once_gets_a_429_with_retry_after(client, patient):
+    """Proposals fit a surface and optimise a batch: one caller may not take both cores."""
+    from backend.limits import HEAVY_PER_PRINCIPAL, heavy, running
+
+    grid = [(b, t) for b in (20, 35) for t in (20, 35)]
+    upload_simulated(client, patient["id"], grid)
+    me = client.get("/api/v1/auth/me").json()
+    actor = f"user:{me['id']}"
+    with heavy(actor, "proposals"), heavy(actor, "proposals"):  # two already being computed
+        assert running(actor, "proposals") == HEAVY_PER_PRINCIPAL
+        r = ask(client, patient["id"], count=2, seed=3)
+        assert r.status_code == 429, r.text
+        assert int(r.headers["retry-after"]) > 0
+        assert "at most 2 at once" in r.json()["errors"][0]["message"]
+        with heavy("user:999", "proposals"):  # another caller is not held back
+            pass
+    assert running(actor, "proposals") == 0
+    assert ask(client, patient["id"], count=2, seed=3).status_code == 200
