@@ -12,14 +12,15 @@ pair inside the bounds.
 
 Recorded episodes outside the bounds still count (the surface's fit box holds every
 recorded pair); they are reported in ``episodes_outside_bounds``, and nothing outside
-the bounds is proposed. Results are kept per evidence fingerprint, count and seed; at
+the bounds is proposed. The stop rule never fires on a pair recorded fewer than
+``CONFIRM_EPISODES`` times: that pair is proposed first, to confirm it. Results are kept per evidence fingerprint, count and seed; at
 most ``HEAVY_PER_PRINCIPAL`` computations run at once for one caller (a
 :class:`~backend.errors.Busy` past it).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 from sqlalchemy.orm import Session
@@ -28,7 +29,8 @@ from backend.db import Patient
 from backend.errors import Invalid
 from backend.limits import heavy
 from backend.lru import LRU
-from backend.recommendations.assessment import PairScore, assess_task
+from backend.recommendations.answer import confirmation, pair_words
+from backend.recommendations.assessment import PairScore, TaskAssessment, assess_task
 from backend.recommendations.evidence import BoundsSource, load_evidence
 from models.objective import MIN_DELTA
 
@@ -48,6 +50,7 @@ class TaskProposals:
     episodes_outside_bounds: int  # recorded outside the bounds (in the fit, never proposed)
     objective: str  # the objective's preset name ("custom" for own weights)
     best: PairScore | None  # the assessment's recommended pair and its score
+    confirmation: dict[str, Any] | None  # whether ``best`` can be set as it is
 
     def as_dict(self) -> dict[str, Any]:
         r = self.result
@@ -70,6 +73,7 @@ class TaskProposals:
                 "triceps_threshold": best.triceps_threshold,
                 "score": best.interval(),
             },
+            "confirmation": self.confirmation,
             "stop": r.stop,
             "stop_reason": r.stop_reason,
             "method": r.method,
@@ -85,6 +89,33 @@ class TaskProposals:
             "objective": self.objective,
             "seed": r.seed,
         }
+
+
+def _confirmed(result: Proposals, a: TaskAssessment) -> Proposals:
+    """The stop rule and the batch with the pair to set in view: never "stop" on a pair
+    recorded fewer than ``CONFIRM_EPISODES`` times (it is proposed first instead), and a
+    stop message that names the pair and the episodes behind it."""
+    from models.proposals import Proposal
+
+    rec = a.recommended
+    n = rec.episodes
+    where = f"{n} episode{'s' if n != 1 else ''} recorded there"
+    if a.confirmed:
+        if not result.stop:
+            return result
+        return replace(
+            result, stop_reason=f"set {pair_words(rec.pair)} ({where}): {result.stop_reason}"
+        )
+    pair = (int(rec.biceps_threshold), int(rec.triceps_threshold))
+    why = f"to confirm the best pair so far ({where}): record it before setting it"
+    others = [p for p in result.proposals if (p.biceps_threshold, p.triceps_threshold) != pair]
+    batch = [Proposal(pair[0], pair[1], why, None), *others][: len(result.proposals)]
+    return replace(
+        result,
+        proposals=batch,
+        stop=False,
+        stop_reason=f"keep recording: {confirmation(a)['message']}",
+    )
 
 
 def proposals_for(
@@ -133,6 +164,8 @@ def proposals_for(
                 )
             except ValueError as exc:  # count out of range (the schema checks it first)
                 raise Invalid(str(exc), column="count") from exc
+            if assessment is not None:
+                result = _confirmed(result, assessment)
         _PROPOSED.put(key, result)
     elif evidence.n_episodes:
         assessment = assess_task(evidence, seed=seed)  # cached with the result
@@ -145,4 +178,5 @@ def proposals_for(
         else 0,
         objective=evidence.objective.preset,
         best=assessment.recommended if assessment is not None else None,
+        confirmation=confirmation(assessment) if assessment is not None else None,
     )

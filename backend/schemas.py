@@ -299,6 +299,21 @@ class Interval(BaseModel):
     ci_high: float | None
 
 
+class BestRecorded(BaseModel):
+    biceps_threshold: float
+    triceps_threshold: float
+    episodes: int
+    score: Interval
+
+
+class Confirmation(BaseModel):
+    status: Literal["confirmed", "to_confirm"]
+    episodes: int
+    needed: int
+    message: str
+    best_recorded: BestRecorded | None
+
+
 class Recommendation(BaseModel):
     """Mirrors ``backend.jobs.registry.ModelRecommendation`` (``models.recommend.Recommendation``
     plus the model's id, scope, creation time and staleness; None when no model covers the
@@ -329,6 +344,13 @@ class Recommendation(BaseModel):
     fqe: dict[str, Any] | None = None
     n_episodes: int | None = None
     method: str | None = None
+    confirmation: Confirmation | None = Field(
+        None,
+        description=(
+            "whether the pair can be set as it is (recorded at least `needed` times) or must "
+            "be recorded first ('to_confirm'), with the best recorded pair beside it"
+        ),
+    )
     model_id: int | None
     model_scope: str | None
     created_at: dt.datetime
@@ -563,6 +585,9 @@ class ProposalsOut(BaseModel):
     proposals: list[ProposedPair]
     best_so_far: BestSoFar | None = Field(
         description="the pair recommended now (the recommendation's estimator); none before any episode"
+    )
+    confirmation: Confirmation | None = Field(
+        None, description="whether the best so far can be set as it is, or must be recorded first"
     )
     stop: bool
     stop_reason: str

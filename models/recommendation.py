@@ -90,6 +90,8 @@ class Recommendation:
     fqe: dict[str, Any] | None = None  # fitted Q evaluation of the newest model, beside it
     n_episodes: int | None = None
     method: str | None = None  # what was estimated, from what, what the confidence means
+    # {"status": "confirmed" | "to_confirm", "episodes", "needed", "message", "best_recorded"}
+    confirmation: dict[str, Any] | None = None
 
     @property
     def pair(self) -> tuple[float, float]:

@@ -24,7 +24,12 @@ from sqlalchemy.orm import Session
 from backend import outcomes, services
 from backend.db import AppliedSetting, Episode, Model, Patient, SessionRecord
 from backend.jobs import registry
-from backend.recommendations.assessment import PairScore, TaskAssessment, assess_task
+from backend.recommendations.assessment import (
+    CONFIRM_EPISODES,
+    PairScore,
+    TaskAssessment,
+    assess_task,
+)
 from backend.recommendations.evidence import Evidence, load_evidence
 from backend.recommendations.objective import objective_summary
 from models.outcomes import pair_outcomes
@@ -76,6 +81,54 @@ def messages(a: TaskAssessment) -> list[str]:
             "(again) before relying on it"
         )
     return out
+
+
+def pair_words(pair: Sequence[float]) -> str:
+    return f"biceps {pair[0]:g} / triceps {pair[1]:g}"
+
+
+def limit_messages(a: TaskAssessment) -> list[str]:
+    """The recommended pair on a limit of the allowed range, in words."""
+    return [
+        f"at the {side} {muscle} threshold allowed ({value}): "
+        + (
+            "lower the limit to look below it"
+            if side == "lowest"
+            else "raise the limit to look above it"
+        )
+        for muscle, side, value in a.at_limits
+    ]
+
+
+def confirmation(a: TaskAssessment) -> dict[str, Any]:
+    """Whether the recommended pair can be set as it is, or must be recorded first."""
+    rec = a.recommended
+    best = a.best_recorded
+    n = rec.episodes
+    if a.confirmed:
+        message = f"set {pair_words(rec.pair)}: recorded in {n} episodes"
+    else:
+        more = CONFIRM_EPISODES - n
+        message = (
+            f"to confirm: record {pair_words(rec.pair)} "
+            + ("twice" if more == 2 else "once more" if n else f"{more} times")
+            + (" (never recorded yet)" if n == 0 else f" ({n} episode recorded there)")
+            + " before setting it"
+        )
+    return {
+        "status": "confirmed" if a.confirmed else "to_confirm",
+        "episodes": n,
+        "needed": CONFIRM_EPISODES,
+        "message": message,
+        "best_recorded": None
+        if best is None or best.pair == rec.pair
+        else {
+            "biceps_threshold": best.biceps_threshold,
+            "triceps_threshold": best.triceps_threshold,
+            "episodes": best.episodes,
+            "score": best.interval(),
+        },
+    }
 
 
 def method(a: TaskAssessment) -> str:
@@ -159,8 +212,9 @@ def recommendation_body(a: TaskAssessment) -> dict[str, Any]:
         "score": rec.interval(),
         "p_best": raw.p_best,
         "delta": raw.delta,
-        "flags": list(raw.flags),
-        "messages": messages(a),
+        "flags": list(raw.flags) + (["limit"] if a.at_limits else []),
+        "messages": messages(a) + limit_messages(a),
+        "confirmation": confirmation(a),
         "gap": a.gap,
         "runner_up": list(runner.pair) if runner is not None else None,
         "predicted": measured_at(rec.pair, ev),

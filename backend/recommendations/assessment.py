@@ -12,6 +12,10 @@ value, so one pair carries one number with one interval everywhere:
   its ``score`` (the same entry of ``pairs``), ``confidence`` and ``p_best``;
 * ``alternatives``: the best pairs at least ``ALTERNATIVE_MIN_DISTANCE`` apart, the first
   of them the ``runner_up``, with the ``gap`` of the recommended pair over it;
+* whether the recommended pair is ``confirmed`` (recorded at least ``CONFIRM_EPISODES``
+  times: a clinician is never told to set a pair nobody has seen the patient use) and
+  the ``best_recorded`` pair to show beside one that is not;
+* the pair's place against the clinician's bounds (``at_limits``);
 * the flags (``flat``, ``edge``, ``thin``) as facts: the words are written where the
   answer is assembled (``backend.recommendations.answer``).
 
@@ -35,6 +39,8 @@ from models.objective import MIN_DELTA
 if TYPE_CHECKING:  # models.surrogate imports torch: the web process loads it on first use
     from models.surrogate import Assessment, Bounds, EdgeNote, PairSurrogate
 
+#: Episodes at the recommended pair before it counts as confirmed (below it: "to confirm").
+CONFIRM_EPISODES = 2
 ALTERNATIVES = 3  # alternative pairs reported
 ALTERNATIVE_MIN_DISTANCE = 5.0  # threshold units (Euclidean) between reported pairs
 Z95 = 1.959963984540054  # the normal 97.5% quantile: the surface's posterior is Gaussian
@@ -113,6 +119,31 @@ class TaskAssessment:
     @property
     def flags(self) -> list[str]:
         return [] if self.raw is None else list(self.raw.flags)
+
+    @property
+    def confirmed(self) -> bool:
+        """The recommended pair was recorded at least ``CONFIRM_EPISODES`` times."""
+        return self.recommended.episodes >= CONFIRM_EPISODES
+
+    @property
+    def best_recorded(self) -> PairScore | None:
+        """The best candidate recorded at least once (None: none is a candidate)."""
+        recorded = [p for p in self.pairs.values() if p.candidate and p.episodes > 0]
+        return max(recorded, key=lambda p: p.mean) if recorded else None
+
+    @property
+    def at_limits(self) -> list[tuple[str, str, int]]:
+        """``(muscle, "lowest" | "highest", value)`` for each threshold of the recommended
+        pair that sits on the clinician's bound."""
+        rec = self.recommended
+        out = []
+        for muscle, v in (("biceps", rec.biceps_threshold), ("triceps", rec.triceps_threshold)):
+            lo, hi = self.evidence.bounds[muscle]
+            if v <= lo:
+                out.append((muscle, "lowest", int(lo)))
+            elif v >= hi:
+                out.append((muscle, "highest", int(hi)))
+        return out
 
     @property
     def flat_pairs(self) -> int:

@@ -1,6 +1,6 @@
 // Shared pieces of the page: toasts, error lists, loading and empty states, dialogs.
 
-import { h, replace } from "./dom.js";
+import { fmt, h, pairText, plural, replace } from "./dom.js";
 
 /** "Row 12, column biceps_effort: message" lines of an API error list. */
 export function errorItems(errors) {
@@ -123,3 +123,23 @@ export function setBusy(button, busy, busyText) {
 }
 
 export { replace };
+
+/**
+ * Whether the pair can be set as it is (``confirmation`` of a recommendation or of the
+ * proposals' best so far): nothing when it is confirmed, else "to confirm: record it"
+ * with the best recorded pair and its interval beside it.
+ */
+export function confirmationBlock(c) {
+  if (!c || c.status !== "to_confirm") return null;
+  const best = c.best_recorded;
+  const what = c.message.replace(/^to confirm: /, "");
+  return h("div", { class: "support-warn", "data-testid": "to-confirm", role: "note" },
+    h("strong", {}, "⚠ To confirm. "),
+    `${what.charAt(0).toUpperCase()}${what.slice(1)}.`,
+    best
+      ? h("p", { class: "small", "data-testid": "best-recorded" },
+        `Best pair recorded so far: ${pairText(best.biceps_threshold, best.triceps_threshold)}, ` +
+        `${plural(best.episodes, "episode")}, score ${fmt(best.score.mean, 2)} ` +
+        `(95% interval ${fmt(best.score.ci_low, 2)} to ${fmt(best.score.ci_high, 2)}).`)
+      : null);
+}

@@ -6,7 +6,7 @@
 import * as api from "../api.js";
 import { fmt, h, newId, pairText, plural, replace } from "../dom.js";
 import { navigate } from "../state.js";
-import { errorBlock, field, loading, showError, toast } from "../ui.js";
+import { confirmationBlock, errorBlock, field, loading, showError, toast } from "../ui.js";
 
 const DEFAULT_COUNT = 4;
 
@@ -80,7 +80,8 @@ export function nextCard(patient, task, { recommendation = Promise.resolve(null)
         ? h("div", { class: "next-best", "data-testid": "best-so-far", dataset: { b: best.biceps_threshold, t: best.triceps_threshold } },
           h("p", { class: "next-label" }, a.stop ? "Recommended pair" : "Best so far"),
           h("p", { class: "next-pair" }, pairText(best.biceps_threshold, best.triceps_threshold)),
-          h("p", { class: "muted small" }, `score ${fmt(best.score.mean, 2)} (95% interval ${fmt(best.score.ci_low, 2)} to ${fmt(best.score.ci_high, 2)}; higher is better, 0 is a typical patient)`))
+          h("p", { class: "muted small" }, `score ${fmt(best.score.mean, 2)} (95% interval ${fmt(best.score.ci_low, 2)} to ${fmt(best.score.ci_high, 2)}; higher is better, 0 is a typical patient)`),
+          confirmationBlock(a.confirmation))
         : null,
       h("p", { class: a.stop ? "banner next-stop" : "next-reason", "data-testid": "stop-message", role: a.stop ? "status" : null },
         a.stop ? h("strong", {}, "You can stop recording: ") : h("strong", {}, "Keep recording: "),

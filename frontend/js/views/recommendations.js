@@ -5,7 +5,7 @@
 import * as api from "../api.js";
 import { fmt, fmtDate, h, plural, replace } from "../dom.js";
 import { viewSignal } from "../state.js";
-import { empty, errorBlock, field, loading, setBusy, showError, toast } from "../ui.js";
+import { confirmationBlock, empty, errorBlock, field, loading, setBusy, showError, toast } from "../ui.js";
 import { patientShell } from "./shell.js";
 
 /** The outcome measures the card compares, in the clinician's words (``models/outcomes.py``). */
@@ -238,6 +238,7 @@ function recommendationCard(patient, r, appliedList, onApplied, refresh) {
     h("div", { class: "rec-head" }, h("h2", {}, `Task: ${r.task}`),
       r.stale ? h("span", { class: "badge status-stale", title: "The patient's data changed since the newest model was trained" }, "model stale: the data changed since training") : null),
     h("p", { class: "rec-pair", "data-testid": "recommended-pair" }, pair(r.biceps_threshold, r.triceps_threshold)),
+    confirmationBlock(r.confirmation),
     messages.length ? h("ul", { class: "rec-flags", "data-testid": "flags" }, messages.map((m) => h("li", {}, `⚠ ${m.charAt(0).toUpperCase()}${m.slice(1)}.`))) : null,
     h("h4", {}, "What changes for the patient"),
     changesTable(r),
@@ -253,7 +254,8 @@ function recommendationCard(patient, r, appliedList, onApplied, refresh) {
     h("div", {}, h("h4", {}, "Alternatives"),
       r.alternatives?.length ? h("ol", { class: "alts" }, r.alternatives.map((a) => h("li", {},
         `biceps ${fmt(a.biceps_threshold, 1)} / triceps ${fmt(a.triceps_threshold, 1)}`,
-        typeof a.value === "number" ? h("span", { class: "muted small" }, ` expected score ${fmt(a.value, 3)}`) : null)))
+        a.score ? h("span", { class: "muted small" }, ` expected score ${fmt(a.score.mean, 2)} (95% interval ${fmt(a.score.ci_low, 2)} to ${fmt(a.score.ci_high, 2)})`)
+          : typeof a.value === "number" ? h("span", { class: "muted small" }, ` expected score ${fmt(a.value, 2)}`) : null)))
         : h("p", { class: "muted" }, "none")),
     r.method ? h("details", { class: "method" }, h("summary", {}, "How this pair was chosen"), h("p", {}, r.method)) : null,
     fqeBlock(r),
