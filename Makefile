@@ -10,6 +10,9 @@ PORT   ?= 8000
 PYTEST_ARGS ?=
 # pytest-xdist workers: the tests are independent (their own databases, queues, ports, paths)
 TEST_WORKERS ?= 2
+# ESLint for frontend/js, pinned by tools/eslint/package-lock.json, installed there by `npm ci`
+ESLINT_DIR    = tools/eslint
+ESLINT_STAMP  = $(ESLINT_DIR)/node_modules/.installed-$(shell cat $(ESLINT_DIR)/package-lock.json | sha256sum | cut -c1-12)
 
 .PHONY: run test lint bench venv clean
 
@@ -23,16 +26,23 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# npm ci empties node_modules first, so an older stamp goes with it
+$(ESLINT_STAMP): $(ESLINT_DIR)/package-lock.json
+	@command -v npm >/dev/null || { echo "make lint needs node (>= 18.18) and npm for ESLint"; exit 1; }
+	npm ci --prefix $(ESLINT_DIR) --ignore-scripts --no-audit --no-fund --loglevel=error
+	@touch $@
+
 run: $(STAMP)
 	$(BIN)/exotune serve --demo --host $(HOST) --port $(PORT)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) $(PYTEST_ARGS)
 
-lint: $(STAMP)
+lint: $(STAMP) $(ESLINT_STAMP)
 	$(BIN)/ruff check backend models tests bench migrations
 	$(BIN)/ruff format --check backend models tests bench migrations
 	$(BIN)/mypy
+	$(ESLINT_DIR)/node_modules/.bin/eslint --config $(ESLINT_DIR)/eslint.config.js frontend/js
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install -q -e '.[dev,bench]'

@@ -403,7 +403,8 @@ export async function traces(el, answer, { align }) {
       const b = p[s.key];
       // the mean as a line broken where it is missing; the band as closed outlines, one per
       // run of steps where it exists
-      let d = "", runs = [], n = 0;
+      const runs = [];
+      let d = "", n = 0;
       for (let k = 0; k < p.step.length; k++) {
         if (b.mean[k] === null) { if (n) runs.push(n); if (n === 1) d += "h0"; n = 0; continue; }
         d += `${n ? "L" : "M"}${f1(X(p.step[k]))},${f1(Y(b.mean[k]))}`;

@@ -78,13 +78,13 @@ async function ensureUser() {
   return !!state.user;
 }
 
-function crumbs(route) {
+function crumbs(current) {
   const nav = document.getElementById("crumbs");
   const items = [];
-  if (route.name !== "signin") items.push(h("a", { href: "#/patients" }, "Patients"));
-  if (route.params.patientId) {
-    const label = state.patient?.id === route.params.patientId ? state.patient.code : `Patient ${route.params.patientId}`;
-    items.push(h("a", { href: `#/patients/${route.params.patientId}` }, label));
+  if (current.name !== "signin") items.push(h("a", { href: "#/patients" }, "Patients"));
+  if (current.params.patientId) {
+    const label = state.patient?.id === current.params.patientId ? state.patient.code : `Patient ${current.params.patientId}`;
+    items.push(h("a", { href: `#/patients/${current.params.patientId}` }, label));
   }
   replace(nav, items.flatMap((el, i) => (i ? [h("span", { class: "sep", "aria-hidden": "true" }, "›"), el] : [el])));
 }

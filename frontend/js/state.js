@@ -94,7 +94,7 @@ export function leaveView() {
     try {
       fn();
     } catch (err) {
-      console.warn("cleanup failed", err); // eslint-disable-line no-console
+      console.warn("cleanup failed", err);
     }
   }
 }

@@ -92,8 +92,8 @@ export async function renderTask(main, route) {
   const { patient, content } = shell;
   document.title = `${patient.code} · ${task} · exotune`;
   const metric = METRICS[route.query.metric] || /^o:/.test(route.query.metric || "") ? route.query.metric : DEFAULT_METRIC;
-  const align = route.query.align === "normalized" ? "normalized" : "step";
-  const view = { metric, align, selected: new Map(), summary: null, outcomes: null, cache: new Map(), marks: [] };
+  const startAlign = route.query.align === "normalized" ? "normalized" : "step";
+  const view = { metric, align: startAlign, selected: new Map(), summary: null, outcomes: null, cache: new Map(), marks: [] };
   let ALL = { ...METRICS };
 
   const metricSel = h("select", { name: "metric" });
@@ -107,7 +107,7 @@ export async function renderTask(main, route) {
   fillMetrics();
   const alignBox = h("fieldset", { class: "radios" }, h("legend", {}, "Align episodes by"),
     ...[["step", "step number"], ["normalized", "normalised time"]].map(([v, label]) => h("label", {},
-      h("input", { type: "radio", name: "align", value: v, checked: v === align }), ` ${label}`)));
+      h("input", { type: "radio", name: "align", value: v, checked: v === startAlign }), ` ${label}`)));
   const heatEl = h("div", { class: "plot plot-heatmap", "data-testid": "heatmap-plot", role: "img", "aria-label": "Heatmap of the selected metric over the threshold grid" });
   const metricNote = h("p", { class: "hint" });
   const picker = h("div", { class: "picker" });
@@ -438,7 +438,7 @@ export async function renderTask(main, route) {
   // after the browser has painted it (a frame, or 100 ms in a background tab).
   const heatDrawn = drawHeat();
   heatDrawn.catch(() => {}); // reported by the await below, not as an unhandled rejection meanwhile
-  await Promise.race([new Promise((r) => requestAnimationFrame(() => setTimeout(r, 0))), new Promise((r) => setTimeout(r, 100))]);
+  await Promise.race([new Promise((r) => { requestAnimationFrame(() => setTimeout(r, 0)); }), new Promise((r) => { setTimeout(r, 100); })]);
   if (signal.aborted) return;
   drawPicker();
   drawPanels();
