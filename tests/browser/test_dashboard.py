@@ -655,3 +655,37 @@ def test_recommendation_card_from_the_estimate(page, server):
     p.wait_for_selector(
         f"{sel} [data-testid=objective] >> text=Balanced (default)", timeout=180_000
     )
+
+
+def test_a_list_that_cannot_be_loaded_says_why_in_its_place(page, server):
+    """The sessions card and the policy view load through one helper (ui.loadInto): a failed
+    list shows the API's error where the list would be, the card keeping its heading."""
+    import json
+
+    w, p = page, page.page
+    refusal = {
+        "errors": [{"code": "invalid", "message": "the list is refused on purpose"}],
+        "request_id": "req-test",
+    }
+
+    def refuse(route):
+        if route.request.method != "GET":
+            return route.fallback()
+        return route.fulfill(status=422, content_type="application/json", body=json.dumps(refusal))
+
+    p.route(re.compile(r".*/api/v1/patients/1/sessions(\?.*)?$"), refuse)
+    w.expect(422, "/api/v1/patients/1/sessions")
+    sign_in(w, server, then="#/patients/1")
+    card = p.wait_for_selector("section[aria-labelledby=sess-h]:has(.banner-error)")
+    assert card.query_selector("#sess-h").text_content() == "Sessions"
+    text = card.text_content()
+    assert "The sessions could not be loaded" in text
+    assert "the list is refused on purpose" in text and "Request id req-test" in text
+    assert card.query_selector(".loading") is None
+
+    p.goto(server.base + "/#/patients/1/policy")
+    banner = p.wait_for_selector(
+        ".banner-error:has-text('The models or sessions could not be loaded')"
+    )
+    assert "the list is refused on purpose" in banner.text_content()
+    assert p.query_selector("[data-testid=policy-plot]") is None

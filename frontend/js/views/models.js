@@ -4,7 +4,7 @@ import * as api from "../api.js";
 import * as charts from "../charts.js";
 import { fmt, fmtDate, h, plural, replace } from "../dom.js";
 import { onLeave, viewSignal } from "../state.js";
-import { empty, errorBlock, field, loading, setBusy, showError, toast } from "../ui.js";
+import { empty, errorBlock, field, loadInto, loading, setBusy, showError, toast } from "../ui.js";
 import { patientShell } from "./shell.js";
 
 const POLL_MS = 1000;
@@ -201,16 +201,11 @@ function evalSummary(ev) {
 }
 
 async function loadModels(box, patient) {
-  replace(box, h("h2", { id: "ml-h" }, "Models"), loading("Loading models…"));
-  let page;
-  try {
-    page = await api.listModels(patient.id);
-  } catch (err) {
-    replace(box, h("h2", { id: "ml-h" }, "Models"), errorBlock("The models could not be loaded", err));
-    return;
-  }
+  const head = h("h2", { id: "ml-h" }, "Models");
+  const page = await loadInto(box, () => api.listModels(patient.id), { head, text: "Loading models…", failure: "The models could not be loaded" });
+  if (!page) return;
   if (!page.items.length) {
-    replace(box, h("h2", { id: "ml-h" }, "Models"), empty("No trained model yet."));
+    replace(box, head, empty("No trained model yet."));
     return;
   }
   const rows = page.items.map((m) => {

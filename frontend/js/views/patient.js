@@ -4,7 +4,7 @@
 import * as api from "../api.js";
 import { fmtBytes, fmtDate, h, newId, pairKey, plural, replace } from "../dom.js";
 import { viewSignal } from "../state.js";
-import { confirmDialog, empty, errorBlock, errorItems, field, loading, showError, toast } from "../ui.js";
+import { confirmDialog, empty, errorItems, field, loadInto, showError, toast } from "../ui.js";
 import { startFittingCard } from "./next.js";
 import { patientShell } from "./shell.js";
 
@@ -271,17 +271,11 @@ function pairsSummary(episodes) {
 }
 
 async function loadSessions(box, patient, highlight, onChanged) {
-  replace(box, h("h2", { id: "sess-h" }, "Sessions"), loading("Loading sessions…"));
-  let page;
-  try {
-    page = await api.listSessions(patient.id);
-  } catch (err) {
-    replace(box, h("h2", { id: "sess-h" }, "Sessions"), errorBlock("The sessions could not be loaded", err));
-    return;
-  }
-  if (viewSignal().aborted) return;
+  const head = h("h2", { id: "sess-h" }, "Sessions");
+  const page = await loadInto(box, () => api.listSessions(patient.id), { head, text: "Loading sessions…", failure: "The sessions could not be loaded" });
+  if (!page || viewSignal().aborted) return;
   if (!page.items.length) {
-    replace(box, h("h2", { id: "sess-h" }, "Sessions"), empty("No sessions yet. Upload the first session file above."));
+    replace(box, head, empty("No sessions yet. Upload the first session file above."));
     return;
   }
   const rows = page.items.map((s) => {

@@ -4,7 +4,7 @@ import * as api from "../api.js";
 import * as charts from "../charts.js";
 import { fmt, fmtDate, h, replace } from "../dom.js";
 import { onLeave, updateQuery, viewSignal } from "../state.js";
-import { empty, errorBlock, field, loading, showError } from "../ui.js";
+import { empty, errorBlock, field, loadInto, loading, showError } from "../ui.js";
 import { patientShell } from "./shell.js";
 
 const MAX_STATES = 10000;
@@ -14,16 +14,10 @@ export async function renderPolicy(main, route) {
   if (!shell) return;
   const { patient, content } = shell;
   const signal = viewSignal();
-  replace(content, loading("Loading models and sessions…"));
-  let models, sessions;
-  try {
-    [models, sessions] = await Promise.all([api.listModels(patient.id), api.listSessions(patient.id)]);
-  } catch (err) {
-    if (err.status === 401) return;
-    replace(content, errorBlock("The models or sessions could not be loaded", err));
-    return;
-  }
-  if (signal.aborted) return;
+  const loaded = await loadInto(content, () => Promise.all([api.listModels(patient.id), api.listSessions(patient.id)]),
+    { text: "Loading models and sessions…", failure: "The models or sessions could not be loaded" });
+  if (!loaded || signal.aborted) return;
+  const [models, sessions] = loaded;
   if (!models.items.length) {
     replace(content, h("section", { class: "card" }, empty("No trained model yet: the policy view needs one.",
       h("a", { href: `#/patients/${patient.id}/models`, class: "btn btn-primary" }, "Go to training"))));

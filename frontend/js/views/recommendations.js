@@ -5,7 +5,7 @@
 import * as api from "../api.js";
 import { fmt, fmtDate, h, plural, replace } from "../dom.js";
 import { viewSignal } from "../state.js";
-import { empty, errorBlock, field, loading, setBusy, showError, toast } from "../ui.js";
+import { empty, field, loadInto, setBusy, showError, toast } from "../ui.js";
 import { patientShell } from "./shell.js";
 
 /** The outcome measures the card compares, in the clinician's words (``models/outcomes.py``). */
@@ -26,16 +26,10 @@ export async function renderRecommendations(main, route) {
   const shell = await patientShell(main, route, "recommendations");
   if (!shell) return;
   const { patient, content } = shell;
-  replace(content, loading("Loading recommendations…"));
-  let recs, applied;
-  try {
-    [recs, applied] = await Promise.all([api.recommendations(patient.id), api.listApplied(patient.id)]);
-  } catch (err) {
-    if (err.status === 401) return;
-    replace(content, errorBlock("The recommendations could not be loaded", err));
-    return;
-  }
-  if (viewSignal().aborted) return;
+  const loaded = await loadInto(content, () => Promise.all([api.recommendations(patient.id), api.listApplied(patient.id)]),
+    { text: "Loading recommendations…", failure: "The recommendations could not be loaded" });
+  if (!loaded || viewSignal().aborted) return;
+  const [recs, applied] = loaded;
   const history = h("section", { class: "card", "aria-labelledby": "ap-h" });
   const appliedList = applied.items || [];
   const redrawHistory = () => drawHistory(history, appliedList);
