@@ -5,7 +5,7 @@ per episode (table ``episode_outcome``: metrics, flexion, extension, the per-mov
 table, ``outcomes_version``) inside the upload's transaction, recomputes rows whose
 version is older (``refresh``: ``exotune serve`` and ``exotune db upgrade``), and
 answers per episode (``episode_outcomes_of``) and per pair (``pair_outcomes_of``),
-ratings included. Design: ``design/outcomes.md`` ("Outcome metrics").
+ratings included. Design: ``docs/design/outcomes.md`` ("Outcome metrics").
 
 The per-movement table is stored as columnar JSON in the episode's row (one row per
 episode, ``{column: [value, ...]}``), not as one row per movement: a 1,000,000-sample

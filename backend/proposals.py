@@ -1,4 +1,4 @@
-"""What to record next for one patient and task, and when to stop (spec: design/outcomes.md, "Proposals").
+"""What to record next for one patient and task, and when to stop (spec: docs/design/outcomes.md, "Proposals").
 
 ``proposals_for(patient, task, *, db, count, bounds, seed)`` is the use case
 behind ``POST /patients/{id}/proposals`` and ``exotune propose``. The bounds

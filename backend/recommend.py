@@ -1,6 +1,6 @@
 """The one recommendation estimator: the clinical objective, the pair surrogate, the answer.
 
-``design/outcomes.md`` ("The objective", "The value of a static pair",
+``docs/design/outcomes.md`` ("The objective", "The value of a static pair",
 "Uncertainty that means something"). A recommendation is computed from the data
 as it is now, never read off a model's Q:
 

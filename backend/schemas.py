@@ -1,4 +1,4 @@
-"""Request and response shapes of the REST API (``api.md``)."""
+"""Request and response shapes of the REST API (``docs/design/api.md``)."""
 
 from __future__ import annotations
 

@@ -19,7 +19,7 @@ PLACEHOLDER_SECRETS = {"", "changeme", "change-me", "secret", "dev", "developmen
 
 
 class Settings(BaseSettings):
-    """Every setting of exotune (see ``api.md``, "Settings")."""
+    """Every setting of exotune (see ``docs/design/api.md``, "Settings")."""
 
     model_config = SettingsConfigDict(env_prefix="EXOTUNE_", env_file=".env", extra="ignore")
 

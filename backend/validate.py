@@ -1,6 +1,6 @@
 """``exotune validate``: does a recommendation help the (simulated) patient?
 
-``design/outcomes.md`` ("The validation harness").  A population of simulated
+``docs/design/outcomes.md`` ("The validation harness").  A population of simulated
 patients (``models.simulator.sample_population``) is recorded as the design
 says and sent through the real pipeline on a temporary database of its own
 (never a clinic's): simulated episodes are written as canonical session files
@@ -8,7 +8,7 @@ and imported with ``services.import_session`` (ingestion, storage, outcome
 metrics), then recommended by ``backend.recommend.estimate`` (the clinical
 objective and the pair surrogate, exactly what the API answers) and, for
 ``--design adaptive``, recorded round by round where
-``backend.recommend.proposals`` (what ``POST /proposals`` answers) says.
+``backend.proposals.proposals_for`` (what ``POST /proposals`` answers) says.
 
 Every recommendation is scored by the simulator's ground truth
 (``models.validation``): normalised regret, 0 = the best pair of the paper's

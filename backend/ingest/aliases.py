@@ -1,4 +1,4 @@
-"""Column-name alias table and header mapping (session-data.md, "Formats").
+"""Column-name alias table and header mapping (``docs/design/session-data.md``, "Column names").
 
 Names are matched case-, space- and underscore-insensitively. Columns of the
 hand controller (``_H`` suffix, or the hand's ``Cl_cl``/``Op_op`` effort and

@@ -1,5 +1,5 @@
 // The one module that talks to the server, and only to the documented /api/v1 endpoints
-// (design/api.md). Errors arrive as ApiError with the API's error list.
+// (docs/design/api.md). Errors arrive as ApiError with the API's error list.
 
 const BASE = "/api/v1";
 const CSRF_KEY = "exotune.csrf";

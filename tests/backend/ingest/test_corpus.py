@@ -75,7 +75,7 @@ CASES = {
     "model_data_no_elbow_rows.csv": ({}, 422, [("no_elbow_rows", None, "device_type")], 1),
     "headerless_numbers.csv": ({}, 422, [("missing_header", 1, None)], 1),
     "unbalanced_quote.csv": ({}, 422, [("unreadable", None, None)], 1),
-    # lab-log variants that stay errors (session-data.md, "More variants")
+    # lab-log variants that stay errors (docs/design/session-data.md, "Validation")
     "lab_log_no_effort_columns.csv": (
         {},
         422,

@@ -1,4 +1,4 @@
-"""The three format examples (copied from the shared design folder)."""
+"""The format examples (``samples/``, copies of docs/design/samples/)."""
 
 import numpy as np
 

@@ -1,6 +1,6 @@
-"""The variants found in real lab logs (session-data.md, "More variants found in real lab
-logs"): each layout through ingest(), the channels kept, damaged rows strict or skipped,
-limits before parsing, messages in the product's words."""
+"""The variants found in real lab logs (docs/design/session-data.md, "Formats", "Annotated
+lab logs", "Validation"): each layout through ingest(), the channels kept, damaged rows
+strict or skipped, limits before parsing, messages in the product's words."""
 
 import numpy as np
 import pytest
