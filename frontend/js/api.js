@@ -198,6 +198,9 @@ export const getObjective = (id, task) => get(`/patients/${id}/objective`, { tas
 export const putObjective = (id, body) => request("PUT", `/patients/${id}/objective`, { json: body });
 export const listApplied = (id) => get(`/patients/${id}/applied`, { limit: 50 });
 export const markApplied = (id, body) => post(`/patients/${id}/applied`, body);
+/** The fitting report's address (a page of its own, opened by a link): PDF, or ``format=html``. */
+export const reportUrl = (id, format) =>
+  `${BASE}/patients/${encodeURIComponent(id)}/report${format ? `?format=${encodeURIComponent(format)}` : ""}`;
 export const policy = (modelId, states, task, limits = {}) => post(`/models/${modelId}/policy`, { states, task, ...limits });
 /** body: {task, count, bounds?, seed?}: the next pairs to record, the best so far, stop or not. */
 export const propose = (id, body) => post(`/patients/${id}/proposals`, body);

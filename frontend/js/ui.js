@@ -68,13 +68,13 @@ export function loading(text = "Loading…") {
 
 /**
  * What a view or a card loads before it can draw: `loading(text)` in `box` (after `head`, e.g.
- * the card's heading, if given), then `fetch()`'s answer; null when it failed, after showing
+ * the card's heading, if given), then `load()`'s answer; null when it failed, after showing
  * `errorBlock(failure, err)` in its place (nothing for a 401: the sign-in page takes over).
  */
-export async function loadInto(box, fetch, { text, failure, head = null }) {
+export async function loadInto(box, load, { text, failure, head = null }) {
   replace(box, head, loading(text));
   try {
-    return await fetch();
+    return await load();
   } catch (err) {
     if (err?.status !== 401) replace(box, head, errorBlock(failure, err));
     return null;

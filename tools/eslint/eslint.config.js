@@ -45,4 +45,18 @@ export default [
         { property: "insertAdjacentHTML", message: "dom.js builds elements; text only (ARCHITECTURE.md)" }],
     },
   },
+  {
+    // api.js is the only module that talks to /api/v1 (ARCHITECTURE.md): no other module
+    // requests anything or spells an API address (links take theirs from api.js too)
+    files: ["frontend/js/**/*.js"],
+    ignores: ["frontend/js/api.js"],
+    rules: {
+      "no-restricted-globals": ["error",
+        ...["fetch", "XMLHttpRequest", "EventSource", "WebSocket"].map((name) => ({
+          name, message: "only api.js calls the API (ARCHITECTURE.md)" }))],
+      "no-restricted-syntax": ["error",
+        { selector: "Literal[value=/\\/api\\/v1/]", message: "API addresses come from api.js (ARCHITECTURE.md)" },
+        { selector: "TemplateElement[value.raw=/\\/api\\/v1/]", message: "API addresses come from api.js (ARCHITECTURE.md)" }],
+    },
+  },
 ];

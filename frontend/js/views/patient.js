@@ -48,10 +48,9 @@ export async function renderPatient(main, route) {
 
 // The fitting report opens as its own page (server-rendered; printable, with its PDF).
 function reportBar(patient) {
-  const base = `/api/v1/patients/${encodeURIComponent(patient.id)}/report`;
   return h("div", { class: "actions report-bar" },
-    h("a", { href: `${base}?format=html`, class: "btn btn-primary", target: "_blank", rel: "noopener", "data-testid": "report-link" }, "Report"),
-    h("a", { href: base, class: "btn btn-quiet", target: "_blank", rel: "noopener", "data-testid": "report-pdf-link" }, "PDF"));
+    h("a", { href: api.reportUrl(patient.id, "html"), class: "btn btn-primary", target: "_blank", rel: "noopener", "data-testid": "report-link" }, "Report"),
+    h("a", { href: api.reportUrl(patient.id), class: "btn btn-quiet", target: "_blank", rel: "noopener", "data-testid": "report-pdf-link" }, "PDF"));
 }
 
 // --- upload --------------------------------------------------------------------------------
