@@ -28,7 +28,7 @@ def test_defaults_match_spec():
     assert (c.reward, c.estimator, c.max_steps) == ("clinical", "fqe", 3000)
     legacy = MQFConfig.legacy()
     assert (legacy.reward, legacy.estimator, legacy.max_steps) == ("paper", "legacy", 20000)
-    assert legacy.replicates >= 5  # the spec's legacy confidence needs at least 5
+    assert legacy.replicates >= 5  # the legacy confidence needs at least 5 (docs/design/mqf.md)
     for key in ("estimator", "fqe_start"):
         with pytest.raises(ConfigError, match=key):
             MQFConfig.from_overrides({key: "nope"})
@@ -64,7 +64,7 @@ def test_shipped_defaults_and_public_code_preset():
     docs = config_help()
     assert all("public code" in docs[k] for k in PUBLIC_CODE)
     assert all(f"``{k}" in config_module.__doc__ for k in PUBLIC_CODE)
-    # the spec's defaults paragraph (the public code's MQF runs; it names no loss)
+    # docs/design/mqf.md, "Defaults" (the public code's MQF runs, with the paper's squared loss)
     spec = MQFConfig.from_overrides({**PUBLIC_CODE, "loss": "squared"})
     assert (
         spec.hidden_layers,
