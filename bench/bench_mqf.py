@@ -13,7 +13,7 @@
 3. Time to a converged recommendation for the demo patient (49 pairs x 10
    episodes x 800 samples at 20 Hz, task "vertical", simulator seed 7, profile
    "typical"), 5 replicates included, from the episode arrays (dataset build
-   included) to the spec's convergence rule, for each max method (sampled,
+   included) to the convergence rule (docs/design/mqf.md), for each max method (sampled,
    exact, in_support) at the shipped defaults, with 2 torch threads (the whole
    machine) and 1 (what a job uses).  Without --quick also two ablations at
    2 threads, time-capped: the shipped defaults watching the online weights,
