@@ -34,10 +34,13 @@ def cmd_simulate(args: argparse.Namespace) -> None:
             f"unknown profile {args.profile!r}; choose one of {', '.join(sorted(PROFILES))}"
         )
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     tasks = args.task or ["vertical", "horizontal"]
     formats = FORMATS if args.format == "all" else (args.format,)
-    pairs = paper_grid()
+    chosen = parse_pairs(args.pairs) if args.pairs else None
+    pairs = chosen or paper_grid()
+    if args.episodes < 1:
+        raise CliError(f"--episodes must be at least 1, got {args.episodes}")
+    out.mkdir(parents=True, exist_ok=True)
     episodes = simulate_episodes(
         tasks,
         pairs,
@@ -47,14 +50,56 @@ def cmd_simulate(args: argparse.Namespace) -> None:
         seed=args.seed,
     )
     for fmt in formats:
+        ext = "log" if fmt == "raw" else "csv"
         for task in tasks:
             eps = [e for e in episodes if e.task == task]
-            ext = "log" if fmt == "raw" else "csv"
-            path = out / f"{args.profile}-{task}-{fmt}.{ext}"
-            path.write_bytes(write_format(eps, fmt, seed=args.seed))
-            print(f"{path}  ({len(eps)} episodes)")
+            # chosen pairs: one file per pair, as a fitting round records them
+            groups = (
+                [
+                    (f"-{b:g}-{t:g}", [e for e in eps if e.pair == (float(b), float(t))])
+                    for b, t in chosen
+                ]
+                if chosen
+                else [("", eps)]
+            )
+            for suffix, group in groups:
+                path = out / f"{args.profile}-{task}{suffix}-{fmt}.{ext}"
+                path.write_bytes(write_format(group, fmt, seed=args.seed))
+                print(f"{path}  ({len(group)} episodes)")
     (out / f"{args.profile}-truth.json").write_text(json.dumps(truth_summary(episodes), indent=1))
     print(f"{out / f'{args.profile}-truth.json'}  (ground truth, not for upload)")
+
+
+def parse_pairs(text: str) -> list[tuple[float, float]]:
+    """``"36-10,37-19"`` as ``[(36, 10), (37, 19)]`` (biceps-triceps, device units 0..100)."""
+    pairs: list[tuple[float, float]] = []
+    for item in text.split(","):
+        parts = item.strip().split("-")
+        try:
+            b, t = (float(x) for x in parts)
+        except ValueError:
+            raise CliError(
+                f"--pairs: {item.strip()!r} is not BICEPS-TRICEPS (e.g. 36-10,37-19)"
+            ) from None
+        if not (0 <= b <= 100 and 0 <= t <= 100):
+            raise CliError(f"--pairs: {item.strip()!r} lies outside the device's 0..100")
+        if (b, t) not in pairs:
+            pairs.append((b, t))
+    return pairs
+
+
+def profiles_help() -> str:
+    """The simulated patients' profiles, each with its description, for ``simulate --help``."""
+    import textwrap
+
+    from models.simulator import PROFILES
+
+    return "profiles (--profile):\n" + "\n".join(
+        textwrap.fill(
+            p.description, width=88, initial_indent=f"  {name:<16} ", subsequent_indent=" " * 19
+        )
+        for name, p in PROFILES.items()
+    )
 
 
 def cmd_import(args: argparse.Namespace) -> None:
@@ -191,9 +236,24 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     s = sub.add_parser("demo", help="load the demo patient DEMO-001")
     s.set_defaults(func=cmd_demo)
 
-    s = sub.add_parser("simulate", help="write simulated session files")
+    s = sub.add_parser(
+        "simulate",
+        help="write simulated session files",
+        description=(
+            "Write simulated session files of one simulated patient: the paper's 7x7 grid "
+            "(20..50) in one file per task and format, or, with --pairs, one file per pair "
+            "(what a fitting round records)."
+        ),
+        epilog=profiles_help(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     s.add_argument("--out", required=True, help="directory to write into")
-    s.add_argument("--profile", default="typical")
+    s.add_argument("--profile", default="typical", help="the simulated patient (see below)")
+    s.add_argument(
+        "--pairs",
+        metavar="B-T,B-T",
+        help="threshold pairs to record, e.g. 36-10,37-19 (default: the 7x7 grid 20..50)",
+    )
     s.add_argument("--format", choices=["canonical", "model-data", "raw", "all"], default="all")
     s.add_argument(
         "--task", action="append", help="task (repeatable); default vertical and horizontal"

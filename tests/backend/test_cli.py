@@ -72,6 +72,41 @@ def test_simulate_writes_every_format_and_the_truth_apart(simulated):
     assert "tracking_rmse" not in (simulated / "typical-vertical-canonical.csv").read_text()
 
 
+def test_simulate_chosen_pairs_writes_a_file_per_pair_that_imports(cli_env, tmp_path, capsys):
+    """What a fitting round records: one file per proposed pair, of the chosen profile."""
+    out = tmp_path / "round"
+    rc, text, err = run(
+        capsys,
+        *("simulate", "--out", str(out), "--pairs", "36-10,37-19", "--episodes", "2"),
+        *("--profile", "spastic", "--task", "vertical", "--format", "canonical"),
+        *("--duration", "4"),
+    )
+    assert rc == 0, err
+    files = sorted(p.name for p in out.glob("*.csv"))
+    assert files == ["spastic-vertical-36-10-canonical.csv", "spastic-vertical-37-19-canonical.csv"]
+    rc, text, err = run(capsys, "import", "P-ROUND", *(str(out / f) for f in files))
+    assert rc == 0, err
+    assert _counts(cli_env)["episodes"] == 4
+    truth = json.loads((out / "spastic-truth.json").read_text())
+    assert {(t["biceps_threshold"], t["triceps_threshold"]) for t in truth} == {(36, 10), (37, 19)}
+
+
+@pytest.mark.parametrize("pairs", ["36-x", "36", "36-10-2", "120-10"])
+def test_simulate_refuses_a_pair_it_cannot_read_saying_which(cli_env, tmp_path, capsys, pairs):
+    rc, _, err = run(capsys, "simulate", "--out", str(tmp_path / "x"), "--pairs", pairs)
+    assert rc != 0 and "--pairs" in err and not (tmp_path / "x").exists()
+
+
+def test_simulate_help_lists_the_profiles(capsys):
+    from models.simulator import PROFILES
+
+    with pytest.raises(SystemExit):
+        run(capsys, "simulate", "--help")
+    text = capsys.readouterr().out
+    for name in PROFILES:
+        assert f"  {name} " in text
+
+
 def test_import_stores_once_and_refuses_bad_files_naming_the_problem(
     cli_env, simulated, tmp_path, capsys
 ):
