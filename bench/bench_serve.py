@@ -1,9 +1,10 @@
 """Service benchmarks: (a) HTTP upload of a 1,000,000-row canonical CSV against
-``pandas.read_csv`` of the same bytes, with the server's RSS growth; (b) traces
+``pandas.read_csv`` of the same bytes, with the server's RSS growth, and of the same
+file ending in an empty line (an editor's or a spreadsheet's ending); (b) traces
 for one task of the demo patient (49 pairs x 10 episodes x 800 samples); (c) one
 200 MB upload, the web process's peak RSS.
 
-Run: ``.venv/bin/python bench/bench_serve.py [--rows N] [--repeat K] [--big-mb M]``.
+Run: ``.venv/bin/python bench/bench_serve.py [--rows N] [--repeat K] [--big-mb M] [--no-traces]``.
 Prints a markdown table and writes ``bench/out/serve.json``.
 """
 
@@ -60,8 +61,13 @@ def time_it(fn, repeat: int) -> list[float]:
     return out
 
 
-def bench_upload(rows: int, repeat: int) -> dict:
-    data = canonical_csv(rows)
+#: the upload variants of (a): what follows the plain file's last line
+TAILS = {"plain": b"", "one empty line": b"\n"}
+
+
+def bench_upload(rows: int, repeat: int, tail: bytes = b"") -> dict:
+    """(a) on a server of its own (its peak RSS is its own), the file followed by ``tail``."""
+    data = canonical_csv(rows) + tail
     parse = time_it(lambda: pd.read_csv(io.BytesIO(data)), repeat)
     uploads, statuses = [], []
     with server() as (base, proc), httpx.Client(base_url=base, timeout=600) as c:
@@ -185,11 +191,13 @@ def main() -> None:
     ap.add_argument("--rows", type=int, default=1_000_000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--big-mb", type=int, default=200, help="one upload of this size (0: skip)")
+    ap.add_argument("--no-traces", action="store_true", help="skip (b)")
     args = ap.parse_args()
-    up = bench_upload(args.rows, args.repeat)
+    ups = {name: bench_upload(args.rows, args.repeat, tail) for name, tail in TAILS.items()}
+    up = ups["plain"]
     big = bench_big_upload(args.big_mb) if args.big_mb else None
-    tr = bench_traces(max(args.repeat, 5))
-    out = {"machine": machine(), "upload": up, "big_upload": big, "traces": tr}
+    tr = None if args.no_traces else bench_traces(max(args.repeat, 5))
+    out = {"machine": machine(), "upload": up, "uploads": ups, "big_upload": big, "traces": tr}
     Path(__file__).parent.joinpath("out").mkdir(exist_ok=True)
     Path(__file__).parent.joinpath("out", "serve.json").write_text(json.dumps(out, indent=1))
     print(f"machine: {out['machine']}\n")
@@ -214,6 +222,15 @@ def main() -> None:
         f"| (a) server RSS growth during upload | {up['server_rss_growth_mib']:.0f} MiB = "
         f"{up['growth_per_file_size']:.1f}x the file | <= 4x |"
     )
+    for name, u in ups.items():
+        if name == "plain":
+            continue
+        print(
+            f"| (a) the same file + {name}: upload (status {u['statuses'][0]}) / RSS growth | "
+            f"best {min(u['upload_s']):.2f} s, median {statistics.median(u['upload_s']):.2f} s / "
+            f"{u['server_rss_growth_mib']:.0f} MiB = {u['growth_per_file_size']:.1f}x the file | "
+            "as the plain file |"
+        )
     if big:
         print(
             f"| (c) one {big['bytes'] / 1e6:.0f} MB upload ({big['rows']:,} rows, status "
@@ -221,6 +238,8 @@ def main() -> None:
             f"{big['server_peak_rss_mib']:.0f} MiB (before: {big['server_rss_before_mib']:.0f}) | "
             "< 1536 MiB |"
         )
+    if tr is None:
+        return
     med = statistics.median
     print(
         f"| (b) traces, one demo task, 49 pairs: server time, computed / kept | "

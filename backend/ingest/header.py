@@ -23,7 +23,7 @@ from backend.ingest.columns import (
     to_float,
     to_label_codes,
 )
-from backend.ingest.detect import NON_SPACE, is_number, sniff_delimiter, split_header
+from backend.ingest.detect import is_number, sniff_delimiter, split_header
 from backend.ingest.problems import Problems, fail, warn_truncated
 from backend.ingest.text import MAX_COLUMNS, Lines, line_table
 from backend.ingest.types import UploadMeta
@@ -60,11 +60,46 @@ def _line_start(buf: bytes, k: int) -> int:
     return pos
 
 
+#: bytes that are no value: what the lines after a file's last value may hold (with the
+#: delimiter), see :func:`data_end`
+_NO_VALUE = b" \t\r\n\x00"
+#: bytes of the file's end looked at a time by :func:`data_end`
+_TAIL_BYTES = 1 << 16
+
+
+def data_end(buf: bytes, start: int, delim: str) -> int:
+    """Byte offset just past the line holding the last value after ``start``; ``start``
+    when there is none.
+
+    The lines after it hold no value: empty lines (LF or CRLF), whitespace, and lines of
+    only delimiters (a spreadsheet's empty rows, ``,,,,,``). They are no rows, however
+    many: not parsed, not counted, no truncated row nor field count error (ADR 0018).
+    A short last row that holds a value is still one (``_drop_truncated_last_row``).
+    Looks at the end a block at a time: no copy of the file.
+    """
+    chars = _NO_VALUE if delim == " " else _NO_VALUE + delim.encode()
+    end = len(buf)
+    while end > start:
+        lo = max(start, end - _TAIL_BYTES)
+        kept = len(buf[lo:end].rstrip(chars))
+        if kept:
+            nl = buf.find(b"\n", lo + kept)
+            return len(buf) if nl < 0 else nl + 1
+        end = lo
+    return start
+
+
 def _read_body(
-    buf: bytes, body_start: int, delim: str, hn: int, hm: HeaderMap, dtype: dict[int, type[str]]
+    buf: bytes,
+    body_start: int,
+    end: int,
+    delim: str,
+    hn: int,
+    hm: HeaderMap,
+    dtype: dict[int, type[str]],
 ) -> tuple[Columns, np.ndarray, np.ndarray, np.ndarray]:
-    """Parse the data lines (from byte ``body_start``); return the columns and
-    per-row blank / wrong-field-count masks and field counts.
+    """Parse the data lines (bytes ``body_start`` to ``end``, :func:`data_end`); return the
+    columns and per-row blank / wrong-field-count masks and field counts.
 
     Fast path (every column mapped, no quotes): every column is parsed straight to
     float64 (text columns as text, see ``read_float_columns``), or, when some cell is
@@ -78,12 +113,14 @@ def _read_body(
         opts["decimal"] = ","  # European spreadsheets: 0,05;30;...
     if len(hm.fields) == hn and delim != " " and buf.find(b'"', body_start) < 0:
         # bytes.count: no temporary array the size of the file
-        n_lines = buf.count(b"\n", body_start) + (1 if buf[-1:] != b"\n" else 0)
+        n_lines = buf.count(b"\n", body_start, end) + (1 if buf[end - 1 : end] != b"\n" else 0)
         if body_start and buf.count(b"\n", 0, body_start) == 1:
             src, header = buf, 0  # header on line 1: the parser skips it, no copy of the body
         else:
-            src, header = buf[body_start:], None
+            src, header = buf[body_start:end], None
         names = list(range(hn))
+        # nrows: the lines after the last value are not read (data_end)
+        opts["nrows"] = n_lines
         cols = read_float_columns(src, n_lines, set(dtype), header, names=names, **opts)
         if cols is None:
             try:
@@ -98,13 +135,14 @@ def _read_body(
             cols is not None
             and len(cols[0]) == n_lines
             and not pd.isna(cols[hm.fields["time_s"]]).any()
-            and buf.count(delim.encode(), body_start) == (hn - 1) * n_lines
+            and buf.count(delim.encode(), body_start, end) == (hn - 1) * n_lines
         ):
             z = np.zeros(n_lines, dtype=bool)
             # every row has hn fields: one value broadcast, not an array per row
             return cols, z, z.copy(), np.broadcast_to(np.int64(hn), (n_lines,))
         del cols
-    body = buf[body_start:]
+        del opts["nrows"]
+    body = buf[body_start:end]
     lines = line_table(
         body,
         delim,
@@ -215,10 +253,11 @@ def read_header_table(
 
     hn = len(names)
     body_start = _line_start(buf, first + 1)
-    if NON_SPACE.search(buf, body_start) is None:
+    end = data_end(buf, body_start, delim)
+    if end == body_start:
         raise fail("header_only", "The file has a header row but no data rows.", row=hdr_row)
     dtype = {hm.fields[f]: str for f in TEXT if f in hm.fields}
-    df, blank, wrong, nf = _read_body(buf, body_start, delim, hn, hm, dtype)
+    df, blank, wrong, nf = _read_body(buf, body_start, end, delim, hn, hm, dtype)
     n = blank.shape[0]
     if blank.all():
         raise fail("header_only", "The file has a header row but no data rows.", row=hdr_row)
