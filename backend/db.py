@@ -21,6 +21,7 @@ from sqlalchemy import (
     DateTime,
     Float,
     ForeignKey,
+    Index,
     Integer,
     LargeBinary,
     MetaData,
@@ -90,6 +91,9 @@ class SessionRecord(Base):
     __tablename__ = "session"
     __table_args__ = (
         UniqueConstraint("patient_id", "sha256", name="uq_session_patient_sha256"),
+        # one recording per patient, whatever its file's bytes (ADR 0018); an index, which
+        # SQLite adds without recreating the table (migration 0009)
+        Index("uq_session_patient_content_sha256", "patient_id", "content_sha256", unique=True),
         NEVER_REUSED,
     )
 
@@ -105,6 +109,9 @@ class SessionRecord(Base):
     file_name: Mapped[str | None] = mapped_column(String(255))  # patient data: may carry a name
     file_size: Mapped[int] = mapped_column(Integer)
     sha256: Mapped[str] = mapped_column(String(64))
+    # the recording's digest (backend.ingest.recording); null only for a session stored
+    # before migration 0009 that repeats an earlier session's recording
+    content_sha256: Mapped[str | None] = mapped_column(String(64))
     format: Mapped[str] = mapped_column(String(16))
     warnings: Mapped[list[dict[str, Any]]] = mapped_column(JSON, default=list)
     notes: Mapped[str | None] = mapped_column(Text)

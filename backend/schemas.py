@@ -114,7 +114,14 @@ class SessionOut(BaseModel):
 
 
 class DuplicateUpload(BaseModel):
+    """An upload the patient already has: nothing was stored; ``session`` is the one it has."""
+
     duplicate: Literal[True]
+    same: Literal["file", "recording"] = Field(
+        description="file: the same bytes; recording: another file of the same recording "
+        "(the same episodes: task, thresholds, gains and samples, whatever the delimiter, "
+        "quoting, line ends, column order and names or number formatting)"
+    )
     session: SessionOut
 
 

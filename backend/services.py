@@ -34,6 +34,7 @@ from backend.db import (
 )
 from backend.errors import ApiError, not_found
 from backend.ingest import UploadMeta, ingest
+from backend.ingest.recording import recording_sha256
 from backend.ingest.types import IngestResult
 from backend.schemas import SessionOut
 from models.episode import Episode as DataEpisode
@@ -190,11 +191,19 @@ def is_foreign_key_violation(exc: IntegrityError) -> bool:
 # --- sessions --------------------------------------------------------------------------------
 
 
-def find_duplicate(patient: Patient, sha256: str, *, db: Session) -> SessionRecord | None:
+def find_duplicate(
+    patient: Patient, sha256: str, *, db: Session, content_sha256: str | None = None
+) -> SessionRecord | None:
+    """The patient's session of the same file (``sha256``) or, when given, of the same
+    recording (``content_sha256``: ``backend.ingest.recording``, ADR 0018)."""
+    same = SessionRecord.sha256 == sha256
+    if content_sha256 is not None:
+        same = same | (SessionRecord.content_sha256 == content_sha256)
     return db.scalar(
-        select(SessionRecord).where(
-            SessionRecord.patient_id == patient.id, SessionRecord.sha256 == sha256
-        )
+        select(SessionRecord)
+        .where(SessionRecord.patient_id == patient.id, same)
+        .order_by(SessionRecord.id)
+        .limit(1)
     )
 
 
@@ -224,6 +233,7 @@ def store_session(
         file_name=file_name,
         file_size=result.size,
         sha256=result.sha256,
+        content_sha256=result.content_sha256 or recording_sha256(result.episodes),
         format=result.format,
         warnings=[w.as_dict() for w in result.warnings],
         notes=notes,
@@ -302,14 +312,20 @@ def import_session(
     The file is hashed once (``sha256``: its hex digest, when the caller hashed it as
     it arrived); a file the patient already has is not parsed again
     and its session comes back with ``duplicate=True``. Otherwise it is ingested
-    (``IngestError`` lists every problem, nothing is stored) and stored in a
-    savepoint, so a concurrent upload of the same file that wins leaves no trace.
+    (``IngestError`` lists every problem, nothing is stored); a recording the patient
+    already has from another file (the same episodes: ``result.content_sha256``, ADR
+    0018) is not stored again either, its session comes back with ``duplicate=True``.
+    Else it is stored in a savepoint, so a concurrent upload of the same file or
+    recording that wins leaves no trace.
     """
     sha = sha256 or hashlib.sha256(content).hexdigest()
     existing = find_duplicate(patient, sha, db=db)
     if existing is not None:
         return existing, True
     result = ingest(content, meta, sha256=sha)
+    existing = find_duplicate(patient, sha, db=db, content_sha256=result.content_sha256)
+    if existing is not None:
+        return existing, True
     try:
         with db.begin_nested():
             s = store_session(
@@ -324,8 +340,8 @@ def import_session(
                 notes=notes,
             )
         return s, False
-    except IntegrityError:  # the same file, uploaded concurrently, won
-        existing = find_duplicate(patient, sha, db=db)
+    except IntegrityError:  # the same file or recording, uploaded concurrently, won
+        existing = find_duplicate(patient, sha, db=db, content_sha256=result.content_sha256)
         if existing is None:
             raise
         return existing, True

@@ -108,7 +108,11 @@ def _import_and_answer(*args: Any, db: Session, **kwargs: Any) -> tuple[SessionO
     status_code=status.HTTP_201_CREATED,
     response_model=SessionOut,
     responses={
-        200: {"model": DuplicateUpload, "description": "The patient already has this file"},
+        200: {
+            "model": DuplicateUpload,
+            "description": "The patient already has this file, or this recording from "
+            "another file: nothing is stored",
+        },
         **errors(404, 413, 422),
     },
     openapi_extra=_form_schema(),
@@ -135,6 +139,7 @@ async def upload_session(
         min_episode_s=settings.min_episode_s,
         on_bad_rows=form.on_bad_rows,
     )
+    sha256 = body.sha256
     try:
         # the answer is read in the same worker thread: a 1,000-episode answer is tens of
         # milliseconds of queries and decoding that the event loop does not wait for
@@ -146,7 +151,7 @@ async def upload_session(
                 body.content,
                 meta,
                 db=db,
-                sha256=body.sha256,
+                sha256=sha256,
                 recorded_at=form.recorded_at,
                 device_side=form.device_side,
                 notes=form.notes,
@@ -157,7 +162,8 @@ async def upload_session(
         release_free_memory()
     if not duplicate:
         return answer
-    out = DuplicateUpload(duplicate=True, session=answer)
+    same: Literal["file", "recording"] = "file" if answer.sha256 == sha256 else "recording"
+    out = DuplicateUpload(duplicate=True, same=same, session=answer)
     return JSONResponse(out.model_dump(mode="json"), status_code=200)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 from pathlib import Path
@@ -95,7 +96,12 @@ def cmd_import(args: argparse.Namespace) -> None:
                 )
                 sess, duplicate = services.import_session(patient, path.name, data, meta, db=s)
                 if duplicate:
-                    print(f"{name}: duplicate of session {sess.id}; nothing stored")
+                    again = (
+                        ""
+                        if sess.sha256 == hashlib.sha256(data).hexdigest()
+                        else (" (the same recording in another file)")
+                    )
+                    print(f"{name}: duplicate of session {sess.id}; nothing stored{again}")
                     continue
                 pairs = {(e.biceps_threshold, e.triceps_threshold) for e in sess.episodes}
                 print(

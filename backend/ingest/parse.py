@@ -15,6 +15,7 @@ from backend.ingest.detect import first_line, raw_delimiter, raw_delimiter_of
 from backend.ingest.header import read_header_table
 from backend.ingest.problems import Problems
 from backend.ingest.raw import read_raw
+from backend.ingest.recording import recording_sha256
 from backend.ingest.segment import build_episodes, check_ranges, segment
 from backend.ingest.text import LineBounds, prepare, to_utf8
 from backend.ingest.types import IngestResult, UploadMeta
@@ -92,7 +93,8 @@ def _bad_rows(
 
 
 def ingest(data: bytes, meta: UploadMeta, *, sha256: str | None = None) -> IngestResult:
-    """Parse, validate and segment ``data``; ``sha256`` is its digest when the caller has it."""
+    """Parse, validate and segment ``data``; ``sha256`` is its digest when the caller has it.
+    The result carries the recording's digest too (``recording.recording_sha256``)."""
     problems = Problems()
     warnings = Problems()
     _check_meta(meta, problems)
@@ -131,4 +133,5 @@ def ingest(data: bytes, meta: UploadMeta, *, sha256: str | None = None) -> Inges
         size=len(data),
         episodes=episodes,
         warnings=warnings.finish(),
+        content_sha256=recording_sha256(episodes),
     )

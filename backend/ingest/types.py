@@ -57,6 +57,8 @@ class IngestResult:
     size: int
     episodes: list[Episode]
     warnings: list[Problem] = field(default_factory=list)
+    #: the recording's digest (``backend.ingest.recording``); None: computed when stored
+    content_sha256: str | None = None
 
 
 class IngestError(Exception):

@@ -77,7 +77,116 @@ def test_same_file_twice_is_a_duplicate_not_a_copy(client, patient):
     r = upload(client, patient["id"], "renamed.csv", data, task="vertical")
     assert r.status_code == 200
     assert r.json()["duplicate"] is True and r.json()["session"]["id"] == first["id"]
+    assert r.json()["same"] == "file"
     assert client.get(f"/api/v1/patients/{patient['id']}/sessions").json()["total"] == 1
+
+
+#: one recording's columns, canonical names in file order, and the same under aliases
+_COLUMNS = [
+    "time_s",
+    "angle_deg",
+    "biceps_effort",
+    "triceps_effort",
+    "biceps_threshold",
+    "triceps_threshold",
+]
+_ALIASES = dict(
+    zip(_COLUMNS, ["Time", "angle", "Biceps", "triceps", "bi_th", "TRI_TH"], strict=True)
+)
+
+
+def _recording(n: int = 400) -> list[dict[str, float]]:
+    """Two episodes (a threshold change half way), numbers with few digits."""
+    half = n // 2
+    return [
+        {
+            "time_s": round(0.05 * (i % half), 2),
+            "angle_deg": 40 + (i % 37) * 0.5,
+            "biceps_effort": float(10 + i % 50),
+            "triceps_effort": float(5 + i % 30),
+            "biceps_threshold": 20.0 if i < half else 30.0,
+            "triceps_threshold": 25.0,
+        }
+        for i in range(n)
+    ]
+
+
+def _file(rows, *, sep=",", eol="\n", columns=_COLUMNS, names=None, cell="{:g}", quote=False):
+    """``rows`` written as one session file: delimiter, line ends, column order and names,
+    number format and quoting as asked."""
+    q = '"' if quote else ""
+    head = sep.join(q + (names or {}).get(c, c) + q for c in columns)
+    lines = [head] + [sep.join(q + cell.format(r[c]) + q for c in columns) for r in rows]
+    return (eol.join(lines) + eol).encode()
+
+
+_SAME_RECORDING = {
+    "semicolon": {"sep": ";"},
+    "CRLF": {"eol": "\r\n"},
+    "reordered columns": {"columns": [*_COLUMNS[4:], *_COLUMNS[:4][::-1]]},
+    "aliases": {"names": _ALIASES},
+    "1.50 for 1.5": {"cell": "{:.3f}"},
+    "quoted cells, tabs": {"quote": True, "sep": "\t"},
+}
+
+
+def test_the_same_recording_in_another_file_is_a_duplicate_that_stores_nothing(
+    client, patient, database
+):
+    """Delimiter, line ends, column order, aliases, number format, quotes: the same episodes,
+    so the same recording (ADR 0018); the answer names the session that has it."""
+    rows = _recording()
+    first = upload(client, patient["id"], "a.csv", _file(rows), task="vertical")
+    assert first.status_code == 201, first.text
+    assert len(first.json()["episodes"]) == 2
+    before = table_counts(database)
+    for name, how in _SAME_RECORDING.items():
+        data = _file(rows, **how)
+        assert data != _file(rows)
+        r = upload(client, patient["id"], f"{name}.csv", data, task="vertical")
+        assert r.status_code == 200, (name, r.text)
+        body = r.json()
+        assert body["duplicate"] is True and body["same"] == "recording", name
+        assert body["session"]["id"] == first.json()["id"], name
+        assert table_counts(database) == before, name
+    again = upload(client, patient["id"], "a-again.csv", _file(rows), task="vertical")
+    assert again.status_code == 200 and again.json()["same"] == "file"
+    assert table_counts(database) == before
+
+
+def test_european_semicolon_file_with_decimal_commas_is_the_same_recording(client, patient):
+    rows = _recording()
+    first = upload(client, patient["id"], "a.csv", _file(rows), task="vertical").json()
+    euro = _file(rows, sep=";", cell="{:.2f}").replace(b".", b",")
+    r = upload(client, patient["id"], "euro.csv", euro, task="vertical")
+    assert r.status_code == 200 and r.json()["session"]["id"] == first["id"]
+
+
+@pytest.mark.parametrize(
+    ("what", "change"),
+    [
+        ("one angle sample", ("angle_deg", 0.5)),
+        ("one time stamp", ("time_s", 0.01)),
+        ("one effort sample", ("triceps_effort", 1.0)),
+    ],
+)
+def test_a_recording_with_one_sample_changed_is_not_a_duplicate(client, patient, what, change):
+    rows = _recording()
+    first = upload(client, patient["id"], "a.csv", _file(rows, sep=";"), task="vertical")
+    column, delta = change
+    rows[123][column] += delta
+    r = upload(client, patient["id"], "b.csv", _file(rows), task="vertical")
+    assert r.status_code == 201, (what, r.text)
+    assert r.json()["id"] != first.json()["id"]
+    assert client.get(f"/api/v1/patients/{patient['id']}/sessions").json()["total"] == 2
+
+
+def test_another_patient_may_have_the_same_recording(client, patient):
+    rows = _recording()
+    upload(client, patient["id"], "a.csv", _file(rows), task="vertical")
+    other = client.post("/api/v1/patients", json={"code": "P-OTHER"}).json()
+    r = upload(client, other["id"], "a.csv", _file(rows, sep=";"), task="vertical")
+    assert r.status_code == 201, r.text
 
 
 def test_export_reimports_to_identical_episodes(client, patient):

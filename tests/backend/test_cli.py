@@ -84,6 +84,11 @@ def test_import_stores_once_and_refuses_bad_files_naming_the_problem(
     rc, out, _ = run(capsys, "import", "P-CLI", str(canonical))
     assert rc == 0 and "duplicate of session 1; nothing stored" in out
     assert _counts(cli_env) == {"patients": 1, "sessions": 1, "episodes": 49}
+    crlf = tmp_path / "crlf.csv"  # another file of the same recording
+    crlf.write_bytes(canonical.read_bytes().replace(b"\n", b"\r\n"))
+    rc, out, _ = run(capsys, "import", "P-CLI", str(crlf))
+    assert "duplicate of session 1; nothing stored (the same recording in another file)" in out
+    assert _counts(cli_env) == {"patients": 1, "sessions": 1, "episodes": 49}
 
     bad = tmp_path / "bad.csv"
     bad.write_text("a,b\n1,2\n")

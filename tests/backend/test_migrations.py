@@ -207,3 +207,58 @@ def test_models_and_migrations_agree(tmp_path):
         diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
     db.dispose()
     assert diff == []
+
+
+def test_0009_gives_stored_sessions_the_digest_an_upload_of_their_recording_has(tmp_path):
+    """Migration 0009 fills the recording digest of every stored session from its series:
+    the same file uploaded after the upgrade is that session's recording; a recording
+    stored twice before it keeps the digest on the first session only (both stay)."""
+    import sqlalchemy as sa
+
+    from backend import services
+    from backend.db import SessionRecord
+    from backend.ingest import UploadMeta
+    from backend.ingest.recording import recording_sha256
+    from backend.ingest.writers import to_canonical_csv
+
+    url = f"sqlite:///{tmp_path / 'x.db'}"
+    migrate.upgrade(url, FIRST)
+    db = Database(url)
+    _populate(db)
+    with db.engine.begin() as conn:  # session 2: session 1's recording again, as 0001 allowed
+        conn.execute(
+            text(
+                "INSERT INTO session (id, patient_id, file_size, sha256, format, warnings, "
+                "created_at) SELECT 2, patient_id, file_size, :sha, format, warnings, created_at "
+                "FROM session WHERE id = 1"
+            ),
+            {"sha": "cd" * 32},
+        )
+        conn.execute(
+            text(
+                'INSERT INTO episode (id, session_id, patient_id, "index", task, '
+                "biceps_threshold, triceps_threshold, samples, duration_s, flags) SELECT id + 3, "
+                '2, patient_id, "index", task, biceps_threshold, triceps_threshold, samples, '
+                "duration_s, flags FROM episode"
+            )
+        )
+        conn.execute(
+            text(
+                "INSERT INTO episode_series (episode_id, time_s, angle_deg, biceps_effort, "
+                "triceps_effort) SELECT episode_id + 3, time_s, angle_deg, biceps_effort, "
+                "triceps_effort FROM episode_series"
+            )
+        )
+    migrate.upgrade(url)
+    before = table_counts(db)
+    with db.session() as s:
+        digests = dict(s.execute(sa.select(SessionRecord.id, SessionRecord.content_sha256)).all())
+        assert digests == {1: recording_sha256(_episodes()), 2: None}
+        patient = s.get(Patient, 1)
+        data = to_canonical_csv(_episodes())
+        got, duplicate = services.import_session(
+            patient, "again.csv", data, UploadMeta(task="vertical"), db=s
+        )
+        assert duplicate and got.id == 1
+    assert table_counts(db) == before
+    db.dispose()

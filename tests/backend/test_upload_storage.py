@@ -306,3 +306,35 @@ def test_streamed_digest_is_the_files(client, patient, canonical):
     )
     assert r.status_code == 201, r.text
     assert r.json()["sha256"] == hashlib.sha256(canonical).hexdigest()
+
+
+def test_the_database_keeps_each_recording_once_per_patient(database, canonical):
+    """The unique index behind the duplicate check (a concurrent upload of the same
+    recording that loses the race is refused by it): another file's bytes, same episodes."""
+    import dataclasses
+
+    from sqlalchemy.exc import IntegrityError
+
+    result = ingest(canonical, UploadMeta(task="vertical"))
+    again = dataclasses.replace(result, sha256="0" * 64)  # another file of that recording
+    with database.session() as s:
+        p, q = Patient(code="P1"), Patient(code="P2")
+        s.add_all([p, q])
+        s.flush()
+        services.store_session(p, result, canonical, db=s)
+        with pytest.raises(IntegrityError), s.begin_nested():
+            services.store_session(p, again, canonical, db=s)
+        services.store_session(q, again, canonical, db=s)  # another patient's: stored
+        stored = s.scalars(select(SessionRecord.content_sha256)).all()
+    assert stored == [result.content_sha256] * 2
+
+
+def test_a_stored_recording_digest_is_the_one_its_series_give_back(database, canonical):
+    """What migration 0009 computes from stored series is what the upload stored."""
+    from backend.ingest.recording import recording_sha256
+
+    sid = _import(database, canonical)
+    with database.session() as s:
+        rec = s.get(SessionRecord, sid)
+        loaded = services.load_episodes(rec.patient, db=s, session_ids=[sid])
+        assert rec.content_sha256 == recording_sha256(loaded)

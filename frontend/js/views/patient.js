@@ -180,7 +180,7 @@ function uploadPanel(patient, onUploaded) {
         item.row.classList.add("is-duplicate");
         const s = body.session;
         replace(item.status, h("p", { class: "result-dup", role: "status" },
-          "Already uploaded: this patient has this file as ",
+          `Already uploaded: this patient has this ${body.same === "recording" ? "recording (from another file)" : "file"} as `,
           h("a", { href: `#/patients/${patient.id}?session=${s.id}`, "data-testid": "duplicate-link" }, `session ${s.id}`),
           ` (${s.file_name || "no file name"}, uploaded ${fmtDate(s.created_at)}). Nothing new was stored.`));
       } else if (status === 201) {
