@@ -85,7 +85,7 @@ def main() -> None:
         f"{med(digest_s) * 1000:.0f} ms |"
     )
     print(
-        f"| migration 0009 (column, constraint, fill) over {args.sessions} such sessions | "
+        f"| migration 0009 (column, unique index, fill) over {args.sessions} such sessions | "
         f"{min(fill_s):.2f} s | {med(fill_s):.2f} s |"
     )
 
