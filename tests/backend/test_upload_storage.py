@@ -1,5 +1,6 @@
 """How an upload is stored cheaply: the raw bytes written in pieces, WAL checkpoints off the
-request, outcomes in batches and their JSON from arrays, the line bound on network reads.
+request, outcomes in batches and their JSON from arrays, the line bound on network reads;
+and once: a recording's digest, unique per patient, also under concurrent uploads.
 
 Each fast path is checked against the plain computation it replaces.
 """
@@ -338,3 +339,55 @@ def test_a_stored_recording_digest_is_the_one_its_series_give_back(database, can
         rec = s.get(SessionRecord, sid)
         loaded = services.load_episodes(rec.patient, db=s, session_ids=[sid])
         assert rec.content_sha256 == recording_sha256(loaded)
+
+
+@pytest.mark.postgres
+def test_two_files_of_one_recording_uploaded_at_once_store_it_once(pg_url, canonical):
+    """The second upload checks before the first commits, waits on the unique index, and,
+    refused by it, answers the first one's session: one session, nothing else left behind."""
+    import threading
+    import time
+
+    from sqlalchemy import text
+
+    from tests.conftest import table_counts
+
+    migrate.upgrade(pg_url)
+    db = Database(pg_url)
+    try:
+        with db.session() as s:
+            pid = services.create_patient("P-RACE", db=s).id
+        before = table_counts(db)
+        crlf = canonical.replace(b"\n", b"\r\n")  # another file of the same recording
+        meta = UploadMeta(task="vertical")
+        second: dict = {}
+
+        def upload_second() -> None:
+            with db.session() as s:
+                got, dup = services.import_session(s.get(Patient, pid), "b.csv", crlf, meta, db=s)
+                second.update(id=got.id, duplicate=dup)
+
+        with db.session() as s:
+            first, dup = services.import_session(
+                s.get(Patient, pid), "a.csv", canonical, meta, db=s
+            )
+            assert not dup
+            thread = threading.Thread(target=upload_second)
+            thread.start()
+            with db.engine.connect() as watch:  # until the second waits on the first's row
+                waiting = text(
+                    "SELECT count(*) FROM pg_stat_activity WHERE datname = current_database() "
+                    "AND wait_event_type = 'Lock'"
+                )
+                while not watch.execute(waiting).scalar() and thread.is_alive():
+                    time.sleep(0.05)
+                    watch.rollback()
+            assert thread.is_alive()  # it waits: it did not see the first, uncommitted
+            first_id = first.id
+        thread.join(60)
+        assert second == {"id": first_id, "duplicate": True}
+        after = table_counts(db)
+        assert after["session"] == before["session"] + 1
+        assert after["episode"] == before["episode"] + len(ingest(canonical, meta).episodes)
+    finally:
+        db.dispose()
