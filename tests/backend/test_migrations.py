@@ -209,7 +209,7 @@ def test_models_and_migrations_agree(tmp_path):
     assert diff == []
 
 
-def test_0009_gives_stored_sessions_the_digest_an_upload_of_their_recording_has(tmp_path):
+def test_0009_gives_stored_sessions_the_digest_an_upload_of_their_recording_has(tmp_path, caplog):
     """Migration 0009 fills the recording digest of every stored session from its series:
     the same file uploaded after the upgrade is that session's recording; a recording
     stored twice before it keeps the digest on the first session only (both stay)."""
@@ -249,7 +249,9 @@ def test_0009_gives_stored_sessions_the_digest_an_upload_of_their_recording_has(
                 "triceps_effort FROM episode_series"
             )
         )
-    migrate.upgrade(url)
+    with caplog.at_level("WARNING", logger="alembic.runtime.migration"):
+        migrate.upgrade(url)
+    assert "session 2 repeats the recording of session 1 (patient 1)" in caplog.text
     before = table_counts(db)
     with db.session() as s:
         digests = dict(s.execute(sa.select(SessionRecord.id, SessionRecord.content_sha256)).all())
