@@ -20,6 +20,7 @@ def cmd_serve(args: argparse.Namespace) -> None:
     import uvicorn
 
     from backend.app import create_app
+    from backend.auth.bootstrap import PASSWORD_FILE, ensure_admin
     from backend.auth.web import proxy_options
     from backend.demo import seed_demo
     from backend.ingest import preload
@@ -33,24 +34,37 @@ def cmd_serve(args: argparse.Namespace) -> None:
     refresh_outcomes(db)
     if args.demo and seed_demo(db, settings.data_dir, progress=progress("loading demo patient")):
         print("demo patient DEMO-001 loaded", file=sys.stderr)
+    # the first admin now, announced last (create_app then finds it made)
+    password = ensure_admin(db, settings, announce=False)
     app = create_app(settings, db)
     preload()  # the parser, for uploads: not in the first upload's time and memory
     reaper = Reaper(db, settings)
-    supervisor = WorkerSupervisor(settings.workers)
+    supervisor = WorkerSupervisor(settings.workers, log_path=settings.data_dir / "worker.log")
     reaper.start()
     if settings.workers:
         supervisor.start()
     print(
-        f"exotune {__version__} on http://{args.host}:{args.port}/  (API docs: /api/docs; "
-        f"data: {settings.data_dir}; {settings.workers} embedded worker(s))",
+        f"\nexotune {__version__}: {settings.workers} embedded worker(s), data in "
+        f"{settings.data_dir}, API docs at /api/docs",
         file=sys.stderr,
     )
+    if password is not None:
+        print(
+            f"  First start: the administrator account was created (the password is also in "
+            f"{settings.data_dir / PASSWORD_FILE}; change it with "
+            "`exotune users reset-password admin`)",
+            file=sys.stderr,
+        )
+    print(f"\n  Open   http://{args.host}:{args.port}/", file=sys.stderr)
+    if password is not None:
+        print(f"  Sign in as admin with the password {password}\n", file=sys.stderr)
+    sys.stderr.flush()
     try:
         uvicorn.run(
             app,
             host=args.host,
             port=args.port,
-            log_level="info",
+            log_level="warning",  # its start-up lines would push the address off the screen
             access_log=False,
             **proxy_options(settings),
         )

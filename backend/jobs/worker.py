@@ -14,6 +14,7 @@ import sys
 import threading
 import time
 from functools import lru_cache
+from pathlib import Path
 
 from backend.db import Database
 from backend.jobs.engine import RUN_JOB, make_celery
@@ -88,22 +89,52 @@ def _die_with_parent() -> None:
 class WorkerSupervisor(threading.Thread):
     """Keeps ``count`` ``exotune worker`` subprocesses alive: a worker that dies is restarted."""
 
-    def __init__(self, count: int, env: dict[str, str] | None = None, poll_s: float = 1.0):
+    def __init__(
+        self,
+        count: int,
+        env: dict[str, str] | None = None,
+        poll_s: float = 1.0,
+        log_path: Path | None = None,
+    ):
         super().__init__(daemon=True, name="exotune-worker-supervisor")
         self.count, self.env, self.poll_s = count, env, poll_s
+        self.log_path = log_path  # the workers' output (Celery's banner, their logs); None: ours
         self.procs: list[subprocess.Popen] = []
         self.restarts = 0
         self.stopped = threading.Event()
 
     def _spawn(self) -> subprocess.Popen:
         cmd = [sys.executable, "-m", "backend.cli", "worker", "--embedded"]
-        return subprocess.Popen(
-            cmd, env={**os.environ, **(self.env or {})}, preexec_fn=_die_with_parent
+        out = None
+        if self.log_path is not None:
+            self.log_path.parent.mkdir(parents=True, exist_ok=True)
+            out = self.log_path.open("ab")  # the child keeps its own copy of the descriptor
+        try:
+            return subprocess.Popen(
+                cmd,
+                env={**os.environ, **(self.env or {})},
+                preexec_fn=_die_with_parent,
+                stdout=out,
+                stderr=subprocess.STDOUT if out is not None else None,
+            )
+        finally:
+            if out is not None:
+                out.close()
+
+    def start(self) -> None:
+        """Start the workers now (so that what ``serve`` prints next comes after this
+        line), then watch them in the thread."""
+        self.procs = [self._spawn() for _ in range(self.count)]
+        where = f"; their output in {self.log_path}" if self.log_path is not None else ""
+        log.info(
+            "started %d embedded worker(s): pids %s%s",
+            self.count,
+            [p.pid for p in self.procs],
+            where,
         )
+        super().start()
 
     def run(self) -> None:
-        self.procs = [self._spawn() for _ in range(self.count)]
-        log.info("started %d embedded worker(s): pids %s", self.count, [p.pid for p in self.procs])
         while not self.stopped.wait(self.poll_s):
             for i, p in enumerate(self.procs):
                 if p.poll() is not None and not self.stopped.is_set():
