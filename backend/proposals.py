@@ -35,7 +35,7 @@ from backend.recommendations.evidence import BoundsSource, load_evidence
 from models.objective import MIN_DELTA
 
 if TYPE_CHECKING:  # models.proposals and models.surrogate import torch: loaded on first use
-    from models.proposals import Proposals
+    from models.proposals import Proposal, Proposals
 
 _PROPOSED: LRU[Proposals] = LRU(32)
 
@@ -91,30 +91,82 @@ class TaskProposals:
         }
 
 
-def _confirmed(result: Proposals, a: TaskAssessment) -> Proposals:
-    """The stop rule and the batch with the pair to set in view: never "stop" on a pair
-    recorded fewer than ``CONFIRM_EPISODES`` times (it is proposed first instead), and a
-    stop message that names the pair and the episodes behind it."""
-    from models.proposals import Proposal
+def _why(p: Proposal, a: TaskAssessment) -> str:
+    """Why a pair is proposed, in the clinic's words (the method's own reason is in
+    ``method`` and the API's ``expected_improvement``)."""
+    from models.proposals import START_WHY
+
+    pair = (float(p.biceps_threshold), float(p.triceps_threshold))
+    n = a.evidence.counts.get(pair, 0)
+    recorded = "never recorded" if n == 0 else f"recorded {n} time{'s' if n != 1 else ''}"
+    if p.why.startswith(START_WHY):
+        return f"{recorded}; one of the first pairs, spread over the thresholds allowed"
+    rec = a.recommended
+    if pair == rec.pair:
+        return f"the best pair so far ({recorded}): recording it again makes its estimate surer"
+    mean, sd = (float(x[0]) for x in a.surrogate.posterior([pair]))
+    lo, hi = a.evidence.pairs.min(axis=0), a.evidence.pairs.max(axis=0)
+    beyond = not (lo[0] <= pair[0] <= hi[0] and lo[1] <= pair[1] <= hi[1])
+    where = "; outside what was recorded, on purpose: a better pair may lie there" if beyond else ""
+    if mean >= rec.mean:
+        what = "expected to be at least as good as the best pair so far"
+    elif rec.mean - mean < 2.0 * sd:
+        what = "too little is known here yet: it may turn out better than the best pair so far"
+    else:
+        what = "unlikely to be better, but the least explored part of the range"
+    return f"{recorded}; {what}{where}"
+
+
+def _stop_words(result: Proposals, a: TaskAssessment) -> str:
+    """The stop rule's verdict in the clinic's words, naming the pair to set."""
+    from models.proposals import STOP_CONFIDENCE, STOP_REGRET
 
     rec = a.recommended
     n = rec.episodes
     where = f"{n} episode{'s' if n != 1 else ''} recorded there"
-    if a.confirmed:
-        if not result.stop:
-            return result
-        return replace(
-            result, stop_reason=f"set {pair_words(rec.pair)} ({where}): {result.stop_reason}"
+    conf = result.confidence or 0.0
+    cost = result.expected_regret or 0.0
+    if result.stop and conf >= STOP_CONFIDENCE:
+        return (
+            f"set {pair_words(rec.pair)} ({where}): it is {conf:.0%} sure to be as good as the "
+            "best pair or within a small margin of it, so more recording is unlikely to change "
+            "the answer"
         )
+    if result.stop:
+        return (
+            f"set {pair_words(rec.pair)} ({where}): recording more is expected to gain less "
+            f"than {STOP_REGRET:.0%} of the difference between the best pair and a middling one"
+        )
+    return (
+        f"more recording may still find a better pair than {pair_words(rec.pair)}: it is "
+        f"{conf:.0%} sure to be as good as the best (stop at {STOP_CONFIDENCE:.0%}), and more "
+        f"recording could still gain {cost:.0%} of the difference between the best pair and a "
+        f"middling one (stop below {STOP_REGRET:.0%})"
+    )
+
+
+def _worded(result: Proposals, a: TaskAssessment) -> Proposals:
+    """The batch and the stop rule with the pair to set in view, in the clinic's words:
+    never "stop" on a pair recorded fewer than ``CONFIRM_EPISODES`` times (it is proposed
+    first instead), and a stop message that names the pair and the episodes behind it."""
+    from models.proposals import Proposal
+
+    batch = [replace(p, why=_why(p, a)) for p in result.proposals]
+    if a.confirmed:
+        return replace(result, proposals=batch, stop_reason=_stop_words(result, a))
+    rec = a.recommended
+    n = rec.episodes
     pair = (int(rec.biceps_threshold), int(rec.triceps_threshold))
-    why = f"to confirm the best pair so far ({where}): record it before setting it"
-    others = [p for p in result.proposals if (p.biceps_threshold, p.triceps_threshold) != pair]
-    batch = [Proposal(pair[0], pair[1], why, None), *others][: len(result.proposals)]
+    why = (
+        f"to confirm the best pair so far ({n} episode{'s' if n != 1 else ''} recorded "
+        "there): record it before setting it"
+    )
+    others = [p for p in batch if (p.biceps_threshold, p.triceps_threshold) != pair]
     return replace(
         result,
-        proposals=batch,
+        proposals=[Proposal(pair[0], pair[1], why, None), *others][: len(batch)],
         stop=False,
-        stop_reason=f"keep recording: {confirmation(a)['message']}",
+        stop_reason=confirmation(a)["message"].removeprefix("to confirm: "),
     )
 
 
@@ -165,7 +217,7 @@ def proposals_for(
             except ValueError as exc:  # count out of range (the schema checks it first)
                 raise Invalid(str(exc), column="count") from exc
             if assessment is not None:
-                result = _confirmed(result, assessment)
+                result = _worded(result, assessment)
         _PROPOSED.put(key, result)
     elif evidence.n_episodes:
         assessment = assess_task(evidence, seed=seed)  # cached with the result

@@ -4,7 +4,7 @@ import * as api from "./api.js";
 import { prefetchPlotly } from "./charts.js";
 import { h, replace } from "./dom.js";
 import { leaveView, navigate, parseHash, rememberReturn, state, takeReturn } from "./state.js";
-import { showError, toast } from "./ui.js";
+import { clearPageToasts, showError, toast } from "./ui.js";
 import { renderSignIn } from "./views/signin.js";
 import { renderPatients } from "./views/patients.js";
 import { renderPatient } from "./views/patient.js";
@@ -91,6 +91,7 @@ function crumbs(current) {
 
 async function route() {
   leaveView();
+  clearPageToasts(); // a message belongs to the page it came from
   const r = parseHash();
   state.route = r;
   if (r.name !== "signin") {
@@ -135,7 +136,7 @@ document.getElementById("signout").addEventListener("click", async () => {
   }
   state.user = null;
   showUser();
-  toast("Signed out.");
+  toast("Signed out.", { keep: true });
   navigate("/signin");
 });
 

@@ -37,12 +37,17 @@ export function errorBlock(title, err) {
 
 const MAX_TOASTS = 4;
 
-/** A message in the corner; errors stay until dismissed, others fade after a while. */
-export function toast(message, { kind = "info", errors = null, requestId = null, timeout } = {}) {
+/**
+ * A message in the corner; errors stay until dismissed or the page is left, others fade
+ * after a while. A message belongs to the page it was shown on (`clearPageToasts` removes
+ * it when another page opens) unless `keep` is set (e.g. "Signed out." before the
+ * sign-in page opens).
+ */
+export function toast(message, { kind = "info", errors = null, requestId = null, timeout, keep = false } = {}) {
   const box = document.getElementById("toasts");
   if (!box) return;
   const close = h("button", { type: "button", class: "toast-close", "aria-label": "Dismiss message" }, "×");
-  const el = h("div", { class: `toast toast-${kind}`, role: kind === "error" ? "alert" : "status" },
+  const el = h("div", { class: `toast toast-${kind}`, role: kind === "error" ? "alert" : "status", dataset: { keep: keep ? "true" : "false" } },
     h("div", { class: "toast-body" },
       h("p", { class: "toast-title" }, message),
       errors && errors.length ? h("ul", { class: "error-list" }, errorItems(errors)) : null,
@@ -53,6 +58,16 @@ export function toast(message, { kind = "info", errors = null, requestId = null,
   while (box.children.length > MAX_TOASTS) box.lastElementChild.remove();
   const ms = timeout ?? (kind === "error" ? 0 : 5000);
   if (ms) setTimeout(() => el.remove(), ms);
+}
+
+/** Remove the messages of the page being left (those not shown with `keep`). */
+export function clearPageToasts() {
+  const box = document.getElementById("toasts");
+  if (!box) return;
+  for (const el of [...box.children]) {
+    if (el.dataset.keep === "true") el.dataset.keep = "false"; // kept across one page change
+    else el.remove();
+  }
 }
 
 /** Show an ApiError (or anything thrown) as an error toast. */

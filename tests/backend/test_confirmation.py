@@ -72,8 +72,8 @@ def test_an_unrecorded_best_pair_is_to_confirm_with_the_best_recorded_beside_it(
     )
 
 
-def test_a_recorded_best_pair_is_confirmed_and_named_in_the_stop_message():
-    from backend.proposals import _confirmed
+def test_a_recorded_best_pair_is_worded_and_named_in_the_stop_message():
+    from backend.proposals import _worded
     from models.proposals import propose
 
     # a whole 3x3 lattice recorded, peaked in its middle
@@ -88,7 +88,7 @@ def test_a_recorded_best_pair_is_confirmed_and_named_in_the_stop_message():
     raw = propose(
         ev.pairs, ev.scores, ev.bounds, 3, 0, surrogate=a.surrogate, assessment=a.require()
     )
-    got = _confirmed(raw, a)
+    got = _worded(raw, a)
     if got.stop:
         assert got.stop_reason.startswith(
             f"set biceps {best[0]:g} / triceps {best[1]:g} (3 episodes recorded there)"
@@ -100,7 +100,7 @@ def test_a_recorded_best_pair_is_confirmed_and_named_in_the_stop_message():
 def test_the_stop_rule_does_not_fire_on_an_unconfirmed_pair_and_it_is_proposed_first():
     from dataclasses import replace
 
-    from backend.proposals import _confirmed
+    from backend.proposals import _worded
     from models.proposals import propose
 
     a = assess_task(evidence(RISING))
@@ -109,9 +109,9 @@ def test_the_stop_rule_does_not_fire_on_an_unconfirmed_pair_and_it_is_proposed_f
         ev.pairs, ev.scores, ev.bounds, 3, 0, surrogate=a.surrogate, assessment=a.require()
     )
     stopping = replace(raw, stop=True, stop_reason="the best pair is known well enough")
-    got = _confirmed(stopping, a)
+    got = _worded(stopping, a)
     assert got.stop is False
-    assert "to confirm: record biceps" in got.stop_reason
+    assert got.stop_reason.startswith("record biceps") and "before setting it" in got.stop_reason
     first = got.proposals[0]
     assert (first.biceps_threshold, first.triceps_threshold) == tuple(
         int(x) for x in a.recommended.pair

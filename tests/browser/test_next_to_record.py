@@ -104,16 +104,21 @@ def test_fitting_round_by_round_ends_with_a_recommendation(page, server):
         assert card.get_attribute("data-episodes") == str(recorded)
         progress = p.text_content("[data-testid=progress-line]")
         assert re.search(rf"\b{recorded} episodes recorded", progress), progress
-        assert re.search(r"predicted gap to the best pair [\d.]+ score units\.$", progress), (
-            progress
-        )
+        assert "score units" not in progress and "qLogNEI" not in progress  # no jargon
         best = p.wait_for_selector("[data-testid=best-so-far]")
         assert re.search(r"95% interval -?[\d.]+ to -?[\d.]+", best.text_content())
         # what stopping costs is said once, in the stop message, not again in the progress
         stop_message = p.text_content("[data-testid=stop-message]")
         if card.get_attribute("data-state") == "propose":
-            assert re.search(r"expected to cost \d+% of the difference", stop_message)
-        assert "expected to cost" not in progress
+            assert re.search(
+                r"could still gain \d+% of the difference|twice .* before setting it|once more .* before setting it",
+                stop_message,
+            ), stop_message
+        else:
+            assert re.search(
+                r"You can stop recording: set biceps \d+ / triceps \d+ \(\d+ episodes", stop_message
+            )
+        assert "could still gain" not in progress
         answer_pairs = proposed(p)
         assert answer_pairs and all(10 <= b <= 65 and 10 <= t <= 65 for b, t in answer_pairs)
         if card.get_attribute("data-state") == "stop":

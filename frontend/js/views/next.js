@@ -74,7 +74,7 @@ export function nextCard(patient, task, { recommendation = Promise.resolve(null)
       ? "No episodes of this task yet: record the pairs below to start."
       : `${plural(a.episodes_recorded, "episode")} recorded` +
         (a.episodes_outside_bounds ? ` (${a.episodes_outside_bounds} outside the thresholds allowed: they count, nothing is proposed there)` : "") +
-        (a.predicted_gap !== null ? `; predicted gap to the best pair ${fmt(a.predicted_gap, 3)} score units` : "") + "."; // what stopping costs is in the stop message above
+        "."; // what stopping costs is said once, in the stop message above
     replace(body,
       best
         ? h("div", { class: "next-best", "data-testid": "best-so-far", dataset: { b: best.biceps_threshold, t: best.triceps_threshold } },
@@ -100,7 +100,11 @@ export function nextCard(patient, task, { recommendation = Promise.resolve(null)
       h("p", { class: "hint" },
         `Thresholds allowed: biceps ${a.bounds.biceps[0]}–${a.bounds.biceps[1]}, triceps ${a.bounds.triceps[0]}–${a.bounds.triceps[1]}` +
         (a.bounds_source === "default" ? " (the default range)" : a.bounds_source === "objective" ? " (set with the objective)" : "") +
-        `; objective: ${a.objective}; ${a.method === "qLogNEI" ? "chosen by Bayesian optimisation (qLogNEI)" : "a space-filling start"}.`));
+        `; objective: ${a.objective.replaceAll("_", " ")}.`),
+      h("details", { class: "method" }, h("summary", {}, "How these pairs were chosen"),
+        h("p", {}, a.method === "qLogNEI"
+          ? "Each episode was scored by the objective, a smooth surface over (biceps, triceps) was fitted to the scores, and the pairs that could most improve on the best pair so far were chosen together (Bayesian optimisation, the qLogNEI acquisition); a pair to confirm comes first."
+          : "The first pairs are spread evenly over the thresholds allowed (a space-filling start), before the recorded scores guide the choice.")));
   };
 
   refresh.addEventListener("click", () => load().catch((err) => showError("The proposals could not be worked out", err)));
