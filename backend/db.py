@@ -40,8 +40,10 @@ from sqlalchemy.orm import (
     mapped_column,
     relationship,
     sessionmaker,
+    validates,
 )
 
+from backend.labels import code_skeleton, normal_code
 from models.episode import ARRAYS as EPISODE_ARRAYS
 
 NAMING_CONVENTION = {
@@ -71,8 +73,11 @@ class Patient(Base):
     __table_args__ = NEVER_REUSED
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    # pseudonymous, never a name; unique among the patients one user sees (ADR 0004)
+    # pseudonymous, never a name; unique among the patients one user sees (ADR 0004), in
+    # NFC, and no look-alike of another code the same user sees (ADR 0016)
     code: Mapped[str] = mapped_column(String(64), index=True)
+    # UTS #39 skeleton of the code (backend.labels.code_skeleton), set with the code
+    code_skeleton: Mapped[str] = mapped_column(Text, index=True)
     notes: Mapped[str | None] = mapped_column(Text)
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     updated_at: Mapped[dt.datetime] = mapped_column(
@@ -82,6 +87,13 @@ class Patient(Base):
     sessions: Mapped[list[SessionRecord]] = relationship(
         back_populates="patient", cascade="all, delete-orphan", passive_deletes=True
     )
+
+    @validates("code")
+    def _normal_code(self, _key: str, code: str) -> str:
+        """Every code set is stored in NFC with its skeleton: no way in skips either."""
+        code = normal_code(code)
+        self.code_skeleton = code_skeleton(code)
+        return code
 
 
 class SessionRecord(Base):

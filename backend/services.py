@@ -35,6 +35,7 @@ from backend.db import (
 from backend.errors import ApiError, not_found
 from backend.ingest import UploadMeta, ingest
 from backend.ingest.types import IngestResult
+from backend.labels import code_skeleton, first_difference, normal_code
 from backend.schemas import SessionOut
 from models.episode import Episode as DataEpisode
 
@@ -79,6 +80,7 @@ def get_patient_by_code(code: str, *, db: Session) -> Patient | None:
     Codes are unique among the patients one user sees, not in the whole database
     (ADR 0004): an operator (CLI) sees them all and may meet two.
     """
+    code = normal_code(code)
     rows = db.scalars(_visible(select(Patient).where(Patient.code == code), db)).all()
     if len(rows) > 1:
         ids = ", ".join(str(p.id) for p in rows)
@@ -91,17 +93,34 @@ def get_patient_by_code(code: str, *, db: Session) -> Patient | None:
     return rows[0] if rows else None
 
 
-def _refuse_taken_code(code: str, *, db: Session) -> None:
-    """409 when a patient the caller can see has ``code``; a code only others see is free.
+def _refuse_taken_code(code: str, *, db: Session, renaming: int | None = None) -> None:
+    """409 when a patient the caller can see has ``code`` or a code that looks like it.
 
-    Refusing a code that only patients the caller cannot see have would tell it
+    Look-alike codes (``P-A`` in Latin, Cyrillic or Greek letters; ``O`` for ``0``)
+    share their UTS #39 skeleton (``backend.labels.code_skeleton``): one indexed
+    query on ``patient.code_skeleton`` finds them (ADR 0016). ``renaming`` is the
+    patient being renamed, which may take a look-alike of its own code. A code only
+    patients the caller cannot see have is free: refusing it would tell the caller
     that they exist (ADR 0004).
     """
-    taken = _visible(select(Patient.id).where(Patient.code == code), db).limit(1)
-    if db.scalar(taken) is not None:
+    stmt = select(Patient.id, Patient.code).where(Patient.code_skeleton == code_skeleton(code))
+    if renaming is not None:
+        stmt = stmt.where(Patient.id != renaming)
+    twins = db.execute(_visible(stmt, db).order_by(Patient.id).limit(10)).all()
+    if not twins:
+        return
+    if any(t.code == code for t in twins):
         raise ApiError(
             409, "conflict", f"a patient with code {code!r} already exists", column="code"
         )
+    twin = twins[0]
+    raise ApiError(
+        409,
+        "confusable",
+        f"the code {code!r} looks like the code {twin.code!r} of patient {twin.id} "
+        f"({first_difference(code, twin.code)}); choose a code that cannot be mistaken for it",
+        column="code",
+    )
 
 
 def get_all_patients(
@@ -117,12 +136,16 @@ def get_all_patients(
     if visible is not None:
         stmt = stmt.where(Patient.id.in_(visible))
     if q:
-        stmt = stmt.where(Patient.code.contains(q, autoescape=True))
+        stmt = stmt.where(Patient.code.contains(normal_code(q), autoescape=True))
     return page(stmt, Patient.code, db=db, limit=limit, offset=offset)
 
 
 def create_patient(code: str, notes: str | None = None, *, db: Session) -> Patient:
-    """A new patient; 409 when a patient the caller can see has the code."""
+    """A new patient; 409 when a patient the caller can see has the code or a look-alike.
+
+    The code is kept in NFC (``backend.labels.normal_code``), whoever calls.
+    """
+    code = normal_code(code)
     _refuse_taken_code(code, db=db)
     p = Patient(code=code, notes=notes)
     db.add(p)
@@ -133,8 +156,9 @@ def create_patient(code: str, notes: str | None = None, *, db: Session) -> Patie
 def update_patient(
     p: Patient, *, db: Session, code: str | None = None, notes: str | None = None, fields: set[str]
 ) -> Patient:
-    if "code" in fields and code is not None and code != p.code:
-        _refuse_taken_code(code, db=db)
+    if "code" in fields and code is not None and normal_code(code) != p.code:
+        code = normal_code(code)
+        _refuse_taken_code(code, db=db, renaming=p.id)
         p.code = code
     if "notes" in fields:
         p.notes = notes

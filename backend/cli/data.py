@@ -12,6 +12,7 @@ from backend.cli.common import (
     database,
     progress,
     refresh_outcomes,
+    run,
     settings,
     where,
 )
@@ -63,7 +64,7 @@ def cmd_import(args: argparse.Namespace) -> None:
     from backend.labels import check_code, check_task
 
     try:
-        check_code(args.code)
+        args.code = check_code(args.code)  # stripped, in NFC
         if args.task is not None:
             check_task(args.task)
     except ValueError as exc:
@@ -90,8 +91,8 @@ def cmd_import(args: argparse.Namespace) -> None:
         )
         try:
             with db.session() as s:
-                patient = services.get_patient_by_code(args.code, db=s) or services.create_patient(
-                    args.code, db=s
+                patient = run(lambda: services.get_patient_by_code(args.code, db=s)) or run(
+                    lambda: services.create_patient(args.code, db=s)
                 )
                 sess, duplicate = services.import_session(patient, path.name, data, meta, db=s)
                 if duplicate:
