@@ -11,7 +11,7 @@ from sqlalchemy.orm import Session
 
 from backend import recommend
 from backend.api.deps import ModelDep, PageDep, PatientDep, SessionDep
-from backend.api.responses import errors, from_row
+from backend.api.responses import content_disposition, errors, from_row
 from backend.auth.principal import actor_names
 from backend.db import AppliedSetting, Model
 from backend.errors import ApiError
@@ -73,7 +73,7 @@ def download_model(model: ModelDep) -> Response:
         model.artifact,
         media_type="application/octet-stream",
         headers={
-            "Content-Disposition": f'attachment; filename="exotune-model-{model.id}.bin"',
+            "Content-Disposition": content_disposition(f"exotune-model-{model.id}", "bin"),
             "X-Content-SHA256": model.artifact_sha256,
         },
     )

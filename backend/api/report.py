@@ -6,7 +6,6 @@ Tagged ``recommendations``: reading them needs the scope ``recommendations:read`
 
 from __future__ import annotations
 
-import re
 from typing import Annotated, Literal
 from urllib.parse import urlencode
 
@@ -14,16 +13,12 @@ from fastapi import APIRouter, Query
 from fastapi.responses import HTMLResponse, Response
 
 from backend.api.deps import PatientDep, SessionDep
-from backend.api.responses import FastJSON, errors
+from backend.api.responses import FastJSON, content_disposition, errors
 from backend.report import collect, fhir
 
 router = APIRouter(tags=["recommendations"])
 
 FHIR_JSON = "application/fhir+json"
-
-
-def _file_part(code: str) -> str:
-    return re.sub(r"[^A-Za-z0-9._-]+", "_", code)[:64] or "patient"
 
 
 @router.get(
@@ -61,7 +56,9 @@ def get_report(
         pdf.render(report),
         media_type="application/pdf",
         headers={
-            "Content-Disposition": f'inline; filename="exotune-report-{_file_part(patient.code)}.pdf"'
+            "Content-Disposition": content_disposition(
+                f"exotune-report-{patient.code}", "pdf", inline=True
+            )
         },
     )
 

@@ -1,8 +1,12 @@
-"""Rows as answers, fast JSON for large numeric answers, and the documented error responses."""
+"""Rows as answers, fast JSON for large numeric answers, the documented error responses,
+and the one ``Content-Disposition`` of every download."""
 
 from __future__ import annotations
 
+import re
+import unicodedata
 from typing import Any, TypeVar
+from urllib.parse import quote
 
 import orjson
 from fastapi.responses import JSONResponse
@@ -53,3 +57,24 @@ def errors(*codes: int) -> dict[int | str, dict[str, Any]]:
         422: "Invalid input: every problem found",
     }
     return {c: {"model": ErrorResponse, "description": text.get(c, "Error")} for c in codes}
+
+
+#: Characters no file name should carry: path separators, Windows' reserved ones, controls.
+_UNSAFE_IN_NAME = re.compile(r'[\\/:*?"<>|\x00-\x1f\x7f]+')
+
+
+def content_disposition(stem: str, ext: str, *, inline: bool = False) -> str:
+    """The ``Content-Disposition`` of a download named ``stem`` + ``.ext`` (RFC 6266).
+
+    ``filename*=UTF-8''...`` carries the name as it is, percent-encoded (RFC 5987:
+    a patient code ``患者-测试-001`` stays readable); ``filename=`` an ASCII fallback
+    for old clients (accents dropped, other letters as ``_``). Path separators,
+    quotes and controls become ``_`` in both; the stem is cut to 80 characters.
+    """
+    name = _UNSAFE_IN_NAME.sub("_", unicodedata.normalize("NFC", stem)).strip(" .")[:80]
+    name = name or "download"
+    bare = "".join(c for c in unicodedata.normalize("NFKD", name) if not unicodedata.combining(c))
+    fallback = re.sub(r"[^A-Za-z0-9._-]+", "_", bare)
+    utf8 = quote(f"{name}.{ext}", safe="!#$&+-.^_`|~")
+    kind = "inline" if inline else "attachment"
+    return f"{kind}; filename=\"{fallback}.{ext}\"; filename*=UTF-8''{utf8}"

@@ -22,7 +22,7 @@ from backend.api.deps import (
     SessionRecordDep,
     SettingsDep,
 )
-from backend.api.responses import FastJSON, errors
+from backend.api.responses import FastJSON, content_disposition, errors
 from backend.api.upload import read_multipart
 from backend.errors import ApiError
 from backend.ingest import UploadMeta
@@ -200,7 +200,7 @@ def export_session(session: SessionRecordDep, db: SessionDep) -> Response:
     return Response(
         body,
         media_type="text/csv",
-        headers={"Content-Disposition": f'attachment; filename="session-{session.id}.csv"'},
+        headers={"Content-Disposition": content_disposition(f"session-{session.id}", "csv")},
     )
 
 
@@ -218,7 +218,7 @@ def raw_session(session: SessionRecordDep, db: SessionDep) -> Response:
         services.raw_file(session, db=db),
         media_type="application/octet-stream",
         headers={
-            "Content-Disposition": f'attachment; filename="session-{session.id}-raw.csv"',
+            "Content-Disposition": content_disposition(f"session-{session.id}-raw", "csv"),
             "X-Content-SHA256": session.sha256,
         },
     )

@@ -13,6 +13,7 @@ from backend.report.collect import (
     Value,
 )
 from backend.report.figures import fmt_pair
+from backend.report.fonts import isolate
 
 TITLE = "Fitting report: MyoPro 2 EMG thresholds"
 #: Sessions listed per task; the rest are counted (one page per task).
@@ -250,4 +251,5 @@ def provenance_lines(report: Report, t: TaskReport) -> list[str]:
 
 def subtitle(report: Report, t: TaskReport) -> str:
     side = f" · device side {report.device_side}" if report.device_side else ""
-    return f"Patient {report.patient_code} · task {t.task}{side} · {fmt_date(report.generated_at)}"
+    code, task = isolate(report.patient_code), isolate(t.task)
+    return f"Patient {code} · task {task}{side} · {fmt_date(report.generated_at)}"

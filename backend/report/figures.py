@@ -17,11 +17,13 @@ from reportlab.graphics.shapes import Circle, Drawing, Group, Line, Polygon, Pol
 from reportlab.lib import colors
 from reportlab.pdfbase.pdfmetrics import stringWidth
 
+from backend.report import fonts
 from backend.report.collect import MetricInfo, PairEvidence, TaskReport, Trace
 from models.episode import ANGLE_ACCEPTED
 
-FONT = "Helvetica"
-BOLD = "Helvetica-Bold"
+fonts.register()
+FONT = fonts.FONT
+BOLD = fonts.BOLD
 INK = colors.HexColor("#1f2328")
 MUTED = colors.HexColor("#59636e")
 GRID = colors.HexColor("#d0d7de")
@@ -81,8 +83,28 @@ def nice_ticks(lo: float, hi: float, n: int = 5) -> list[float]:
     return out
 
 
-def _text(x: float, y: float, s: str, size: float = 7, anchor: str = "start", **kw) -> String:
-    return String(x, y, s, fontName=kw.pop("font", FONT), fontSize=size, textAnchor=anchor, **kw)
+def _text(
+    x: float, y: float, s: str, size: float = 7, anchor: str = "start", **kw
+) -> String | Group:
+    """``s`` at (x, y): one ``String``, or a group of one per font run (``fonts.runs``).
+
+    ``fit``: the widest the text may be; a longer one is drawn smaller (a long metric
+    label or a wide script stays inside its figure).
+    """
+    base, fit = kw.pop("font", FONT), kw.pop("fit", None)
+    if fit is not None:
+        size = min(size, size * fit / max(fonts.width(s, base, size), 1e-9))
+    pieces = fonts.runs(fonts.visual(s), base)
+    if len(pieces) == 1:
+        font, piece = pieces[0]
+        return String(x, y, piece, fontName=font, fontSize=size, textAnchor=anchor, **kw)
+    widths = [stringWidth(piece, font, size) for font, piece in pieces]
+    x -= {"start": 0.0, "middle": sum(widths) / 2, "end": sum(widths)}[anchor]
+    group = Group()
+    for (font, piece), w in zip(pieces, widths, strict=True):
+        group.add(String(x, y, piece, fontName=font, fontSize=size, **kw))
+        x += w
+    return group
 
 
 def _star(cx: float, cy: float, r: float, fill: colors.Color) -> Polygon:
@@ -103,11 +125,11 @@ def _position(value: float, axis: Sequence[float]) -> float:
 
 def heatmap(task: TaskReport, width: float = 250, height: float = 215) -> Drawing:
     """The task's evidence: the heatmap metric over the biceps x triceps grid, pairs marked."""
-    d = Drawing(width, height)
+    d = Drawing(width, height, initialFontName=FONT)  # no Helvetica in the file
     info: MetricInfo | None = task.heatmap_metric
     pairs: list[PairEvidence] = task.pairs
     title = f"Evidence: {info.label}" if info else "Evidence"
-    d.add(_text(0, height - 9, title, 8, font=BOLD, fillColor=INK))
+    d.add(_text(0, height - 9, title, 8, font=BOLD, fillColor=INK, fit=width))
     if not pairs or info is None:
         d.add(_text(width / 2, height / 2, "no recorded pairs", 8, "middle", fillColor=MUTED))
         return d
@@ -198,7 +220,7 @@ def heatmap(task: TaskReport, width: float = 250, height: float = 215) -> Drawin
                 )
             )
         d.add(_text(x + 11, height - 22.5, label, 6.5, fillColor=INK))
-        x += 18 + stringWidth(label, FONT, 6.5)
+        x += 18 + fonts.width(label, FONT, 6.5)
     # Colour bar.
     bx = left + plot_w + 8
     steps = 24
@@ -254,8 +276,12 @@ def trace_label(t: Trace) -> str:
 
 def traces(traces_: Sequence[Trace], width: float = 250, height: float = 215) -> Drawing:
     """Mean elbow angle with its 95% band over time, one colour per pair."""
-    d = Drawing(width, height)
-    d.add(_text(0, height - 9, "Elbow angle, mean and 95% band", 8, font=BOLD, fillColor=INK))
+    d = Drawing(width, height, initialFontName=FONT)  # no Helvetica in the file
+    d.add(
+        _text(
+            0, height - 9, "Elbow angle, mean and 95% band", 8, font=BOLD, fillColor=INK, fit=width
+        )
+    )
     shown = [t for t in traces_ if np.isfinite(t.mean).any()]
     if not shown:
         d.add(
@@ -329,12 +355,12 @@ def traces(traces_: Sequence[Trace], width: float = 250, height: float = 215) ->
     for t in shown:
         colour = ROLE_COLOURS.get(t.role, ROLE_COLOURS["recorded"])
         d.add(Line(left, y + 2.5, left + 12, y + 2.5, strokeColor=colour, strokeWidth=2))
-        d.add(_text(left + 16, y, trace_label(t), 6.5, fillColor=INK))
+        d.add(_text(left + 16, y, trace_label(t), 6.5, fillColor=INK, fit=width - left - 16))
         y -= 9
     return d
 
 
-SVG_FONTS = "Helvetica, Arial, 'Liberation Sans', 'DejaVu Sans Condensed', sans-serif"
+SVG_FONTS = fonts.CSS_FAMILIES
 _SVG_START = re.compile(r"^.*?(?=<svg)", re.S)
 
 
@@ -347,11 +373,10 @@ def to_svg(drawing: Drawing, ident: str, title: str) -> str:
         "url(#clip)", f"url(#{ident}-clip)"
     )
     svg = svg.replace('id="group"', f'id="{ident}-group"')
-    # Helvetica's metrics placed the text; browsers without it take a font as narrow.
-    svg = svg.replace(
-        "font-family: Helvetica-Bold;", f"font-family: {SVG_FONTS}; font-weight: bold;"
-    )
-    svg = svg.replace("font-family: Helvetica;", f"font-family: {SVG_FONTS};")
+    # DejaVu Sans's metrics placed the text; a browser without it takes a font as wide.
+    svg = svg.replace(f"font-family: {BOLD};", f"font-family: {SVG_FONTS}; font-weight: bold;")
+    for name in (FONT, fonts.CJK):
+        svg = svg.replace(f"font-family: {name};", f"font-family: {SVG_FONTS};")
     svg = re.sub(
         r"<title>.*?</title>", f"<title>{_escape(title)}</title>", svg, count=1, flags=re.S
     )

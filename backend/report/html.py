@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from html import escape
 
-from backend.report import content, figures
+from backend.report import content, figures, fonts
 from backend.report.collect import Report, TaskReport
 
 CSS = """
@@ -133,7 +133,7 @@ def render(report: Report, *, pdf_url: str, back_url: str) -> str:
     else:
         pages = (
             '<section class="page"><h1>' + _e(content.TITLE) + "</h1>"
-            f'<p class="sub">Patient {_e(report.patient_code)} · '
+            f'<p class="sub">Patient {_e(fonts.isolate(report.patient_code))} · '
             f"{_e(content.fmt_date(report.generated_at))}</p>"
             '<div class="rec" data-testid="recommendation"><p class="head">No sessions yet</p>'
             "<p>This patient has no recorded sessions, so there is no evidence and no "

@@ -21,7 +21,7 @@ from reportlab.platypus import (
 )
 from reportlab.platypus.flowables import Flowable
 
-from backend.report import content, figures
+from backend.report import content, figures, fonts
 from backend.report.collect import Report, TaskReport
 
 MARGIN = 14 * mm
@@ -31,20 +31,21 @@ MUTED = colors.HexColor("#59636e")
 LINE = colors.HexColor("#d0d7de")
 ACCENT = colors.HexColor("#e8f1fb")
 
-_BASE = ParagraphStyle("base", fontName="Helvetica", fontSize=8, leading=10, textColor=INK)
+fonts.register()
+_BASE = ParagraphStyle("base", fontName=fonts.FONT, fontSize=8, leading=10, textColor=INK)
 STYLES = {
-    "title": ParagraphStyle("title", _BASE, fontName="Helvetica-Bold", fontSize=14, leading=17),
+    "title": ParagraphStyle("title", _BASE, fontName=fonts.BOLD, fontSize=14, leading=17),
     "sub": ParagraphStyle("sub", _BASE, textColor=MUTED, fontSize=8.5, leading=11),
     "h2": ParagraphStyle(
         "h2",
         _BASE,
-        fontName="Helvetica-Bold",
+        fontName=fonts.BOLD,
         fontSize=9.5,
         leading=12,
         spaceBefore=5,
         spaceAfter=2,
     ),
-    "head": ParagraphStyle("head", _BASE, fontName="Helvetica-Bold", fontSize=12, leading=15),
+    "head": ParagraphStyle("head", _BASE, fontName=fonts.BOLD, fontSize=12, leading=15),
     "body": _BASE,
     "small": ParagraphStyle("small", _BASE, fontSize=7, leading=8.6, textColor=MUTED),
     "cell": ParagraphStyle("cell", _BASE, fontSize=7.5, leading=9, alignment=TA_LEFT),
@@ -52,18 +53,23 @@ STYLES = {
 
 
 def _p(text: str, style: str = "body") -> Paragraph:
-    from xml.sax.saxutils import escape
+    """Plain ``text`` as a paragraph: every script in a font that has it (``fonts.markup``)."""
+    s = STYLES[style]
+    return Paragraph(fonts.markup(text, s.fontName), s)
 
-    return Paragraph(escape(text), STYLES[style])
+
+def _style(commands: list[tuple[Any, ...]]) -> TableStyle:
+    """A table style whose cells default to the report's font (a table's own is Helvetica)."""
+    return TableStyle([("FONT", (0, 0), (-1, -1), fonts.FONT), *commands])
 
 
 def _table(header: list[str], rows: list[list[str]], widths: list[float]) -> Table:
     data = [[_p(h, "cell") for h in header]] + [[_p(c, "cell") for c in r] for r in rows]
     t = Table(data, colWidths=widths, repeatRows=1, hAlign="LEFT")
     t.setStyle(
-        TableStyle(
+        _style(
             [
-                ("FONT", (0, 0), (-1, 0), "Helvetica-Bold"),
+                ("FONT", (0, 0), (-1, 0), fonts.BOLD),
                 ("LINEBELOW", (0, 0), (-1, 0), 0.6, MUTED),
                 ("LINEBELOW", (0, 1), (-1, -1), 0.25, LINE),
                 ("VALIGN", (0, 0), (-1, -1), "TOP"),
@@ -88,7 +94,7 @@ def _task_page(report: Report, t: TaskReport, width: float) -> list[Flowable]:
     ]
     rec = Table(box, colWidths=[width], hAlign="LEFT")
     rec.setStyle(
-        TableStyle(
+        _style(
             [
                 ("BACKGROUND", (0, 0), (-1, -1), ACCENT),
                 ("LEFTPADDING", (0, 0), (-1, -1), 6),
@@ -117,7 +123,7 @@ def _task_page(report: Report, t: TaskReport, width: float) -> list[Flowable]:
         hAlign="LEFT",
     )
     pics.setStyle(
-        TableStyle([("LEFTPADDING", (0, 0), (-1, -1), 0), ("VALIGN", (0, 0), (-1, -1), "TOP")])
+        _style([("LEFTPADDING", (0, 0), (-1, -1), 0), ("VALIGN", (0, 0), (-1, -1), "TOP")])
     )
     out += [Spacer(1, 4), pics]
 
@@ -149,7 +155,7 @@ def _task_page(report: Report, t: TaskReport, width: float) -> list[Flowable]:
         right.append(_p("None recorded yet.", "small"))
     cols = Table([[left, right]], colWidths=[half + 4, half + 4], hAlign="LEFT")
     cols.setStyle(
-        TableStyle([("LEFTPADDING", (0, 0), (-1, -1), 0), ("VALIGN", (0, 0), (-1, -1), "TOP")])
+        _style([("LEFTPADDING", (0, 0), (-1, -1), 0), ("VALIGN", (0, 0), (-1, -1), "TOP")])
     )
     out += [cols, _p("Method", "h2"), _p(content.method_text(t), "small"), _p("Provenance", "h2")]
     out += [_p(line, "small") for line in content.provenance_lines(report, t)]
@@ -159,7 +165,10 @@ def _task_page(report: Report, t: TaskReport, width: float) -> list[Flowable]:
 def _empty_page(report: Report) -> list[Flowable]:
     return [
         _p(content.TITLE, "title"),
-        _p(f"Patient {report.patient_code} · {content.fmt_date(report.generated_at)}", "sub"),
+        _p(
+            f"Patient {fonts.isolate(report.patient_code)} · {content.fmt_date(report.generated_at)}",
+            "sub",
+        ),
         Spacer(1, 8),
         _p("No sessions yet", "head"),
         _p(
@@ -187,6 +196,7 @@ def render(report: Report) -> bytes:
         author="exotune",
         subject="MyoPro 2 threshold recommendation",
         creator=f"exotune {report.version}",
+        initialFontName=fonts.FONT,  # not Helvetica: every font in the file is embedded
     )
     width, height = doc.width, doc.height
     story: list[Flowable] = []
@@ -199,14 +209,17 @@ def render(report: Report) -> bytes:
 
     def footer(canvas: Any, doc_: Any) -> None:
         canvas.saveState()
-        canvas.setFont("Helvetica", 7)
         canvas.setFillColor(MUTED)
-        canvas.drawString(
-            MARGIN,
-            MARGIN,
-            f"exotune {report.version} · patient {report.patient_code} · "
-            f"generated {content.fmt_date(report.generated_at)}",
+        line = (
+            f"exotune {report.version} · patient {fonts.isolate(report.patient_code)} · "
+            f"generated {content.fmt_date(report.generated_at)}"
         )
+        x = MARGIN
+        for font, piece in fonts.runs(fonts.visual(line)):
+            canvas.setFont(font, 7)
+            canvas.drawString(x, MARGIN, piece)
+            x += canvas.stringWidth(piece, font, 7)
+        canvas.setFont(fonts.FONT, 7)
         canvas.drawRightString(A4[0] - MARGIN, MARGIN, f"page {doc_.page} of {len(pages)}")
         canvas.restoreState()
 

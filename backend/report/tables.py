@@ -10,12 +10,12 @@ from __future__ import annotations
 import csv
 import io
 import math
-import re
 from collections.abc import Iterable, Sequence
 from typing import Any
 
 from fastapi.responses import Response
 
+from backend.api.responses import content_disposition
 from backend.csvsafe import cell
 
 
@@ -68,10 +68,9 @@ def summary_csv(task: str, pairs: Sequence[dict[str, Any]]) -> str:
 
 
 def csv_response(text: str, name: str) -> Response:
-    """A CSV download named ``name`` (reduced to safe file-name characters)."""
-    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", name)[:80] or "export"
+    """A CSV download named ``name`` (``content_disposition``: readable, with an ASCII fallback)."""
     return Response(
         text,
         media_type="text/csv; charset=utf-8",
-        headers={"Content-Disposition": f'attachment; filename="{safe}.csv"'},
+        headers={"Content-Disposition": content_disposition(name, "csv")},
     )

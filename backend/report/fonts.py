@@ -1,0 +1,141 @@
+"""The report's fonts, embedded in every PDF, and text made ready for them (ADR 0016).
+
+ReportLab's standard fonts (Helvetica) know only WinAnsi: a patient code such as
+``患者-测试-001`` or a Cyrillic or Arabic task label came out as boxes. The report
+embeds two TrueType fonts shipped in ``backend/report/fonts/`` with their licences:
+
+- DejaVu Sans (regular and bold): Latin, Greek, Cyrillic, Arabic, Hebrew,
+  Armenian, Georgian and the symbols the report uses;
+- Droid Sans Fallback: CJK (Han, kana, hangul), for what DejaVu Sans lacks.
+
+:func:`runs` cuts a text into runs by the first of these fonts that has each
+character's glyph (a combining mark stays with its base). :func:`markup` gives a
+platypus ``Paragraph`` those runs as ``<font>`` tags; ``figures._text`` draws one
+``String`` per run.
+
+Right-to-left text (Arabic, Hebrew) is put into display order first
+(:func:`visual`): Arabic letters take their joined forms (``arabic_reshaper``:
+presentation forms, which DejaVu Sans has) and each line is reordered by the
+Unicode bidirectional algorithm (``python-bidi``); ReportLab then draws left to
+right. A label or code set among other words is a bidi isolate (:func:`isolate`). A paragraph that wraps inside a right-to-left run keeps the run's order
+per line of the whole text, not per wrapped line: labels and codes are short.
+"""
+
+from __future__ import annotations
+
+import unicodedata
+from functools import cache
+from pathlib import Path
+from xml.sax.saxutils import escape
+
+from reportlab.pdfbase import pdfmetrics
+from reportlab.pdfbase.ttfonts import TTFont
+
+DIR = Path(__file__).with_name("fonts")
+#: The registered names: the main font, its bold, and the CJK fallback (no bold of its own).
+FONT = "DejaVuSans"
+BOLD = "DejaVuSans-Bold"
+CJK = "DroidSansFallback"
+_FILES = {
+    FONT: "DejaVuSans.ttf",
+    BOLD: "DejaVuSans-Bold.ttf",
+    CJK: "DroidSansFallbackFull.ttf",
+}
+#: The font families the HTML page asks the browser for, in the same order.
+CSS_FAMILIES = (
+    "'DejaVu Sans', 'Noto Sans', Helvetica, Arial, 'Noto Sans CJK SC', 'Droid Sans Fallback', "
+    "'WenQuanYi Micro Hei', 'Microsoft YaHei', 'PingFang SC', sans-serif"
+)
+
+
+@cache
+def register() -> None:
+    """Register the three fonts with ReportLab (once per process)."""
+    for name, file in _FILES.items():
+        pdfmetrics.registerFont(TTFont(name, str(DIR / file)))
+
+
+@cache
+def _cmap(name: str) -> frozenset[int]:
+    register()
+    font = pdfmetrics.getFont(name)
+    return frozenset(font.face.charToGlyph)  # type: ignore[attr-defined]
+
+
+def has_glyph(name: str, ch: str) -> bool:
+    """Whether the registered font ``name`` has a glyph for the character ``ch``."""
+    return ord(ch) in _cmap(name)
+
+
+def missing(text: str) -> list[str]:
+    """The characters of ``text`` that no report font can draw (spaces aside)."""
+    return [
+        ch for ch in text if not ch.isspace() and not any(has_glyph(f, ch) for f in (FONT, CJK))
+    ]
+
+
+def _font_for(ch: str, base: str) -> str:
+    if has_glyph(base, ch) or not has_glyph(CJK, ch):
+        return base
+    return CJK
+
+
+def runs(text: str, base: str = FONT) -> list[tuple[str, str]]:
+    """``text`` as (font name, piece) runs: ``base`` wherever it has the glyph, else the CJK font.
+
+    A character neither has stays with ``base`` (its box shows what is missing).
+    Combining marks and spaces join the run before them.
+    """
+    out: list[tuple[str, str]] = []
+    for ch in text:
+        font = _font_for(ch, base)
+        if out and (font == out[-1][0] or unicodedata.combining(ch) or ch == " "):
+            out[-1] = (out[-1][0], out[-1][1] + ch)
+        else:
+            out.append((font, ch))
+    return out
+
+
+def _rtl(text: str) -> bool:
+    return any(unicodedata.bidirectional(ch) in ("R", "AL") for ch in text)
+
+
+_FSI, _PDI = "\u2068", "\u2069"
+_ISOLATES = dict.fromkeys(map(ord, "\u2066\u2067\u2068\u2069"))
+
+
+def isolate(text: str) -> str:
+    """``text`` as a bidi isolate (FSI ... PDI, UAX #9) when it holds right-to-left letters.
+
+    Wraps a label or code set among other words: an Arabic task label then cannot
+    pull the date after it into its run. :func:`visual` drops the marks after use;
+    the HTML page keeps them (browsers honour them, they show nothing).
+    """
+    return f"{_FSI}{text}{_PDI}" if _rtl(text) else text
+
+
+def visual(text: str) -> str:
+    """``text`` in display order for a left-to-right drawing: Arabic joined, each line reordered.
+
+    Text without right-to-left characters is returned as it is.
+    """
+    if not _rtl(text):
+        return text
+    import arabic_reshaper
+    from bidi import get_display
+
+    lines = (get_display(arabic_reshaper.reshape(line)) for line in text.split("\n"))
+    return "\n".join(lines).translate(_ISOLATES)
+
+
+def markup(text: str, base: str = FONT) -> str:
+    """Paragraph markup for plain ``text``: escaped, in display order, CJK runs in their font."""
+    return "".join(
+        escape(piece) if font == base else f'<font face="{font}">{escape(piece)}</font>'
+        for font, piece in runs(visual(text), base)
+    )
+
+
+def width(text: str, base: str, size: float) -> float:
+    """The width of ``text`` drawn in runs from ``base`` at ``size`` points."""
+    return sum(pdfmetrics.stringWidth(p, f, size) for f, p in runs(visual(text), base))
