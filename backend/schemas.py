@@ -16,10 +16,17 @@ T = TypeVar("T")
 #: Ids are 32-bit integers in the database: a larger one is invalid input (422), not a 500.
 MAX_ID = 2**31 - 1
 
-#: A patient code: printable, stripped, not blank (``backend.labels``).
+#: A patient code: printable, stripped, not blank, in NFC (``backend.labels``).
 PatientCode = Annotated[
     str,
-    Field(min_length=1, max_length=64, description="Pseudonymous patient code; never a name"),
+    Field(
+        min_length=1,
+        max_length=64,
+        description=(
+            "Pseudonymous patient code; never a name. Printable text, stored stripped and in "
+            "Unicode NFC (at most 64 characters after normalisation)"
+        ),
+    ),
     AfterValidator(check_code),
 ]
 #: A task label: printable, stripped, not beginning with a formula character.

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Response, status
 from sqlalchemy.orm import Session
@@ -11,9 +11,23 @@ from backend import services
 from backend.api.deps import PageDep, PatientDep, SessionDep
 from backend.api.responses import errors, from_row
 from backend.db import Patient
+from backend.errors import ErrorResponse
 from backend.schemas import Page, PatientCreate, PatientOut, PatientUpdate
 
 router = APIRouter(prefix="/patients", tags=["patients"])
+
+#: The 409 of create and rename: the code, or a look-alike of it, is taken (ADR 0004, 0016).
+CODE_TAKEN: dict[int | str, dict[str, Any]] = {
+    409: {
+        "model": ErrorResponse,
+        "description": (
+            "a patient the caller can see has this code (`conflict`) or a code that looks "
+            "like it (`confusable`: the same Unicode UTS #39 confusable skeleton, e.g. Latin "
+            "`P-A` and Cyrillic `Р-А`, or `P-OO1` and `P-001`); the message names that "
+            "patient's code and id. Codes only other users' patients have are free."
+        ),
+    }
+}
 
 
 def _out(patients: list[Patient], *, db: Session) -> list[PatientOut]:
@@ -23,10 +37,13 @@ def _out(patients: list[Patient], *, db: Session) -> list[PatientOut]:
 
 
 @router.post(
-    "", status_code=status.HTTP_201_CREATED, response_model=PatientOut, responses=errors(409, 422)
+    "",
+    status_code=status.HTTP_201_CREATED,
+    response_model=PatientOut,
+    responses={**errors(422), **CODE_TAKEN},
 )
 def create_patient(body: PatientCreate, db: SessionDep) -> PatientOut:
-    """Create a patient identified by a pseudonymous code."""
+    """Create a patient identified by a pseudonymous code, stored in Unicode NFC."""
     p = services.create_patient(body.code, body.notes, db=db)
     return _out([p], db=db)[0]
 
@@ -48,9 +65,11 @@ def get_patient(patient: PatientDep, db: SessionDep) -> PatientOut:
     return _out([patient], db=db)[0]
 
 
-@router.patch("/{patient_id}", response_model=PatientOut, responses=errors(404, 409, 422))
+@router.patch(
+    "/{patient_id}", response_model=PatientOut, responses={**errors(404, 422), **CODE_TAKEN}
+)
 def update_patient(patient: PatientDep, body: PatientUpdate, db: SessionDep) -> PatientOut:
-    """Change a patient's code or notes."""
+    """Change a patient's code (NFC; not to a look-alike of another's) or notes."""
     services.update_patient(
         patient, db=db, code=body.code, notes=body.notes, fields=body.model_fields_set
     )

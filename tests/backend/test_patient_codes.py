@@ -180,3 +180,12 @@ def test_the_migration_keeps_look_alike_rows_and_gives_each_code_nfc_and_its_ske
     with db.engine.connect() as conn:
         assert conn.execute(sa.text("SELECT count(*) FROM patient")).scalar() == 4
     db.dispose()
+
+
+def test_the_openapi_schema_states_the_rules(client) -> None:
+    spec = client.get("/api/v1/openapi.json").json()
+    for path, method in (("/api/v1/patients", "post"), ("/api/v1/patients/{patient_id}", "patch")):
+        described = spec["paths"][path][method]["responses"]["409"]["description"]
+        assert "`confusable`" in described and "UTS #39" in described
+    code = spec["components"]["schemas"]["PatientCreate"]["properties"]["code"]
+    assert "NFC" in code["description"] and code["maxLength"] == 64
