@@ -49,17 +49,25 @@ CSS_FAMILIES = (
 
 
 @cache
+def _font(name: str) -> TTFont:
+    font = TTFont(name, str(DIR / _FILES[name]))
+    pdfmetrics.registerFont(font)
+    return font
+
+
 def register() -> None:
-    """Register the three fonts with ReportLab (once per process)."""
-    for name, file in _FILES.items():
-        pdfmetrics.registerFont(TTFont(name, str(DIR / file)))
+    """Register DejaVu Sans and its bold with ReportLab (once per process).
+
+    The CJK font (4 MB, about 0.4 s to read) is registered on the first character
+    DejaVu Sans lacks: a report without one never reads it.
+    """
+    _font(FONT)
+    _font(BOLD)
 
 
 @cache
 def _cmap(name: str) -> frozenset[int]:
-    register()
-    font = pdfmetrics.getFont(name)
-    return frozenset(font.face.charToGlyph)  # type: ignore[attr-defined]
+    return frozenset(_font(name).face.charToGlyph)
 
 
 def has_glyph(name: str, ch: str) -> bool:
