@@ -9,12 +9,12 @@ from __future__ import annotations
 from typing import Annotated, Literal
 from urllib.parse import urlencode
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, Path, Query, Request
 from fastapi.responses import HTMLResponse, Response
 
 from backend.api.deps import PatientDep, SessionDep
 from backend.api.responses import FastJSON, content_disposition, errors
-from backend.report import collect, fhir
+from backend.report import collect, fhir, fonts
 
 router = APIRouter(tags=["recommendations"])
 
@@ -33,6 +33,7 @@ FHIR_JSON = "application/fhir+json"
     },
 )
 def get_report(
+    request: Request,
     patient: PatientDep,
     db: SessionDep,
     task: Annotated[
@@ -49,7 +50,10 @@ def get_report(
     if format == "html":
         query = {"format": "pdf", **({"task": task} if task else {})}
         page = html.render(
-            report, pdf_url="?" + urlencode(query), back_url=f"/#/patients/{patient.id}"
+            report,
+            pdf_url="?" + urlencode(query),
+            back_url=f"/#/patients/{patient.id}",
+            font_url=lambda name: request.app.url_path_for("get_report_font", name=name),
         )
         return HTMLResponse(page)
     return Response(
@@ -60,6 +64,28 @@ def get_report(
                 f"exotune-report-{patient.code}", "pdf", inline=True
             )
         },
+    )
+
+
+@router.get(
+    "/report/fonts/{name}",
+    response_class=Response,
+    responses={
+        200: {
+            "content": {"font/ttf": {}},
+            "description": "a TrueType font of the report (the HTML page's @font-face)",
+        },
+        **errors(422),
+    },
+)
+def get_report_font(
+    name: Annotated[fonts.FontFile, Path(description="the font file")],
+) -> Response:
+    """One of the fonts the report embeds, for the HTML page (licences in the repository)."""
+    return Response(
+        (fonts.DIR / name).read_bytes(),
+        media_type="font/ttf",
+        headers={"Cache-Control": "private, max-age=604800"},
     )
 
 

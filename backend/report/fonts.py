@@ -17,39 +17,69 @@ Right-to-left text (Arabic, Hebrew) is put into display order first
 (:func:`visual`): Arabic letters take their joined forms (``arabic_reshaper``:
 presentation forms, which DejaVu Sans has) and each line is reordered by the
 Unicode bidirectional algorithm (``python-bidi``); ReportLab then draws left to
-right. A label or code set among other words is a bidi isolate (:func:`isolate`). A paragraph that wraps inside a right-to-left run keeps the run's order
-per line of the whole text, not per wrapped line: labels and codes are short.
+right. A label or code set among other words is a bidi isolate (:func:`isolate`).
+A paragraph that wraps inside a right-to-left run keeps the run's order per line
+of the whole text, not per wrapped line: labels and codes are short.
+
+The HTML page gets the same files as ``@font-face`` rules (:func:`font_faces`,
+served by ``GET /api/v1/report/fonts/{name}``). ReportLab is imported on first use.
 """
 
 from __future__ import annotations
 
 import unicodedata
+from collections.abc import Callable
 from functools import cache
 from pathlib import Path
+from typing import TYPE_CHECKING, Literal
 from xml.sax.saxutils import escape
 
-from reportlab.pdfbase import pdfmetrics
-from reportlab.pdfbase.ttfonts import TTFont
+if TYPE_CHECKING:
+    from reportlab.pdfbase.ttfonts import TTFont
 
 DIR = Path(__file__).with_name("fonts")
+#: The font files, also served to the HTML page (``GET /report/fonts/{name}``).
+FontFile = Literal["DejaVuSans.ttf", "DejaVuSans-Bold.ttf", "DroidSansFallbackFull.ttf"]
 #: The registered names: the main font, its bold, and the CJK fallback (no bold of its own).
 FONT = "DejaVuSans"
 BOLD = "DejaVuSans-Bold"
 CJK = "DroidSansFallback"
-_FILES = {
+_FILES: dict[str, FontFile] = {
     FONT: "DejaVuSans.ttf",
     BOLD: "DejaVuSans-Bold.ttf",
     CJK: "DroidSansFallbackFull.ttf",
 }
-#: The font families the HTML page asks the browser for, in the same order.
+#: The font families the HTML page's figures ask the browser for, in the same order; the
+#: last two are the served files (:func:`font_faces`), for a browser without such fonts.
 CSS_FAMILIES = (
     "'DejaVu Sans', 'Noto Sans', Helvetica, Arial, 'Noto Sans CJK SC', 'Droid Sans Fallback', "
-    "'WenQuanYi Micro Hei', 'Microsoft YaHei', 'PingFang SC', sans-serif"
+    "'WenQuanYi Micro Hei', 'Microsoft YaHei', 'PingFang SC', 'exotune sans', 'exotune CJK', "
+    "sans-serif"
 )
+#: What the CJK font is for: a browser fetches it only for a page with such a character.
+_CJK_RANGE = "U+2E80-33FF, U+3400-9FFF, U+AC00-D7AF, U+F900-FAFF, U+FE30-FE4F, U+FF00-FFEF"
+
+
+def font_faces(url: Callable[[FontFile], str]) -> str:
+    """``@font-face`` rules for the served fonts at ``url(file)``: the HTML page shows
+    every script the PDF does even where the browser's machine has no such font."""
+    faces = [
+        ("exotune sans", _FILES[FONT], "400", ""),
+        ("exotune sans", _FILES[BOLD], "700", ""),
+        ("exotune CJK", _FILES[CJK], "400 700", f" unicode-range: {_CJK_RANGE};"),
+    ]
+    return "\n".join(
+        f"@font-face {{ font-family: '{family}'; src: url('{url(file)}') format('truetype'); "
+        f"font-weight: {weight}; font-display: swap;{extra} }}"
+        for family, file, weight, extra in faces
+    )
 
 
 @cache
 def _font(name: str) -> TTFont:
+    from reportlab.pdfbase import pdfmetrics
+    from reportlab.pdfbase.ttfonts import TTFont
+
     font = TTFont(name, str(DIR / _FILES[name]))
     pdfmetrics.registerFont(font)
     return font
@@ -146,4 +176,6 @@ def markup(text: str, base: str = FONT) -> str:
 
 def width(text: str, base: str, size: float) -> float:
     """The width of ``text`` drawn in runs from ``base`` at ``size`` points."""
+    from reportlab.pdfbase import pdfmetrics
+
     return sum(pdfmetrics.stringWidth(p, f, size) for f, p in runs(visual(text), base))

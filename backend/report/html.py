@@ -7,6 +7,7 @@ each task on its own page; the browser's Print makes the paper copy.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from html import escape
 
 from backend.report import content, figures, fonts
@@ -15,7 +16,8 @@ from backend.report.collect import Report, TaskReport
 CSS = """
 :root { color-scheme: light; --ink: #1f2328; --muted: #59636e; --line: #d0d7de; --accent: #e8f1fb; }
 * { box-sizing: border-box; }
-body { font: 14px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, Helvetica, Arial, sans-serif;
+body { font: 14px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, Helvetica, Arial,
+  "exotune sans", "exotune CJK", sans-serif;
   color: var(--ink); background: #f6f8fa; margin: 0; }
 .bar { display: flex; gap: 1rem; align-items: center; padding: .6rem 1.2rem; background: #fff;
   border-bottom: 1px solid var(--line); }
@@ -126,8 +128,16 @@ def _task(report: Report, t: TaskReport, n: int) -> str:
     return "\n".join(parts)
 
 
-def render(report: Report, *, pdf_url: str, back_url: str) -> str:
-    """The whole page; ``pdf_url`` links the same report as a PDF."""
+def render(
+    report: Report,
+    *,
+    pdf_url: str,
+    back_url: str,
+    font_url: Callable[[fonts.FontFile], str] | None = None,
+) -> str:
+    """The whole page; ``pdf_url`` links the same report as a PDF; ``font_url(file)`` is where
+    the report's fonts are served (``@font-face``: every script shows without local fonts)."""
+    faces = fonts.font_faces(font_url) if font_url else ""
     if report.tasks:
         pages = "\n".join(_task(report, t, i) for i, t in enumerate(report.tasks, 1))
     else:
@@ -147,7 +157,7 @@ def render(report: Report, *, pdf_url: str, back_url: str) -> str:
 <meta name="viewport" content="width=device-width, initial-scale=1">
 <title>Fitting report {_e(report.patient_code)} · exotune</title>
 <link rel="icon" href="data:,">
-<style>{CSS}</style>
+<style>{faces}{CSS}</style>
 </head>
 <body>
 <nav class="bar" aria-label="Report">

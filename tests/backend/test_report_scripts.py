@@ -118,6 +118,8 @@ def test_csv_downloads_use_the_same_header(client, scripts_patient):
 
 
 def test_the_html_report_declares_utf8_and_shows_the_same_text(client, scripts_patient):
+    from backend.report import fonts
+
     r = client.get(f"/api/v1/patients/{scripts_patient}/report", params={"format": "html"})
     assert r.status_code == 200
     assert r.headers["content-type"] == "text/html; charset=utf-8"
@@ -126,6 +128,15 @@ def test_the_html_report_declares_utf8_and_shows_the_same_text(client, scripts_p
     assert f"Patient {CODE} · task {CYRILLIC}" in page
     assert f"Patient {CODE} · task \u2068{ARABIC}\u2069" in page  # isolated (UAX #9)
     assert f'data-task="{ARABIC}"' in page
+    # the fonts are served to the page: a browser without CJK fonts shows the code too
+    urls = re.findall(r"@font-face \{ font-family: '([^']+)'; src: url\('([^']+)'\)", page)
+    assert {family for family, _ in urls} == {"exotune sans", "exotune CJK"}
+    for _, url in urls:
+        font = client.get(url)
+        assert font.status_code == 200 and font.headers["content-type"] == "font/ttf"
+        assert font.content == (fonts.DIR / url.rsplit("/", 1)[1]).read_bytes()
+    assert "unicode-range: U+2E80-33FF" in page  # fetched only for a page with CJK
+    assert client.get("/api/v1/report/fonts/secret.ttf").status_code == 422
 
 
 def test_content_disposition_strips_what_no_file_name_may_hold() -> None:
