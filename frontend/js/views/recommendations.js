@@ -80,26 +80,42 @@ function evaluationWords(ev) {
   return out;
 }
 
-/** "42.1 (95%: 38.0–46.2)", or the mean alone with fewer than two episodes. */
-function withInterval(m, digits = 1, noInterval = " (one episode: no interval)") {
+/** Fewer episodes than this: an interval is shown greyed, with "few episodes". */
+const FEW_EPISODES = 3;
+
+/**
+ * "42.1 (95%: 38.0–46.2)", or the mean alone with fewer than two episodes; from fewer than
+ * FEW_EPISODES episodes the interval is greyed and says so (two episodes give wide ones).
+ */
+function withInterval(m, digits = 1, episodes = null, noInterval = " (one episode: no interval)") {
   if (!m || typeof m.mean !== "number") return h("span", { class: "muted" }, "not measured");
+  const few = typeof episodes === "number" && episodes < FEW_EPISODES;
   return h("span", {}, h("strong", {}, fmt(m.mean, digits)),
     typeof m.ci_low === "number" && typeof m.ci_high === "number"
-      ? h("span", { class: "muted small" }, ` (95%: ${fmt(m.ci_low, digits)}–${fmt(m.ci_high, digits)})`)
+      ? h("span", { class: few ? "muted small few-episodes" : "muted small", title: few ? "an interval from so few episodes is rough" : null },
+        ` (95%: ${fmt(m.ci_low, digits)}–${fmt(m.ci_high, digits)}${few ? "; few episodes" : ""})`)
       : (noInterval ? h("span", { class: "muted small" }, noInterval) : null));
 }
 
-/** The change from the current setting to the recommended pair, in words. */
-function changeWords(c, now, next) {
+const samePlace = (a, b) => Array.isArray(a) && Array.isArray(b) && a[0] === b[0] && a[1] === b[1];
+
+/**
+ * The change from the current setting to the recommended pair, in words. "No change" is
+ * said only of the same pair: two pairs measured at one recorded pair (both borrowing its
+ * numbers) cannot be told apart, and the words say so.
+ */
+function changeWords(c, now, next, cur, pred) {
   if (typeof now?.mean !== "number" || typeof next?.mean !== "number") return h("span", { class: "muted" }, "–");
+  if (samePlace(cur?.measured_at, pred?.measured_at))
+    return h("span", { class: "muted" }, `not told apart: both measured at ${fmt(pred.measured_at[0], 1)}/${fmt(pred.measured_at[1], 1)}`);
   const d = next.mean - now.mean;
-  if (Math.abs(d) < 1e-9) return h("span", { class: "muted" }, "no change");
+  const unrecorded = [cur, pred].some((x) => x?.source === "nearest_recorded");
   const better = c.better === "lower" ? d < 0 : d > 0;
   const separated = [now.ci_low, now.ci_high, next.ci_low, next.ci_high].every((v) => typeof v === "number")
     && (next.ci_high < now.ci_low || next.ci_low > now.ci_high);
   return h("span", { class: better ? "change-better" : "change-worse" },
     `${d > 0 ? "+" : "−"}${fmt(Math.abs(d), 1)} ${c.unit} (${better ? "better" : "worse"})`,
-    h("span", { class: "muted small" }, separated ? ", clearly" : ", within the uncertainty"));
+    h("span", { class: "muted small" }, (separated ? ", clearly" : ", within the uncertainty") + (unrecorded ? "; one pair never recorded: its numbers are its nearest recorded pair's" : "")));
 }
 
 function changesTable(r) {
@@ -115,9 +131,10 @@ function changesTable(r) {
         h("th", { scope: "col" }, "Change"))),
       h("tbody", {}, CHANGES.map((c) => h("tr", { "data-metric": c.name },
         h("th", { scope: "row" }, c.label, h("span", { class: "hint" }, `${c.unit}, ${c.better} is better: ${c.hint}`)),
-        h("td", {}, cur ? withInterval(cur.metrics?.[c.name]) : h("span", { class: "muted" }, "–")),
-        h("td", {}, withInterval(pred.metrics?.[c.name])),
-        h("td", {}, cur && !samePair ? changeWords(c, cur.metrics?.[c.name], pred.metrics?.[c.name]) : h("span", { class: "muted" }, "–"))))))),
+        h("td", {}, cur ? withInterval(cur.metrics?.[c.name], 1, cur.episodes) : h("span", { class: "muted" }, "–")),
+        h("td", {}, withInterval(pred.metrics?.[c.name], 1, pred.episodes)),
+        h("td", {}, cur && !samePair ? changeWords(c, cur.metrics?.[c.name], pred.metrics?.[c.name], cur, pred)
+          : h("span", { class: "muted" }, samePair ? "no change" : "–"))))))),
     h("p", { class: "hint" }, `Recommended: ${pred.label}.`,
       cur ? (samePair ? ` It is the setting applied now (since ${fmtDate(cur.applied_at)}): nothing changes.` : ` Now: the pair applied on ${fmtDate(cur.applied_at)}, ${cur.label}.`)
         : " No setting has been recorded as applied for this task yet, so there is nothing to compare with.",
@@ -129,13 +146,13 @@ function confidenceBlock(r) {
   if (conf === null) return h("p", { class: "muted" }, "not computed");
   const pct = Math.round(conf * 100);
   const words = r.estimator === "surrogate"
-    ? `There is a ${pct}% chance that this pair is as good as the best pair, or within a small margin of it (${fmt(r.delta, 3)} score units), given the episodes recorded so far.`
+    ? `${pct}%. ${r.definitions?.confidence || ""}`
     : r.definitions?.confidence || "";
   return h("div", { "data-testid": "confidence" },
     h("p", {}, h("meter", { min: 0, max: 1, value: conf, "aria-label": "confidence" }), ` ${pct}%`),
     h("p", { class: "hint" }, words,
       typeof r.p_best === "number" ? ` Chance that it is the single best pair: ${Math.round(r.p_best * 100)}%.` : "",
-      r.gap && r.runner_up ? ` Against the runner-up (${fmt(r.runner_up[0], 1)}/${fmt(r.runner_up[1], 1)}) its expected score is higher by ${fmt(r.gap.mean, 3)} (95%: ${fmt(r.gap.ci_low, 3)} to ${fmt(r.gap.ci_high, 3)}).` : ""));
+      r.gap && r.runner_up ? ` Against the runner-up (${fmt(r.runner_up[0], 1)}/${fmt(r.runner_up[1], 1)}) its expected score is higher by ${fmt(r.gap.mean, 2)} (95%: ${fmt(r.gap.ci_low, 2)} to ${fmt(r.gap.ci_high, 2)}).` : ""));
 }
 
 /** The objective the pair was chosen by, with a way to change it (PUT objective, then refresh). */
