@@ -8,15 +8,14 @@ SPARC are the stored outcome metrics (``models.outcomes``), not a second definit
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from functools import lru_cache
 from typing import Any, Literal
 
 import numpy as np
-from scipy import stats
 
 from models.episode import ANGLE_ACCEPTED, EFFORT_RANGE, Episode
-from models.outcomes import episode_outcomes, within_support
+from models.outcomes import episode_outcomes
 from models.rewards import DEFAULT_C, paper_reward
+from models.stats import column_intervals
 
 SIGNALS = (("angle", "angle_deg"), ("biceps", "biceps_effort"), ("triceps", "triceps_effort"))
 #: The values each signal can take (what an upload accepts, ``models.episode``): a band is
@@ -55,36 +54,13 @@ def _pad(rows: Sequence[np.ndarray]) -> np.ndarray:
     return out
 
 
-@lru_cache(maxsize=4096)
-def _t975_scalar(df: int) -> float:
-    return float(stats.t.ppf(0.975, df))
-
-
-def t975(n: np.ndarray) -> np.ndarray:
-    """The 97.5% quantile of Student's t with n-1 degrees of freedom (NaN below n=2).
-
-    Episode counts take few distinct values, so each quantile is computed once.
-    """
-    values, inverse = np.unique(n, return_inverse=True)
-    table = np.array([_t975_scalar(int(v) - 1) if v >= 2 else np.nan for v in values])
-    return table[inverse]
-
-
 def band(
     matrix: np.ndarray, support: tuple[float, float] = (-np.inf, np.inf)
 ) -> dict[str, np.ndarray]:
     """Mean and 95% t-interval per column, within ``support`` (two episodes far apart give
     t = 12.7: no angle band below the device's range); lo/hi NaN where fewer than 2 rows
     cover it."""
-    n = np.sum(~np.isnan(matrix), axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        total = np.nansum(matrix, axis=0)
-        mean = np.where(n > 0, total / np.maximum(n, 1), np.nan)
-        dev = np.where(np.isnan(matrix), 0.0, matrix - mean)
-        sd = np.sqrt(np.sum(dev * dev, axis=0) / np.maximum(n - 1, 1))
-        half = t975(n) * sd / np.sqrt(np.maximum(n, 1))
-    half = np.where(n >= 2, half, np.nan)
-    lo, hi = within_support(mean, half, np.asarray(support[0]), np.asarray(support[1]))
+    n, mean, lo, hi = column_intervals(matrix, support[0], support[1])
     return {"mean": mean, "lo": lo, "hi": hi, "n": n}
 
 

@@ -61,7 +61,7 @@ from models.config import MQFConfig
 from models.data import Scaling, TransitionSet
 from models.mqf import MQFLearner, TrainData, compute_agent_q, pack_train_data
 from models.networks import Params
-from models.outcomes import t975
+from models.stats import t975
 
 DELTA_SHARE = 0.05  # delta = DELTA_SHARE * |median - best| of the pairs' values (design)
 

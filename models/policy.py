@@ -1,6 +1,6 @@
 """The dynamic policy, usable on a device: dwell and step limits, and its closed-loop value.
 
-``design/outcomes.md`` ("The dynamic policy, usable on a device"): a policy
+``docs/design/outcomes.md`` ("The dynamic policy, usable on a device"): a policy
 ``th(s) = argmax_a Q(s, a)`` answers a new pair for every state, 20 times a
 second, and may jump across the whole trained range from one sample to the
 next.  Neither a device nor a person can follow that.  Here the raw answers are
@@ -37,10 +37,8 @@ Defaults (``DEFAULT_MIN_DWELL_S = 2.0`` s, ``DEFAULT_MAX_STEP = 5.0`` units):
 ``ThresholdHold`` applies the limits as a sequence runs (batched over rows, the
 simulator's closed loop uses it sample by sample); ``hold_thresholds`` applies
 them along one recorded or given sequence of states (the API's ``POST
-/models/{id}/policy``); ``closed_loop_value`` runs a policy in closed loop on the
-simulator and scores it exactly as ``models.validation.TrueValues`` scores a
-static pair (same episode seeds, duration and clock), so the two compare
-episode for episode.
+/models/{id}/policy``).  The policy's closed-loop value on the simulator is
+validation's (``models.validation.closed_loop_value``).
 
 Pure numpy; nothing here imports ``backend``.
 """
@@ -50,12 +48,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from models.simulator import PatientProfile
 
 #: The sampling interval of the states (s) unless told: the MyoPro logs at 20 Hz.
 DEFAULT_DT_S = 0.05
@@ -81,7 +75,7 @@ class PolicyLimitError(ValueError):
         self.field = field
 
 
-def _finite_number(value: object, name: str) -> float:
+def finite_number(value: object, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise PolicyLimitError(f"{name} must be a number, got {value!r}", name)
     return float(value)
@@ -113,14 +107,14 @@ class HoldLimits:
         ``trained_range`` is ``{"biceps": [lo, hi], "triceps": [lo, hi]}`` (a model
         manifest's ``trained_range``); None = the device range 0..100.
         """
-        dwell = _finite_number(min_dwell_s, "min_dwell_s")
+        dwell = finite_number(min_dwell_s, "min_dwell_s")
         if not math.isfinite(dwell) or dwell < 0:
             raise PolicyLimitError(
                 f"min_dwell_s must be a finite number of seconds >= 0, got {min_dwell_s!r}",
                 "min_dwell_s",
             )
         if dt_s is not None:
-            dt = _finite_number(dt_s, "dt_s")
+            dt = finite_number(dt_s, "dt_s")
             if not math.isfinite(dt) or dt <= 0:
                 raise PolicyLimitError(
                     f"dt_s must be a positive finite number of seconds, got {dt_s!r}", "dt_s"
@@ -131,7 +125,7 @@ class HoldLimits:
                     "give 0 for no dwell or at least dt_s",
                     "min_dwell_s",
                 )
-        step = math.inf if max_step is None else _finite_number(max_step, "max_step")
+        step = math.inf if max_step is None else finite_number(max_step, "max_step")
         if math.isnan(step) or step <= 0:
             raise PolicyLimitError(
                 f"max_step must be a positive number of device units, got {max_step!r}",
@@ -238,61 +232,3 @@ def hold_thresholds(
     times = (np.arange(r.shape[0], dtype=np.float64) * float(dt_s)).tolist()
     out = [tuple(hold._advance([t], [p])[0]) for t, p in zip(times, targets, strict=True)]
     return np.array(out, dtype=np.float64).reshape(r.shape)
-
-
-def closed_loop_value(
-    policy_fn: PolicyFn,
-    profile: PatientProfile,
-    task: str,
-    *,
-    episodes: int | None = None,
-    seed: int | None = None,
-    dt_s: float = DEFAULT_DT_S,
-    min_dwell_s: float = DEFAULT_MIN_DWELL_S,
-    max_step: float | None = DEFAULT_MAX_STEP,
-    trained_range: Range | None = None,
-    duration_s: float | None = None,
-) -> dict[str, float | None]:
-    """The true value of running ``policy_fn`` held by the limits, ``{"mean", "ci_low", "ci_high"}``.
-
-    ``true_score`` (``models.simulator``) of each closed-loop episode: the mean
-    as ``TrueValues`` takes it, with the 95% t-interval half-width of
-    ``models.outcomes.interval`` (None below two episodes).  Episodes, seed,
-    duration and clock default to those of ``models.validation.TrueValues``
-    (20 episodes, ``TRUTH_SEED``, 40 s, 20 Hz) and use the same common random
-    numbers: episode ``k`` here meets the user realisation of episode ``k`` of
-    every static pair there, so a policy that always answers one pair has
-    exactly that pair's true value.  ``dt_s`` is the simulator's sample
-    interval (keep 0.05 to compare with ``TrueValues``).
-    """
-    from models.outcomes import interval
-    from models.simulator import simulate_closed_loop, true_score
-    from models.validation import TRUTH_EPISODES, TRUTH_SEED
-
-    dt = _finite_number(dt_s, "dt_s")
-    if not math.isfinite(dt) or dt <= 0:
-        raise PolicyLimitError(
-            f"dt_s must be a positive finite number of seconds, got {dt_s!r}", "dt_s"
-        )
-    eps = simulate_closed_loop(
-        task,
-        policy_fn,
-        profile=profile,
-        episodes=TRUTH_EPISODES if episodes is None else episodes,
-        duration_s=40.0 if duration_s is None else duration_s,
-        rate_hz=1.0 / dt,
-        seed=TRUTH_SEED if seed is None else seed,
-        min_dwell_s=min_dwell_s,
-        max_step=max_step,
-        trained_range=trained_range,
-    )
-    scores = [true_score(e) for e in eps]
-    ci = interval(scores)
-    if not scores:
-        return ci
-    # the mean as TrueValues takes it (np.mean), so a held pair's value is equal, not close
-    mean = float(np.mean(scores))
-    if ci["ci_low"] is None or ci["ci_high"] is None or ci["mean"] is None:
-        return {"mean": mean, "ci_low": None, "ci_high": None}
-    half = ci["ci_high"] - ci["mean"]
-    return {"mean": mean, "ci_low": mean - half, "ci_high": mean + half}

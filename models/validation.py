@@ -1,6 +1,6 @@
 """Ground truth for the validation harness: true pair values and normalised regret.
 
-``design/outcomes.md`` ("The ground-truth score", "The validation harness"):
+``docs/design/outcomes.md`` ("The ground-truth score", "The validation harness"):
 
 * a pair's **true value** for a simulated patient and task is the mean of
   ``models.simulator.true_score`` over at least 20 common-random-number episodes
@@ -12,7 +12,9 @@
 * a **value** that is not a grid pair's (the closed-loop dynamic policy's true
   score, ``TrueValues.closed_loop``) is put on the same scale by
   ``value_regret``: ``(best - value) / (best - median)``, negative when it beats
-  the best static pair.
+  the best static pair; ``closed_loop_value`` runs a policy in closed loop on the
+  simulator and scores it exactly as ``TrueValues`` scores a static pair (same
+  episode seeds, duration and clock), so the two compare episode for episode.
 
 These definitions were fixed before any tuning and are never changed to suit a
 method.  Populations (``models.simulator.sample_population``) for choosing
@@ -24,16 +26,24 @@ Pure numpy; nothing here imports ``backend``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from models.simulator import PatientProfile, simulate_episodes, true_score
-
-if TYPE_CHECKING:
-    from models.policy import PolicyFn
+from models.policy import (
+    DEFAULT_DT_S,
+    DEFAULT_MAX_STEP,
+    DEFAULT_MIN_DWELL_S,
+    PolicyFn,
+    PolicyLimitError,
+    Range,
+    finite_number,
+)
+from models.simulator import PatientProfile, simulate_closed_loop, simulate_episodes, true_score
+from models.stats import interval
 
 TRUTH_EPISODES = 20
 TRUTH_SEED = 7_000_001
@@ -79,12 +89,10 @@ class TrueValues:
         return {p: self.values[p] for p in wanted}
 
     def closed_loop(self, policy_fn: PolicyFn, **limits: Any) -> dict[str, float | None]:
-        """The true value of running ``policy_fn`` in closed loop (``models.policy.closed_loop_value``,
+        """The true value of running ``policy_fn`` in closed loop (``closed_loop_value``,
         ``limits``: its ``min_dwell_s``, ``max_step``, ``trained_range``), on this truth's
         episodes, seed and duration: episode ``k`` meets the user of episode ``k`` of every
         static pair here, so the value compares with ``of()``'s episode for episode."""
-        from models.policy import closed_loop_value
-
         return closed_loop_value(
             policy_fn,
             self.profile,
@@ -123,3 +131,57 @@ def within_delta(
 ) -> bool:
     """Whether ``chosen`` is truly within delta = share x (best - median) of the best grid pair."""
     return regret(truth, grid, chosen) <= share + 1e-12
+
+
+def closed_loop_value(
+    policy_fn: PolicyFn,
+    profile: PatientProfile,
+    task: str,
+    *,
+    episodes: int | None = None,
+    seed: int | None = None,
+    dt_s: float = DEFAULT_DT_S,
+    min_dwell_s: float = DEFAULT_MIN_DWELL_S,
+    max_step: float | None = DEFAULT_MAX_STEP,
+    trained_range: Range | None = None,
+    duration_s: float | None = None,
+) -> dict[str, float | None]:
+    """The true value of running ``policy_fn`` held by the limits, ``{"mean", "ci_low", "ci_high"}``.
+
+    ``true_score`` (``models.simulator``) of each closed-loop episode: the mean
+    as ``TrueValues`` takes it, with the 95% t-interval half-width of
+    ``models.stats.interval`` (None below two episodes).  Episodes, seed,
+    duration and clock default to those of ``models.validation.TrueValues``
+    (20 episodes, ``TRUTH_SEED``, 40 s, 20 Hz) and use the same common random
+    numbers: episode ``k`` here meets the user realisation of episode ``k`` of
+    every static pair there, so a policy that always answers one pair has
+    exactly that pair's true value.  ``dt_s`` is the simulator's sample
+    interval (keep 0.05 to compare with ``TrueValues``).
+    """
+    dt = finite_number(dt_s, "dt_s")
+    if not math.isfinite(dt) or dt <= 0:
+        raise PolicyLimitError(
+            f"dt_s must be a positive finite number of seconds, got {dt_s!r}", "dt_s"
+        )
+    eps = simulate_closed_loop(
+        task,
+        policy_fn,
+        profile=profile,
+        episodes=TRUTH_EPISODES if episodes is None else episodes,
+        duration_s=40.0 if duration_s is None else duration_s,
+        rate_hz=1.0 / dt,
+        seed=TRUTH_SEED if seed is None else seed,
+        min_dwell_s=min_dwell_s,
+        max_step=max_step,
+        trained_range=trained_range,
+    )
+    scores = [true_score(e) for e in eps]
+    ci = interval(scores)
+    if not scores:
+        return ci
+    # the mean as TrueValues takes it (np.mean), so a held pair's value is equal, not close
+    mean = float(np.mean(scores))
+    if ci["ci_low"] is None or ci["ci_high"] is None or ci["mean"] is None:
+        return {"mean": mean, "ci_low": None, "ci_high": None}
+    half = ci["ci_high"] - ci["mean"]
+    return {"mean": mean, "ci_low": mean - half, "ci_high": mean + half}

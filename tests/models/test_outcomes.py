@@ -1,4 +1,4 @@
-"""Tests of the outcome metrics (models/outcomes.py) and the simulator's truth additions."""
+"""Tests of the outcome metrics (models/outcomes/) and the simulator's truth additions."""
 
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ from models.outcomes import (
     sparc,
     t975,
 )
+from models.outcomes import pairs as oc_pairs
 from models.simulator import (
     POPULATION_RANGES,
     PatientProfile,
@@ -464,7 +465,7 @@ def test_the_mean_is_never_changed_and_stays_inside(values, support):
     plain = interval(values)
     iv = interval(values, support)
     x = np.array(values, dtype=float)[:, None]
-    (vec,) = oc._intervals(x, [support])
+    (vec,) = oc_pairs._intervals(x, [support])
     assert iv["mean"] == plain["mean"]
     assert vec["mean"] == pytest.approx(plain["mean"], rel=1e-9, abs=1e-9)
     if len(values) < 2:

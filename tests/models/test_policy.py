@@ -16,11 +16,10 @@ from models.policy import (
     HoldLimits,
     PolicyLimitError,
     ThresholdHold,
-    closed_loop_value,
     hold_thresholds,
 )
 from models.simulator import PROFILES, sample_population, simulate_closed_loop, true_score
-from models.validation import TRUTH_EPISODES, TrueValues
+from models.validation import TRUTH_EPISODES, TrueValues, closed_loop_value
 
 RANGE = {"biceps": [20.0, 50.0], "triceps": [25.0, 45.0]}
 TOL = 1e-9

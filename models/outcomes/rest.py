@@ -1,0 +1,67 @@
+"""The resting band of one muscle per episode, from the data only (package doc, "Resting band")."""
+
+from __future__ import annotations
+
+from statistics import NormalDist
+
+import numpy as np
+
+from models.outcomes.registry import (
+    EFFORT_LEVELS,
+    MIN_REST_SPREAD,
+    REST_BAND_SPREADS,
+    REST_LOW_QUANTILE,
+    REST_QUANTILE,
+    WELL_ABOVE_SPREADS,
+)
+
+
+def _z(q: float) -> float:
+    """Standard normal quantile."""
+    return NormalDist().inv_cdf(q)
+
+
+def rest_levels(
+    effort: np.ndarray, base: np.ndarray, nep: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per episode: (rest level, upper edge of the resting band, "well above rest" level).
+
+    ``base``: ``episode * EFFORT_LEVELS`` per sample.  See the package doc ("Resting band").
+    """
+    lvl = effort.astype(np.intp)  # whole units (device efforts are whole numbers)
+    np.minimum(lvl, EFFORT_LEVELS - 1, out=lvl)
+    np.maximum(lvl, 0, out=lvl)
+    lvl += base
+    hist = np.bincount(lvl, minlength=nep * EFFORT_LEVELS)
+    cdf = np.cumsum(hist.reshape(nep, EFFORT_LEVELS), axis=1)
+    total = cdf[:, -1]
+    q_hi = np.argmax(cdf >= REST_QUANTILE * total[:, None], axis=1).astype(float)
+    q_lo = np.argmax(cdf >= REST_LOW_QUANTILE * total[:, None], axis=1).astype(float)
+    zh, zl = _z(REST_QUANTILE), _z(REST_LOW_QUANTILE)
+    spread = np.maximum((q_hi - q_lo) / (zh - zl), MIN_REST_SPREAD)
+    med = q_hi - zh * spread
+    return med, med + REST_BAND_SPREADS * spread, med + WELL_ABOVE_SPREADS * spread
+
+
+def episode_base(counts: np.ndarray) -> np.ndarray:
+    """``episode * EFFORT_LEVELS`` per sample of episodes of ``counts`` samples end to end."""
+    return np.repeat(np.arange(counts.size, dtype=np.intp) * EFFORT_LEVELS, counts)
+
+
+def resting_bands(
+    effort: np.ndarray, starts: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample: (inside its episode's resting band, well above its episode's rest level).
+
+    ``effort`` holds one muscle's samples of episodes stored end to end
+    (``starts``: each episode's first index; None for one episode).  The same
+    resting band as the metrics (package doc, "Resting band"), for callers
+    that need it per sample (the clinical reward of ``models.rewards``).
+    """
+    e = np.asarray(effort, dtype=np.float64).reshape(-1)
+    st = np.zeros(1, dtype=np.intp) if starts is None else np.asarray(starts, dtype=np.intp)
+    if e.size == 0:
+        return np.zeros(0, dtype=bool), np.zeros(0, dtype=bool)
+    counts = np.diff(np.append(st, e.size))
+    _, rest, well = rest_levels(e, episode_base(counts), st.size)
+    return e <= np.repeat(rest, counts), e > np.repeat(well, counts)
