@@ -2,7 +2,8 @@
 
 ``models.outcomes`` defines every metric (pure numpy); this module stores its result
 per episode (table ``episode_outcome``: metrics, flexion, extension, the per-movement
-table, ``outcomes_version``) inside the upload's transaction, recomputes rows whose
+table, ``outcomes_version``) inside the upload's transaction (``backend.outcome_store``,
+below ``backend.services``; its names are re-exported here), recomputes rows whose
 version is older (``refresh``: ``exotune serve`` and ``exotune db upgrade``), and
 answers per episode (``episode_outcomes_of``) and per pair (``pair_outcomes_of``),
 ratings included. Design: ``design/outcomes.md`` ("Outcome metrics").
@@ -20,19 +21,24 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 import orjson
-from sqlalchemy import JSON, DateTime, Integer, Text, column, or_, select, table, type_coerce
+from sqlalchemy import Text, or_, select, type_coerce
 from sqlalchemy.orm import Session
-from sqlalchemy.types import TypeDecorator
 
-from backend.db import Database, Episode, EpisodeOutcome, Patient, Rating, utcnow
+from backend import services
+from backend.db import Database, Episode, EpisodeOutcome, Patient, Rating
 from backend.errors import ApiError
+from backend.jobs.dataset import is_trainable
+from backend.outcome_store import BATCH_SAMPLES as BATCH_SAMPLES
+from backend.outcome_store import FIGHTING as FIGHTING
+from backend.outcome_store import compute as compute
+from backend.outcome_store import outcome_rows as outcome_rows
+from backend.outcome_store import serialised_rows as serialised_rows
+from backend.outcome_store import store as store
+from backend.report.tables import to_csv
 from models import outcomes as om
 from models.episode import Episode as DataEpisode
 
-#: The annotation channel that gives ``fighting_share`` (nonzero: the person fought the device).
-FIGHTING = "fighting"
 #: Episodes recomputed per transaction by ``refresh``.
 REFRESH_BATCH = 200
 
@@ -56,119 +62,6 @@ class StoredOutcome:
     @property
     def pair(self) -> tuple[float, float]:
         return (float(self.biceps_threshold), float(self.triceps_threshold))
-
-
-# --- computing -------------------------------------------------------------------------
-
-
-#: ``compute`` runs ``outcomes_many`` on batches of episodes of about this many samples:
-#: its few dozen temporaries per sample then stay small (a 1,000,000-row upload's were
-#: ~100 MB at once), for the same results (each episode's outcomes are its own).
-BATCH_SAMPLES = 1 << 17
-
-
-def compute(episodes: Sequence[DataEpisode]) -> list[om.EpisodeOutcomes]:
-    """Outcomes of ``episodes`` (``models.outcomes.outcomes_many``, in batches of about
-    ``BATCH_SAMPLES`` samples).
-
-    The ``fighting`` channel is passed when every episode has one (1 is True; 0 and an empty cell, NaN, are not).
-    """
-    if not episodes:
-        return []
-    with_fighting = all(FIGHTING in e.channels for e in episodes)
-    out: list[om.EpisodeOutcomes] = []
-    lo, size = 0, 0
-    for hi, e in enumerate(episodes, 1):
-        size += e.samples
-        if size >= BATCH_SAMPLES or hi == len(episodes):
-            out.extend(_compute_batch(episodes[lo:hi], with_fighting))
-            lo, size = hi, 0
-    return out
-
-
-def _compute_batch(
-    episodes: Sequence[DataEpisode], with_fighting: bool
-) -> list[om.EpisodeOutcomes]:
-    counts = np.fromiter((e.samples for e in episodes), dtype=np.int64, count=len(episodes))
-    starts = np.zeros(len(episodes), dtype=np.int64)
-    np.cumsum(counts[:-1], out=starts[1:])
-    fighting = None
-    if with_fighting:
-        fighting = np.concatenate([e.channels[FIGHTING] for e in episodes]) > 0.5  # NaN: unknown
-    return om.outcomes_many(
-        np.concatenate([e.time_s for e in episodes]),
-        np.concatenate([e.angle_deg for e in episodes]),
-        np.concatenate([e.biceps_effort for e in episodes]),
-        np.concatenate([e.triceps_effort for e in episodes]),
-        starts,
-        fighting,
-    )
-
-
-def serialised_rows(episodes: Sequence[DataEpisode]) -> list[dict]:
-    """``episode_outcome`` rows of ``episodes`` but their ``episode_id``, the JSON columns
-    as text (``_FAST``)."""
-    now = utcnow()
-    results = compute(episodes)
-    return [
-        {
-            "outcomes_version": o.outcomes_version,
-            "metrics": orjson.dumps(o.metrics).decode(),
-            "flexion": orjson.dumps(o.flexion).decode(),
-            "extension": orjson.dumps(o.extension).decode(),
-            "movements": orjson.dumps(table, option=orjson.OPT_SERIALIZE_NUMPY).decode(),
-            "computed_at": now,
-        }
-        for o, table in zip(results, om.movement_arrays(results), strict=True)
-    ]
-
-
-def outcome_rows(episode_ids: Sequence[int], episodes: Sequence[DataEpisode]) -> list[dict]:
-    """``episode_outcome`` rows for stored episodes (ids in the same order as ``episodes``)
-    with the JSON columns as values (migration 0007 inserts them through JSON columns)."""
-    return [
-        {**r, "episode_id": ep_id, **{c: orjson.loads(r[c]) for c in _JSON_COLUMNS}}
-        for ep_id, r in zip(episode_ids, serialised_rows(episodes), strict=True)
-    ]
-
-
-class _SerialisedJSON(TypeDecorator):
-    """A JSON column whose values arrive already serialised (text): bound as they are."""
-
-    impl = JSON
-    cache_ok = True
-
-    def bind_processor(self, dialect: Any) -> None:  # noqa: ARG002 - no processing
-        return None
-
-
-_JSON_COLUMNS = ("metrics", "flexion", "extension", "movements")
-#: ``episode_outcome`` with its JSON columns bound as text: ``store`` serialises them with
-#: orjson (the JSON type's ``json.dumps`` was a third of the upload's outcome cost); SQLite
-#: keeps the text, PostgreSQL casts it (``::JSON``).
-_FAST = table(
-    EpisodeOutcome.__tablename__,
-    column("episode_id", Integer),
-    column("outcomes_version", Integer),
-    *(column(c, _SerialisedJSON()) for c in _JSON_COLUMNS),
-    column("computed_at", DateTime(timezone=True)),
-)
-
-
-def store(
-    episode_ids: Sequence[int],
-    episodes: Sequence[DataEpisode],
-    *,
-    db: Session,
-    rows: list[dict] | None = None,
-) -> None:
-    """Insert the outcomes of just-stored episodes (the caller's transaction): ``rows``,
-    their ``serialised_rows`` when the caller computed them already, else computed now."""
-    rows = serialised_rows(episodes) if rows is None else rows
-    for ep_id, r in zip(episode_ids, rows, strict=True):
-        r["episode_id"] = ep_id
-    if rows:
-        db.execute(_FAST.insert(), rows)
 
 
 def stale_episode_ids(*, db: Session) -> list[int]:
@@ -198,8 +91,6 @@ def refresh(
     Reads the episodes through ``services.load_episodes`` (the one loader, so annotation
     channels come along), one session at a time within a batch.
     """
-    from backend import services
-
     with database.session() as s:
         todo = stale_episode_ids(db=s)
     done = 0
@@ -283,8 +174,6 @@ def episode_outcomes_of(
     ``trainable_only``: only the episodes a model trains on (``jobs.dataset.is_trainable``).
     ``ratings``: the episode's own ratings, then its pair's (task and thresholds).
     """
-    from backend.jobs.dataset import is_trainable
-
     stmt = (
         select(
             Episode.id,
@@ -415,8 +304,6 @@ def outcomes_csv(answer: dict[str, Any]) -> str:
     """One row per pair and gains: ``rating.mean``, ``rating.count``, then per metric
     ``<name>.mean``, ``.ci_low``, ``.ci_high`` and ``<name>.flexion.mean`` ... (the JSON
     answer flattened by ``backend.report.tables.to_csv``, spreadsheet-safe cells)."""
-    from backend.report.tables import to_csv
-
     rows = [
         {
             "biceps_threshold": p["biceps_threshold"],
@@ -529,9 +416,9 @@ def list_ratings(
     patient: Patient, *, db: Session, task: str | None = None, limit: int = 50, offset: int = 0
 ) -> tuple[list[Rating], int]:
     """A patient's ratings, newest first (optionally of one task)."""
-    from backend.services import page
-
     stmt = select(Rating).where(Rating.patient_id == patient.id)
     if task is not None:
         stmt = stmt.where(Rating.task == task)
-    return page(stmt, Rating.created_at.desc(), Rating.id.desc(), db=db, limit=limit, offset=offset)
+    return services.page(
+        stmt, Rating.created_at.desc(), Rating.id.desc(), db=db, limit=limit, offset=offset
+    )

@@ -17,7 +17,7 @@ from sqlalchemy import Select, Text, cast, delete, func, insert, select, tuple_
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, selectinload
 
-from backend import outcomes
+from backend import outcome_store
 from backend.db import (
     SERIES_FIELDS,
     Episode,
@@ -215,7 +215,7 @@ def store_session(
     notes: str | None = None,
 ) -> SessionRecord:
     """Store a validated upload: session, raw file, episodes, series and their outcomes
-    (``backend.outcomes``), all in the caller's transaction."""
+    (``backend.outcome_store``), all in the caller's transaction."""
     s = SessionRecord(
         patient_id=patient.id,
         task=task,
@@ -239,7 +239,7 @@ def store_session(
     insert_session_file(db, s.id, raw)
     # The outcome metrics are computed in a thread while the rows below are written (numpy
     # and the database driver release the GIL for their heavy parts).
-    outcome_rows = _HELPERS.submit(outcomes.serialised_rows, result.episodes)
+    outcome_rows = _HELPERS.submit(outcome_store.serialised_rows, result.episodes)
     # Core bulk INSERTs: a 1,000-episode upload is a few statements, not 2,000 ORM objects,
     # and the ids come back in one SELECT (INSERT ... RETURNING in parameter order was one
     # statement per row on SQLite); see docs/benchmarks.md, upload of a 1M-row file.
@@ -280,7 +280,7 @@ def store_session(
         ],
     )
     # all episodes of the file in one call
-    outcomes.store(episode_ids, result.episodes, db=db, rows=outcome_rows.result())
+    outcome_store.store(episode_ids, result.episodes, db=db, rows=outcome_rows.result())
     db.flush()
     return s
 

@@ -14,7 +14,7 @@ import orjson
 import pytest
 from sqlalchemy import delete, select
 
-from backend import migrate, outcomes, services
+from backend import migrate, outcome_store, outcomes, services
 from backend.db import (
     Database,
     EpisodeSeries,
@@ -132,7 +132,7 @@ def _concat(eps: list[Episode]) -> tuple[np.ndarray, ...]:
 def test_outcomes_in_batches_equal_one_batch(monkeypatch):
     eps = _episodes(n_pairs=4, per_pair=5)
     whole = outcomes.compute(eps)
-    monkeypatch.setattr(outcomes, "BATCH_SAMPLES", 1500)  # a few episodes a batch
+    monkeypatch.setattr(outcome_store, "BATCH_SAMPLES", 1500)  # a few episodes a batch
     parts = outcomes.compute(eps)
     assert len(parts) == len(whole)
     for a, b in zip(parts, whole, strict=True):

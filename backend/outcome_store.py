@@ -1,0 +1,135 @@
+"""The ``episode_outcome`` rows of just-stored episodes: computed and inserted at upload.
+
+``models.outcomes`` computes (``compute``: ``outcomes_many`` in batches); ``store``
+inserts the rows inside the caller's transaction (``services.import_session``'s, or
+``backend.outcomes.refresh``'s), the JSON columns serialised once with orjson.  The
+reading side, the refresh and the ratings are ``backend.outcomes`` (which re-exports
+these names); this module sits below ``backend.services`` so that the upload use
+case can store outcomes without an import cycle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import orjson
+from sqlalchemy import JSON, DateTime, Integer, column, table
+from sqlalchemy.orm import Session
+from sqlalchemy.types import TypeDecorator
+
+from backend.db import EpisodeOutcome, utcnow
+from models import outcomes as om
+from models.episode import Episode as DataEpisode
+
+#: The annotation channel that gives ``fighting_share`` (nonzero: the person fought the device).
+FIGHTING = "fighting"
+#: ``compute`` runs ``outcomes_many`` on batches of episodes of about this many samples:
+#: its few dozen temporaries per sample then stay small (a 1,000,000-row upload's were
+#: ~100 MB at once), for the same results (each episode's outcomes are its own).
+BATCH_SAMPLES = 1 << 17
+
+
+def compute(episodes: Sequence[DataEpisode]) -> list[om.EpisodeOutcomes]:
+    """Outcomes of ``episodes`` (``models.outcomes.outcomes_many``, in batches of about
+    ``BATCH_SAMPLES`` samples).
+
+    The ``fighting`` channel is passed when every episode has one (1 is True; 0 and an empty cell, NaN, are not).
+    """
+    if not episodes:
+        return []
+    with_fighting = all(FIGHTING in e.channels for e in episodes)
+    out: list[om.EpisodeOutcomes] = []
+    lo, size = 0, 0
+    for hi, e in enumerate(episodes, 1):
+        size += e.samples
+        if size >= BATCH_SAMPLES or hi == len(episodes):
+            out.extend(_compute_batch(episodes[lo:hi], with_fighting))
+            lo, size = hi, 0
+    return out
+
+
+def _compute_batch(
+    episodes: Sequence[DataEpisode], with_fighting: bool
+) -> list[om.EpisodeOutcomes]:
+    counts = np.fromiter((e.samples for e in episodes), dtype=np.int64, count=len(episodes))
+    starts = np.zeros(len(episodes), dtype=np.int64)
+    np.cumsum(counts[:-1], out=starts[1:])
+    fighting = None
+    if with_fighting:
+        fighting = np.concatenate([e.channels[FIGHTING] for e in episodes]) > 0.5  # NaN: unknown
+    return om.outcomes_many(
+        np.concatenate([e.time_s for e in episodes]),
+        np.concatenate([e.angle_deg for e in episodes]),
+        np.concatenate([e.biceps_effort for e in episodes]),
+        np.concatenate([e.triceps_effort for e in episodes]),
+        starts,
+        fighting,
+    )
+
+
+def serialised_rows(episodes: Sequence[DataEpisode]) -> list[dict]:
+    """``episode_outcome`` rows of ``episodes`` but their ``episode_id``, the JSON columns
+    as text (``_FAST``)."""
+    now = utcnow()
+    results = compute(episodes)
+    return [
+        {
+            "outcomes_version": o.outcomes_version,
+            "metrics": orjson.dumps(o.metrics).decode(),
+            "flexion": orjson.dumps(o.flexion).decode(),
+            "extension": orjson.dumps(o.extension).decode(),
+            "movements": orjson.dumps(table, option=orjson.OPT_SERIALIZE_NUMPY).decode(),
+            "computed_at": now,
+        }
+        for o, table in zip(results, om.movement_arrays(results), strict=True)
+    ]
+
+
+def outcome_rows(episode_ids: Sequence[int], episodes: Sequence[DataEpisode]) -> list[dict]:
+    """``episode_outcome`` rows for stored episodes (ids in the same order as ``episodes``)
+    with the JSON columns as values (migration 0007 inserts them through JSON columns)."""
+    return [
+        {**r, "episode_id": ep_id, **{c: orjson.loads(r[c]) for c in _JSON_COLUMNS}}
+        for ep_id, r in zip(episode_ids, serialised_rows(episodes), strict=True)
+    ]
+
+
+class _SerialisedJSON(TypeDecorator):
+    """A JSON column whose values arrive already serialised (text): bound as they are."""
+
+    impl = JSON
+    cache_ok = True
+
+    def bind_processor(self, dialect: Any) -> None:  # noqa: ARG002 - no processing
+        return None
+
+
+_JSON_COLUMNS = ("metrics", "flexion", "extension", "movements")
+#: ``episode_outcome`` with its JSON columns bound as text: ``store`` serialises them with
+#: orjson (the JSON type's ``json.dumps`` was a third of the upload's outcome cost); SQLite
+#: keeps the text, PostgreSQL casts it (``::JSON``).
+_FAST = table(
+    EpisodeOutcome.__tablename__,
+    column("episode_id", Integer),
+    column("outcomes_version", Integer),
+    *(column(c, _SerialisedJSON()) for c in _JSON_COLUMNS),
+    column("computed_at", DateTime(timezone=True)),
+)
+
+
+def store(
+    episode_ids: Sequence[int],
+    episodes: Sequence[DataEpisode],
+    *,
+    db: Session,
+    rows: list[dict] | None = None,
+) -> None:
+    """Insert the outcomes of just-stored episodes (the caller's transaction): ``rows``,
+    their ``serialised_rows`` when the caller computed them already, else computed now."""
+    rows = serialised_rows(episodes) if rows is None else rows
+    for ep_id, r in zip(episode_ids, rows, strict=True):
+        r["episode_id"] = ep_id
+    if rows:
+        db.execute(_FAST.insert(), rows)
