@@ -469,6 +469,351 @@ class _Control:
         return ThresholdHold(self.limits, rows)
 
 
+@dataclass
+class _Inputs:
+    """All random input of a batch, drawn per episode before the time loop: ``[episodes, n]``."""
+
+    time: np.ndarray
+    target: np.ndarray
+    vtarget: np.ndarray
+    burst_b: np.ndarray
+    burst_t: np.ndarray
+    white: np.ndarray  # [2, episodes, n]: the sensor noise's innovations
+    lag: np.ndarray  # reaction lag in samples
+    tone_scale: np.ndarray
+
+
+def _check_settings(duration_s: float, rate_hz: float, jitter_s: float, k_p: float) -> int:
+    """The samples per episode; ``ValueError`` naming a setting that cannot be simulated."""
+    if not duration_s > 0 or not rate_hz > 0:
+        raise ValueError("duration_s and rate_hz must be positive")
+    if jitter_s < 0:
+        raise ValueError("jitter_s must be non-negative")
+    if not k_p > 0:
+        raise ValueError("k_p must be positive")
+    n = int(round(duration_s * rate_hz))
+    if n < 2:
+        raise ValueError("an episode needs at least two samples")
+    return n
+
+
+def _random_inputs(
+    specs: Sequence[_Spec], p: PatientProfile, n: int, rate_hz: float, jitter_s: float
+) -> _Inputs:
+    """Per episode from its own seed, in this order: clock, plan, bursts, noise, lag, tone."""
+    bsz = len(specs)
+    step = 1.0 / rate_hz
+    ins = _Inputs(
+        time=np.empty((bsz, n)),
+        target=np.empty((bsz, n)),
+        vtarget=np.empty((bsz, n)),
+        burst_b=np.empty((bsz, n)),
+        burst_t=np.empty((bsz, n)),
+        white=np.empty((2, bsz, n)),
+        lag=np.empty(bsz, dtype=np.int64),
+        tone_scale=np.empty(bsz),
+    )
+    for j, sp in enumerate(specs):
+        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(sp.key)))
+        dt = np.full(n - 1, step)
+        if jitter_s > 0:
+            dt = np.maximum(step + jitter_s * rng.standard_normal(n - 1), 0.25 * step)
+        ins.time[j, 0] = 0.0
+        np.cumsum(dt, out=ins.time[j, 1:])
+        ins.target[j], ins.vtarget[j] = _target(_task_kind(sp.task), ins.time[j], p.tempo, rng)
+        ins.burst_b[j], ins.burst_t[j] = _bursts(n, ins.time[j], p, rng)
+        ins.white[:, j, :] = rng.standard_normal((2, n))
+        ins.lag[j] = int(round(p.reaction_lag_s * rng.uniform(0.85, 1.15) * rate_hz))
+        ins.tone_scale[j] = rng.uniform(0.85, 1.15)
+    return ins
+
+
+@dataclass(frozen=True)
+class _Body:
+    """The profile's constants for a batch (per episode where they differ)."""
+
+    p: PatientProfile
+    grav: np.ndarray
+    carry: np.ndarray
+    tone_b: np.ndarray
+    tone_t: np.ndarray
+    rho: float  # sensor noise correlation per sample
+    innov: float
+    to_effort: float  # the user's model: effort per deg/s
+    push_cap: float
+
+    @classmethod
+    def of(
+        cls, p: PatientProfile, specs: Sequence[_Spec], ins: _Inputs, step: float, k_p: float
+    ) -> _Body:
+        kinds = np.array([_task_kind(sp.task) for sp in specs])
+        rho = p.noise_corr ** (step / 0.05)
+        return cls(
+            p=p,
+            grav=np.where(kinds == "vertical", p.gravity_load, 0.0),
+            carry=np.where(kinds == "horizontal", p.carry_triceps, 0.0),
+            tone_b=p.tone_biceps * ins.tone_scale,
+            tone_t=p.tone_triceps * ins.tone_scale,
+            rho=rho,
+            innov=np.sqrt(1.0 - rho**2),
+            to_effort=1.0 / (k_p * DEG_PER_S_PER_SPEED),
+            push_cap=max(p.max_effort_biceps, p.max_effort_triceps),
+        )
+
+
+@dataclass
+class _State:
+    """What carries over from one sample to the next (per episode)."""
+
+    push: np.ndarray
+    fat_b: np.ndarray
+    fat_t: np.ndarray
+    n_b: np.ndarray
+    n_t: np.ndarray
+    prev_dt: np.ndarray
+    th_b: np.ndarray  # the thresholds the user knows (and, without a controller, the device uses)
+    th_t: np.ndarray
+
+
+@dataclass
+class _Trace:
+    """The time loop's output per episode and sample: ``[episodes, n]``."""
+
+    angle: np.ndarray
+    e_b: np.ndarray
+    e_t: np.ndarray
+    drive: np.ndarray
+    vol_b: np.ndarray
+    vol_t: np.ndarray
+    hold_mask: np.ndarray
+    held: np.ndarray | None = None  # closed loop: [episodes, n, 2]
+    raw: np.ndarray | None = None
+    changes: np.ndarray | None = None
+
+
+def _intent(
+    i: int, angle: np.ndarray, ins: _Inputs, body: _Body, moving: np.ndarray, s: _State
+) -> tuple[np.ndarray, np.ndarray]:
+    """The user's drive at sample ``i`` from the lagged perception of the error, and whether
+    the user relaxes (holding, inside the tolerance); updates the leaky push."""
+    p = body.p
+    rows = np.arange(angle.shape[0])
+    seen = np.maximum(i - ins.lag, 0)
+    err = ins.target[rows, seen] - angle[rows, seen]
+    e_dz = np.sign(err) * np.maximum(np.abs(err) - p.hold_tolerance_deg, 0.0)
+    relaxed = ~moving[:, i] & (e_dz == 0.0)
+    push = s.push * np.exp(-s.prev_dt / p.push_leak_s) + p.push_gain * e_dz * s.prev_dt
+    push = np.where((push * e_dz < 0.0) | relaxed, 0.0, push)
+    s.push = np.clip(push, -body.push_cap, body.push_cap)
+    d0 = (ins.vtarget[:, i] + e_dz / p.correction_time_s) * body.to_effort + s.push
+    th_dir = np.where(d0 >= 0.0, s.th_b, s.th_t)
+    floor = p.threshold_awareness * th_dir * np.minimum(np.abs(d0) * 0.5, 1.0)
+    drive = np.sign(d0) * np.maximum(np.abs(d0), floor)
+    return np.where(relaxed, 0.0, drive), relaxed
+
+
+def _muscles(
+    i: int, drive: np.ndarray, angle: np.ndarray, ins: _Inputs, body: _Body, s: _State
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Voluntary activity (weakness, fatigue) and each muscle's total activity (tone, gravity,
+    reflex, bursts, co-contraction): ``(a_b, a_t, u_b, u_t)``."""
+    p, cc = body.p, body.p.co_contraction
+    a_b = np.minimum(np.maximum(drive, 0.0), p.max_effort_biceps * (1.0 - s.fat_b))
+    a_t = np.minimum(np.maximum(-drive, 0.0), p.max_effort_triceps * (1.0 - s.fat_t))
+    if i > 0:
+        ext_speed = np.maximum(angle[:, i - 1] - angle[:, i], 0.0) / s.prev_dt
+    else:
+        ext_speed = np.zeros(angle.shape[0])
+    u_b = (
+        body.tone_b
+        + body.grav * np.sin(np.deg2rad(angle[:, i]))
+        + ins.burst_b[:, i]
+        + p.stretch_reflex * ext_speed
+        + a_b
+        + cc * a_t
+    )
+    u_t = body.tone_t + body.carry + ins.burst_t[:, i] + a_t + cc * a_b
+    return a_b, a_t, u_b, u_t
+
+
+def _sensor(
+    i: int, u_b: np.ndarray, u_t: np.ndarray, ins: _Inputs, body: _Body, s: _State
+) -> tuple[np.ndarray, np.ndarray]:
+    """The logged efforts: correlated noise, gain, rounding, saturation."""
+    p = body.p
+    if i > 0:
+        s.n_b = body.rho * s.n_b + body.innov * ins.white[0, :, i]
+        s.n_t = body.rho * s.n_t + body.innov * ins.white[1, :, i]
+    e_b = (
+        np.clip(
+            np.rint(p.biceps_gain * (u_b + (p.noise_abs + p.noise_rel * u_b) * s.n_b)),
+            0.0,
+            EFFORT_MAX,
+        )
+        + 0.0
+    )  # no -0.0
+    e_t = (
+        np.clip(
+            np.rint(p.triceps_gain * (u_t + (p.noise_abs + p.noise_rel * u_t) * s.n_t)),
+            0.0,
+            EFFORT_MAX,
+        )
+        + 0.0
+    )  # no -0.0
+    return e_b, e_t
+
+
+def _fatigue(dt: np.ndarray, a_b: np.ndarray, a_t: np.ndarray, body: _Body, s: _State) -> None:
+    p, cc = body.p, body.p.co_contraction
+    if p.fatigue_rate > 0:
+        s.fat_b = np.clip(
+            s.fat_b
+            + dt * (p.fatigue_rate * (a_b + cc * a_t) / 100.0 - s.fat_b / p.fatigue_recovery_s),
+            0.0,
+            p.fatigue_max,
+        )
+        s.fat_t = np.clip(
+            s.fat_t
+            + dt * (p.fatigue_rate * (a_t + cc * a_b) / 100.0 - s.fat_t / p.fatigue_recovery_s),
+            0.0,
+            p.fatigue_max,
+        )
+
+
+def _controller(
+    i: int, control: _Control, hold: ThresholdHold, state: np.ndarray, relaxed: np.ndarray,
+    time_i: np.ndarray, tr: _Trace, s: _State,
+) -> None:  # fmt: skip
+    """Closed loop: this sample's state sets the thresholds the device uses from it on."""
+    bsz = state.shape[0]
+    if i == 0 and not relaxed.all():  # the plans start holding: no drive, no awareness
+        raise AssertionError("closed loop: an episode does not start at rest")
+    raw = np.asarray(control.policy(state), dtype=np.float64)
+    if raw.shape != (bsz, 2):
+        raise ValueError(
+            f"the controller must answer [{bsz}, 2] thresholds for [{bsz}, 3] states, "
+            f"got {raw.shape}"
+        )
+    held = hold(time_i, raw)
+    assert tr.raw is not None and tr.held is not None
+    tr.raw[:, i] = raw
+    tr.held[:, i] = held
+    s.th_b, s.th_t = held[:, 0], held[:, 1]  # known to the user from the next sample
+
+
+def _run(
+    specs: Sequence[_Spec], ins: _Inputs, body: _Body, step: float, k_p: float,
+    control: _Control | None,
+) -> _Trace:  # fmt: skip
+    """The time loop: perception and intent, muscles, sensor, fatigue, controller, device."""
+    bsz, n = ins.time.shape
+    tr = _Trace(
+        angle=np.empty((bsz, n)),
+        e_b=np.empty((bsz, n)),
+        e_t=np.empty((bsz, n)),
+        drive=np.empty((bsz, n)),
+        vol_b=np.empty((bsz, n)),
+        vol_t=np.empty((bsz, n)),
+        hold_mask=np.zeros((bsz, n), dtype=bool),
+    )
+    hold = None
+    if control is not None:
+        hold = control.hold(bsz)
+        tr.held = np.empty((bsz, n, 2))
+        tr.raw = np.empty((bsz, n, 2))
+    s = _State(
+        push=np.zeros(bsz),
+        fat_b=np.zeros(bsz),
+        fat_t=np.zeros(bsz),
+        n_b=ins.white[0, :, 0].copy(),
+        n_t=ins.white[1, :, 0].copy(),
+        prev_dt=np.full(bsz, step),
+        th_b=np.array([sp.th_b for sp in specs], dtype=np.float64),
+        th_t=np.array([sp.th_t for sp in specs], dtype=np.float64),
+    )
+    angle = tr.angle
+    angle[:, 0] = np.clip(ins.target[:, 0], ANGLE_MIN_DEG, ANGLE_MAX_DEG)
+    moving = np.abs(ins.vtarget) > 1e-6
+    dt_all = np.diff(ins.time, axis=1)
+    for i in range(n):
+        dt = dt_all[:, i] if i < n - 1 else s.prev_dt
+        drive, relaxed = _intent(i, angle, ins, body, moving, s)
+        a_b, a_t, u_b, u_t = _muscles(i, drive, angle, ins, body, s)
+        e_b, e_t = _sensor(i, u_b, u_t, ins, body, s)
+        tr.e_b[:, i] = e_b
+        tr.e_t[:, i] = e_t
+        tr.drive[:, i] = drive
+        tr.vol_b[:, i] = a_b
+        tr.vol_t[:, i] = a_t
+        tr.hold_mask[:, i] = relaxed
+        _fatigue(dt, a_b, a_t, body, s)
+        if control is not None:
+            assert hold is not None
+            state = np.stack([angle[:, i], e_b, e_t], axis=1)
+            _controller(i, control, hold, state, relaxed, ins.time[:, i], tr, s)
+        if i < n - 1:  # the device
+            angle[:, i + 1] = device_step(angle[:, i], e_b, e_t, s.th_b, s.th_t, dt, k_p)
+        s.prev_dt = dt
+    if hold is not None:
+        tr.changes = hold.changes
+    return tr
+
+
+def _truths(
+    specs: Sequence[_Spec], ins: _Inputs, tr: _Trace, p: PatientProfile, k_p: float
+) -> list[dict[str, Any]]:
+    """Each episode's ground truth (what the log does not show): the plan, the drive, the
+    tracking error, unintended motion and the voluntary effort."""
+    time, angle, target = ins.time, tr.angle, ins.target
+    bsz, n = time.shape
+    moved = np.abs(np.diff(angle, axis=1))
+    unintended = (moved * tr.hold_mask[:, :-1]).sum(axis=1)
+    rmse = np.sqrt(np.mean((angle - target) ** 2, axis=1))
+    mae = np.mean(np.abs(angle - target), axis=1)
+    vol_b = tr.vol_b.mean(axis=1)
+    moving_step = np.zeros((bsz, n), dtype=bool)
+    moving_step[:, :-1] = moved > 0  # the efforts of sample i moved the arm to i + 1
+    vol_all = tr.vol_b + tr.vol_t
+    vol_still = np.where(moving_step, 0.0, vol_all).mean(axis=1)
+    vol_moving = np.where(moving_step, vol_all, 0.0).sum(axis=1) / np.maximum(
+        moving_step.sum(axis=1), 1
+    )
+    vol_t = tr.vol_t.mean(axis=1)
+    effort_sum = (tr.e_b + tr.e_t).mean(axis=1)
+    duration_min = (time[:, -1] - time[:, 0]) / 60.0
+    out = []
+    for j, sp in enumerate(specs):
+        truth = {
+            "target_angle_deg": target[j].copy(),
+            "hold_mask": tr.hold_mask[j].copy(),
+            "unintended_motion_deg": float(unintended[j]),
+            "tracking_rmse_deg": float(rmse[j]),
+            "intended_drive": tr.drive[j].copy(),
+            "profile": p.name,
+            "k_p": float(k_p),
+            "repeat": sp.repeat,
+            "seed_key": list(sp.key),
+            "voluntary_effort_mean": float(vol_b[j] + vol_t[j]),
+            "voluntary_biceps_mean": float(vol_b[j]),
+            "voluntary_triceps_mean": float(vol_t[j]),
+            "voluntary_effort_moving_mean": float(vol_moving[j]),
+            "voluntary_effort_still_mean": float(vol_still[j]),
+            "onset_delay_s": _onset_delay(time[j], angle[j], tr.drive[j]),
+            "tracking_mae_deg": float(mae[j]),
+            "effort_sum_mean": float(effort_sum[j]),
+            "duration_min": float(duration_min[j]),
+            "unintended_motion_deg_per_min": float(unintended[j] / duration_min[j]),
+        }
+        if tr.held is not None and tr.raw is not None and tr.changes is not None:
+            truth.update(
+                thresholds_held=tr.held[j].copy(),
+                thresholds_raw=tr.raw[j].copy(),
+                threshold_changes=int(tr.changes[j]),
+            )
+        out.append(truth)
+    return out
+
+
 def _simulate(
     specs: Sequence[_Spec],
     p: PatientProfile,
@@ -479,221 +824,33 @@ def _simulate(
     k_p: float,
     control: _Control | None = None,
 ) -> list[SimulatedEpisode]:
-    if not duration_s > 0 or not rate_hz > 0:
-        raise ValueError("duration_s and rate_hz must be positive")
-    if jitter_s < 0:
-        raise ValueError("jitter_s must be non-negative")
-    if not k_p > 0:
-        raise ValueError("k_p must be positive")
-    n = int(round(duration_s * rate_hz))
-    if n < 2:
-        raise ValueError("an episode needs at least two samples")
-    bsz = len(specs)
-    if bsz == 0:
+    """Simulate a batch of episodes together: the random input first, then the time loop,
+    then each episode with its truth."""
+    n = _check_settings(duration_s, rate_hz, jitter_s, k_p)
+    if not specs:
         return []
     step = 1.0 / rate_hz
-
-    # ---- all random input, per episode, before the time loop
-    time = np.empty((bsz, n))
-    target = np.empty((bsz, n))
-    vtarget = np.empty((bsz, n))
-    burst_b = np.empty((bsz, n))
-    burst_t = np.empty((bsz, n))
-    white = np.empty((2, bsz, n))
-    lag = np.empty(bsz, dtype=np.int64)
-    tone_scale = np.empty(bsz)
-    for j, sp in enumerate(specs):
-        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(sp.key)))
-        dt = np.full(n - 1, step)
-        if jitter_s > 0:
-            dt = np.maximum(step + jitter_s * rng.standard_normal(n - 1), 0.25 * step)
-        time[j, 0] = 0.0
-        np.cumsum(dt, out=time[j, 1:])
-        target[j], vtarget[j] = _target(_task_kind(sp.task), time[j], p.tempo, rng)
-        burst_b[j], burst_t[j] = _bursts(n, time[j], p, rng)
-        white[:, j, :] = rng.standard_normal((2, n))
-        lag[j] = int(round(p.reaction_lag_s * rng.uniform(0.85, 1.15) * rate_hz))
-        tone_scale[j] = rng.uniform(0.85, 1.15)
-
-    kinds = np.array([_task_kind(sp.task) for sp in specs])
-    # the thresholds the user knows (and, without a controller, the device uses)
-    th_b = np.array([sp.th_b for sp in specs], dtype=np.float64)
-    th_t = np.array([sp.th_t for sp in specs], dtype=np.float64)
-    if control is not None:
-        hold = control.hold(bsz)
-        held_out = np.empty((bsz, n, 2))
-        raw_out = np.empty((bsz, n, 2))
-    grav = np.where(kinds == "vertical", p.gravity_load, 0.0)
-    carry = np.where(kinds == "horizontal", p.carry_triceps, 0.0)
-    tone_b = p.tone_biceps * tone_scale
-    tone_t = p.tone_triceps * tone_scale
-    g_b, g_t = p.biceps_gain, p.triceps_gain
-    cc = p.co_contraction
-    rho = p.noise_corr ** (step / 0.05)
-    innov = np.sqrt(1.0 - rho**2)
-    to_effort = 1.0 / (k_p * DEG_PER_S_PER_SPEED)  # user's model: effort per deg/s
-    tol = p.hold_tolerance_deg
-    moving = np.abs(vtarget) > 1e-6
-    push_cap = max(p.max_effort_biceps, p.max_effort_triceps)
-
-    angle = np.empty((bsz, n))
-    e_b_out = np.empty((bsz, n))
-    e_t_out = np.empty((bsz, n))
-    drive_out = np.empty((bsz, n))
-    vol_b_out = np.empty((bsz, n))
-    vol_t_out = np.empty((bsz, n))
-    hold_mask = np.zeros((bsz, n), dtype=bool)
-    angle[:, 0] = np.clip(target[:, 0], ANGLE_MIN_DEG, ANGLE_MAX_DEG)
-    rows = np.arange(bsz)
-    push = np.zeros(bsz)
-    fat_b = np.zeros(bsz)
-    fat_t = np.zeros(bsz)
-    n_b = white[0, :, 0].copy()
-    n_t = white[1, :, 0].copy()
-    dt_all = np.diff(time, axis=1)
-    prev_dt = np.full(bsz, step)
-
-    for i in range(n):
-        dt = dt_all[:, i] if i < n - 1 else prev_dt
-        # --- the user's perception (lagged) and intent
-        seen = np.maximum(i - lag, 0)
-        err = target[rows, seen] - angle[rows, seen]
-        e_dz = np.sign(err) * np.maximum(np.abs(err) - tol, 0.0)
-        relaxed = ~moving[:, i] & (e_dz == 0.0)
-        push = push * np.exp(-prev_dt / p.push_leak_s) + p.push_gain * e_dz * prev_dt
-        push = np.where((push * e_dz < 0.0) | relaxed, 0.0, push)
-        push = np.clip(push, -push_cap, push_cap)
-        d0 = (vtarget[:, i] + e_dz / p.correction_time_s) * to_effort + push
-        th_dir = np.where(d0 >= 0.0, th_b, th_t)
-        floor = p.threshold_awareness * th_dir * np.minimum(np.abs(d0) * 0.5, 1.0)
-        drive = np.sign(d0) * np.maximum(np.abs(d0), floor)
-        drive = np.where(relaxed, 0.0, drive)
-        # --- muscles: weakness, fatigue, co-contraction, tone, reflex, bursts
-        a_b = np.minimum(np.maximum(drive, 0.0), p.max_effort_biceps * (1.0 - fat_b))
-        a_t = np.minimum(np.maximum(-drive, 0.0), p.max_effort_triceps * (1.0 - fat_t))
-        if i > 0:
-            ext_speed = np.maximum(angle[:, i - 1] - angle[:, i], 0.0) / prev_dt
-        else:
-            ext_speed = np.zeros(bsz)
-        u_b = (
-            tone_b
-            + grav * np.sin(np.deg2rad(angle[:, i]))
-            + burst_b[:, i]
-            + p.stretch_reflex * ext_speed
-            + a_b
-            + cc * a_t
-        )
-        u_t = tone_t + carry + burst_t[:, i] + a_t + cc * a_b
-        # --- sensor: correlated noise, gain, rounding, saturation
-        if i > 0:
-            n_b = rho * n_b + innov * white[0, :, i]
-            n_t = rho * n_t + innov * white[1, :, i]
-        e_b = (
-            np.clip(np.rint(g_b * (u_b + (p.noise_abs + p.noise_rel * u_b) * n_b)), 0.0, EFFORT_MAX)
-            + 0.0
-        )  # no -0.0
-        e_t = (
-            np.clip(np.rint(g_t * (u_t + (p.noise_abs + p.noise_rel * u_t) * n_t)), 0.0, EFFORT_MAX)
-            + 0.0
-        )  # no -0.0
-        e_b_out[:, i] = e_b
-        e_t_out[:, i] = e_t
-        drive_out[:, i] = drive
-        vol_b_out[:, i] = a_b
-        vol_t_out[:, i] = a_t
-        hold_mask[:, i] = relaxed
-        # --- fatigue
-        if p.fatigue_rate > 0:
-            fat_b = np.clip(
-                fat_b
-                + dt * (p.fatigue_rate * (a_b + cc * a_t) / 100.0 - fat_b / p.fatigue_recovery_s),
-                0.0,
-                p.fatigue_max,
-            )
-            fat_t = np.clip(
-                fat_t
-                + dt * (p.fatigue_rate * (a_t + cc * a_b) / 100.0 - fat_t / p.fatigue_recovery_s),
-                0.0,
-                p.fatigue_max,
-            )
-        # --- controller: this sample's state sets the thresholds the device uses from it on
-        if control is not None:
-            if i == 0 and not relaxed.all():  # the plans start holding: no drive, no awareness
-                raise AssertionError("closed loop: an episode does not start at rest")
-            state = np.stack([angle[:, i], e_b, e_t], axis=1)
-            raw = np.asarray(control.policy(state), dtype=np.float64)
-            if raw.shape != (bsz, 2):
-                raise ValueError(
-                    f"the controller must answer [{bsz}, 2] thresholds for [{bsz}, 3] states, "
-                    f"got {raw.shape}"
-                )
-            held = hold(time[:, i], raw)
-            raw_out[:, i] = raw
-            held_out[:, i] = held
-            th_b, th_t = held[:, 0], held[:, 1]  # known to the user from the next sample
-        # --- device
-        if i < n - 1:
-            angle[:, i + 1] = device_step(angle[:, i], e_b, e_t, th_b, th_t, dt, k_p)
-        prev_dt = dt
-
-    moved = np.abs(np.diff(angle, axis=1))
-    unintended = (moved * hold_mask[:, :-1]).sum(axis=1)
-    rmse = np.sqrt(np.mean((angle - target) ** 2, axis=1))
-    mae = np.mean(np.abs(angle - target), axis=1)
-    vol_b = vol_b_out.mean(axis=1)
-    moving_step = np.zeros((bsz, n), dtype=bool)
-    moving_step[:, :-1] = moved > 0  # the efforts of sample i moved the arm to i + 1
-    vol_still = np.where(moving_step, 0.0, vol_b_out + vol_t_out).mean(axis=1)
-    vol_moving = np.where(moving_step, vol_b_out + vol_t_out, 0.0).sum(axis=1) / np.maximum(
-        moving_step.sum(axis=1), 1
-    )
-    vol_t = vol_t_out.mean(axis=1)
-    effort_sum = (e_b_out + e_t_out).mean(axis=1)
-    duration_min = (time[:, -1] - time[:, 0]) / 60.0
+    ins = _random_inputs(specs, p, n, rate_hz, jitter_s)
+    tr = _run(specs, ins, _Body.of(p, specs, ins, step, k_p), step, k_p, control)
+    truths = _truths(specs, ins, tr, p, k_p)
     out = []
     for j, sp in enumerate(specs):
-        first = (sp.th_b, sp.th_t) if control is None else tuple(held_out[j, 0])
+        first = (sp.th_b, sp.th_t) if tr.held is None else tuple(tr.held[j, 0])
         out.append(
             SimulatedEpisode(
                 index=sp.index,
                 task=sp.task,
                 biceps_threshold=float(first[0]),
                 triceps_threshold=float(first[1]),
-                time_s=time[j].copy(),
-                angle_deg=angle[j].copy(),
-                biceps_effort=e_b_out[j].copy(),
-                triceps_effort=e_t_out[j].copy(),
-                biceps_gain=float(g_b),
-                triceps_gain=float(g_t),
-                truth={
-                    "target_angle_deg": target[j].copy(),
-                    "hold_mask": hold_mask[j].copy(),
-                    "unintended_motion_deg": float(unintended[j]),
-                    "tracking_rmse_deg": float(rmse[j]),
-                    "intended_drive": drive_out[j].copy(),
-                    "profile": p.name,
-                    "k_p": float(k_p),
-                    "repeat": sp.repeat,
-                    "seed_key": list(sp.key),
-                    "voluntary_effort_mean": float(vol_b[j] + vol_t[j]),
-                    "voluntary_biceps_mean": float(vol_b[j]),
-                    "voluntary_triceps_mean": float(vol_t[j]),
-                    "voluntary_effort_moving_mean": float(vol_moving[j]),
-                    "voluntary_effort_still_mean": float(vol_still[j]),
-                    "onset_delay_s": _onset_delay(time[j], angle[j], drive_out[j]),
-                    "tracking_mae_deg": float(mae[j]),
-                    "effort_sum_mean": float(effort_sum[j]),
-                    "duration_min": float(duration_min[j]),
-                    "unintended_motion_deg_per_min": float(unintended[j] / duration_min[j]),
-                },
+                time_s=ins.time[j].copy(),
+                angle_deg=tr.angle[j].copy(),
+                biceps_effort=tr.e_b[j].copy(),
+                triceps_effort=tr.e_t[j].copy(),
+                biceps_gain=float(p.biceps_gain),
+                triceps_gain=float(p.triceps_gain),
+                truth=truths[j],
             )
         )
-        if control is not None:
-            out[-1].truth.update(
-                thresholds_held=held_out[j].copy(),
-                thresholds_raw=raw_out[j].copy(),
-                threshold_changes=int(hold.changes[j]),
-            )
     return out
 
 
