@@ -1,4 +1,4 @@
-"""The value of holding a static threshold pair, with honest uncertainty (spec: shared/design/outcomes.md).
+"""The value of holding a static threshold pair, with honest uncertainty (spec: docs/design/outcomes.md).
 
 Input is plain arrays: recorded ``pairs [n, 2]`` in device units (biceps,
 triceps thresholds), one per-episode ``scores [n]`` each (higher is better) and
@@ -47,6 +47,7 @@ importing this module stays cheap (the web process imports ``models``).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -363,7 +364,9 @@ def _neg_log_marginal(
     os_ = torch.exp(theta[2]).clamp(1e-6, 1e3)
     nz = torch.exp(theta[3]).clamp(1e-6, 1e3)
     mu = theta[4]
-    k = os_ * _matern52(x / ls) + torch.diag(nz / counts) + JITTER * torch.eye(m, dtype=DTYPE)
+    xs = x / ls
+    corr = _unit_matern52().forward(xs, xs)
+    k = os_ * corr + torch.diag(nz / counts) + JITTER * torch.eye(m, dtype=DTYPE)
     chol = torch.linalg.cholesky(k)
     r = (ybar - mu)[:, None]
     alpha = torch.cholesky_solve(r, chol)
@@ -424,11 +427,17 @@ def _fit_hyperparameters(
     return best[1]
 
 
-def _matern52(x_scaled: torch.Tensor) -> torch.Tensor:
-    """Matern 5/2 correlation of already-lengthscaled inputs (GPyTorch's ``MaternKernel(nu=2.5)``)."""
-    d = torch.cdist(x_scaled, x_scaled)
-    s5 = math.sqrt(5.0) * d
-    return (1.0 + s5 + s5 * s5 / 3.0) * torch.exp(-s5)
+@functools.cache
+def _unit_matern52() -> Any:
+    """GPyTorch's ``MaternKernel(nu=2.5)`` with lengthscale 1, for inputs already divided by
+    their lengthscales: the fit differentiates through ``x / ls`` (a kernel's own lengthscale
+    is set through its constraint, outside the graph).  The same kernel as ``_kernel``'s."""
+    from gpytorch.kernels import MaternKernel
+
+    k = MaternKernel(nu=2.5).to(DTYPE)
+    k.lengthscale = torch.tensor(1.0, dtype=DTYPE)
+    k.requires_grad_(False)
+    return k
 
 
 def _pool(pairs: np.ndarray, bounds: Bounds) -> np.ndarray:
