@@ -49,16 +49,15 @@ API::
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
 
 from models import networks
-from models.basis import Basis, greedy_action
 from models.config import MQFConfig
 from models.data import Scaling, TransitionSet
+from models.evaluation import Batch, bellman_check
 from models.mqf import MQFLearner, TrainData, compute_agent_q, pack_train_data
 from models.networks import Params
 from models.stats import t975
@@ -116,64 +115,6 @@ def pair_pools(
         pools.append(np.concatenate([by_ep[p] for p in pick]))
     all_idx = np.concatenate([by_ep[int(p)] for p in train_pos])
     return pack_train_data(ts, pools, all_idx)
-
-
-@dataclass
-class Batch:
-    """A fixed batch of transitions for the convergence watch and the evaluation."""
-
-    states: torch.Tensor
-    actions: torch.Tensor
-    rewards: torch.Tensor  # team reward [n]
-    next_states: torch.Tensor
-    held_out: bool
-
-    @classmethod
-    def of(
-        cls,
-        ts: TransitionSet,
-        positions: np.ndarray,
-        held_out: bool,
-        max_rows: int,
-        rng: np.random.Generator,
-    ) -> Batch:
-        rows = np.flatnonzero(np.isin(ts.episode_index, positions))
-        if len(rows) > max_rows:
-            rows = np.sort(rng.choice(rows, max_rows, replace=False))
-        return cls(
-            torch.from_numpy(ts.states[rows]),
-            torch.from_numpy(ts.actions[rows]),
-            torch.from_numpy(ts.rewards[rows].sum(-1)),
-            torch.from_numpy(ts.next_states[rows]),
-            held_out,
-        )
-
-
-def bellman_check(
-    config: MQFConfig, basis: Basis, params: Params, batch: Batch, *, hold: bool
-) -> dict[str, float]:
-    """TD error ``mean (Q(s, a) - r - gamma V(s'))^2`` and mean ``Q(s, a)`` on a batch, one set of weights.
-
-    ``hold=True``: ``V(s') = Q(s', a)`` (fitted Q evaluation); ``False``:
-    ``V(s') = max_a' Q(s', a')`` (MQF, the exact greedy action).
-    """
-    r = config.replicates
-    with torch.no_grad():
-        s = batch.states[None].expand(r, *batch.states.shape)
-        s2 = batch.next_states[None].expand(r, *batch.next_states.shape)
-        a = batch.actions[None].expand(r, *batch.actions.shape)
-        q = networks.mix(
-            config.mixer,
-            params,
-            compute_agent_q(networks.coefficients(params, s, config.activation), basis, a),
-            s,
-        )
-        coeffs2 = networks.coefficients(params, s2, config.activation)
-        a2 = a if hold else greedy_action(coeffs2, basis).permute(0, 2, 1)
-        v2 = networks.mix(config.mixer, params, compute_agent_q(coeffs2, basis, a2), s2)
-        y = batch.rewards[None] + config.gamma * v2
-        td = ((q - y) ** 2).mean()
-    return {"td_error": float(td), "value_mean": float(q.mean())}
 
 
 def _interval(values: np.ndarray) -> tuple[float, float | None, float | None]:

@@ -1,4 +1,4 @@
-"""Recommendations, offline evaluation and the dynamic policy (spec: shared/design/mqf.md).
+"""Recommendations and the dynamic policy (spec: docs/design/mqf.md).
 
 * Static pair per task: on the step-``grid_step`` grid inside the trained
   range, the pair maximising the mean of ``Q_total(s, a)`` over that task's
@@ -9,8 +9,7 @@
   ``never_recorded`` when the reported pair itself was not recorded.
 * Alternatives: the best pairs at least ``alternative_min_distance`` from the
   recommended pair and from each other (greedy in value order).
-* Evaluation (d3rlpy-style, on held-out episodes): TD error, average value
-  estimate, and per recorded pair predicted vs observed reward.
+* Evaluation (d3rlpy-style, on held-out episodes) is :mod:`models.evaluation`.
 * Dynamic policy: ``th_i(s) = argmax_a Q_i(s, a)`` in device units.
 
 The computations return plain JSON-able Python (floats, ints, str, lists,
@@ -31,10 +30,9 @@ import torch.nn.functional as F
 from models import networks
 from models.basis import Basis, greedy_action
 from models.config import MQFConfig
-from models.data import Scaling, TransitionSet
+from models.data import Scaling
 from models.episode import Episode
 from models.fqe import DELTA_SHARE
-from models.mqf import compute_agent_q
 from models.networks import Params
 from models.recommendation import Alternative, Recommendation, Support, support_of
 
@@ -227,106 +225,3 @@ def policy_thresholds(
     out[:, 0] = np.clip(out[:, 0], *scaling.biceps_range)
     out[:, 1] = np.clip(out[:, 1], *scaling.triceps_range)
     return out
-
-
-def _discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
-    out = np.zeros_like(rewards)
-    acc = 0.0
-    for i in range(len(rewards) - 1, -1, -1):
-        acc = rewards[i] + gamma * acc
-        out[i] = acc
-    return out
-
-
-def offline_evaluation(
-    config: MQFConfig,
-    basis: Basis,
-    params: Params,
-    ts: TransitionSet,
-    positions: np.ndarray,
-    held_out: bool,
-) -> dict[str, Any]:
-    """d3rlpy-style evaluators on the transitions of ``positions`` (episode positions)."""
-    sub = ts.subset(positions)
-    method = (
-        "Offline evaluation only: no new sessions were run. "
-        + (
-            f"Scores use {len(positions)} held-out episodes the model never trained on. "
-            if held_out
-            else "There were too few episodes to hold any out, so scores use the training episodes and are optimistic. "
-        )
-        + "TD error: mean squared difference between Q_total(s, a) and r + gamma * max Q_total(s'), "
-        "lower is more self-consistent. Average value: mean of max_a Q_total(s, a) over the episodes' states. "
-        "Per recorded pair: the model's predicted reward (1 - gamma) * Q_total(s, pair) against the mean reward "
-        "observed in those episodes. These checks show whether the model fits the recorded pairs; a "
-        "recommended pair that was never recorded cannot be validated from this data (its value is an "
-        "interpolation of the Q-function), and a dynamic threshold changes the states that follow it, which "
-        "recorded data cannot show. Only a session at the recommended thresholds can confirm it."
-    )
-    if len(sub) == 0:
-        return {
-            "held_out": held_out,
-            "n_episodes": int(len(positions)),
-            "n_transitions": 0,
-            "td_error": None,
-            "average_value": None,
-            "per_pair": [],
-            "rank_correlation": None,
-            "method": method,
-        }
-    r = config.replicates
-    gamma = config.gamma
-    with torch.no_grad():
-        s = torch.from_numpy(sub.states)[None].expand(r, *sub.states.shape)
-        s2 = torch.from_numpy(sub.next_states)[None].expand(r, *sub.next_states.shape)
-        a = torch.from_numpy(sub.actions)[None].expand(r, *sub.actions.shape)
-        coeffs = networks.coefficients(params, s, config.activation)
-        q_data = networks.mix(config.mixer, params, compute_agent_q(coeffs, basis, a), s)  # [R, n]
-        a_greedy = greedy_action(coeffs, basis).permute(0, 2, 1)  # [R, n, 2]
-        v_greedy = networks.mix(config.mixer, params, compute_agent_q(coeffs, basis, a_greedy), s)
-        coeffs2 = networks.coefficients(params, s2, config.activation)
-        a2 = greedy_action(coeffs2, basis).permute(0, 2, 1)
-        v2 = networks.mix(config.mixer, params, compute_agent_q(coeffs2, basis, a2), s2)
-        y = torch.from_numpy(sub.rewards).sum(-1)[None] + gamma * v2
-        td = ((q_data - y) ** 2).mean(-1)  # per replicate
-    q_mean = q_data.mean(0).double().numpy()
-    team_r = sub.rewards.sum(-1).astype(np.float64)
-    per_pair = []
-    pairs: dict[tuple[float, float], list[int]] = {}
-    for pos in np.unique(sub.episode_index):
-        pairs.setdefault(ts.episodes[int(pos)].pair, []).append(int(pos))
-    for pair in sorted(pairs):
-        mask = np.isin(sub.episode_index, pairs[pair])
-        rets = np.concatenate(
-            [_discounted_returns(team_r[sub.episode_index == p], gamma) for p in pairs[pair]]
-        )
-        per_pair.append(
-            {
-                "biceps_threshold": float(pair[0]),
-                "triceps_threshold": float(pair[1]),
-                "n_episodes": len(pairs[pair]),
-                "predicted_q": float(q_mean[mask].mean()),
-                "predicted_mean_reward": float((1 - gamma) * q_mean[mask].mean()),
-                "observed_mean_reward": float(team_r[mask].mean()),
-                "observed_discounted_return": float(rets.mean()),
-            }
-        )
-    rank = None
-    if len(per_pair) >= 3:
-        pr = np.array([p["predicted_q"] for p in per_pair])
-        ob = np.array([p["observed_mean_reward"] for p in per_pair])
-        if pr.std() > 0 and ob.std() > 0:
-            rank = float(np.corrcoef(np.argsort(np.argsort(pr)), np.argsort(np.argsort(ob)))[0, 1])
-    return {
-        "held_out": held_out,
-        "n_episodes": int(len(positions)),
-        "n_transitions": int(len(sub)),
-        "td_error": float(td.mean()),
-        "td_error_per_replicate": [float(x) for x in td],
-        "average_value": float(v_greedy.mean()),
-        "average_value_data_actions": float(q_data.mean()),
-        "per_pair": per_pair,
-        "rank_correlation": rank,
-        "rank_correlation_definition": "Spearman correlation across recorded pairs of predicted Q vs observed mean reward",
-        "method": method,
-    }

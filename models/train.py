@@ -65,7 +65,8 @@ from models.data import (
     split_episodes,
 )
 from models.episode import Episode
-from models.fqe import FittedQEvaluation, bellman_check
+from models.evaluation import bellman_check, offline_evaluation
+from models.fqe import FittedQEvaluation
 from models.mqf import (
     MQFLearner,
     compute_agent_q,
@@ -78,7 +79,6 @@ from models.networks import Params, init_params_shapes_check
 from models.recommend import (
     Recommendation,
     grid_values,
-    offline_evaluation,
     policy_thresholds,
     recommend_from_pair_values,
     recommend_from_values,
@@ -361,48 +361,92 @@ class TrainingRun:
         if self._model is not None:
             return self._model
         c = self.config
-        m = dict(self.last_metrics)
-        if not m.get("done"):
-            m["stop_reason"] = "stopped_by_caller"
+        metrics = dict(self.last_metrics)
+        if not metrics.get("done"):
+            metrics["stop_reason"] = "stopped_by_caller"
         with torch_runtime(c.torch_threads, c.deterministic):
             params = self.learner.eval_params()  # the weights whose recommendation was watched
-            recs = {}
-            pair_values: dict[str, list[dict[str, Any]]] = {}
-            for t in self.tasks:
-                task_eps = [e for e in self.episodes if str(e.task) == t]
-                if self.fqe is None:
-                    recs[t] = recommend_from_values(
-                        self._values(params, t), self.grid_b, self.grid_t, c, task_eps
-                    )
-                    continue
-                pair_values[t] = self.fqe.pair_values(t)
-                recs[t] = recommend_from_pair_values(
-                    pair_values[t], c, task_eps, self.fqe.replicate_best(t)
+            recs, pair_values = self._recommendations(params)
+            evaluation = self._evaluation(params, pair_values)
+        manifest = self._manifest(metrics, recs, evaluation)
+        self._model = TrainedModel(c, self.scaling, params, plain(manifest))
+        return self._model
+
+    def _recommendations(
+        self, params: Params
+    ) -> tuple[dict[str, dict[str, Any]], dict[str, list[dict[str, Any]]]]:
+        """Each task's recommendation, and (estimator=fqe) the values of its recorded pairs."""
+        c = self.config
+        recs: dict[str, dict[str, Any]] = {}
+        pair_values: dict[str, list[dict[str, Any]]] = {}
+        for t in self.tasks:
+            task_eps = [e for e in self.episodes if str(e.task) == t]
+            if self.fqe is None:
+                recs[t] = recommend_from_values(
+                    self._values(params, t), self.grid_b, self.grid_t, c, task_eps
                 )
-            held_out = len(self.val_pos) > 0
-            evaluation = offline_evaluation(
-                c,
-                self.learner.basis,
-                params,
-                self.ts,
-                self.val_pos if held_out else self.train_pos,
-                held_out,
+                continue
+            pair_values[t] = self.fqe.pair_values(t)
+            recs[t] = recommend_from_pair_values(
+                pair_values[t], c, task_eps, self.fqe.replicate_best(t)
             )
+        return recs, pair_values
+
+    def _evaluation(
+        self, params: Params, pair_values: dict[str, list[dict[str, Any]]]
+    ) -> dict[str, Any]:
+        """The offline evaluation on held-out (else training) episodes, with the evaluator's
+        pair values and summary for estimator=fqe."""
+        held_out = len(self.val_pos) > 0
+        evaluation = offline_evaluation(
+            self.config,
+            self.learner.basis,
+            params,
+            self.ts,
+            self.val_pos if held_out else self.train_pos,
+            held_out,
+            fqe=self.fqe is not None,
+        )
         if self.fqe is not None:
             evaluation["pair_values"] = pair_values
             evaluation["fqe"] = self.fqe.summary()
-            evaluation["method"] = (
-                "The recommended pair is the recorded pair whose value of being held for the "
-                "whole episode (fitted Q evaluation, see evaluation.fqe) is highest. "
-                + evaluation["method"].replace(
-                    "Per recorded pair: the model's",
-                    "The dynamic model's checks, per recorded pair: its",
-                )
-            )
-        spec = reward_spec(c)
-        history = m.pop("recommendation/history", [])
-        watch_history = m.pop("watch/history", None)
-        manifest = {
+        return evaluation
+
+    def _training_record(self, metrics: dict[str, Any]) -> dict[str, Any]:
+        """How training went: steps, why it stopped, the rule, the watched histories."""
+        c = self.config
+        history = metrics.pop("recommendation/history", [])
+        watch_history = metrics.pop("watch/history", None)
+        record = {
+            "steps": int(self.learner.step),
+            "stop_reason": metrics.get("stop_reason", "max_steps"),
+            "converged": bool(metrics.get("converged", False)),
+            "elapsed_s": metrics.get("time/elapsed_s"),
+            "recommendation_history": history,
+            "estimator": c.estimator,
+            "convergence_rule": (
+                "legacy: the argmax pair stayed within converge_tolerance for converge_window evaluations"
+                if self.fqe is None
+                else "values and validation TD errors of the evaluator and the dynamic model changed "
+                "by at most value_tolerance / td_tolerance (relative) over converge_window evaluations"
+            ),
+            "n_transitions": int(len(self.ts)),
+            "n_train_transitions": int(self.data.pool_sizes[0]),
+        }
+        if watch_history is not None:
+            record["watch_history"] = watch_history
+        return record
+
+    def _manifest(
+        self,
+        metrics: dict[str, Any],
+        recs: dict[str, dict[str, Any]],
+        evaluation: dict[str, Any],
+    ) -> dict[str, Any]:
+        """The manifest stored with the weights (``metrics`` loses its histories to ``training``)."""
+        c = self.config
+        training = self._training_record(metrics)
+        return {
             "format": FORMAT,
             "format_version": FORMAT_VERSION,
             "kind": "task" if self.task is not None else "combined",
@@ -415,32 +459,14 @@ class TrainingRun:
                 "biceps": list(self.scaling.biceps_range),
                 "triceps": list(self.scaling.triceps_range),
             },
-            "reward": spec.as_dict(),
+            "reward": reward_spec(c).as_dict(),
             "dataset": dataset_fingerprint(self.episodes, self.train_pos, self.val_pos),
-            "training": {
-                "steps": int(self.learner.step),
-                "stop_reason": m.get("stop_reason", "max_steps"),
-                "converged": bool(m.get("converged", False)),
-                "elapsed_s": m.get("time/elapsed_s"),
-                "recommendation_history": history,
-                "estimator": c.estimator,
-                "convergence_rule": (
-                    "legacy: the argmax pair stayed within converge_tolerance for converge_window evaluations"
-                    if self.fqe is None
-                    else "values and validation TD errors of the evaluator and the dynamic model changed "
-                    "by at most value_tolerance / td_tolerance (relative) over converge_window evaluations"
-                ),
-                "n_transitions": int(len(self.ts)),
-                "n_train_transitions": int(self.data.pool_sizes[0]),
-            }
-            | ({"watch_history": watch_history} if watch_history is not None else {}),
-            "metrics": m,
+            "training": training,
+            "metrics": metrics,
             "recommendations": recs,
             "evaluation": evaluation,
             "versions": library_versions(),
         }
-        self._model = TrainedModel(c, self.scaling, params, plain(manifest))
-        return self._model
 
 
 def iter_fit(
