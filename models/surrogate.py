@@ -47,7 +47,6 @@ importing this module stays cheap (the web process imports ``models``).
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -364,9 +363,7 @@ def _neg_log_marginal(
     os_ = torch.exp(theta[2]).clamp(1e-6, 1e3)
     nz = torch.exp(theta[3]).clamp(1e-6, 1e3)
     mu = theta[4]
-    xs = x / ls
-    corr = _unit_matern52().forward(xs, xs)
-    k = os_ * corr + torch.diag(nz / counts) + JITTER * torch.eye(m, dtype=DTYPE)
+    k = os_ * _matern52(x / ls) + torch.diag(nz / counts) + JITTER * torch.eye(m, dtype=DTYPE)
     chol = torch.linalg.cholesky(k)
     r = (ybar - mu)[:, None]
     alpha = torch.cholesky_solve(r, chol)
@@ -427,17 +424,19 @@ def _fit_hyperparameters(
     return best[1]
 
 
-@functools.cache
-def _unit_matern52() -> Any:
-    """GPyTorch's ``MaternKernel(nu=2.5)`` with lengthscale 1, for inputs already divided by
-    their lengthscales: the fit differentiates through ``x / ls`` (a kernel's own lengthscale
-    is set through its constraint, outside the graph).  The same kernel as ``_kernel``'s."""
-    from gpytorch.kernels import MaternKernel
+def _matern52(x_scaled: torch.Tensor) -> torch.Tensor:
+    """Matern 5/2 correlation of already-lengthscaled inputs (GPyTorch's ``MaternKernel(nu=2.5)``).
 
-    k = MaternKernel(nu=2.5).to(DTYPE)
-    k.lengthscale = torch.tensor(1.0, dtype=DTYPE)
-    k.requires_grad_(False)
-    return k
+    Written out on purpose, next to the GPyTorch kernel the served model uses (``_kernel``):
+    the fit evaluates it with its gradient a few hundred times, and GPyTorch's kernel with
+    its backward costs twice as much (2.2-3.1 ms against 1.1-1.5 ms for 49 pairs; the
+    whole fit 1.3-1.6x slower, for hyperparameters equal to 1e-15; ``bench/bench_surrogate_fit.py``,
+    docs/benchmarks.md "models/: one place per concern").  ``test_surrogate`` checks the
+    marginal likelihood against GPyTorch's kernel, so the two cannot drift apart.
+    """
+    d = torch.cdist(x_scaled, x_scaled)
+    s5 = math.sqrt(5.0) * d
+    return (1.0 + s5 + s5 * s5 / 3.0) * torch.exp(-s5)
 
 
 def _pool(pairs: np.ndarray, bounds: Bounds) -> np.ndarray:

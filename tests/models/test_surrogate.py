@@ -312,3 +312,16 @@ def test_recommendation_may_leave_the_recorded_range_when_told():
         for p in inside.pairs
     )
     assert any(not p.in_recorded_range for p in inside.pairs)
+
+
+def test_the_fits_matern_is_gpytorchs():
+    """The fit's written-out Matern 5/2 (kept for speed) is GPyTorch's MaternKernel(nu=2.5)."""
+    from gpytorch.kernels import MaternKernel
+
+    x = torch.rand(30, 2, dtype=torch.float64, generator=torch.Generator().manual_seed(4))
+    ls = torch.tensor([0.3, 0.7], dtype=torch.float64)
+    k = MaternKernel(nu=2.5, ard_num_dims=2).to(torch.float64)
+    k.lengthscale = ls[None]
+    with torch.no_grad():
+        ref = k(x).to_dense()
+    assert torch.allclose(S._matern52(x / ls), ref, rtol=0, atol=1e-12)
