@@ -19,12 +19,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from models import networks
-from models.basis import Basis, greedy_action
 from models.config import MQFConfig
 from models.data import TransitionSet
-from models.mqf import compute_agent_q
-from models.networks import Params
+from models.networks import MQFNet
 
 
 def evaluation_method(n_episodes: int, held_out: bool, *, fqe: bool) -> str:
@@ -97,9 +94,7 @@ class Batch:
         )
 
 
-def bellman_check(
-    config: MQFConfig, basis: Basis, params: Params, batch: Batch, *, hold: bool
-) -> dict[str, float]:
+def bellman_check(config: MQFConfig, net: MQFNet, batch: Batch, *, hold: bool) -> dict[str, float]:
     """TD error ``mean (Q(s, a) - r - gamma V(s'))^2`` and mean ``Q(s, a)`` on a batch, one set of weights.
 
     ``hold=True``: ``V(s') = Q(s', a)`` (fitted Q evaluation); ``False``:
@@ -110,15 +105,8 @@ def bellman_check(
         s = batch.states[None].expand(r, *batch.states.shape)
         s2 = batch.next_states[None].expand(r, *batch.next_states.shape)
         a = batch.actions[None].expand(r, *batch.actions.shape)
-        q = networks.mix(
-            config.mixer,
-            params,
-            compute_agent_q(networks.coefficients(params, s, config.activation), basis, a),
-            s,
-        )
-        coeffs2 = networks.coefficients(params, s2, config.activation)
-        a2 = a if hold else greedy_action(coeffs2, basis).permute(0, 2, 1)
-        v2 = networks.mix(config.mixer, params, compute_agent_q(coeffs2, basis, a2), s2)
+        q = net(s, a)
+        v2 = net(s2, a) if hold else net.greedy_value(s2)
         y = batch.rewards[None] + config.gamma * v2
         td = ((q - y) ** 2).mean()
     return {"td_error": float(td), "value_mean": float(q.mean())}
@@ -135,8 +123,7 @@ def _discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
 
 def offline_evaluation(
     config: MQFConfig,
-    basis: Basis,
-    params: Params,
+    net: MQFNet,
     ts: TransitionSet,
     positions: np.ndarray,
     held_out: bool,
@@ -164,13 +151,9 @@ def offline_evaluation(
         s = torch.from_numpy(sub.states)[None].expand(r, *sub.states.shape)
         s2 = torch.from_numpy(sub.next_states)[None].expand(r, *sub.next_states.shape)
         a = torch.from_numpy(sub.actions)[None].expand(r, *sub.actions.shape)
-        coeffs = networks.coefficients(params, s, config.activation)
-        q_data = networks.mix(config.mixer, params, compute_agent_q(coeffs, basis, a), s)  # [R, n]
-        a_greedy = greedy_action(coeffs, basis).permute(0, 2, 1)  # [R, n, 2]
-        v_greedy = networks.mix(config.mixer, params, compute_agent_q(coeffs, basis, a_greedy), s)
-        coeffs2 = networks.coefficients(params, s2, config.activation)
-        a2 = greedy_action(coeffs2, basis).permute(0, 2, 1)
-        v2 = networks.mix(config.mixer, params, compute_agent_q(coeffs2, basis, a2), s2)
+        q_data, _, coeffs = net.evaluate(s, a)  # [R, n]
+        v_greedy = net.greedy_value(s, coeffs)
+        v2 = net.greedy_value(s2)
         y = torch.from_numpy(sub.rewards).sum(-1)[None] + gamma * v2
         td = ((q_data - y) ** 2).mean(-1)  # per replicate
     q_mean = q_data.mean(0).double().numpy()

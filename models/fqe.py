@@ -43,7 +43,7 @@ API::
     fqe.pair_values(task)              # [{biceps_threshold, triceps_threshold, mean, ci_low,
                                        #   ci_high, episodes, own, p_best, p_within_delta}]
     fqe.validation()                   # {"td_error", "value_mean", "held_out"}
-    bellman_check(config, basis, params, batch, hold=True)  # TD error and mean Q of a batch
+    bellman_check(config, net, batch, hold=True)  # TD error and mean Q of a batch (models.evaluation)
 """
 
 from __future__ import annotations
@@ -54,12 +54,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from models import networks
 from models.config import MQFConfig
 from models.data import Scaling, TransitionSet
 from models.evaluation import Batch, bellman_check
-from models.mqf import MQFLearner, TrainData, compute_agent_q, pack_train_data
-from models.networks import Params
+from models.mqf import MQFLearner, TrainData, pack_train_data
+from models.networks import MQFNet
 from models.stats import t975
 
 DELTA_SHARE = 0.05  # delta = DELTA_SHARE * |median - best| of the pairs' values (design)
@@ -91,9 +90,7 @@ class FQELearner(MQFLearner):
         samples: torch.Tensor | None,
         data: TrainData,
     ) -> torch.Tensor:
-        c = self.config
-        coeffs2 = networks.coefficients(self.target, s2, c.activation)
-        return networks.mix(c.mixer, self.target, compute_agent_q(coeffs2, self.basis, a), s2)
+        return self.target_net(s2, a)
 
 
 def pair_pools(
@@ -177,23 +174,23 @@ class FittedQEvaluation:
         """One gradient step of every replicate."""
         return self.learner.update(self.data, self.learner.sample_indices(self.data))
 
-    def params(self) -> Params:
-        return self.learner.eval_params()
+    def net(self) -> MQFNet:
+        return self.learner.eval_net()
 
-    def start_values(self, task: str, params: Params | None = None) -> np.ndarray:
+    def start_values(self, task: str, net: MQFNet | None = None) -> np.ndarray:
         """``Q_r(s0, p)`` for every replicate, start state and recorded pair: ``[R, n_starts, n_pairs]``."""
         c = self.config
-        p = params if params is not None else self.params()
+        p = net if net is not None else self.net()
         s0, _ = self._starts[task]
         pairs = self.recorded_pairs(task)
         ab = self.scaling.scale_actions(
             np.array([q[0] for q in pairs]), np.array([q[1] for q in pairs])
         )
         n, m, r = s0.shape[0], len(pairs), c.replicates
-        basis = self.learner.basis
+        basis = p.basis
         with torch.no_grad():
             x0 = s0[None].expand(r, *s0.shape)
-            coeffs = networks.coefficients(p, x0, c.activation)  # [R, 2, n, K]
+            coeffs = p.coefficients(x0)  # [R, 2, n, K]
             if c.mixer == "vdn":  # separable: one coefficient pass over the starts, then the basis
                 a = torch.from_numpy(ab)
                 qb = coeffs[:, 0] @ basis.phi(a[:, 0]).T  # [R, n, m]
@@ -202,25 +199,16 @@ class FittedQEvaluation:
             states = s0[:, None, :].expand(n, m, s0.shape[1]).reshape(n * m, -1)
             actions = torch.from_numpy(np.tile(ab, (n, 1)))
             x = states[None].expand(r, *states.shape)
-            q = networks.mix(
-                c.mixer,
-                p,
-                compute_agent_q(
-                    networks.coefficients(p, x, c.activation),
-                    basis,
-                    actions[None].expand(r, *actions.shape),
-                ),
-                x,
-            )
+            q = p(x, actions[None].expand(r, *actions.shape))
         return q.reshape(r, n, m).double().numpy()
 
     def recorded_pairs(self, task: str) -> list[tuple[float, float]]:
         return sorted(set(self._starts[task][1]))
 
-    def replicate_values(self, task: str, params: Params | None = None) -> dict[str, np.ndarray]:
+    def replicate_values(self, task: str, net: MQFNet | None = None) -> dict[str, np.ndarray]:
         """Per replicate and recorded pair ``[R, m]``: the value over ``all`` start states, over the
         pair's ``own``, and the one the model uses (``chosen``); ``episodes [m]`` per pair."""
-        q = self.start_values(task, params)  # [R, n, m]
+        q = self.start_values(task, net)  # [R, n, m]
         pairs = self.recorded_pairs(task)
         own_mask = np.array([[ep == p for p in pairs] for ep in self._starts[task][1]])  # [n, m]
         v_all = q.mean(axis=1)
@@ -228,15 +216,15 @@ class FittedQEvaluation:
         chosen = v_all if self.model_config.fqe_start == "all" else v_own
         return {"all": v_all, "own": v_own, "chosen": chosen, "episodes": own_mask.sum(axis=0)}
 
-    def replicate_best(self, task: str, params: Params | None = None) -> list[list[float]]:
+    def replicate_best(self, task: str, net: MQFNet | None = None) -> list[list[float]]:
         """Each replicate's best recorded pair."""
         pairs = self.recorded_pairs(task)
-        best = self.replicate_values(task, params)["chosen"].argmax(axis=1)
+        best = self.replicate_values(task, net)["chosen"].argmax(axis=1)
         return [[float(x) for x in pairs[int(j)]] for j in best]
 
-    def pair_values(self, task: str, params: Params | None = None) -> list[dict[str, Any]]:
+    def pair_values(self, task: str, net: MQFNet | None = None) -> list[dict[str, Any]]:
         """The value of holding each recorded pair of ``task``, with its interval (module doc)."""
-        rv = self.replicate_values(task, params)
+        rv = self.replicate_values(task, net)
         pairs = self.recorded_pairs(task)
         v_all, v_own, chosen = rv["all"], rv["own"], rv["chosen"]
         means = chosen.mean(axis=0)
@@ -266,12 +254,10 @@ class FittedQEvaluation:
             )
         return out
 
-    def validation(self, params: Params | None = None) -> dict[str, Any]:
+    def validation(self, net: MQFNet | None = None) -> dict[str, Any]:
         """TD error with the action held and mean Q on the held-out (else training) transitions."""
-        p = params if params is not None else self.params()
-        out: dict[str, Any] = bellman_check(
-            self.config, self.learner.basis, p, self.batch, hold=True
-        )
+        p = net if net is not None else self.net()
+        out: dict[str, Any] = bellman_check(self.config, p, self.batch, hold=True)
         out["held_out"] = self.batch.held_out
         return out
 

@@ -18,7 +18,7 @@ be exact (polynomial/Legendre) or restricted to the recorded thresholds.
 Because the mixers are monotonic, ``max_a' Q_total(s', a') = mix(max_a1 Q_1,
 max_a2 Q_2)``: the joint max is taken per agent.
 
-R replicates train together (stacked weights, see :mod:`models.networks`).
+R replicates train together (one ``models.networks.MQFNet``, stacked weights).
 
 Convergence (legacy rule, ``estimator=legacy``): every ``eval_interval`` updates the static recommendation
 is evaluated, by default on the Polyak-averaged *target* weights
@@ -33,6 +33,7 @@ settled instead (:func:`settled`).
 
 from __future__ import annotations
 
+import copy
 import math
 import random
 import time
@@ -45,11 +46,10 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from models import networks
-from models.basis import Basis, greedy_action, max_exact
+from models.basis import Basis
 from models.config import MQFConfig
 from models.data import Scaling, TransitionSet
-from models.networks import Params
+from models.networks import MQFNet
 
 # --- seeding -----------------------------------------------------------------
 
@@ -79,38 +79,6 @@ def torch_runtime(threads: int, deterministic: bool) -> Iterator[None]:
 
 
 # --- small pure functions ----------------------------------------------------
-
-
-def compute_agent_q(coeffs: torch.Tensor, basis: Basis, actions: torch.Tensor) -> torch.Tensor:
-    """Q_i(s, a_i) for the data actions: ``coeffs [R, 2, B, K]``, ``actions [R, B, 2]`` -> ``[R, 2, B]``."""
-    phi = basis.phi(actions.permute(0, 2, 1))  # [R, 2, B, K]
-    return (coeffs * phi).sum(-1)
-
-
-def compute_next_max(
-    coeffs: torch.Tensor,
-    basis: Basis,
-    method: str,
-    *,
-    samples: torch.Tensor | None = None,
-    support: tuple[torch.Tensor, torch.Tensor] | None = None,
-) -> torch.Tensor:
-    """max_a Q_i(s', a) per agent: ``[R, 2, B, K] -> [R, 2, B]``.
-
-    sampled: one product ``coeffs @ Phi(samples)^T`` for the whole batch;
-    exact: endpoints + critical points; in_support: over each agent's recorded thresholds.
-    """
-    if method == "sampled":
-        assert samples is not None
-        return (coeffs @ basis.phi(samples).T).amax(dim=-1)  # amax: no argmax indices needed
-    if method == "exact":
-        return max_exact(coeffs, basis)[0]
-    if method == "in_support":
-        assert support is not None
-        return torch.stack(
-            [(coeffs[:, i] @ basis.phi(support[i]).T).amax(-1) for i in (0, 1)], dim=1
-        )
-    raise ValueError(f"unknown max method {method!r}")
 
 
 def compute_target(
@@ -202,39 +170,17 @@ def pack_train_data(ts: TransitionSet, pools: list[np.ndarray], all_idx: np.ndar
     )
 
 
-def init_params(config: MQFConfig, state_dim: int, gen: torch.Generator) -> Params:
-    p = networks.init_coefficient_nets(
-        config.replicates, state_dim, config.n_basis, config.hidden_layers, config.hidden_width, gen
-    )
-    if config.mixer == "qmix":
-        p.update(
-            networks.init_qmix(
-                config.replicates, state_dim, config.qmix_embed_dim, config.qmix_hyper_width, gen
-            )
-        )
-    return p
-
-
-def q_total_of(
-    config: MQFConfig, basis: Basis, params: Params, states: torch.Tensor, actions: torch.Tensor
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(Q_total [R, B], agent Q [R, 2, B], coefficients [R, 2, B, K]) for states [R, B, S], actions [R, B, 2]."""
-    coeffs = networks.coefficients(params, states, config.activation)
-    q = compute_agent_q(coeffs, basis, actions)
-    return networks.mix(config.mixer, params, q, states), q, coeffs
-
-
 class MQFLearner:
     """R stacked replicates of the two-agent MQF with their target networks and one Adam."""
 
     def __init__(self, config: MQFConfig, state_dim: int, gen: torch.Generator) -> None:
         self.config = config
-        self.basis = Basis(config.basis, config.order, config.coefficient_scaling)
         self.gen = gen
-        self.params = {
-            k: v.requires_grad_(True) for k, v in init_params(config, state_dim, gen).items()
-        }
-        self.target = {k: v.detach().clone() for k, v in self.params.items()}
+        self.net = MQFNet(config, state_dim, gen)  # the online weights (what Adam updates)
+        self.target_net = copy.deepcopy(self.net).requires_grad_(False)
+        self.basis = self.net.basis
+        self.params = dict(self.net.named_parameters())
+        self.target = dict(self.target_net.named_parameters())
         self.names = sorted(self.params)
         self.optim = torch.optim.Adam(
             [self.params[n] for n in self.names], lr=config.lr, foreach=True
@@ -256,7 +202,7 @@ class MQFLearner:
                 next_total = self.next_value(s2, a, samples, data)
             y = compute_target(r, next_total, c.gamma)
 
-        q_total, q_agent, coeffs = q_total_of(c, self.basis, self.params, s, a)
+        q_total, q_agent, coeffs = self.net.evaluate(s, a)
         td = compute_td_loss(q_total, y, c.loss, c.huber_delta)  # [R]
         loss = td.sum()  # replicates are independent: the sum keeps their gradients separate
         cons = None
@@ -293,11 +239,7 @@ class MQFLearner:
         evaluation (:mod:`models.fqe`) holds it instead of maximising.
         """
         c = self.config
-        coeffs2 = networks.coefficients(self.target, s2, c.activation)
-        next_max = compute_next_max(
-            coeffs2, self.basis, c.max_method, samples=samples, support=data.support
-        )
-        return networks.mix(c.mixer, self.target, next_max, s2)
+        return self.target_net.next_max(s2, c.max_method, samples=samples, support=data.support)
 
     def _clip_per_replicate(self, max_norm: float) -> None:
         rr = self.config.replicates
@@ -318,10 +260,10 @@ class MQFLearner:
 
     def state_dict(self) -> dict[str, torch.Tensor]:
         """The online weights (what the optimizer updates)."""
-        return {n: p.detach() for n, p in self.params.items()}
+        return self.net.named_weights()
 
-    def eval_params(self) -> Params:
-        """The weights recommendations, the policy and the stored model use (``config.eval_weights``).
+    def eval_net(self) -> MQFNet:
+        """The network recommendations, the policy and the stored model use (``config.eval_weights``).
 
         ``target``: the Polyak-averaged target weights, an exponential moving
         average of the online weights over about ``1 / tau`` steps; they carry
@@ -329,21 +271,16 @@ class MQFLearner:
         watched recommendation is stable (measurements: ``MQFConfig``'s module doc).
         ``online``: the weights of the last gradient step (public code).
         """
-        if self.config.eval_weights == "target":
-            return dict(self.target)
-        return self.state_dict()
+        return self.target_net if self.config.eval_weights == "target" else self.net
 
 
-def greedy_stats(
-    config: MQFConfig, basis: Basis, params: Params, states: torch.Tensor, scaling: Scaling
-) -> dict[str, float]:
+def greedy_stats(net: MQFNet, states: torch.Tensor, scaling: Scaling) -> dict[str, float]:
     """Mean/std of the greedy thresholds (device units, all replicates) on a batch of states [R, B, S]."""
     with torch.no_grad():
-        coeffs = networks.coefficients(params, states, config.activation)
-        a = greedy_action(coeffs, basis)  # [R, 2, B]
+        a = net.greedy(states)  # [R, B, 2]
     out = {}
     for i, name in enumerate(("biceps", "triceps")):
-        th = scaling.unscale_action(a[:, i].numpy(), i)
+        th = scaling.unscale_action(a[:, :, i].numpy(), i)
         out[f"greedy/{name}_mean"] = float(th.mean())
         out[f"greedy/{name}_std"] = float(th.std())
     return out
@@ -386,7 +323,7 @@ def iter_train(
     learner: MQFLearner,
     data: TrainData,
     scaling: Scaling,
-    evaluate_recommendation: Callable[[Params], dict[str, tuple[float, float]]],
+    evaluate_recommendation: Callable[[MQFNet], dict[str, tuple[float, float]]],
     should_stop: Callable[[], bool] | None = None,
     *,
     companion: Callable[[], dict[str, torch.Tensor]] | None = None,
@@ -397,7 +334,7 @@ def iter_train(
 
     Yields every ``log_interval`` steps, after every recommendation
     evaluation, and once at the end (``metrics["done"] = True``).  The
-    recommendation is evaluated on ``learner.eval_params()`` (the target
+    recommendation is evaluated on ``learner.eval_net()`` (the target
     weights by default) every ``eval_interval`` steps.  Without ``watch``
     (the legacy rule) training stops when the last ``converge_window``
     recommendations agree within ``converge_tolerance``.  With ``watch`` (new
@@ -435,7 +372,7 @@ def iter_train(
         do_eval = step % c.eval_interval == 0
         do_log = step % c.log_interval == 0 or do_eval or step == c.max_steps
         if do_eval:
-            rec = evaluate_recommendation(learner.eval_params())
+            rec = evaluate_recommendation(learner.eval_net())
             history.append(rec)
             if watch is None:
                 is_converged = step >= c.min_steps and converged(
@@ -466,11 +403,7 @@ def iter_train(
                     metrics[key] = float((acc[key] / n_acc).mean())
             if watched:
                 metrics.update({f"watch/{k}": v for k, v in watched[-1].items()})
-            metrics.update(
-                greedy_stats(
-                    c, learner.basis, learner.eval_params(), data.states[last_idx], scaling
-                )
-            )
+            metrics.update(greedy_stats(learner.eval_net(), data.states[last_idx], scaling))
             if history:
                 for task, (tb, tt) in history[-1].items():
                     metrics[f"recommendation/{task}/biceps"] = float(tb)

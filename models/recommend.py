@@ -27,13 +27,12 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from models import networks
-from models.basis import Basis, greedy_action
+from models.basis import greedy_action
 from models.config import MQFConfig
 from models.data import Scaling
 from models.episode import Episode
 from models.fqe import DELTA_SHARE
-from models.networks import Params
+from models.networks import MQFNet, QMixer
 from models.recommendation import Alternative, Recommendation, Support, support_of
 
 __all__ = ["Alternative", "Recommendation", "Support"]  # and the functions below
@@ -47,22 +46,20 @@ def threshold_grid(lo: float, hi: float, step: float) -> np.ndarray:
 
 
 def grid_values(
-    config: MQFConfig,
-    basis: Basis,
-    params: Params,
+    net: MQFNet,
     states: torch.Tensor,
     scaling: Scaling,
     grid_b: np.ndarray,
     grid_t: np.ndarray,
 ) -> np.ndarray:
     """Mean over ``states [n, S]`` of Q_total(s, (b, t)) for every replicate and grid pair: ``[R, nb, nt]``."""
-    r = config.replicates
+    r, basis = net.replicates, net.basis
     ab = torch.from_numpy(scaling.scale_actions(grid_b, scaling.biceps_range[0])[:, 0].copy())
     at = torch.from_numpy(scaling.scale_actions(scaling.triceps_range[0], grid_t)[:, 1].copy())
     with torch.no_grad():
         x = states[None].expand(r, *states.shape)
-        coeffs = networks.coefficients(params, x, config.activation)  # [R, 2, n, K]
-        if config.mixer == "vdn":
+        coeffs = net.coefficients(x)  # [R, 2, n, K]
+        if not isinstance(net.mix, QMixer):
             # VDN is separable and Q is linear in the coefficients: mean over states commutes.
             cm = coeffs.mean(dim=2)  # [R, 2, K]
             qb = cm[:, 0] @ basis.phi(ab).T  # [R, nb]
@@ -70,7 +67,7 @@ def grid_values(
             return (qb[:, :, None] + qt[:, None, :]).double().numpy()
         qb = coeffs[:, 0] @ basis.phi(ab).T  # [R, n, nb]
         qt = coeffs[:, 1] @ basis.phi(at).T  # [R, n, nt]
-        w1, b1, w2, v = networks.qmix_weights(params, x)  # hypernetworks once per state
+        w1, b1, w2, v = net.mix.weights(x)  # hypernetworks once per state
         total = torch.zeros(r, len(ab), len(at), dtype=torch.float64)
         n = states.shape[0]
         for i in range(0, n, CHUNK_STATES):
@@ -213,14 +210,12 @@ def recommend_from_pair_values(
     }
 
 
-def policy_thresholds(
-    config: MQFConfig, basis: Basis, params: Params, scaling: Scaling, states: torch.Tensor
-) -> np.ndarray:
+def policy_thresholds(net: MQFNet, scaling: Scaling, states: torch.Tensor) -> np.ndarray:
     """Dynamic policy ``th_i(s) = argmax_a Q_i(s, a)`` (replicate-averaged Q_i) in device units: ``[n, 2]``."""
     with torch.no_grad():
-        x = states[None].expand(config.replicates, *states.shape)
-        coeffs = networks.coefficients(params, x, config.activation).mean(dim=0)  # [2, n, K]
-        a = greedy_action(coeffs, basis).double().numpy()  # [2, n]
+        x = states[None].expand(net.replicates, *states.shape)
+        coeffs = net.coefficients(x).mean(dim=0)  # [2, n, K]
+        a = greedy_action(coeffs, net.basis).double().numpy()  # [2, n]
     out = np.stack([scaling.unscale_action(a[0], 0), scaling.unscale_action(a[1], 1)], axis=1)
     out[:, 0] = np.clip(out[:, 0], *scaling.biceps_range)
     out[:, 1] = np.clip(out[:, 1], *scaling.triceps_range)

@@ -44,6 +44,7 @@ set during training (and while evaluating) and restored afterwards.
 
 from __future__ import annotations
 
+import copy
 import platform
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -53,7 +54,6 @@ import torch
 
 from models import __version__ as MODELS_VERSION
 from models.artifact import ArtifactError, pack, plain, unpack
-from models.basis import Basis
 from models.config import ConfigError, MQFConfig
 from models.data import (
     Scaling,
@@ -69,13 +69,12 @@ from models.evaluation import bellman_check, offline_evaluation
 from models.fqe import FittedQEvaluation
 from models.mqf import (
     MQFLearner,
-    compute_agent_q,
     iter_train,
     make_train_data,
     seed_everything,
     torch_runtime,
 )
-from models.networks import Params, init_params_shapes_check
+from models.networks import MQFNet
 from models.recommend import (
     Recommendation,
     grid_values,
@@ -107,12 +106,14 @@ class TrainedModel:
     """A trained (ensemble of replicate) MQF model with its manifest."""
 
     def __init__(
-        self, config: MQFConfig, scaling: Scaling, params: Params, manifest: dict[str, Any]
+        self, config: MQFConfig, scaling: Scaling, net: MQFNet, manifest: dict[str, Any]
     ) -> None:
         self.config = config
         self.scaling = scaling
-        self.params = {k: v.detach() for k, v in params.items()}
-        self.basis = Basis(config.basis, config.order, config.coefficient_scaling)
+        self.net = copy.deepcopy(net).requires_grad_(False)
+        #: the weights by their stored names (what ``to_bytes`` writes)
+        self.params = self.net.named_weights()
+        self.basis = self.net.basis
         self.manifest = manifest
 
     # --- use -------------------------------------------------------------
@@ -131,9 +132,7 @@ class TrainedModel:
     def policy(self, states: np.ndarray, task: str | None = None) -> np.ndarray:
         """Dynamic thresholds ``[n, 2]`` (biceps, triceps; device units, inside the trained range)."""
         with torch_runtime(self.config.torch_threads, self.config.deterministic):
-            return policy_thresholds(
-                self.config, self.basis, self.params, self.scaling, self._states(states, task)
-            )
+            return policy_thresholds(self.net, self.scaling, self._states(states, task))
 
     def q_total(
         self, states: np.ndarray, thresholds: np.ndarray, task: str | None = None
@@ -144,16 +143,7 @@ class TrainedModel:
         a = torch.from_numpy(self.scaling.scale_actions(th[:, 0], th[:, 1]))
         r = self.config.replicates
         with torch_runtime(self.config.torch_threads, self.config.deterministic), torch.no_grad():
-            from models import networks
-
-            x = s[None].expand(r, *s.shape)
-            coeffs = networks.coefficients(self.params, x, self.config.activation)
-            q = networks.mix(
-                self.config.mixer,
-                self.params,
-                compute_agent_q(coeffs, self.basis, a[None].expand(r, *a.shape)),
-                x,
-            )
+            q = self.net(s[None].expand(r, *s.shape), a[None].expand(r, *a.shape))
         return q.mean(0).double().numpy()
 
     def recommend(self, task: str | None = None) -> dict[str, Any]:
@@ -221,8 +211,7 @@ class TrainedModel:
             scaling = Scaling.from_dict(manifest["scaling"])
         except (KeyError, TypeError, ValueError, ConfigError) as e:
             raise ArtifactError(f"invalid manifest: {e}") from None
-        init_params_shapes_check(config, scaling.state_dim, tensors)
-        return cls(config, scaling, tensors, manifest)
+        return cls(config, scaling, MQFNet.load(config, scaling.state_dim, tensors), manifest)
 
 
 class TrainingRun:
@@ -279,26 +268,24 @@ class TrainingRun:
             s = s[np.sort(rng.choice(len(s), self.config.eval_max_states, replace=False))]
         return torch.from_numpy(s)
 
-    def _values(self, params: Params, t: str) -> np.ndarray:
+    def _values(self, net: MQFNet, t: str) -> np.ndarray:
         return grid_values(
-            self.config,
-            self.learner.basis,
-            params,
+            net,
             self.eval_states[t],
             self.scaling,
             self.grid_b,
             self.grid_t,
         )
 
-    def _current_recommendation(self, params: Params) -> dict[str, tuple[float, float]]:
+    def _current_recommendation(self, net: MQFNet) -> dict[str, tuple[float, float]]:
         out = {}
         for t in self.tasks:
-            ens = self._values(params, t).mean(0)
+            ens = self._values(net, t).mean(0)
             ib, it = np.unravel_index(int(np.argmax(ens)), ens.shape)
             out[t] = (float(self.grid_b[ib]), float(self.grid_t[it]))
         return out
 
-    def _fqe_evaluation(self, _params: Params) -> dict[str, tuple[float, float]]:
+    def _fqe_evaluation(self, _net: MQFNet) -> dict[str, tuple[float, float]]:
         """Every eval_interval (estimator=fqe): the pairs' values now, and each task's best pair."""
         assert self.fqe is not None
         self._fqe_values = {t: self.fqe.pair_values(t) for t in self.tasks}
@@ -312,9 +299,7 @@ class TrainingRun:
         """What the new convergence rule watches: value and validation TD error of both learners."""
         assert self.fqe is not None
         fqe = self.fqe.validation()
-        mqf = bellman_check(
-            self.config, self.learner.basis, self.learner.eval_params(), self.fqe_batch, hold=False
-        )
+        mqf = bellman_check(self.config, self.learner.eval_net(), self.fqe_batch, hold=False)
         return {
             "fqe_value": float(
                 np.mean([v["mean"] for vals in self._fqe_values.values() for v in vals])
@@ -365,15 +350,15 @@ class TrainingRun:
         if not metrics.get("done"):
             metrics["stop_reason"] = "stopped_by_caller"
         with torch_runtime(c.torch_threads, c.deterministic):
-            params = self.learner.eval_params()  # the weights whose recommendation was watched
-            recs, pair_values = self._recommendations(params)
-            evaluation = self._evaluation(params, pair_values)
+            net = self.learner.eval_net()  # the weights whose recommendation was watched
+            recs, pair_values = self._recommendations(net)
+            evaluation = self._evaluation(net, pair_values)
         manifest = self._manifest(metrics, recs, evaluation)
-        self._model = TrainedModel(c, self.scaling, params, plain(manifest))
+        self._model = TrainedModel(c, self.scaling, net, plain(manifest))
         return self._model
 
     def _recommendations(
-        self, params: Params
+        self, net: MQFNet
     ) -> tuple[dict[str, dict[str, Any]], dict[str, list[dict[str, Any]]]]:
         """Each task's recommendation, and (estimator=fqe) the values of its recorded pairs."""
         c = self.config
@@ -383,7 +368,7 @@ class TrainingRun:
             task_eps = [e for e in self.episodes if str(e.task) == t]
             if self.fqe is None:
                 recs[t] = recommend_from_values(
-                    self._values(params, t), self.grid_b, self.grid_t, c, task_eps
+                    self._values(net, t), self.grid_b, self.grid_t, c, task_eps
                 )
                 continue
             pair_values[t] = self.fqe.pair_values(t)
@@ -393,15 +378,14 @@ class TrainingRun:
         return recs, pair_values
 
     def _evaluation(
-        self, params: Params, pair_values: dict[str, list[dict[str, Any]]]
+        self, net: MQFNet, pair_values: dict[str, list[dict[str, Any]]]
     ) -> dict[str, Any]:
         """The offline evaluation on held-out (else training) episodes, with the evaluator's
         pair values and summary for estimator=fqe."""
         held_out = len(self.val_pos) > 0
         evaluation = offline_evaluation(
             self.config,
-            self.learner.basis,
-            params,
+            net,
             self.ts,
             self.val_pos if held_out else self.train_pos,
             held_out,

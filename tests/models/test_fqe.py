@@ -228,20 +228,16 @@ def test_start_values_are_q_of_the_start_state_and_pair(mixer):
     """Q_r(s0, p) read row by row from the Q-functional equals the batched start values."""
     import torch
 
-    from models import networks
-    from models.mqf import compute_agent_q
-
     fqe, _ = _constant_reward_fqe(0.0, 5, mixer=mixer)
     q = fqe.start_values("vertical")
     s0, _ = fqe._starts["vertical"]
     pairs = fqe.recorded_pairs("vertical")
-    c, p, basis = fqe.config, fqe.params(), fqe.learner.basis
+    c, net = fqe.config, fqe.net()
     for i in (0, len(s0) - 1):
         for j in (0, len(pairs) - 1):
             a = torch.from_numpy(fqe.scaling.scale_actions(*pairs[j]))[None, None].expand(
                 c.replicates, 1, 2
             )
             x = s0[i][None, None].expand(c.replicates, 1, s0.shape[1])
-            coeffs = networks.coefficients(p, x, c.activation)
-            want = networks.mix(c.mixer, p, compute_agent_q(coeffs, basis, a), x)[:, 0]
+            want = net(x, a)[:, 0]
             assert np.allclose(q[:, i, j], want.double().numpy(), atol=1e-5)
