@@ -1,6 +1,6 @@
 """Fitted Q evaluation of holding a recorded pair (``estimator=fqe``).
 
-``design/outcomes.md`` ("The value of a static pair"): every recorded pair is
+``docs/design/outcomes.md`` ("The value of a static pair"): every recorded pair is
 an on-policy sample of itself held fixed, so the value of recommending pair
 ``p`` is the expected return with ``p`` held for the whole episode.  Fitted Q
 evaluation learns it with the same Q-functional as MQF (``Q(s, a) =
@@ -83,14 +83,7 @@ def fqe_config(config: MQFConfig) -> MQFConfig:
 class FQELearner(MQFLearner):
     """MQF's update with the bootstrapped action held at the transition's own pair."""
 
-    def next_value(
-        self,
-        s2: torch.Tensor,
-        a: torch.Tensor,
-        samples: torch.Tensor | None,
-        data: TrainData,
-    ) -> torch.Tensor:
-        return self.target_net(s2, a)
+    hold_action = True
 
 
 def pair_pools(

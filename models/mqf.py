@@ -1,7 +1,9 @@
 """Offline Mixed Q-Functionals: the update and the training generator.
 
-Implements the seed paper's offline MQF (section "Proposed Method", eqs.
-e_TD and y) after Findik et al. 2024 (arXiv 2402.07752):
+Implements the seed paper's offline MQF (Findik, Coco & Azadeh, "Investigating Adaptive
+Tuning of Assistive Exoskeletons using Offline Reinforcement Learning: Challenges and
+Insights", section "Proposed Method", eqs. e_TD and y; ``docs/design/mqf.md``) after
+Findik et al. 2024 (arXiv 2402.07752):
 
     Q_i(s, a)  = C_i(s)^T Phi(a)                                   (Q-functional per agent)
     Q_total    = sum_i Q_i (VDN) | QMIX(s, Q_1, Q_2) (monotonic)
@@ -173,6 +175,9 @@ def pack_train_data(ts: TransitionSet, pools: list[np.ndarray], all_idx: np.ndar
 class MQFLearner:
     """R stacked replicates of the two-agent MQF with their target networks and one Adam."""
 
+    #: Bootstrap at the transition's own action instead of the max (fitted Q evaluation).
+    hold_action = False
+
     def __init__(self, config: MQFConfig, state_dim: int, gen: torch.Generator) -> None:
         self.config = config
         self.gen = gen
@@ -233,11 +238,12 @@ class MQFLearner:
         samples: torch.Tensor | None,
         data: TrainData,
     ) -> torch.Tensor:
-        """The bootstrapped value of ``s'``: ``max_a' Q_total(s', a'; target)`` ``[R, B]``.
-
-        ``a`` (the transitions' own actions) is unused here; fitted Q
-        evaluation (:mod:`models.fqe`) holds it instead of maximising.
+        """The bootstrapped value of ``s'`` on the target weights ``[R, B]``: ``max_a'
+        Q_total(s', a')``, or with ``hold_action`` (fitted Q evaluation, :mod:`models.fqe`)
+        ``Q_total(s', a)`` at the transitions' own actions ``a``.
         """
+        if self.hold_action:
+            return self.target_net(s2, a)
         c = self.config
         return self.target_net.next_max(s2, c.max_method, samples=samples, support=data.support)
 
@@ -302,7 +308,7 @@ def settled(history: list[dict[str, float]], window: int, tolerances: dict[str, 
     """True when each watched quantity changed by at most its tolerance, relative to its latest
     value, over the last ``window`` evaluations: ``max_i |x_i - x_last| <= tol * |x_last|``.
 
-    The rule for new models (``design/outcomes.md``): the values and the TD errors
+    The rule for new models (``docs/design/outcomes.md``): the values and the TD errors
     settle, not only the argmax (which stops moving once pinned to a range edge
     while the value is still rising).  A quantity that is not finite never settles.
     """

@@ -1,6 +1,6 @@
 """The clinical objective: one score per episode from its outcome metrics.
 
-``design/outcomes.md`` ("The objective"): a weighted sum of standardised outcome
+``docs/design/outcomes.md`` ("The objective"): a weighted sum of standardised outcome
 metrics, signs as each metric's direction says, so that a higher score is always
 better for the patient::
 

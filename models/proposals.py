@@ -1,4 +1,4 @@
-"""What to record next, and when to stop (spec: shared/design/outcomes.md, "Proposals").
+"""What to record next, and when to stop (spec: docs/design/outcomes.md, "Proposals").
 
 ``propose(pairs, scores, bounds, count, seed)`` takes the same plain arrays as
 ``models.surrogate`` (recorded pairs ``[n, 2]``, per-episode scores ``[n]``,

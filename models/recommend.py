@@ -21,6 +21,7 @@ stored task recommendation that the API and the CLI present.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -94,6 +95,35 @@ def data_support(pair: tuple[float, float], episodes: list[Episode]) -> dict[str
     return support_of(pair, _pairs_count(episodes))
 
 
+def _alternatives(
+    ranked: Iterable[tuple[tuple[float, float], float]],
+    best: tuple[float, float],
+    config: MQFConfig,
+    episodes: list[Episode],
+) -> list[dict[str, Any]]:
+    """The best of ``ranked`` (pairs with their values, best first) at least
+    ``alternative_min_distance`` from the recommended pair and from each other (greedy)."""
+    chosen = [best]
+    alts: list[dict[str, Any]] = []
+    for cand, value in ranked:
+        if len(alts) >= config.alternatives:
+            break
+        if all(
+            math.hypot(cand[0] - c[0], cand[1] - c[1]) >= config.alternative_min_distance - 1e-9
+            for c in chosen
+        ):
+            chosen.append(cand)
+            alts.append(
+                {
+                    "biceps_threshold": cand[0],
+                    "triceps_threshold": cand[1],
+                    "value": value,
+                    "support": data_support(cand, episodes),
+                }
+            )
+    return alts
+
+
 def recommend_from_values(
     values: np.ndarray,
     grid_b: np.ndarray,
@@ -114,26 +144,13 @@ def recommend_from_values(
         for p in rep_pairs
     ]
     order = np.argsort(-ens, axis=None, kind="stable")
-    chosen: list[tuple[float, float]] = [best]
-    alts: list[dict[str, Any]] = []
-    for flat in order:
-        if len(alts) >= config.alternatives:
-            break
-        jb, jt = np.unravel_index(int(flat), ens.shape)
-        cand = (float(grid_b[jb]), float(grid_t[jt]))
-        if all(
-            math.hypot(cand[0] - c[0], cand[1] - c[1]) >= config.alternative_min_distance - 1e-9
-            for c in chosen
-        ):
-            chosen.append(cand)
-            alts.append(
-                {
-                    "biceps_threshold": cand[0],
-                    "triceps_threshold": cand[1],
-                    "value": float(ens[jb, jt]),
-                    "support": data_support(cand, episodes),
-                }
-            )
+    cells = (np.unravel_index(int(flat), ens.shape) for flat in order)
+    alts = _alternatives(
+        (((float(grid_b[jb]), float(grid_t[jt])), float(ens[jb, jt])) for jb, jt in cells),
+        best,
+        config,
+        episodes,
+    )
     return {
         "biceps_threshold": best[0],
         "triceps_threshold": best[1],
@@ -162,26 +179,13 @@ def recommend_from_pair_values(
     order = sorted(range(len(values)), key=lambda j: -values[j]["mean"])
     top = values[order[0]]
     best = (top["biceps_threshold"], top["triceps_threshold"])
-    chosen = [best]
-    alts: list[dict[str, Any]] = []
-    for j in order[1:]:
-        if len(alts) >= config.alternatives:
-            break
-        v = values[j]
-        cand = (v["biceps_threshold"], v["triceps_threshold"])
-        if all(
-            math.hypot(cand[0] - c[0], cand[1] - c[1]) >= config.alternative_min_distance - 1e-9
-            for c in chosen
-        ):
-            chosen.append(cand)
-            alts.append(
-                {
-                    "biceps_threshold": cand[0],
-                    "triceps_threshold": cand[1],
-                    "value": v["mean"],
-                    "support": data_support(cand, episodes),
-                }
-            )
+    ranked = (values[j] for j in order[1:])
+    alts = _alternatives(
+        (((v["biceps_threshold"], v["triceps_threshold"]), v["mean"]) for v in ranked),
+        best,
+        config,
+        episodes,
+    )
     start = (
         "every episode's first sample"
         if config.fqe_start == "all"

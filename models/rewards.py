@@ -3,8 +3,10 @@
 Two rewards are registered (:data:`REWARDS`): ``clinical`` (the default for new
 models, below) and ``paper`` (kept to reproduce the paper).
 
-The paper (``shared/seed``, "Reward function design") rewards a threshold by how
-close it sits to the effort difference the user actually produced::
+The seed paper (Findik, Coco & Azadeh, "Investigating Adaptive Tuning of Assistive
+Exoskeletons using Offline Reinforcement Learning: Challenges and Insights", "Reward
+function design") rewards a threshold by how close it sits to the effort difference
+the user actually produced::
 
     dE = |E_b - E_t|                  dominant minus opposing effort
     dominant = biceps if E_b >= E_t   (a tie counts as biceps-dominant)
@@ -15,7 +17,7 @@ close it sits to the effort difference the user actually produced::
 recorded with every model.  The team reward is split so that the agents'
 rewards sum to it: the dominant muscle's agent gets ``r``, the other 0.
 
-The clinical reward (``clinical``; ``design/outcomes.md``, "MQF on the objective")
+The clinical reward (``clinical``; ``docs/design/outcomes.md``, "MQF on the objective")
 is the per-transition form of the episode score of :mod:`models.objective` with
 the ``balanced`` preset: the same four metrics, the same weights and the same
 fixed reference centres and scales (``models/objective_defaults.json``)::

@@ -3,7 +3,9 @@
 Used for demo data, test data and, later, for checking recommendations against a
 known ground truth.  numpy only; nothing here imports ``backend``.
 
-Device (proportional Dual Mode, see ``shared/seed`` and ``design/session-data.md``)
+Device (proportional Dual Mode: the seed paper, Findik, Coco & Azadeh, "Investigating
+Adaptive Tuning of Assistive Exoskeletons using Offline Reinforcement Learning:
+Challenges and Insights"; and ``docs/design/session-data.md``)
 ----------------------------------------------------------------------------------
 At every sample ``i`` the device reads the two efforts (device units 0..100)::
 
@@ -1002,7 +1004,7 @@ def simulate_closed_loop(
 
 
 def true_score(truth: Mapping[str, Any] | SimulatedEpisode) -> float:
-    """The fixed ground-truth score of one episode (``design/outcomes.md``), higher is better.
+    """The fixed ground-truth score of one episode (``docs/design/outcomes.md``), higher is better.
 
     ``true_score = 1 - e_track / 20 - e_effort / 100 - u / 86`` with ``e_track`` the mean
     absolute tracking error (deg, ``tracking_mae_deg``), ``e_effort`` the mean over

@@ -328,6 +328,15 @@ def prior_hyperparameters() -> Hyperparameters:
     )
 
 
+def _scales(theta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(lengthscales, signal variance, noise variance) of ``theta``, clamped to sane ranges."""
+    return (
+        torch.exp(theta[:2]).clamp(1e-3, 1e3),
+        torch.exp(theta[2]).clamp(1e-6, 1e3),
+        torch.exp(theta[3]).clamp(1e-6, 1e3),
+    )
+
+
 def _neg_log_posterior(
     theta: torch.Tensor,
     x: torch.Tensor,
@@ -337,9 +346,7 @@ def _neg_log_posterior(
     n_total: int,
 ) -> torch.Tensor:
     """Negative log posterior of ``theta = [log ls_b, log ls_t, log signal, log noise, mean]``."""
-    ls = torch.exp(theta[:2]).clamp(1e-3, 1e3)
-    os_ = torch.exp(theta[2]).clamp(1e-6, 1e3)
-    nz = torch.exp(theta[3]).clamp(1e-6, 1e3)
+    ls, os_, nz = _scales(theta)
     log_prior = (
         _lognormal_logpdf(ls, *PRIORS["lengthscale"])
         + _lognormal_logpdf(os_, *PRIORS["outputscale"])
@@ -359,9 +366,7 @@ def _neg_log_marginal(
 ) -> torch.Tensor:
     """``-log p(every episode's score | theta)`` computed from the pooled pairs (exact)."""
     m = x.shape[0]
-    ls = torch.exp(theta[:2]).clamp(1e-3, 1e3)
-    os_ = torch.exp(theta[2]).clamp(1e-6, 1e3)
-    nz = torch.exp(theta[3]).clamp(1e-6, 1e3)
+    ls, os_, nz = _scales(theta)
     mu = theta[4]
     k = os_ * _matern52(x / ls) + torch.diag(nz / counts) + JITTER * torch.eye(m, dtype=DTYPE)
     chol = torch.linalg.cholesky(k)
@@ -410,11 +415,11 @@ def _fit_hyperparameters(
         if not math.isfinite(loss):
             continue
         t = theta.detach()
-        ls_fit = torch.exp(t[:2]).clamp(1e-3, 1e3)
+        ls_fit, os_fit, nz_fit = _scales(t)
         h = Hyperparameters(
             lengthscale=(float(ls_fit[0]), float(ls_fit[1])),
-            outputscale=float(torch.exp(t[2]).clamp(1e-6, 1e3)),
-            noise=float(torch.exp(t[3]).clamp(1e-6, 1e3)),
+            outputscale=float(os_fit),
+            noise=float(nz_fit),
             mean=float(t[4]),
         )
         if best is None or loss < best[0]:
