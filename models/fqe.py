@@ -1,6 +1,6 @@
 """Fitted Q evaluation of holding a recorded pair (``estimator=fqe``).
 
-``design/outcomes.md`` ("The value of a static pair"): every recorded pair is
+``docs/design/outcomes.md`` ("The value of a static pair"): every recorded pair is
 an on-policy sample of itself held fixed, so the value of recommending pair
 ``p`` is the expected return with ``p`` held for the whole episode.  Fitted Q
 evaluation learns it with the same Q-functional as MQF (``Q(s, a) =
@@ -43,25 +43,23 @@ API::
     fqe.pair_values(task)              # [{biceps_threshold, triceps_threshold, mean, ci_low,
                                        #   ci_high, episodes, own, p_best, p_within_delta}]
     fqe.validation()                   # {"td_error", "value_mean", "held_out"}
-    bellman_check(config, basis, params, batch, hold=True)  # TD error and mean Q of a batch
+    bellman_check(config, net, batch, hold=True)  # TD error and mean Q of a batch (models.evaluation)
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
 
-from models import networks
-from models.basis import Basis, greedy_action
 from models.config import MQFConfig
 from models.data import Scaling, TransitionSet
-from models.mqf import MQFLearner, TrainData, compute_agent_q, pack_train_data
-from models.networks import Params
-from models.outcomes import t975
+from models.evaluation import Batch, bellman_check
+from models.mqf import MQFLearner, TrainData, pack_train_data
+from models.networks import MQFNet
+from models.stats import t975
 
 DELTA_SHARE = 0.05  # delta = DELTA_SHARE * |median - best| of the pairs' values (design)
 
@@ -85,16 +83,7 @@ def fqe_config(config: MQFConfig) -> MQFConfig:
 class FQELearner(MQFLearner):
     """MQF's update with the bootstrapped action held at the transition's own pair."""
 
-    def next_value(
-        self,
-        s2: torch.Tensor,
-        a: torch.Tensor,
-        samples: torch.Tensor | None,
-        data: TrainData,
-    ) -> torch.Tensor:
-        c = self.config
-        coeffs2 = networks.coefficients(self.target, s2, c.activation)
-        return networks.mix(c.mixer, self.target, compute_agent_q(coeffs2, self.basis, a), s2)
+    hold_action = True
 
 
 def pair_pools(
@@ -116,64 +105,6 @@ def pair_pools(
         pools.append(np.concatenate([by_ep[p] for p in pick]))
     all_idx = np.concatenate([by_ep[int(p)] for p in train_pos])
     return pack_train_data(ts, pools, all_idx)
-
-
-@dataclass
-class Batch:
-    """A fixed batch of transitions for the convergence watch and the evaluation."""
-
-    states: torch.Tensor
-    actions: torch.Tensor
-    rewards: torch.Tensor  # team reward [n]
-    next_states: torch.Tensor
-    held_out: bool
-
-    @classmethod
-    def of(
-        cls,
-        ts: TransitionSet,
-        positions: np.ndarray,
-        held_out: bool,
-        max_rows: int,
-        rng: np.random.Generator,
-    ) -> Batch:
-        rows = np.flatnonzero(np.isin(ts.episode_index, positions))
-        if len(rows) > max_rows:
-            rows = np.sort(rng.choice(rows, max_rows, replace=False))
-        return cls(
-            torch.from_numpy(ts.states[rows]),
-            torch.from_numpy(ts.actions[rows]),
-            torch.from_numpy(ts.rewards[rows].sum(-1)),
-            torch.from_numpy(ts.next_states[rows]),
-            held_out,
-        )
-
-
-def bellman_check(
-    config: MQFConfig, basis: Basis, params: Params, batch: Batch, *, hold: bool
-) -> dict[str, float]:
-    """TD error ``mean (Q(s, a) - r - gamma V(s'))^2`` and mean ``Q(s, a)`` on a batch, one set of weights.
-
-    ``hold=True``: ``V(s') = Q(s', a)`` (fitted Q evaluation); ``False``:
-    ``V(s') = max_a' Q(s', a')`` (MQF, the exact greedy action).
-    """
-    r = config.replicates
-    with torch.no_grad():
-        s = batch.states[None].expand(r, *batch.states.shape)
-        s2 = batch.next_states[None].expand(r, *batch.next_states.shape)
-        a = batch.actions[None].expand(r, *batch.actions.shape)
-        q = networks.mix(
-            config.mixer,
-            params,
-            compute_agent_q(networks.coefficients(params, s, config.activation), basis, a),
-            s,
-        )
-        coeffs2 = networks.coefficients(params, s2, config.activation)
-        a2 = a if hold else greedy_action(coeffs2, basis).permute(0, 2, 1)
-        v2 = networks.mix(config.mixer, params, compute_agent_q(coeffs2, basis, a2), s2)
-        y = batch.rewards[None] + config.gamma * v2
-        td = ((q - y) ** 2).mean()
-    return {"td_error": float(td), "value_mean": float(q.mean())}
 
 
 def _interval(values: np.ndarray) -> tuple[float, float | None, float | None]:
@@ -236,23 +167,23 @@ class FittedQEvaluation:
         """One gradient step of every replicate."""
         return self.learner.update(self.data, self.learner.sample_indices(self.data))
 
-    def params(self) -> Params:
-        return self.learner.eval_params()
+    def net(self) -> MQFNet:
+        return self.learner.eval_net()
 
-    def start_values(self, task: str, params: Params | None = None) -> np.ndarray:
+    def start_values(self, task: str, net: MQFNet | None = None) -> np.ndarray:
         """``Q_r(s0, p)`` for every replicate, start state and recorded pair: ``[R, n_starts, n_pairs]``."""
         c = self.config
-        p = params if params is not None else self.params()
+        p = net if net is not None else self.net()
         s0, _ = self._starts[task]
         pairs = self.recorded_pairs(task)
         ab = self.scaling.scale_actions(
             np.array([q[0] for q in pairs]), np.array([q[1] for q in pairs])
         )
         n, m, r = s0.shape[0], len(pairs), c.replicates
-        basis = self.learner.basis
+        basis = p.basis
         with torch.no_grad():
             x0 = s0[None].expand(r, *s0.shape)
-            coeffs = networks.coefficients(p, x0, c.activation)  # [R, 2, n, K]
+            coeffs = p.coefficients(x0)  # [R, 2, n, K]
             if c.mixer == "vdn":  # separable: one coefficient pass over the starts, then the basis
                 a = torch.from_numpy(ab)
                 qb = coeffs[:, 0] @ basis.phi(a[:, 0]).T  # [R, n, m]
@@ -261,25 +192,16 @@ class FittedQEvaluation:
             states = s0[:, None, :].expand(n, m, s0.shape[1]).reshape(n * m, -1)
             actions = torch.from_numpy(np.tile(ab, (n, 1)))
             x = states[None].expand(r, *states.shape)
-            q = networks.mix(
-                c.mixer,
-                p,
-                compute_agent_q(
-                    networks.coefficients(p, x, c.activation),
-                    basis,
-                    actions[None].expand(r, *actions.shape),
-                ),
-                x,
-            )
+            q = p(x, actions[None].expand(r, *actions.shape))
         return q.reshape(r, n, m).double().numpy()
 
     def recorded_pairs(self, task: str) -> list[tuple[float, float]]:
         return sorted(set(self._starts[task][1]))
 
-    def replicate_values(self, task: str, params: Params | None = None) -> dict[str, np.ndarray]:
+    def replicate_values(self, task: str, net: MQFNet | None = None) -> dict[str, np.ndarray]:
         """Per replicate and recorded pair ``[R, m]``: the value over ``all`` start states, over the
         pair's ``own``, and the one the model uses (``chosen``); ``episodes [m]`` per pair."""
-        q = self.start_values(task, params)  # [R, n, m]
+        q = self.start_values(task, net)  # [R, n, m]
         pairs = self.recorded_pairs(task)
         own_mask = np.array([[ep == p for p in pairs] for ep in self._starts[task][1]])  # [n, m]
         v_all = q.mean(axis=1)
@@ -287,15 +209,15 @@ class FittedQEvaluation:
         chosen = v_all if self.model_config.fqe_start == "all" else v_own
         return {"all": v_all, "own": v_own, "chosen": chosen, "episodes": own_mask.sum(axis=0)}
 
-    def replicate_best(self, task: str, params: Params | None = None) -> list[list[float]]:
+    def replicate_best(self, task: str, net: MQFNet | None = None) -> list[list[float]]:
         """Each replicate's best recorded pair."""
         pairs = self.recorded_pairs(task)
-        best = self.replicate_values(task, params)["chosen"].argmax(axis=1)
+        best = self.replicate_values(task, net)["chosen"].argmax(axis=1)
         return [[float(x) for x in pairs[int(j)]] for j in best]
 
-    def pair_values(self, task: str, params: Params | None = None) -> list[dict[str, Any]]:
+    def pair_values(self, task: str, net: MQFNet | None = None) -> list[dict[str, Any]]:
         """The value of holding each recorded pair of ``task``, with its interval (module doc)."""
-        rv = self.replicate_values(task, params)
+        rv = self.replicate_values(task, net)
         pairs = self.recorded_pairs(task)
         v_all, v_own, chosen = rv["all"], rv["own"], rv["chosen"]
         means = chosen.mean(axis=0)
@@ -325,12 +247,10 @@ class FittedQEvaluation:
             )
         return out
 
-    def validation(self, params: Params | None = None) -> dict[str, Any]:
+    def validation(self, net: MQFNet | None = None) -> dict[str, Any]:
         """TD error with the action held and mean Q on the held-out (else training) transitions."""
-        p = params if params is not None else self.params()
-        out: dict[str, Any] = bellman_check(
-            self.config, self.learner.basis, p, self.batch, hold=True
-        )
+        p = net if net is not None else self.net()
+        out: dict[str, Any] = bellman_check(self.config, p, self.batch, hold=True)
         out["held_out"] = self.batch.held_out
         return out
 

@@ -1,4 +1,4 @@
-"""Recommendations, offline evaluation and the dynamic policy (spec: shared/design/mqf.md).
+"""Recommendations and the dynamic policy (spec: docs/design/mqf.md).
 
 * Static pair per task: on the step-``grid_step`` grid inside the trained
   range, the pair maximising the mean of ``Q_total(s, a)`` over that task's
@@ -9,8 +9,7 @@
   ``never_recorded`` when the reported pair itself was not recorded.
 * Alternatives: the best pairs at least ``alternative_min_distance`` from the
   recommended pair and from each other (greedy in value order).
-* Evaluation (d3rlpy-style, on held-out episodes): TD error, average value
-  estimate, and per recorded pair predicted vs observed reward.
+* Evaluation (d3rlpy-style, on held-out episodes) is :mod:`models.evaluation`.
 * Dynamic policy: ``th_i(s) = argmax_a Q_i(s, a)`` in device units.
 
 The computations return plain JSON-able Python (floats, ints, str, lists,
@@ -22,20 +21,19 @@ stored task recommendation that the API and the CLI present.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
-from models import networks
-from models.basis import Basis, greedy_action
+from models.basis import greedy_action
 from models.config import MQFConfig
-from models.data import Scaling, TransitionSet
+from models.data import Scaling
 from models.episode import Episode
 from models.fqe import DELTA_SHARE
-from models.mqf import compute_agent_q
-from models.networks import Params
+from models.networks import MQFNet, QMixer
 from models.recommendation import Alternative, Recommendation, Support, support_of
 
 __all__ = ["Alternative", "Recommendation", "Support"]  # and the functions below
@@ -49,22 +47,20 @@ def threshold_grid(lo: float, hi: float, step: float) -> np.ndarray:
 
 
 def grid_values(
-    config: MQFConfig,
-    basis: Basis,
-    params: Params,
+    net: MQFNet,
     states: torch.Tensor,
     scaling: Scaling,
     grid_b: np.ndarray,
     grid_t: np.ndarray,
 ) -> np.ndarray:
     """Mean over ``states [n, S]`` of Q_total(s, (b, t)) for every replicate and grid pair: ``[R, nb, nt]``."""
-    r = config.replicates
+    r, basis = net.replicates, net.basis
     ab = torch.from_numpy(scaling.scale_actions(grid_b, scaling.biceps_range[0])[:, 0].copy())
     at = torch.from_numpy(scaling.scale_actions(scaling.triceps_range[0], grid_t)[:, 1].copy())
     with torch.no_grad():
         x = states[None].expand(r, *states.shape)
-        coeffs = networks.coefficients(params, x, config.activation)  # [R, 2, n, K]
-        if config.mixer == "vdn":
+        coeffs = net.coefficients(x)  # [R, 2, n, K]
+        if not isinstance(net.mix, QMixer):
             # VDN is separable and Q is linear in the coefficients: mean over states commutes.
             cm = coeffs.mean(dim=2)  # [R, 2, K]
             qb = cm[:, 0] @ basis.phi(ab).T  # [R, nb]
@@ -72,7 +68,7 @@ def grid_values(
             return (qb[:, :, None] + qt[:, None, :]).double().numpy()
         qb = coeffs[:, 0] @ basis.phi(ab).T  # [R, n, nb]
         qt = coeffs[:, 1] @ basis.phi(at).T  # [R, n, nt]
-        w1, b1, w2, v = networks.qmix_weights(params, x)  # hypernetworks once per state
+        w1, b1, w2, v = net.mix.weights(x)  # hypernetworks once per state
         total = torch.zeros(r, len(ab), len(at), dtype=torch.float64)
         n = states.shape[0]
         for i in range(0, n, CHUNK_STATES):
@@ -99,6 +95,35 @@ def data_support(pair: tuple[float, float], episodes: list[Episode]) -> dict[str
     return support_of(pair, _pairs_count(episodes))
 
 
+def _alternatives(
+    ranked: Iterable[tuple[tuple[float, float], float]],
+    best: tuple[float, float],
+    config: MQFConfig,
+    episodes: list[Episode],
+) -> list[dict[str, Any]]:
+    """The best of ``ranked`` (pairs with their values, best first) at least
+    ``alternative_min_distance`` from the recommended pair and from each other (greedy)."""
+    chosen = [best]
+    alts: list[dict[str, Any]] = []
+    for cand, value in ranked:
+        if len(alts) >= config.alternatives:
+            break
+        if all(
+            math.hypot(cand[0] - c[0], cand[1] - c[1]) >= config.alternative_min_distance - 1e-9
+            for c in chosen
+        ):
+            chosen.append(cand)
+            alts.append(
+                {
+                    "biceps_threshold": cand[0],
+                    "triceps_threshold": cand[1],
+                    "value": value,
+                    "support": data_support(cand, episodes),
+                }
+            )
+    return alts
+
+
 def recommend_from_values(
     values: np.ndarray,
     grid_b: np.ndarray,
@@ -119,26 +144,13 @@ def recommend_from_values(
         for p in rep_pairs
     ]
     order = np.argsort(-ens, axis=None, kind="stable")
-    chosen: list[tuple[float, float]] = [best]
-    alts: list[dict[str, Any]] = []
-    for flat in order:
-        if len(alts) >= config.alternatives:
-            break
-        jb, jt = np.unravel_index(int(flat), ens.shape)
-        cand = (float(grid_b[jb]), float(grid_t[jt]))
-        if all(
-            math.hypot(cand[0] - c[0], cand[1] - c[1]) >= config.alternative_min_distance - 1e-9
-            for c in chosen
-        ):
-            chosen.append(cand)
-            alts.append(
-                {
-                    "biceps_threshold": cand[0],
-                    "triceps_threshold": cand[1],
-                    "value": float(ens[jb, jt]),
-                    "support": data_support(cand, episodes),
-                }
-            )
+    cells = (np.unravel_index(int(flat), ens.shape) for flat in order)
+    alts = _alternatives(
+        (((float(grid_b[jb]), float(grid_t[jt])), float(ens[jb, jt])) for jb, jt in cells),
+        best,
+        config,
+        episodes,
+    )
     return {
         "biceps_threshold": best[0],
         "triceps_threshold": best[1],
@@ -167,26 +179,13 @@ def recommend_from_pair_values(
     order = sorted(range(len(values)), key=lambda j: -values[j]["mean"])
     top = values[order[0]]
     best = (top["biceps_threshold"], top["triceps_threshold"])
-    chosen = [best]
-    alts: list[dict[str, Any]] = []
-    for j in order[1:]:
-        if len(alts) >= config.alternatives:
-            break
-        v = values[j]
-        cand = (v["biceps_threshold"], v["triceps_threshold"])
-        if all(
-            math.hypot(cand[0] - c[0], cand[1] - c[1]) >= config.alternative_min_distance - 1e-9
-            for c in chosen
-        ):
-            chosen.append(cand)
-            alts.append(
-                {
-                    "biceps_threshold": cand[0],
-                    "triceps_threshold": cand[1],
-                    "value": v["mean"],
-                    "support": data_support(cand, episodes),
-                }
-            )
+    ranked = (values[j] for j in order[1:])
+    alts = _alternatives(
+        (((v["biceps_threshold"], v["triceps_threshold"]), v["mean"]) for v in ranked),
+        best,
+        config,
+        episodes,
+    )
     start = (
         "every episode's first sample"
         if config.fqe_start == "all"
@@ -215,118 +214,13 @@ def recommend_from_pair_values(
     }
 
 
-def policy_thresholds(
-    config: MQFConfig, basis: Basis, params: Params, scaling: Scaling, states: torch.Tensor
-) -> np.ndarray:
+def policy_thresholds(net: MQFNet, scaling: Scaling, states: torch.Tensor) -> np.ndarray:
     """Dynamic policy ``th_i(s) = argmax_a Q_i(s, a)`` (replicate-averaged Q_i) in device units: ``[n, 2]``."""
     with torch.no_grad():
-        x = states[None].expand(config.replicates, *states.shape)
-        coeffs = networks.coefficients(params, x, config.activation).mean(dim=0)  # [2, n, K]
-        a = greedy_action(coeffs, basis).double().numpy()  # [2, n]
+        x = states[None].expand(net.replicates, *states.shape)
+        coeffs = net.coefficients(x).mean(dim=0)  # [2, n, K]
+        a = greedy_action(coeffs, net.basis).double().numpy()  # [2, n]
     out = np.stack([scaling.unscale_action(a[0], 0), scaling.unscale_action(a[1], 1)], axis=1)
     out[:, 0] = np.clip(out[:, 0], *scaling.biceps_range)
     out[:, 1] = np.clip(out[:, 1], *scaling.triceps_range)
     return out
-
-
-def _discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
-    out = np.zeros_like(rewards)
-    acc = 0.0
-    for i in range(len(rewards) - 1, -1, -1):
-        acc = rewards[i] + gamma * acc
-        out[i] = acc
-    return out
-
-
-def offline_evaluation(
-    config: MQFConfig,
-    basis: Basis,
-    params: Params,
-    ts: TransitionSet,
-    positions: np.ndarray,
-    held_out: bool,
-) -> dict[str, Any]:
-    """d3rlpy-style evaluators on the transitions of ``positions`` (episode positions)."""
-    sub = ts.subset(positions)
-    method = (
-        "Offline evaluation only: no new sessions were run. "
-        + (
-            f"Scores use {len(positions)} held-out episodes the model never trained on. "
-            if held_out
-            else "There were too few episodes to hold any out, so scores use the training episodes and are optimistic. "
-        )
-        + "TD error: mean squared difference between Q_total(s, a) and r + gamma * max Q_total(s'), "
-        "lower is more self-consistent. Average value: mean of max_a Q_total(s, a) over the episodes' states. "
-        "Per recorded pair: the model's predicted reward (1 - gamma) * Q_total(s, pair) against the mean reward "
-        "observed in those episodes. These checks show whether the model fits the recorded pairs; a "
-        "recommended pair that was never recorded cannot be validated from this data (its value is an "
-        "interpolation of the Q-function), and a dynamic threshold changes the states that follow it, which "
-        "recorded data cannot show. Only a session at the recommended thresholds can confirm it."
-    )
-    if len(sub) == 0:
-        return {
-            "held_out": held_out,
-            "n_episodes": int(len(positions)),
-            "n_transitions": 0,
-            "td_error": None,
-            "average_value": None,
-            "per_pair": [],
-            "rank_correlation": None,
-            "method": method,
-        }
-    r = config.replicates
-    gamma = config.gamma
-    with torch.no_grad():
-        s = torch.from_numpy(sub.states)[None].expand(r, *sub.states.shape)
-        s2 = torch.from_numpy(sub.next_states)[None].expand(r, *sub.next_states.shape)
-        a = torch.from_numpy(sub.actions)[None].expand(r, *sub.actions.shape)
-        coeffs = networks.coefficients(params, s, config.activation)
-        q_data = networks.mix(config.mixer, params, compute_agent_q(coeffs, basis, a), s)  # [R, n]
-        a_greedy = greedy_action(coeffs, basis).permute(0, 2, 1)  # [R, n, 2]
-        v_greedy = networks.mix(config.mixer, params, compute_agent_q(coeffs, basis, a_greedy), s)
-        coeffs2 = networks.coefficients(params, s2, config.activation)
-        a2 = greedy_action(coeffs2, basis).permute(0, 2, 1)
-        v2 = networks.mix(config.mixer, params, compute_agent_q(coeffs2, basis, a2), s2)
-        y = torch.from_numpy(sub.rewards).sum(-1)[None] + gamma * v2
-        td = ((q_data - y) ** 2).mean(-1)  # per replicate
-    q_mean = q_data.mean(0).double().numpy()
-    team_r = sub.rewards.sum(-1).astype(np.float64)
-    per_pair = []
-    pairs: dict[tuple[float, float], list[int]] = {}
-    for pos in np.unique(sub.episode_index):
-        pairs.setdefault(ts.episodes[int(pos)].pair, []).append(int(pos))
-    for pair in sorted(pairs):
-        mask = np.isin(sub.episode_index, pairs[pair])
-        rets = np.concatenate(
-            [_discounted_returns(team_r[sub.episode_index == p], gamma) for p in pairs[pair]]
-        )
-        per_pair.append(
-            {
-                "biceps_threshold": float(pair[0]),
-                "triceps_threshold": float(pair[1]),
-                "n_episodes": len(pairs[pair]),
-                "predicted_q": float(q_mean[mask].mean()),
-                "predicted_mean_reward": float((1 - gamma) * q_mean[mask].mean()),
-                "observed_mean_reward": float(team_r[mask].mean()),
-                "observed_discounted_return": float(rets.mean()),
-            }
-        )
-    rank = None
-    if len(per_pair) >= 3:
-        pr = np.array([p["predicted_q"] for p in per_pair])
-        ob = np.array([p["observed_mean_reward"] for p in per_pair])
-        if pr.std() > 0 and ob.std() > 0:
-            rank = float(np.corrcoef(np.argsort(np.argsort(pr)), np.argsort(np.argsort(ob)))[0, 1])
-    return {
-        "held_out": held_out,
-        "n_episodes": int(len(positions)),
-        "n_transitions": int(len(sub)),
-        "td_error": float(td.mean()),
-        "td_error_per_replicate": [float(x) for x in td],
-        "average_value": float(v_greedy.mean()),
-        "average_value_data_actions": float(q_data.mean()),
-        "per_pair": per_pair,
-        "rank_correlation": rank,
-        "rank_correlation_definition": "Spearman correlation across recorded pairs of predicted Q vs observed mean reward",
-        "method": method,
-    }

@@ -1,4 +1,4 @@
-"""The value of holding a static threshold pair, with honest uncertainty (spec: shared/design/outcomes.md).
+"""The value of holding a static threshold pair, with honest uncertainty (spec: docs/design/outcomes.md).
 
 Input is plain arrays: recorded ``pairs [n, 2]`` in device units (biceps,
 triceps thresholds), one per-episode ``scores [n]`` each (higher is better) and
@@ -328,6 +328,15 @@ def prior_hyperparameters() -> Hyperparameters:
     )
 
 
+def _scales(theta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(lengthscales, signal variance, noise variance) of ``theta``, clamped to sane ranges."""
+    return (
+        torch.exp(theta[:2]).clamp(1e-3, 1e3),
+        torch.exp(theta[2]).clamp(1e-6, 1e3),
+        torch.exp(theta[3]).clamp(1e-6, 1e3),
+    )
+
+
 def _neg_log_posterior(
     theta: torch.Tensor,
     x: torch.Tensor,
@@ -337,9 +346,7 @@ def _neg_log_posterior(
     n_total: int,
 ) -> torch.Tensor:
     """Negative log posterior of ``theta = [log ls_b, log ls_t, log signal, log noise, mean]``."""
-    ls = torch.exp(theta[:2]).clamp(1e-3, 1e3)
-    os_ = torch.exp(theta[2]).clamp(1e-6, 1e3)
-    nz = torch.exp(theta[3]).clamp(1e-6, 1e3)
+    ls, os_, nz = _scales(theta)
     log_prior = (
         _lognormal_logpdf(ls, *PRIORS["lengthscale"])
         + _lognormal_logpdf(os_, *PRIORS["outputscale"])
@@ -359,9 +366,7 @@ def _neg_log_marginal(
 ) -> torch.Tensor:
     """``-log p(every episode's score | theta)`` computed from the pooled pairs (exact)."""
     m = x.shape[0]
-    ls = torch.exp(theta[:2]).clamp(1e-3, 1e3)
-    os_ = torch.exp(theta[2]).clamp(1e-6, 1e3)
-    nz = torch.exp(theta[3]).clamp(1e-6, 1e3)
+    ls, os_, nz = _scales(theta)
     mu = theta[4]
     k = os_ * _matern52(x / ls) + torch.diag(nz / counts) + JITTER * torch.eye(m, dtype=DTYPE)
     chol = torch.linalg.cholesky(k)
@@ -410,11 +415,11 @@ def _fit_hyperparameters(
         if not math.isfinite(loss):
             continue
         t = theta.detach()
-        ls_fit = torch.exp(t[:2]).clamp(1e-3, 1e3)
+        ls_fit, os_fit, nz_fit = _scales(t)
         h = Hyperparameters(
             lengthscale=(float(ls_fit[0]), float(ls_fit[1])),
-            outputscale=float(torch.exp(t[2]).clamp(1e-6, 1e3)),
-            noise=float(torch.exp(t[3]).clamp(1e-6, 1e3)),
+            outputscale=float(os_fit),
+            noise=float(nz_fit),
             mean=float(t[4]),
         )
         if best is None or loss < best[0]:
@@ -425,7 +430,15 @@ def _fit_hyperparameters(
 
 
 def _matern52(x_scaled: torch.Tensor) -> torch.Tensor:
-    """Matern 5/2 correlation of already-lengthscaled inputs (GPyTorch's ``MaternKernel(nu=2.5)``)."""
+    """Matern 5/2 correlation of already-lengthscaled inputs (GPyTorch's ``MaternKernel(nu=2.5)``).
+
+    Written out on purpose, next to the GPyTorch kernel the served model uses (``_kernel``):
+    the fit evaluates it with its gradient a few hundred times, and GPyTorch's kernel with
+    its backward costs twice as much (2.2-3.1 ms against 1.1-1.5 ms for 49 pairs; the
+    whole fit 1.3-1.6x slower, for hyperparameters equal to 1e-15; ``bench/bench_surrogate_fit.py``,
+    docs/benchmarks.md "models/: one place per concern").  ``test_surrogate`` checks the
+    marginal likelihood against GPyTorch's kernel, so the two cannot drift apart.
+    """
     d = torch.cdist(x_scaled, x_scaled)
     s5 = math.sqrt(5.0) * d
     return (1.0 + s5 + s5 * s5 / 3.0) * torch.exp(-s5)

@@ -44,6 +44,7 @@ set during training (and while evaluating) and restored afterwards.
 
 from __future__ import annotations
 
+import copy
 import platform
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -53,7 +54,6 @@ import torch
 
 from models import __version__ as MODELS_VERSION
 from models.artifact import ArtifactError, pack, plain, unpack
-from models.basis import Basis
 from models.config import ConfigError, MQFConfig
 from models.data import (
     Scaling,
@@ -65,20 +65,19 @@ from models.data import (
     split_episodes,
 )
 from models.episode import Episode
-from models.fqe import FittedQEvaluation, bellman_check
+from models.evaluation import bellman_check, offline_evaluation
+from models.fqe import FittedQEvaluation
 from models.mqf import (
     MQFLearner,
-    compute_agent_q,
     iter_train,
     make_train_data,
     seed_everything,
     torch_runtime,
 )
-from models.networks import Params, init_params_shapes_check
+from models.networks import MQFNet
 from models.recommend import (
     Recommendation,
     grid_values,
-    offline_evaluation,
     policy_thresholds,
     recommend_from_pair_values,
     recommend_from_values,
@@ -107,12 +106,14 @@ class TrainedModel:
     """A trained (ensemble of replicate) MQF model with its manifest."""
 
     def __init__(
-        self, config: MQFConfig, scaling: Scaling, params: Params, manifest: dict[str, Any]
+        self, config: MQFConfig, scaling: Scaling, net: MQFNet, manifest: dict[str, Any]
     ) -> None:
         self.config = config
         self.scaling = scaling
-        self.params = {k: v.detach() for k, v in params.items()}
-        self.basis = Basis(config.basis, config.order, config.coefficient_scaling)
+        self.net = copy.deepcopy(net).requires_grad_(False)
+        #: the weights by their stored names (what ``to_bytes`` writes)
+        self.params = self.net.named_weights()
+        self.basis = self.net.basis
         self.manifest = manifest
 
     # --- use -------------------------------------------------------------
@@ -131,9 +132,7 @@ class TrainedModel:
     def policy(self, states: np.ndarray, task: str | None = None) -> np.ndarray:
         """Dynamic thresholds ``[n, 2]`` (biceps, triceps; device units, inside the trained range)."""
         with torch_runtime(self.config.torch_threads, self.config.deterministic):
-            return policy_thresholds(
-                self.config, self.basis, self.params, self.scaling, self._states(states, task)
-            )
+            return policy_thresholds(self.net, self.scaling, self._states(states, task))
 
     def q_total(
         self, states: np.ndarray, thresholds: np.ndarray, task: str | None = None
@@ -144,16 +143,7 @@ class TrainedModel:
         a = torch.from_numpy(self.scaling.scale_actions(th[:, 0], th[:, 1]))
         r = self.config.replicates
         with torch_runtime(self.config.torch_threads, self.config.deterministic), torch.no_grad():
-            from models import networks
-
-            x = s[None].expand(r, *s.shape)
-            coeffs = networks.coefficients(self.params, x, self.config.activation)
-            q = networks.mix(
-                self.config.mixer,
-                self.params,
-                compute_agent_q(coeffs, self.basis, a[None].expand(r, *a.shape)),
-                x,
-            )
+            q = self.net(s[None].expand(r, *s.shape), a[None].expand(r, *a.shape))
         return q.mean(0).double().numpy()
 
     def recommend(self, task: str | None = None) -> dict[str, Any]:
@@ -221,8 +211,7 @@ class TrainedModel:
             scaling = Scaling.from_dict(manifest["scaling"])
         except (KeyError, TypeError, ValueError, ConfigError) as e:
             raise ArtifactError(f"invalid manifest: {e}") from None
-        init_params_shapes_check(config, scaling.state_dim, tensors)
-        return cls(config, scaling, tensors, manifest)
+        return cls(config, scaling, MQFNet.load(config, scaling.state_dim, tensors), manifest)
 
 
 class TrainingRun:
@@ -279,26 +268,24 @@ class TrainingRun:
             s = s[np.sort(rng.choice(len(s), self.config.eval_max_states, replace=False))]
         return torch.from_numpy(s)
 
-    def _values(self, params: Params, t: str) -> np.ndarray:
+    def _values(self, net: MQFNet, t: str) -> np.ndarray:
         return grid_values(
-            self.config,
-            self.learner.basis,
-            params,
+            net,
             self.eval_states[t],
             self.scaling,
             self.grid_b,
             self.grid_t,
         )
 
-    def _current_recommendation(self, params: Params) -> dict[str, tuple[float, float]]:
+    def _current_recommendation(self, net: MQFNet) -> dict[str, tuple[float, float]]:
         out = {}
         for t in self.tasks:
-            ens = self._values(params, t).mean(0)
+            ens = self._values(net, t).mean(0)
             ib, it = np.unravel_index(int(np.argmax(ens)), ens.shape)
             out[t] = (float(self.grid_b[ib]), float(self.grid_t[it]))
         return out
 
-    def _fqe_evaluation(self, _params: Params) -> dict[str, tuple[float, float]]:
+    def _fqe_evaluation(self, _net: MQFNet) -> dict[str, tuple[float, float]]:
         """Every eval_interval (estimator=fqe): the pairs' values now, and each task's best pair."""
         assert self.fqe is not None
         self._fqe_values = {t: self.fqe.pair_values(t) for t in self.tasks}
@@ -312,9 +299,7 @@ class TrainingRun:
         """What the new convergence rule watches: value and validation TD error of both learners."""
         assert self.fqe is not None
         fqe = self.fqe.validation()
-        mqf = bellman_check(
-            self.config, self.learner.basis, self.learner.eval_params(), self.fqe_batch, hold=False
-        )
+        mqf = bellman_check(self.config, self.learner.eval_net(), self.fqe_batch, hold=False)
         return {
             "fqe_value": float(
                 np.mean([v["mean"] for vals in self._fqe_values.values() for v in vals])
@@ -361,48 +346,91 @@ class TrainingRun:
         if self._model is not None:
             return self._model
         c = self.config
-        m = dict(self.last_metrics)
-        if not m.get("done"):
-            m["stop_reason"] = "stopped_by_caller"
+        metrics = dict(self.last_metrics)
+        if not metrics.get("done"):
+            metrics["stop_reason"] = "stopped_by_caller"
         with torch_runtime(c.torch_threads, c.deterministic):
-            params = self.learner.eval_params()  # the weights whose recommendation was watched
-            recs = {}
-            pair_values: dict[str, list[dict[str, Any]]] = {}
-            for t in self.tasks:
-                task_eps = [e for e in self.episodes if str(e.task) == t]
-                if self.fqe is None:
-                    recs[t] = recommend_from_values(
-                        self._values(params, t), self.grid_b, self.grid_t, c, task_eps
-                    )
-                    continue
-                pair_values[t] = self.fqe.pair_values(t)
-                recs[t] = recommend_from_pair_values(
-                    pair_values[t], c, task_eps, self.fqe.replicate_best(t)
+            net = self.learner.eval_net()  # the weights whose recommendation was watched
+            recs, pair_values = self._recommendations(net)
+            evaluation = self._evaluation(net, pair_values)
+        manifest = self._manifest(metrics, recs, evaluation)
+        self._model = TrainedModel(c, self.scaling, net, plain(manifest))
+        return self._model
+
+    def _recommendations(
+        self, net: MQFNet
+    ) -> tuple[dict[str, dict[str, Any]], dict[str, list[dict[str, Any]]]]:
+        """Each task's recommendation, and (estimator=fqe) the values of its recorded pairs."""
+        c = self.config
+        recs: dict[str, dict[str, Any]] = {}
+        pair_values: dict[str, list[dict[str, Any]]] = {}
+        for t in self.tasks:
+            task_eps = [e for e in self.episodes if str(e.task) == t]
+            if self.fqe is None:
+                recs[t] = recommend_from_values(
+                    self._values(net, t), self.grid_b, self.grid_t, c, task_eps
                 )
-            held_out = len(self.val_pos) > 0
-            evaluation = offline_evaluation(
-                c,
-                self.learner.basis,
-                params,
-                self.ts,
-                self.val_pos if held_out else self.train_pos,
-                held_out,
+                continue
+            pair_values[t] = self.fqe.pair_values(t)
+            recs[t] = recommend_from_pair_values(
+                pair_values[t], c, task_eps, self.fqe.replicate_best(t)
             )
+        return recs, pair_values
+
+    def _evaluation(
+        self, net: MQFNet, pair_values: dict[str, list[dict[str, Any]]]
+    ) -> dict[str, Any]:
+        """The offline evaluation on held-out (else training) episodes, with the evaluator's
+        pair values and summary for estimator=fqe."""
+        held_out = len(self.val_pos) > 0
+        evaluation = offline_evaluation(
+            self.config,
+            net,
+            self.ts,
+            self.val_pos if held_out else self.train_pos,
+            held_out,
+            fqe=self.fqe is not None,
+        )
         if self.fqe is not None:
             evaluation["pair_values"] = pair_values
             evaluation["fqe"] = self.fqe.summary()
-            evaluation["method"] = (
-                "The recommended pair is the recorded pair whose value of being held for the "
-                "whole episode (fitted Q evaluation, see evaluation.fqe) is highest. "
-                + evaluation["method"].replace(
-                    "Per recorded pair: the model's",
-                    "The dynamic model's checks, per recorded pair: its",
-                )
-            )
-        spec = reward_spec(c)
-        history = m.pop("recommendation/history", [])
-        watch_history = m.pop("watch/history", None)
-        manifest = {
+        return evaluation
+
+    def _training_record(self, metrics: dict[str, Any]) -> dict[str, Any]:
+        """How training went: steps, why it stopped, the rule, the watched histories."""
+        c = self.config
+        history = metrics.pop("recommendation/history", [])
+        watch_history = metrics.pop("watch/history", None)
+        record = {
+            "steps": int(self.learner.step),
+            "stop_reason": metrics.get("stop_reason", "max_steps"),
+            "converged": bool(metrics.get("converged", False)),
+            "elapsed_s": metrics.get("time/elapsed_s"),
+            "recommendation_history": history,
+            "estimator": c.estimator,
+            "convergence_rule": (
+                "legacy: the argmax pair stayed within converge_tolerance for converge_window evaluations"
+                if self.fqe is None
+                else "values and validation TD errors of the evaluator and the dynamic model changed "
+                "by at most value_tolerance / td_tolerance (relative) over converge_window evaluations"
+            ),
+            "n_transitions": int(len(self.ts)),
+            "n_train_transitions": int(self.data.pool_sizes[0]),
+        }
+        if watch_history is not None:
+            record["watch_history"] = watch_history
+        return record
+
+    def _manifest(
+        self,
+        metrics: dict[str, Any],
+        recs: dict[str, dict[str, Any]],
+        evaluation: dict[str, Any],
+    ) -> dict[str, Any]:
+        """The manifest stored with the weights (``metrics`` loses its histories to ``training``)."""
+        c = self.config
+        training = self._training_record(metrics)
+        return {
             "format": FORMAT,
             "format_version": FORMAT_VERSION,
             "kind": "task" if self.task is not None else "combined",
@@ -415,32 +443,14 @@ class TrainingRun:
                 "biceps": list(self.scaling.biceps_range),
                 "triceps": list(self.scaling.triceps_range),
             },
-            "reward": spec.as_dict(),
+            "reward": reward_spec(c).as_dict(),
             "dataset": dataset_fingerprint(self.episodes, self.train_pos, self.val_pos),
-            "training": {
-                "steps": int(self.learner.step),
-                "stop_reason": m.get("stop_reason", "max_steps"),
-                "converged": bool(m.get("converged", False)),
-                "elapsed_s": m.get("time/elapsed_s"),
-                "recommendation_history": history,
-                "estimator": c.estimator,
-                "convergence_rule": (
-                    "legacy: the argmax pair stayed within converge_tolerance for converge_window evaluations"
-                    if self.fqe is None
-                    else "values and validation TD errors of the evaluator and the dynamic model changed "
-                    "by at most value_tolerance / td_tolerance (relative) over converge_window evaluations"
-                ),
-                "n_transitions": int(len(self.ts)),
-                "n_train_transitions": int(self.data.pool_sizes[0]),
-            }
-            | ({"watch_history": watch_history} if watch_history is not None else {}),
-            "metrics": m,
+            "training": training,
+            "metrics": metrics,
             "recommendations": recs,
             "evaluation": evaluation,
             "versions": library_versions(),
         }
-        self._model = TrainedModel(c, self.scaling, params, plain(manifest))
-        return self._model
 
 
 def iter_fit(

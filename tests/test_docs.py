@@ -23,19 +23,6 @@ OUTSIDE = re.compile(
 )
 #: models/ is restructured on another branch, which fixes these docstrings there; nothing
 #: else may point outside, and these files may not gain new pointers of another kind.
-PENDING_IN_MODELS = {
-    "models/fqe.py",
-    "models/mqf.py",
-    "models/objective.py",
-    "models/outcomes.py",
-    "models/policy.py",
-    "models/proposals.py",
-    "models/recommend.py",
-    "models/rewards.py",
-    "models/simulator.py",
-    "models/surrogate.py",
-    "models/validation.py",
-}
 
 
 def _texts() -> list[Path]:
@@ -61,7 +48,7 @@ def test_nothing_points_outside_the_repository():
     found = []
     for p in files:
         rel = p.relative_to(ROOT).as_posix()
-        if rel == "tests/test_docs.py" or rel in PENDING_IN_MODELS:
+        if rel == "tests/test_docs.py":
             continue
         for n, line in enumerate(p.read_text(errors="replace").splitlines(), 1):
             if OUTSIDE.search(line):
