@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import os
 import sys
 import time
 from pathlib import Path
 
+import anyio
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.routing import APIRoute
 from sqlalchemy import text
@@ -33,12 +33,15 @@ from backend.api import (
 )
 from backend.api.deps import API_DEPENDENCIES, API_RESPONSES
 from backend.api.report import router as report_router
-from backend.auth.scopes import Access, declare
+from backend.auth import guard
+from backend.auth.scopes import UNMAPPED, Access, declare, required_scope
 from backend.auth.setup import install_security
 from backend.db import Database
 from backend.errors import (
     REQUEST_ID_KEY,
+    ApiError,
     ErrorResponse,
+    HTTPError,
     install_error_handlers,
     new_request_id,
     request_id_var,
@@ -52,6 +55,7 @@ from backend.static import Frontend
 log = logging.getLogger("exotune")
 FRONTEND = Path(__file__).resolve().parent.parent / "frontend"
 MULTIPART_SLACK = 64 * 1024  # form fields and boundaries around the file
+BOUND_KEY = "x-max-body-bytes"  # an operation's body bound in the OpenAPI schema
 
 
 class RequestContext:
@@ -96,60 +100,111 @@ class RequestContext:
             request_id_var.reset(token)
 
 
+#: The bound of a JSON body, which FastAPI reads and parses whole before the route runs.
+#: The largest any route takes (a patient's notes, a training config) is a few tens of KiB.
+JSON_BODY_LIMIT = 1024 * 1024
+_CLOSE = [(b"connection", b"close")]
+
+
+def _content_length(scope: Scope) -> int | None:
+    declared = dict(scope.get("headers", [])).get(b"content-length")
+    return int(declared) if declared is not None and declared.isdigit() else None
+
+
+def _too_large(limit: int, *, upload: bool) -> Problem:
+    if upload:
+        mb = (limit - MULTIPART_SLACK) // (1024 * 1024)
+        return Problem(
+            "too_large", f"the upload is larger than the limit of {mb} MB", column="file"
+        )
+    return Problem(
+        "too_large", f"the request body is larger than this route's limit of {_mib(limit)} MiB"
+    )
+
+
+def _mib(n: int) -> str:
+    return f"{n / 2**20:g}"
+
+
 class BodyLimit:
-    """Refuses request bodies over the upload limit while they stream in (413)."""
+    """Bounds request bodies, and admits the caller before a route reads its body.
+
+    Before routing, a body declared (``Content-Length``) larger than the largest bound
+    (the upload limit) is refused at once (413). Then, at the route's first
+    ``receive()`` (a JSON route's body is read before its dependencies run; the upload
+    streams its body after them), before a byte of the body is taken:
+
+    - a route with an access declaration (every guarded ``/api/v1`` route) admits the
+      caller (``backend.auth.guard.admit``, which the guard dependency then finds
+      done): no credentials, bad ones or a missing scope are a 401/403 unread;
+    - the route's bound applies: ``JSON_BODY_LIMIT`` for a route with a body
+      parameter (parsed whole), the upload limit for a route that streams its body
+      itself. A declared length past it is a 413 at once; a body without a length
+      (chunked) is counted as it arrives and refused as soon as it passes the bound.
+    """
 
     def __init__(self, app: ASGIApp, limit: int):
         self.app = app
-        self.limit = limit + MULTIPART_SLACK
+        self.upload_limit = limit + MULTIPART_SLACK
+        self.limit = max(self.upload_limit, JSON_BODY_LIMIT)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        declared = dict(scope.get("headers", [])).get(b"content-length")
-        if declared is not None and declared.isdigit() and int(declared) > self.limit:
-            await self._refuse(send)
+        declared = _content_length(scope)
+        if declared is not None and declared > self.limit:
+            await send_error(send, 413, [_too_large(self.upload_limit, upload=True)], _CLOSE)
             return
+        bound: int | None = None  # the route's, set at its first receive()
         received = 0
-        exceeded = False
-        started = False
 
-        async def limited_receive() -> Message:
-            nonlocal received, exceeded
+        async def gated_receive() -> Message:
+            nonlocal bound, received
+            if bound is None:
+                bound = await self._open(scope, receive, send)
             message = await receive()
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
-                if received > self.limit:
-                    exceeded = True
-                    raise _TooLarge
+                if received > bound:
+                    raise self._refusal(bound)
             return message
 
-        async def guarded_send(message: Message) -> None:
-            nonlocal started
-            if exceeded:
-                return  # the app's answer to a cut-off body is replaced by the 413
-            started = True
-            await send(message)
+        await self.app(scope, gated_receive, send)
 
-        with contextlib.suppress(_TooLarge):
-            await self.app(scope, limited_receive, guarded_send)
-        if exceeded and not started:
-            await self._refuse(send)
+    async def _open(self, scope: Scope, receive: Receive, send: Send) -> int:
+        """The route's bound, once its caller is admitted; raises the 401/403/413 instead."""
+        route = scope.get("route")
+        if isinstance(route, APIRoute) and required_scope(route) != UNMAPPED:
+            try:
+                await anyio.to_thread.run_sync(guard.admit, Request(scope, receive, send))
+            except ApiError as exc:  # raised inside FastAPI's body reading: as an HTTP error
+                raise exc.as_http() from None
+        streams = isinstance(route, APIRoute) and route.body_field is None
+        bound = self.upload_limit if streams else JSON_BODY_LIMIT
+        declared = _content_length(scope)
+        if declared is not None and declared > bound:
+            raise self._refusal(bound)
+        return bound
 
-    async def _refuse(self, send: Send) -> None:
-        mb = (self.limit - MULTIPART_SLACK) // (1024 * 1024)
-        message = f"the upload is larger than the limit of {mb} MB"
-        await send_error(
-            send,
-            413,
-            [Problem("too_large", message, column="file")],
-            headers=[(b"connection", b"close")],
-        )
+    def _refusal(self, bound: int) -> HTTPError:
+        p = _too_large(bound, upload=bound == self.upload_limit)
+        return ApiError(413, p.code, p.message, column=p.column).as_http({"connection": "close"})
 
 
-class _TooLarge(Exception):
-    pass
+def documented_bounds(router: APIRouter) -> APIRouter:
+    """Each route with a JSON body states its bound (``x-max-body-bytes``) and the 413."""
+    for route in router.routes:
+        if isinstance(route, APIRoute) and route.body_field is not None:
+            route.openapi_extra = {**(route.openapi_extra or {}), BOUND_KEY: JSON_BODY_LIMIT}
+            route.responses.setdefault(
+                413,
+                {
+                    "model": ErrorResponse,
+                    "description": f"The body is larger than {_mib(JSON_BODY_LIMIT)} MiB",
+                },
+            )
+    return router
 
 
 def summarised(router: APIRouter) -> APIRouter:
@@ -224,7 +279,7 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
         (audit.router, Access("audit:read", "audit:read")),
         (formats.router, Access(None, None)),  # describes uploads; holds no data
     ):
-        api.include_router(declare(summarised(router), access))
+        api.include_router(declare(documented_bounds(summarised(router)), access))
 
     @app.get("/api/v1/health", response_model=Health, tags=["health"])
     def health(request: Request) -> Health:
@@ -237,7 +292,7 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
 
     app.include_router(api)
     # Public, without the guard: only sign-in (and health above).
-    app.include_router(summarised(auth.public_router), prefix="/api/v1")
+    app.include_router(documented_bounds(summarised(auth.public_router)), prefix="/api/v1")
 
     app.include_router(Frontend(FRONTEND).router())  # `/` and `/static/...`, content-hashed
 

@@ -50,6 +50,19 @@ class ApiError(Exception):
         self.problems = problems or [Problem(code=code, message=message, column=column)]
         super().__init__(message)
 
+    def as_http(self, headers: dict[str, str] | None = None) -> HTTPError:
+        """The same error as an HTTP exception: what code that only lets HTTP exceptions
+        through (FastAPI while it reads a body) passes on to the renderer unchanged."""
+        return HTTPError(self.status, self.problems, headers)
+
+
+class HTTPError(StarletteHTTPException):
+    """An :class:`ApiError` carried as an HTTP exception (``ApiError.as_http``)."""
+
+    def __init__(self, status: int, problems: list[Problem], headers: dict[str, str] | None = None):
+        super().__init__(status, detail=problems[0].message, headers=headers)
+        self.problems = problems
+
 
 def not_found(what: str, ident: Any) -> ApiError:
     return ApiError(404, "not_found", f"{what} {ident} does not exist")
@@ -121,11 +134,8 @@ def install_error_handlers(app: FastAPI) -> None:
     async def _http(_: Request, exc: StarletteHTTPException) -> JSONResponse:
         code = _HTTP_CODES.get(exc.status_code, "error")
         msg = exc.detail if isinstance(exc.detail, str) else code.replace("_", " ")
-        return error_response(
-            exc.status_code,
-            [Problem(code=code, message=msg)],
-            headers=getattr(exc, "headers", None),
-        )
+        problems = exc.problems if isinstance(exc, HTTPError) else [Problem(code=code, message=msg)]
+        return error_response(exc.status_code, problems, headers=getattr(exc, "headers", None))
 
     @app.exception_handler(Exception)
     async def _unhandled(request: Request, exc: Exception) -> JSONResponse:

@@ -54,16 +54,19 @@ def post_raw(
     *,
     pause_s: float = 0.0,
     timeout: float = 60.0,
+    content_type: str = f"multipart/form-data; boundary={BOUNDARY}",
+    chunked: bool = False,
 ) -> dict:
     """POST over a raw socket, sending ``chunks`` until the server answers (or all is
-    sent). Returns the status, the answer, seconds until it came, bytes sent."""
+    sent). Returns the status, the answer, seconds until it came, bytes sent.
+
+    ``chunked``: no Content-Length (``length`` is ignored), each piece sent as one chunk
+    of ``Transfer-Encoding: chunked``."""
     u = urlsplit(base)
     sock = socket.create_connection((u.hostname, u.port), timeout=timeout)
-    lines = [f"POST {path} HTTP/1.1", f"Host: {u.hostname}:{u.port}", f"Content-Length: {length}"]
-    lines += [
-        f"Content-Type: multipart/form-data; boundary={BOUNDARY}",
-        *(f"{k}: {v}" for k, v in headers.items()),
-    ]
+    framing = "Transfer-Encoding: chunked" if chunked else f"Content-Length: {length}"
+    lines = [f"POST {path} HTTP/1.1", f"Host: {u.hostname}:{u.port}", framing]
+    lines += [f"Content-Type: {content_type}", *(f"{k}: {v}" for k, v in headers.items())]
     t0 = time.perf_counter()
     sock.sendall(("\r\n".join(lines) + "\r\n\r\n").encode())
     sent = 0
@@ -74,7 +77,7 @@ def post_raw(
             if r:
                 answered = time.perf_counter() - t0
                 break
-            sock.sendall(c)
+            sock.sendall(b"%x\r\n%s\r\n" % (len(c), c) if chunked else c)
             sent += len(c)
     except (BrokenPipeError, ConnectionResetError):
         pass

@@ -1,7 +1,7 @@
 """The router guard's logic: authenticate, check CSRF and the route's scope, open the audit.
 
 ``backend.api.deps.api_guard`` calls :func:`admit` for every ``/api/v1`` route but
-health and login. Authentication runs on its own short database session, so that a
+health and login (``backend.app.BodyLimit`` calls it first for a route that reads a body). Authentication runs on its own short database session, so that a
 row touched here (last seen, an expired sign-in ended) is committed whatever the
 route does, and SQLite's write lock is not held for the route's whole duration.
 """
@@ -44,8 +44,18 @@ def server_secret(request: Request) -> str:
     return secret
 
 
+ADMITTED = "admitted"  # request.state: the principal, once admit has let it through
+
+
 def admit(request: Request) -> Principal:
-    """The request's principal, or 401/403. Leaves ``request.state.audit`` for the middleware."""
+    """The request's principal, or 401/403. Leaves ``request.state.audit`` for the middleware.
+
+    Runs once per request: ``backend.app.BodyLimit`` calls it before a route's body is
+    read, the guard dependency (``deps.api_guard``) then finds it done.
+    """
+    done: Principal | None = getattr(request.state, ADMITTED, None)
+    if done is not None:
+        return done
     route = request.scope.get("route")
     ctx = AuditContext(
         action=getattr(route, "name", None) or "unknown",
@@ -90,6 +100,7 @@ def admit(request: Request) -> Principal:
         raise ApiError(403, "forbidden", "this route has no access rule; nobody may call it")
     if needed is not None and needed not in principal.scopes:
         raise ApiError(403, "forbidden", f"this needs the scope {needed}")
+    setattr(request.state, ADMITTED, principal)
     return principal
 
 

@@ -52,7 +52,8 @@ def test_a_413_and_a_500_have_the_headers_too(settings, database, monkeypatch):
     small = settings.model_copy(update={"max_upload_mb": 0.01})
     with TestClient(create_app(small, database), raise_server_exceptions=False) as c:
         c.headers.update(session_headers(database))
-        r = c.post("/api/v1/patients/1/sessions", files={"file": ("a.csv", b"x" * 200_000)})
+        pid = c.post("/api/v1/patients", json={"code": "P413"}).json()["id"]
+        r = c.post(f"/api/v1/patients/{pid}/sessions", files={"file": ("a.csv", b"x" * 200_000)})
         assert r.status_code == 413
         assert_headers(r)
 
