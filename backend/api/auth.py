@@ -41,7 +41,8 @@ def login(
         action="login", method="POST", path=request.url.path, actor_name=name, client=client
     )
     setattr(request.state, STATE_KEY, ctx)
-    wait = throttle.retry_after(name, client, db=db)
+    wait, release = throttle.reserve(name, client, db=db)  # counted before the check
+    ctx.after_write.append(release)
     if wait:
         ctx.outcome = "throttled"
         raise HTTPException(

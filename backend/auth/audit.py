@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import datetime as dt
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -47,6 +48,8 @@ class AuditContext:
     patients: dict[int, str | None] = field(default_factory=dict)
     refused: bool = False  # a patient was refused (answered like a missing one)
     outcome: str | None = None  # set explicitly by sign-in; else derived from the status
+    #: called once the entries are written (or failed to be): the sign-in throttle's release
+    after_write: list[Callable[[], None]] = field(default_factory=list)
 
     def set_principal(self, p: Principal) -> None:
         self.actor_type, self.actor_id, self.actor_name = p.kind, p.id, p.name
@@ -125,6 +128,9 @@ class AuditMiddleware:
             except Exception:  # noqa: BLE001 - refuse to answer what was not recorded
                 log.exception("audit entry NOT written (request %s)", rid)
                 return False
+            finally:
+                for done in ctx.after_write:
+                    done()
             return True
 
         async def audited_send(message: Message) -> None:

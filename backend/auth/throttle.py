@@ -13,6 +13,14 @@ failure (2, 4, 8, ... capped at ``MAX_WAIT``); earlier attempts get 429 with
 ``Retry-After`` and are not checked against the password at all (so a flood costs
 no argon2 time).
 
+Attempts still being checked count too, as failures made now: ``reserve`` counts
+and takes its place in one step under a lock, before the password is checked, and
+the place is given back once the attempt's audit entry is written (the entry then
+counts). However many sign-ins arrive at once, at most the allowed number of
+password checks run. The places are held by the web process (one: ``exotune
+serve``); several web processes on one database would each let their own
+parallel attempts through.
+
 A user name alone is never throttled: failures from one address never lock out
 the right password from another, so nobody can lock a known user out. Guessing
 from many addresses is slowed by each address's limit and argon2's cost.
@@ -22,6 +30,9 @@ from __future__ import annotations
 
 import datetime as dt
 import math
+import threading
+from collections import Counter
+from collections.abc import Callable
 
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
@@ -53,8 +64,54 @@ def _failures(
     return int(n or 0), (as_utc(last) if last is not None else None)
 
 
-def retry_after(username: str, client: str | None, *, db: Session) -> int:
-    """Seconds the caller must still wait before this sign-in is checked; 0: go ahead."""
+#: one reservation at a time (held while the counts are queried)
+_reserving = threading.Lock()
+#: guards ``_pending``; held only to read or change it, never while waiting for the database
+#: (``release`` runs on the event loop)
+_counting = threading.Lock()
+#: attempts being checked now, per (name, address) and per (None, address)
+_pending: Counter[tuple[str | None, str | None]] = Counter()
+
+
+def reserve(username: str, client: str | None, *, db: Session) -> tuple[int, Callable[[], None]]:
+    """``(wait, release)``: wait > 0, refuse (429); else check the password, and call
+    ``release`` once the attempt's audit entry is written (``AuditContext.after_write``).
+
+    An attempt released between the counts' reading and the query is counted twice
+    (once pending, once written): the safe side.
+    """
+    keys = [(username, client)] + ([(None, client)] if client else [])
+    db.connection()  # the pool's connection first: never waited for while holding the lock
+    with _reserving:
+        with _counting:
+            pending = [_pending[k] for k in keys]
+        wait = retry_after(username, client, db=db, pending=pending)
+        if wait:
+            return wait, lambda: None
+        with _counting:
+            _pending.update(keys)
+    released = False
+
+    def release() -> None:
+        nonlocal released
+        with _counting:
+            if not released:
+                released = True
+                _pending.subtract(keys)
+                for k in keys:
+                    if _pending[k] <= 0:
+                        del _pending[k]
+
+    return 0, release
+
+
+def retry_after(
+    username: str, client: str | None, *, db: Session, pending: list[int] | None = None
+) -> int:
+    """Seconds the caller must still wait before this sign-in is checked; 0: go ahead.
+
+    ``pending``: attempts being checked now (name+address, address), counted as failures
+    made now."""
     now = utcnow()
     since = now - WINDOW
     last_ok = db.scalar(
@@ -71,7 +128,9 @@ def retry_after(username: str, client: str | None, *, db: Session) -> int:
     if client:
         checks.append((_failures(db, since, client=client), ADDRESS_LIMIT))
     wait = 0.0
-    for (n, last), limit in checks:
+    for ((n, last), limit), busy in zip(checks, pending or [0] * len(checks), strict=True):
+        if busy:
+            n, last = n + busy, now
         if last is not None:
             wait = max(wait, (last + dt.timedelta(seconds=_wait(n, limit)) - now).total_seconds())
     return max(0, math.ceil(wait))

@@ -141,3 +141,66 @@ def test_a_bad_proxy_address_is_refused_naming_the_setting(tmp_path, value):
 
     with pytest.raises(ValidationError, match="EXOTUNE_FORWARDED_ALLOW_IPS"):
         Settings(data_dir=tmp_path, forwarded_allow_ips=value, _env_file=None)
+
+
+def counted_checks(monkeypatch) -> list[int]:  # noqa: ANN001
+    """Counts the real argon2 checks of sign-ins (the real function still runs)."""
+    from backend.auth import passwords
+
+    calls: list[int] = []
+    real = passwords.verify_password
+
+    def counting(stored, password):  # noqa: ANN001, ANN202
+        calls.append(1)
+        return real(stored, password)
+
+    monkeypatch.setattr(passwords, "verify_password", counting)
+    return calls
+
+
+def parallel_logins(base: str, names: list[str]) -> list[int]:
+    """One wrong-password sign-in per name, all at once, from 127.0.0.4; their statuses."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    start = threading.Barrier(len(names))
+
+    def one(name: str) -> int:
+        with client_from("127.0.0.4", base) as c:
+            start.wait()
+            r = c.post("/api/v1/auth/login", json={"username": name, "password": "wrong-password"})
+            return r.status_code
+
+    with ThreadPoolExecutor(len(names)) as pool:
+        return list(pool.map(one, names))
+
+
+@pytest.mark.parametrize("n", [30, 60])
+def test_parallel_wrong_passwords_run_at_most_the_allowed_checks(
+    settings, database, monkeypatch, n
+):
+    from backend.auth import throttle
+
+    monkeypatch.setattr(throttle, "FIRST_WAIT", 120.0)  # no wait can end during the burst
+    checks = counted_checks(monkeypatch)
+    with live_server(settings, database) as base:
+        statuses = parallel_logins(base, ["admin"] * n)
+    assert len(checks) == throttle.USER_LIMIT, len(checks)
+    assert sorted(statuses) == [401] * throttle.USER_LIMIT + [429] * (n - throttle.USER_LIMIT)
+    with database.session() as s:
+        outcomes = list(s.scalars(select(AuditEntry.outcome).where(AuditEntry.action == "login")))
+    assert sorted(outcomes) == sorted(
+        ["failure"] * throttle.USER_LIMIT + ["throttled"] * (n - throttle.USER_LIMIT)
+    )
+
+
+def test_parallel_wrong_passwords_for_many_names_stop_at_the_address_limit(
+    settings, database, monkeypatch
+):
+    from backend.auth import throttle
+
+    monkeypatch.setattr(throttle, "FIRST_WAIT", 120.0)
+    checks = counted_checks(monkeypatch)
+    with live_server(settings, database) as base:
+        statuses = parallel_logins(base, [f"user{i}" for i in range(throttle.ADDRESS_LIMIT + 8)])
+    assert len(checks) == throttle.ADDRESS_LIMIT, len(checks)
+    assert statuses.count(401) == throttle.ADDRESS_LIMIT and statuses.count(429) == 8
