@@ -1,8 +1,10 @@
 """Password hashing with argon2id (argon2-cffi's RFC 9106 low-memory profile), and the policy.
 
-The policy: at least ``MIN_LENGTH`` characters, not too repetitive, and not one of
-the 30,000 most common passwords of the ``zxcvbn`` package's list (compared
-without case).
+The policy: no space, tab or line break at the start or the end (typed by mistake,
+lost when pasted, and they made ``'password12 '`` a new password), at least
+``MIN_LENGTH`` characters, not too repetitive, and not one of the 30,000 most
+common passwords of the ``zxcvbn`` package's list (compared without case and
+without surrounding whitespace). A sign-in checks the password as typed.
 """
 
 from __future__ import annotations
@@ -49,12 +51,17 @@ def common_passwords() -> frozenset[str]:
 
 def check_policy(password: str) -> str | None:
     """Why ``password`` is refused, or None."""
+    if password != password.strip():
+        return (
+            "the password must not begin or end with a space, tab or line break "
+            "(they are easily typed by mistake and lost when pasted)"
+        )
     if len(password) < MIN_LENGTH:
         return f"the password must have at least {MIN_LENGTH} characters"
     if len(password) > 1024:
         return "the password must have at most 1024 characters"
     if len(set(password)) < 4:
         return "the password is too repetitive"
-    if password.lower() in common_passwords():
+    if password.strip().lower() in common_passwords():
         return "the password is one of the most common passwords; choose another"
     return None
