@@ -46,18 +46,20 @@ IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
 SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
 
 
-def resolver(
-    table: type[R], param: str, patient_of: Callable[[R], int] = attrgetter("patient_id")
-) -> Callable[..., R]:
+def resolver(table: type[R], param: str) -> Callable[..., R]:
     """The dependency behind ``PatientDep``, ``JobDep``, ...: the row a path id names.
 
     It declares the path parameter ``param`` (an id: 422 when out of range), loads the
     row of ``table`` (404 when missing) and refuses it like a missing one unless the
     caller may see its patient. Patient access is decided in one place,
     ``backend.auth.guard.authorize_patient``, which also puts the patient on the
-    request's audit entry.
+    request's audit entry. Which column names a row's patient is
+    ``guard.PATH_OBJECTS``, which also names it on a refusal before the lookup.
     """
     what = param.removesuffix("_id")
+    known, column = guard.PATH_OBJECTS[param]
+    assert known is table, (param, table)
+    patient_of: Callable[[R], int] = attrgetter(column.key)
 
     def resolve(request: Request, db: Session, **path: int) -> R:
         row = services.get_or_404(table, path[param], what, db=db)
@@ -77,7 +79,7 @@ def resolver(
     return resolve
 
 
-PatientDep = Annotated[Patient, Depends(resolver(Patient, "patient_id", attrgetter("id")))]
+PatientDep = Annotated[Patient, Depends(resolver(Patient, "patient_id"))]
 SessionRecordDep = Annotated[SessionRecord, Depends(resolver(SessionRecord, "session_id"))]
 EpisodeDep = Annotated[Episode, Depends(resolver(Episode, "episode_id"))]
 JobDep = Annotated[Job, Depends(resolver(Job, "job_id"))]

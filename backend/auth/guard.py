@@ -8,6 +8,8 @@ route does, and SQLite's write lock is not held for the route's whole duration.
 
 from __future__ import annotations
 
+from typing import Any
+
 from fastapi import HTTPException, Request
 from sqlalchemy import select
 
@@ -21,7 +23,7 @@ from backend.auth.principal import (
     credentials,
 )
 from backend.auth.scopes import UNMAPPED, required_scope
-from backend.db import Patient
+from backend.db import Episode, Job, Model, Patient, SessionRecord
 from backend.errors import ApiError, not_found
 from backend.schemas import MAX_ID
 
@@ -104,22 +106,33 @@ def admit(request: Request) -> Principal:
     return principal
 
 
+#: The path ids that name one patient's object: its table and the column naming the patient.
+#: ``backend.api.deps.resolver`` resolves these; here they name the patient on an entry.
+PATH_OBJECTS: dict[str, tuple[type[Any], Any]] = {
+    "patient_id": (Patient, Patient.id),
+    "session_id": (SessionRecord, SessionRecord.patient_id),
+    "episode_id": (Episode, Episode.patient_id),
+    "job_id": (Job, Job.patient_id),
+    "model_id": (Model, Model.patient_id),
+}
+
+
 def _path_patient(request: Request, ctx: AuditContext) -> None:
-    """A route with a patient in its path names that patient on its entry, refusals included."""
-    raw = request.path_params.get("patient_id")
-    try:
-        patient_id = int(raw) if raw is not None else 0
-    except (TypeError, ValueError):
-        return
-    if not 1 <= patient_id <= MAX_ID:
-        return  # not a valid id: the route answers 422
-    with request.app.state.db.session() as s:
-        code = s.scalar(select(Patient.code).where(Patient.id == patient_id))
-    if code is not None:  # a patient that does not exist is named by the path alone
-        ctx.add_patient(patient_id, code)
-
-
-_RESOURCE_PARAMS = ("episode_id", "session_id", "job_id", "model_id", "patient_id")
+    """A route whose path names a patient or one of its objects (session, episode, job,
+    model) names that patient on its entry, refusals (401, 403) included."""
+    for param, (table, patient_col) in PATH_OBJECTS.items():
+        raw = request.path_params.get(param)
+        try:
+            ident = int(raw) if raw is not None else 0
+        except (TypeError, ValueError):
+            continue
+        if not 1 <= ident <= MAX_ID:
+            continue  # not a valid id: the route answers 422
+        owner = select(patient_col).where(table.id == ident).scalar_subquery()
+        with request.app.state.db.session() as s:
+            row = s.execute(select(Patient.id, Patient.code).where(Patient.id == owner)).first()
+        if row is not None:  # an object that does not exist is named by the path alone
+            ctx.add_patient(row.id, row.code)
 
 
 def authorize_patient(request: Request, patient_id: int, *, db) -> None:  # noqa: ANN001
@@ -133,7 +146,7 @@ def authorize_patient(request: Request, patient_id: int, *, db) -> None:  # noqa
         ctx.add_patient(patient_id, code)
         ctx.refused = ctx.refused or not allowed
     if not allowed:
-        for name in _RESOURCE_PARAMS:
+        for name in ("episode_id", "session_id", "job_id", "model_id", "patient_id"):
             if name in request.path_params:
                 raise not_found(name[:-3], request.path_params[name])
         raise not_found("patient", patient_id)

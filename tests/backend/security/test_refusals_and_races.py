@@ -100,3 +100,67 @@ def _race_upload_with_delete(client, patient, database) -> None:  # noqa: ANN001
     assert r.status_code == 404, r.text
     assert r.json()["errors"][0]["message"] == f"patient {patient['id']} does not exist"
     assert all(n == 0 for n in table_counts(database).values()), table_counts(database)
+
+
+@pytest.fixture
+def objects(client, stored, database, settings) -> dict:
+    """A session, an episode, a job and a model (trained by the real runner) of one patient."""
+    from backend.ingest.writers import to_canonical_csv
+    from backend.jobs.runner import run_job
+    from models.simulator import simulate_episodes
+    from tests.backend.jobs.conftest import TINY
+
+    pid = stored["patient"]["id"]
+    eps = simulate_episodes(["vertical"], [(20, 25), (30, 35)], episodes_per_pair=3, duration_s=6.0)
+    r = client.post(
+        f"/api/v1/patients/{pid}/sessions", files={"file": ("sim.csv", to_canonical_csv(eps))}
+    )
+    assert r.status_code == 201, r.text
+    r = client.post(f"/api/v1/patients/{pid}/models", json={"scope": "vertical", "config": TINY})
+    assert r.status_code == 202, r.text
+    [job] = r.json()["jobs"]
+    assert run_job(database, settings, job["id"]) == "succeeded"
+    model_id = client.get(f"/api/v1/jobs/{job['id']}").json()["model_id"]
+    assert model_id is not None
+    return {
+        "patient": pid,
+        "session": stored["session"]["id"],
+        "episode": stored["episode"]["id"],
+        "job": job["id"],
+        "model": model_id,
+    }
+
+
+def test_refusals_on_a_patients_objects_carry_the_patient(objects, client_as, key_client, database):
+    pid = objects["patient"]
+    viewer = client_as("viewer")  # no grant: may not see the patient, may not write at all
+    nokey = key_client(["patients:read"])  # sees every patient, may read no model
+    s, e, j, m = (objects[k] for k in ("session", "episode", "job", "model"))
+    calls = [
+        # 403: the scope is missing (the guard refuses before the object is looked up)
+        (viewer, "DELETE", f"/api/v1/sessions/{s}", None, 403),
+        (viewer, "POST", f"/api/v1/episodes/{e}/ratings", {"rating": 3}, 403),
+        (viewer, "POST", f"/api/v1/jobs/{j}/cancel", None, 403),
+        (nokey, "GET", f"/api/v1/models/{m}", None, 403),
+        # 404: the scope is there but the patient may not be seen
+        (viewer, "GET", f"/api/v1/sessions/{s}", None, 404),
+        (viewer, "GET", f"/api/v1/episodes/{e}/samples", None, 404),
+        (viewer, "GET", f"/api/v1/jobs/{j}", None, 404),
+        (viewer, "GET", f"/api/v1/models/{m}", None, 404),
+    ]
+    for c, method, path, body, status in calls:
+        after = last_audit_id(database)
+        r = c.request(method, path, json=body)
+        assert r.status_code == status, (path, r.text)
+        rows = audit_rows(database, after)
+        assert [(e.status, e.outcome, e.patient_id, e.patient_code) for e in rows] == [
+            (status, "denied", pid, "P-TEST")
+        ], path
+
+
+def test_a_refusal_on_a_missing_object_names_no_patient(client_as, database):
+    viewer = client_as("viewer")
+    after = last_audit_id(database)
+    assert viewer.delete("/api/v1/sessions/999999").status_code == 403
+    [row] = audit_rows(database, after)
+    assert (row.status, row.patient_id, row.resource) == (403, None, "session:999999")
