@@ -15,7 +15,7 @@ from sqlalchemy import text
 from starlette.middleware.gzip import GZipMiddleware
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from backend import __version__
+from backend import __version__, writable
 from backend.api import (
     analysis,
     apikeys,
@@ -51,6 +51,7 @@ from backend.ingest.types import Problem
 from backend.schemas import Health
 from backend.settings import Settings, get_settings
 from backend.static import Frontend
+from backend.writable import WriteHealth
 
 log = logging.getLogger("exotune")
 FRONTEND = Path(__file__).resolve().parent.parent / "frontend"
@@ -249,6 +250,7 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
     )
     app.state.settings = settings
     app.state.db = db or Database(settings.database_url)
+    app.state.write_health = WriteHealth(app.state.db)  # backend.writable: 503s and health
     install_error_handlers(app)
 
     api = APIRouter(prefix="/api/v1", dependencies=API_DEPENDENCIES, responses=API_RESPONSES)
@@ -283,11 +285,15 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
 
     @app.get("/api/v1/health", response_model=Health, tags=["health"])
     def health(request: Request) -> Health:
-        """Liveness and database reachability; needs no credentials."""
+        """Liveness, database reachability and writability; needs no credentials."""
         with request.app.state.db.engine.connect() as conn:
             conn.execute(text("SELECT 1"))
+        why = request.app.state.write_health.reason()
         return Health(
-            status="ok", version=__version__, database=request.app.state.db.engine.dialect.name
+            status="degraded" if why else "ok",
+            version=__version__,
+            database=request.app.state.db.engine.dialect.name,
+            reason=writable.message(why) if why else None,
         )
 
     app.include_router(api)

@@ -1,7 +1,8 @@
 """One error type for business errors and one renderer for every 4xx/5xx.
 
 Every error answer has the shape ``{"errors": [{code, message, row?, column?}],
-"request_id": ...}``; no stack trace ever reaches a client.
+"request_id": ...}``; no stack trace ever reaches a client. A database that refuses
+writes (full, read-only: ``backend.writable``) is a 503 naming the cause, not a 500.
 """
 
 from __future__ import annotations
@@ -17,9 +18,11 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
+from sqlalchemy.exc import DBAPIError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import Send
 
+from backend import writable
 from backend.ingest.types import IngestError, Problem
 
 log = logging.getLogger("exotune")
@@ -104,6 +107,7 @@ _HTTP_CODES = {
     415: "unsupported_media_type",
     422: "invalid",
     429: "too_many_requests",
+    503: "unavailable",
 }
 
 
@@ -136,6 +140,17 @@ def install_error_handlers(app: FastAPI) -> None:
         msg = exc.detail if isinstance(exc.detail, str) else code.replace("_", " ")
         problems = exc.problems if isinstance(exc, HTTPError) else [Problem(code=code, message=msg)]
         return error_response(exc.status_code, problems, headers=getattr(exc, "headers", None))
+
+    @app.exception_handler(DBAPIError)
+    async def _database(request: Request, exc: Exception) -> JSONResponse:
+        why = writable.cause(exc)
+        if why is None:
+            return await _unhandled(request, exc)
+        log.error("%s (request %s): %s", writable.message(why), request_id_var.get(), exc)
+        health = getattr(request.app.state, "write_health", None)
+        if health is not None:
+            health.failed(why)
+        return error_response(503, [Problem("database_unwritable", writable.message(why))])
 
     @app.exception_handler(Exception)
     async def _unhandled(request: Request, exc: Exception) -> JSONResponse:

@@ -32,9 +32,14 @@ class Page(BaseModel, Generic[T]):
 
 
 class Health(BaseModel):
-    status: Literal["ok"]
+    status: Literal["ok", "degraded"] = Field(
+        description="degraded: the database can be read but not written (see reason)"
+    )
     version: str
     database: str
+    reason: str | None = Field(
+        None, description="why degraded, e.g. 'the database cannot be written: disk full'"
+    )
 
 
 class PatientCreate(BaseModel):

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException, Request, Response, status
 
-from backend.api.deps import SessionDep, SettingsDep
+from backend import writable
+from backend.api.deps import UNWRITABLE, SessionDep, SettingsDep
 from backend.api.responses import errors
 from backend.auth import passwords, service, throttle, tokens
 from backend.auth.audit import STATE_KEY, AuditContext
@@ -12,7 +13,7 @@ from backend.auth.guard import WWW_AUTHENTICATE, client_of, server_secret, unaut
 from backend.auth.principal import COOKIE, Principal, session_expiry
 from backend.auth.schemas import LoginOut, LoginRequest, Me, UserOut
 from backend.db import AuthSession
-from backend.errors import ErrorResponse
+from backend.errors import ApiError, ErrorResponse
 
 #: Public: included without the guard (only this route and health are).
 public_router = APIRouter(prefix="/auth", tags=["auth"])
@@ -29,6 +30,7 @@ router = APIRouter(prefix="/auth", tags=["auth"])
             "description": "Too many failed sign-ins: wait Retry-After s",
         },
         **errors(422),
+        503: {"model": ErrorResponse, "description": UNWRITABLE},
     },
 )
 def login(
@@ -41,6 +43,9 @@ def login(
         action="login", method="POST", path=request.url.path, actor_name=name, client=client
     )
     setattr(request.state, STATE_KEY, ctx)
+    why = request.app.state.write_health.reason()
+    if why:  # a sign-in is stored (its token, the attempt): nothing to check the password for
+        raise ApiError(503, "database_unwritable", f"{writable.message(why)}; cannot sign in")
     wait, release = throttle.reserve(name, client, db=db)  # counted before the check
     ctx.after_write.append(release)
     if wait:

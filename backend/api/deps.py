@@ -123,10 +123,12 @@ def api_guard(
     guard.admit(request)
 
 
+UNWRITABLE = "The database cannot be written (disk full, read-only): the answer names the cause"
 #: Every /api/v1 router is included with these dependencies, so the guard lives in one place.
 API_DEPENDENCIES = [Depends(api_guard)]
 #: ... and these answers, documented once for every guarded route.
 API_RESPONSES: dict[int | str, dict] = {
     401: {"model": ErrorResponse, "description": "No credentials, or a bad, ended or revoked one"},
     403: {"model": ErrorResponse, "description": "Missing scope, or missing CSRF token"},
+    503: {"model": ErrorResponse, "description": UNWRITABLE},
 }

@@ -6,7 +6,9 @@ How it stays systematic: the router guard (``backend.api.deps.api_guard``) puts 
 creating a patient adds it through an ORM hook. ``AuditMiddleware`` then writes
 the entries with the response status, before the response leaves, on its own
 database session (so a rolled-back request is still recorded). If the entry cannot
-be written the client gets a 500 instead of the data: no unrecorded reads.
+be written the client gets a 500 instead of the data: no unrecorded reads; but when
+the database refuses every write (disk full, read-only: ``backend.writable``) the
+entry is written to the log instead and the answer goes out, so that reads go on.
 A route added later is covered because it sits behind the guard; nothing per route.
 
 One entry per patient touched (one with no patient when none was). Secrets never
@@ -26,7 +28,7 @@ from sqlalchemy import event, select
 from sqlalchemy.orm import Session
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from backend import services
+from backend import services, writable
 from backend.auth.principal import Principal
 from backend.db import AuditEntry, Database
 from backend.errors import internal_error, request_id_var, send_error
@@ -92,6 +94,15 @@ def entries(ctx: AuditContext, status: int, request_id: str) -> list[AuditEntry]
     return [AuditEntry(**base, patient_id=pid, patient_code=code) for pid, code in patients]
 
 
+def _as_line(ctx: AuditContext, status: int, request_id: str) -> str:
+    """The entries as one log line (what could not be stored)."""
+    return "; ".join(
+        f"{e.request_id} {e.actor_type}:{e.actor_id} {e.actor_name} {e.action} {e.method} "
+        f"{e.path} patient={e.patient_id} status={e.status} {e.outcome} client={e.client}"
+        for e in entries(ctx, status, request_id)
+    )
+
+
 def write(db: Database, ctx: AuditContext, status: int, request_id: str) -> None:
     with db.session() as s:
         s.add_all(entries(ctx, status, request_id))
@@ -102,8 +113,9 @@ class AuditMiddleware:
 
     The route's transaction has committed by then (``SessionDep`` has function
     scope). If the entry cannot be written, the client gets a 500 instead of the
-    answer: patient data does not leave unrecorded. A route that raised before
-    answering is recorded as 500.
+    answer: patient data does not leave unrecorded; unless the database refuses all
+    writes (full, read-only), when the entry is logged instead. A route that raised
+    before answering is recorded as 500.
     """
 
     def __init__(self, app: ASGIApp):
@@ -125,9 +137,18 @@ class AuditMiddleware:
             rid = request_id_var.get()
             try:
                 await anyio.to_thread.run_sync(write, scope["app"].state.db, ctx, status, rid)
-            except Exception:  # noqa: BLE001 - refuse to answer what was not recorded
-                log.exception("audit entry NOT written (request %s)", rid)
-                return False
+            except Exception as exc:  # noqa: BLE001 - refuse to answer what was not recorded
+                why = writable.cause(exc)
+                if why is None:
+                    log.exception("audit entry NOT written (request %s)", rid)
+                    return False
+                # the database refuses every write: the entry goes to the log instead
+                log.error(
+                    "audit entry NOT written (%s), logged: %s", why, _as_line(ctx, status, rid)
+                )
+                health = getattr(scope["app"].state, "write_health", None)
+                if health is not None:
+                    health.failed(why)
             finally:
                 for done in ctx.after_write:
                     done()

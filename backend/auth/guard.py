@@ -4,15 +4,20 @@
 health and login (``backend.app.BodyLimit`` calls it first for a route that reads a body). Authentication runs on its own short database session, so that a
 row touched here (last seen, an expired sign-in ended) is committed whatever the
 route does, and SQLite's write lock is not held for the route's whole duration.
+A database that refuses writes (``backend.writable``) leaves those touches unstored:
+bearer tokens and API keys still read.
 """
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 from fastapi import HTTPException, Request
 from sqlalchemy import select
+from sqlalchemy.exc import DBAPIError
 
+from backend import writable
 from backend.auth import access, tokens
 from backend.auth.audit import STATE_KEY, AuditContext, resource_of
 from backend.auth.principal import (
@@ -27,6 +32,7 @@ from backend.db import Episode, Job, Model, Patient, SessionRecord
 from backend.errors import ApiError, not_found
 from backend.schemas import MAX_ID
 
+log = logging.getLogger("exotune")
 SAFE_METHODS = ("GET", "HEAD", "OPTIONS")
 WWW_AUTHENTICATE = {"WWW-Authenticate": 'Bearer realm="exotune"'}
 
@@ -76,11 +82,17 @@ def admit(request: Request) -> Principal:
         raise unauthorized("sign in (POST /api/v1/auth/login) or send an API key")
     kind, secret = creds
     failure: AuthFailure | None = None
-    with request.app.state.db.session() as s:
-        try:
-            principal = authenticate(kind, secret, db=s, settings=request.app.state.settings)
-        except AuthFailure as exc:
-            failure = exc  # committed: an expired sign-in is marked ended
+    try:
+        with request.app.state.db.session() as s:
+            try:
+                principal = authenticate(kind, secret, db=s, settings=request.app.state.settings)
+            except AuthFailure as exc:
+                failure = exc  # committed: an expired sign-in is marked ended
+    except DBAPIError as exc:  # the touch (last seen, ended) could not be stored
+        why = writable.cause(exc)
+        if why is None:
+            raise
+        log.warning("sign-in state not stored (%s): %s", writable.message(why), exc)
     setattr(request.state, STATE_KEY, ctx)
     if failure is not None:
         raise unauthorized(failure.message)
