@@ -75,10 +75,12 @@ def server(
     data_dir: Path | None = None,
     demo: bool = False,
     module: str = "backend.cli",
+    root: Path = ROOT,
 ):
     """``exotune serve`` in a subprocess on a fresh data directory; yields (base_url, Popen).
 
-    ``module``: what ``python -m`` runs with ``serve`` (a benchmark's instrumented copy)."""
+    ``module``: what ``python -m`` runs with ``serve`` (a benchmark's instrumented copy);
+    ``root``: the source tree it runs from (another checkout, for a before/after run)."""
     with tempfile.TemporaryDirectory() as tmp:
         port = free_port()
         full_env = {
@@ -93,7 +95,7 @@ def server(
             ["--demo"] if demo else []
         )
         proc = subprocess.Popen(
-            cmd, cwd=ROOT, env=full_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+            cmd, cwd=root, env=full_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
         )
         base = f"http://127.0.0.1:{port}"
         try:
