@@ -69,7 +69,9 @@ def main() -> None:
         json.dumps({"machine": machine(), "source": str(args.source), **res}, indent=1)
     )
     print(f"machine: {machine()}; source: {args.source}\n")
-    print("| case | answers | most sent before the answer | slowest answer | RSS before / peak / after |")
+    print(
+        "| case | answers | most sent before the answer | slowest answer | RSS before / peak / after |"
+    )
     print("|---|---|---|---|---|")
     for name, r in res.items():
         print(
