@@ -56,6 +56,9 @@ def login(
             headers={"Retry-After": str(wait)},
         )
     user = service.get_user_by_name(name, db=db)
+    # nothing written yet: the pooled connection goes back for the argon2 check's time, so
+    # that a burst of sign-ins does not hold the pool while hashing
+    db.commit()
     ok = passwords.verify_password(user.password_hash if user else None, body.password)
     if user is None or not ok or user.disabled:
         ctx.outcome = "failure"
