@@ -7,7 +7,8 @@ the handler installed here maps each kind to its status (``DOMAIN_STATUS``).
 Routes may raise :class:`ApiError`, which carries its status.
 
 Every error answer has the shape ``{"errors": [{code, message, row?, column?}],
-"request_id": ...}``; no stack trace ever reaches a client.
+"request_id": ...}``; no stack trace ever reaches a client. A database that refuses
+writes (full, read-only: ``backend.writable``) is a 503 naming the cause, not a 500.
 """
 
 from __future__ import annotations
@@ -23,9 +24,11 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
+from sqlalchemy.exc import DBAPIError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import Send
 
+from backend import writable
 from backend.ingest.types import IngestError, Problem
 
 log = logging.getLogger("exotune")
@@ -126,6 +129,19 @@ class ApiError(Exception):
         self.problems = problems or [Problem(code=code, message=message, column=column)]
         super().__init__(message)
 
+    def as_http(self, headers: dict[str, str] | None = None) -> HTTPError:
+        """The same error as an HTTP exception: what code that only lets HTTP exceptions
+        through (FastAPI while it reads a body) passes on to the renderer unchanged."""
+        return HTTPError(self.status, self.problems, headers)
+
+
+class HTTPError(StarletteHTTPException):
+    """An :class:`ApiError` carried as an HTTP exception (``ApiError.as_http``)."""
+
+    def __init__(self, status: int, problems: list[Problem], headers: dict[str, str] | None = None):
+        super().__init__(status, detail=problems[0].message, headers=headers)
+        self.problems = problems
+
 
 def not_found(what: str, ident: Any) -> ApiError:
     return ApiError(404, "not_found", f"{what} {ident} does not exist")
@@ -167,6 +183,7 @@ _HTTP_CODES = {
     415: "unsupported_media_type",
     422: "invalid",
     429: "too_many_requests",
+    503: "unavailable",
 }
 
 
@@ -202,11 +219,19 @@ def install_error_handlers(app: FastAPI) -> None:
     async def _http(_: Request, exc: StarletteHTTPException) -> JSONResponse:
         code = _HTTP_CODES.get(exc.status_code, "error")
         msg = exc.detail if isinstance(exc.detail, str) else code.replace("_", " ")
-        return error_response(
-            exc.status_code,
-            [Problem(code=code, message=msg)],
-            headers=getattr(exc, "headers", None),
-        )
+        problems = exc.problems if isinstance(exc, HTTPError) else [Problem(code=code, message=msg)]
+        return error_response(exc.status_code, problems, headers=getattr(exc, "headers", None))
+
+    @app.exception_handler(DBAPIError)
+    async def _database(request: Request, exc: Exception) -> JSONResponse:
+        why = writable.cause(exc)
+        if why is None:
+            return await _unhandled(request, exc)
+        log.error("%s (request %s): %s", writable.message(why), request_id_var.get(), exc)
+        health = getattr(request.app.state, "write_health", None)
+        if health is not None:
+            health.failed(why)
+        return error_response(503, [Problem("database_unwritable", writable.message(why))])
 
     @app.exception_handler(Exception)
     async def _unhandled(request: Request, exc: Exception) -> JSONResponse:

@@ -1,16 +1,23 @@
 """The router guard's logic: authenticate, check CSRF and the route's scope, open the audit.
 
 ``backend.api.deps.api_guard`` calls :func:`admit` for every ``/api/v1`` route but
-health and login. Authentication runs on its own short database session, so that a
+health and login (``backend.app.BodyLimit`` calls it first for a route that reads a body). Authentication runs on its own short database session, so that a
 row touched here (last seen, an expired sign-in ended) is committed whatever the
 route does, and SQLite's write lock is not held for the route's whole duration.
+A database that refuses writes (``backend.writable``) leaves those touches unstored:
+bearer tokens and API keys still read.
 """
 
 from __future__ import annotations
 
+import logging
+from typing import Any
+
 from fastapi import HTTPException, Request
 from sqlalchemy import select
+from sqlalchemy.exc import DBAPIError
 
+from backend import writable
 from backend.auth import access, tokens
 from backend.auth.audit import STATE_KEY, AuditContext, resource_of
 from backend.auth.principal import (
@@ -21,10 +28,11 @@ from backend.auth.principal import (
     credentials,
 )
 from backend.auth.scopes import UNMAPPED, required_scope
-from backend.db import Patient
+from backend.db import Episode, Job, Model, Patient, SessionRecord
 from backend.errors import ApiError, not_found
 from backend.schemas import MAX_ID
 
+log = logging.getLogger("exotune")
 SAFE_METHODS = ("GET", "HEAD", "OPTIONS")
 WWW_AUTHENTICATE = {"WWW-Authenticate": 'Bearer realm="exotune"'}
 
@@ -44,8 +52,18 @@ def server_secret(request: Request) -> str:
     return secret
 
 
+ADMITTED = "admitted"  # request.state: the principal, once admit has let it through
+
+
 def admit(request: Request) -> Principal:
-    """The request's principal, or 401/403. Leaves ``request.state.audit`` for the middleware."""
+    """The request's principal, or 401/403. Leaves ``request.state.audit`` for the middleware.
+
+    Runs once per request: ``backend.app.BodyLimit`` calls it before a route's body is
+    read, the guard dependency (``deps.api_guard``) then finds it done.
+    """
+    done: Principal | None = getattr(request.state, ADMITTED, None)
+    if done is not None:
+        return done
     route = request.scope.get("route")
     ctx = AuditContext(
         action=getattr(route, "name", None) or "unknown",
@@ -64,11 +82,17 @@ def admit(request: Request) -> Principal:
         raise unauthorized("sign in (POST /api/v1/auth/login) or send an API key")
     kind, secret = creds
     failure: AuthFailure | None = None
-    with request.app.state.db.session() as s:
-        try:
-            principal = authenticate(kind, secret, db=s, settings=request.app.state.settings)
-        except AuthFailure as exc:
-            failure = exc  # committed: an expired sign-in is marked ended
+    try:
+        with request.app.state.db.session() as s:
+            try:
+                principal = authenticate(kind, secret, db=s, settings=request.app.state.settings)
+            except AuthFailure as exc:
+                failure = exc  # committed: an expired sign-in is marked ended
+    except DBAPIError as exc:  # the touch (last seen, ended) could not be stored
+        why = writable.cause(exc)
+        if why is None:
+            raise
+        log.warning("sign-in state not stored (%s): %s", writable.message(why), exc)
     setattr(request.state, STATE_KEY, ctx)
     if failure is not None:
         raise unauthorized(failure.message)
@@ -90,25 +114,37 @@ def admit(request: Request) -> Principal:
         raise ApiError(403, "forbidden", "this route has no access rule; nobody may call it")
     if needed is not None and needed not in principal.scopes:
         raise ApiError(403, "forbidden", f"this needs the scope {needed}")
+    setattr(request.state, ADMITTED, principal)
     return principal
 
 
+#: The path ids that name one patient's object: its table and the column naming the patient.
+#: ``backend.api.deps.resolver`` resolves these; here they name the patient on an entry.
+PATH_OBJECTS: dict[str, tuple[type[Any], Any]] = {
+    "patient_id": (Patient, Patient.id),
+    "session_id": (SessionRecord, SessionRecord.patient_id),
+    "episode_id": (Episode, Episode.patient_id),
+    "job_id": (Job, Job.patient_id),
+    "model_id": (Model, Model.patient_id),
+}
+
+
 def _path_patient(request: Request, ctx: AuditContext) -> None:
-    """A route with a patient in its path names that patient on its entry, refusals included."""
-    raw = request.path_params.get("patient_id")
-    try:
-        patient_id = int(raw) if raw is not None else 0
-    except (TypeError, ValueError):
-        return
-    if not 1 <= patient_id <= MAX_ID:
-        return  # not a valid id: the route answers 422
-    with request.app.state.db.session() as s:
-        code = s.scalar(select(Patient.code).where(Patient.id == patient_id))
-    if code is not None:  # a patient that does not exist is named by the path alone
-        ctx.add_patient(patient_id, code)
-
-
-_RESOURCE_PARAMS = ("episode_id", "session_id", "job_id", "model_id", "patient_id")
+    """A route whose path names a patient or one of its objects (session, episode, job,
+    model) names that patient on its entry, refusals (401, 403) included."""
+    for param, (table, patient_col) in PATH_OBJECTS.items():
+        raw = request.path_params.get(param)
+        try:
+            ident = int(raw) if raw is not None else 0
+        except (TypeError, ValueError):
+            continue
+        if not 1 <= ident <= MAX_ID:
+            continue  # not a valid id: the route answers 422
+        owner = select(patient_col).where(table.id == ident).scalar_subquery()
+        with request.app.state.db.session() as s:
+            row = s.execute(select(Patient.id, Patient.code).where(Patient.id == owner)).first()
+        if row is not None:  # an object that does not exist is named by the path alone
+            ctx.add_patient(row.id, row.code)
 
 
 def authorize_patient(request: Request, patient_id: int, *, db) -> None:  # noqa: ANN001
@@ -122,7 +158,7 @@ def authorize_patient(request: Request, patient_id: int, *, db) -> None:  # noqa
         ctx.add_patient(patient_id, code)
         ctx.refused = ctx.refused or not allowed
     if not allowed:
-        for name in _RESOURCE_PARAMS:
+        for name in ("episode_id", "session_id", "job_id", "model_id", "patient_id"):
             if name in request.path_params:
                 raise not_found(name[:-3], request.path_params[name])
         raise not_found("patient", patient_id)
