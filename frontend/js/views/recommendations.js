@@ -146,7 +146,7 @@ function confidenceBlock(r) {
   if (conf === null) return h("p", { class: "muted" }, "not computed");
   const pct = Math.round(conf * 100);
   const words = r.estimator === "surrogate"
-    ? `${pct}%. ${r.definitions?.confidence || ""}`
+    ? r.definitions?.confidence || ""
     : r.definitions?.confidence || "";
   return h("div", { "data-testid": "confidence" },
     h("p", {}, h("meter", { min: 0, max: 1, value: conf, "aria-label": "confidence" }), ` ${pct}%`),
