@@ -45,9 +45,11 @@ class ApiError(Exception):
         *,
         column: str | None = None,
         problems: list[Problem] | None = None,
+        headers: dict[str, str] | None = None,
     ):
         self.status = status
         self.problems = problems or [Problem(code=code, message=message, column=column)]
+        self.headers = headers  # e.g. Retry-After of a 429
         super().__init__(message)
 
 
@@ -97,7 +99,7 @@ _HTTP_CODES = {
 def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(ApiError)
     async def _api_error(_: Request, exc: ApiError) -> JSONResponse:
-        return error_response(exc.status, exc.problems)
+        return error_response(exc.status, exc.problems, headers=exc.headers)
 
     @app.exception_handler(IngestError)
     async def _ingest_error(_: Request, exc: IngestError) -> JSONResponse:

@@ -143,6 +143,10 @@ def update_patient(
 
 
 def delete_patient(p: Patient, *, db: Session) -> None:
+    """Delete the patient and everything of theirs; their training jobs are cancelled first."""
+    from backend.jobs.service import cancel_patient_jobs  # the jobs package imports this module
+
+    cancel_patient_jobs(p, db=db)
     db.delete(p)
     db.flush()
 

@@ -93,9 +93,26 @@ FQE_STARTS = ("all", "own")
 EVAL_WEIGHTS = ("target", "online")
 
 
-def _setting(default: Any, help: str) -> Any:  # noqa: A002 - the metadata key is "help"
-    """A config field: its default and its help (what it means, where the default comes from)."""
-    return dataclasses.field(default=default, metadata={"help": help})
+def _setting(
+    default: Any,
+    help: str,  # noqa: A002 - the metadata key is "help"
+    *,
+    ge: float | None = None,
+    gt: float | None = None,
+    le: float | None = None,
+    lt: float | None = None,
+    cap: float | None = None,
+) -> Any:
+    """A config field: its default, its help (what it means, where the default comes from)
+    and its bounds: ``ge``/``gt``/``le``/``lt`` where a value stops making sense, ``cap``
+    the most this product trains with (:data:`LIMITS_DOC`; checked for new configs, not
+    for a stored model's)."""
+    bounds = {
+        k: v
+        for k, v in (("ge", ge), ("gt", gt), ("le", le), ("lt", lt), ("cap", cap))
+        if v is not None
+    }
+    return dataclasses.field(default=default, metadata={"help": help, **bounds})
 
 
 @dataclass(frozen=True)
@@ -117,51 +134,74 @@ class MQFConfig:
         "basis family over the action: polynomial | legendre | fourier (public code MQF runs: polynomial)",
     )
     order: int = _setting(
-        2, "basis order O; K = O+1 (polynomial/legendre, D=1) or 2O+1 (fourier) (public code)"
+        2,
+        "basis order O; K = O+1 (polynomial/legendre, D=1) or 2O+1 (fourier) (public code)",
+        ge=1,
+        le=12,
     )
     coefficient_scaling: bool = _setting(
         True,
         "divide coefficient j by the squared norm of its exponent/frequency (1 for the constant) (public code)",
     )
     hidden_layers: int = _setting(
-        3, "hidden layers of each agent's coefficient network (public code)"
+        3,
+        "hidden layers of each agent's coefficient network (public code)",
+        ge=1,
+        cap=6,
     )
-    hidden_width: int = _setting(64, "units per hidden layer (shipped: 64; public code: 256)")
+    hidden_width: int = _setting(
+        64, "units per hidden layer (shipped: 64; public code: 256)", ge=1, cap=512
+    )
     activation: str = _setting("tanh", "hidden activation: tanh | relu (public code: tanh)")
 
     # --- mixer -------------------------------------------------------------
     mixer: str = _setting(
         "vdn", "vdn (sum; paper found it sufficient) | qmix (monotonic hypernetwork mixer) (paper)"
     )
-    qmix_embed_dim: int = _setting(32, "QMIX mixing-layer width (QMIX paper default)")
-    qmix_hyper_width: int = _setting(64, "QMIX hypernetwork hidden width (QMIX paper default)")
+    qmix_embed_dim: int = _setting(
+        32, "QMIX mixing-layer width (QMIX paper default)", ge=1, cap=256
+    )
+    qmix_hyper_width: int = _setting(
+        64, "QMIX hypernetwork hidden width (QMIX paper default)", ge=1, cap=256
+    )
 
     # --- update ------------------------------------------------------------
-    gamma: float = _setting(0.99, "discount per transition (public code)")
-    lr: float = _setting(0.001, "Adam learning rate (public code)")
+    gamma: float = _setting(0.99, "discount per transition (public code)", ge=0.0, lt=1.0)
+    lr: float = _setting(0.001, "Adam learning rate (public code)", gt=0.0, le=1.0)
     batch_size: int = _setting(
         256,
         "joint transitions per gradient step, same indices for both agents (shipped: 256; public code: 512)",
+        ge=1,
+        cap=4096,
     )
     tau: float = _setting(
         0.02,
         "soft target update after every gradient step (shipped: 0.02; paper, public code: 0.005)",
+        gt=0.0,
+        le=1.0,
     )
     loss: str = _setting("squared", "squared (paper equation) | huber (public code)")
     huber_delta: float = _setting(
-        1.0, "Huber transition point (PyTorch smooth_l1 default, public code)"
+        1.0,
+        "Huber transition point (PyTorch smooth_l1 default, public code)",
+        gt=0.0,
     )
     max_method: str = _setting(
         "exact",
         "max over a': sampled (paper, public code) | exact (poly/legendre only; shipped) | in_support (ours)",
     )
     n_action_samples: int = _setting(
-        1000, "N uniform actions for the sampled max and the conservative term (public code)"
+        1000,
+        "N uniform actions for the sampled max and the conservative term (public code)",
+        ge=2,
+        cap=5000,
     )
     conservative_alpha: float = _setting(
-        0.0, "weight of the CQL-style term; 0 = off (ours, targets the paper's stated weakness)"
+        0.0,
+        "weight of the CQL-style term; 0 = off (ours, targets the paper's stated weakness)",
+        ge=0.0,
     )
-    grad_clip: float = _setting(0.0, "max global grad norm per replicate; 0 = off (ours)")
+    grad_clip: float = _setting(0.0, "max global grad norm per replicate; 0 = off (ours)", ge=0.0)
     eval_weights: str = _setting(
         "target",
         "weights the recommendation (watched for convergence), policy and stored model use: target (Polyak average) | online (public code) (ours)",
@@ -173,19 +213,30 @@ class MQFConfig:
         "reward name in models.rewards.REWARDS: clinical (per-transition form of the balanced "
         "objective; shipped) | paper (the paper's exp(-d/c); legacy)",
     )
-    reward_c: float = _setting(10.0, "c in exp(-d/c), effort units; not given by the paper (ours)")
-    decision_interval: int = _setting(1, "k: transition s_t -> s_{t+k}; every t is a source (ours)")
+    reward_c: float = _setting(
+        10.0, "c in exp(-d/c), effort units; not given by the paper (ours)", gt=0.0
+    )
+    decision_interval: int = _setting(
+        1, "k: transition s_t -> s_{t+k}; every t is a source (ours)", ge=1, le=10_000
+    )
     task_onehot: bool = _setting(
         False, "append a task one-hot to the state of a combined model (ours; paper: none)"
     )
     val_fraction: float = _setting(
-        0.2, "share of each recorded pair's episodes held out for evaluation (ours)"
+        0.2,
+        "share of each recorded pair's episodes held out for evaluation (ours)",
+        ge=0.0,
+        lt=1.0,
     )
     angle_scale: float = _setting(
-        135.0, "state scaling: angle / angle_scale (ours, MyoPro elbow range)"
+        135.0,
+        "state scaling: angle / angle_scale (ours, MyoPro elbow range)",
+        gt=0.0,
     )
     effort_scale: float = _setting(
-        100.0, "state scaling: effort / effort_scale (ours, effort 0-100)"
+        100.0,
+        "state scaling: effort / effort_scale (ours, effort 0-100)",
+        gt=0.0,
     )
 
     # --- static pair estimator ---------------------------------------------
@@ -199,11 +250,15 @@ class MQFConfig:
         5,
         "FQE replicates, each on a per-pair bootstrap resample of the training episodes: the "
         "interval of a pair's value (ours)",
+        ge=1,
+        cap=20,
     )
     fqe_tau: float = _setting(
         0.05,
         "soft target update of the FQE replicates (ours): values propagate on a ~1/(tau(1-gamma)) "
         "scale; FQE has no argmax for target noise to move, so it can use a faster average than MQF",
+        gt=0.0,
+        le=1.0,
     )
     fqe_start: str = _setting(
         "all",
@@ -214,50 +269,81 @@ class MQFConfig:
         0.01,
         "estimator=fqe: converged when, over converge_window evaluations, the mean FQE pair value "
         "and the mean Q of the dynamic model change by at most this share of their latest value (ours)",
+        ge=0.0,
     )
     td_tolerance: float = _setting(
         0.05,
         "estimator=fqe: ... and the validation TD errors of both by at most this share (ours)",
+        ge=0.0,
     )
 
     # --- training loop / convergence ---------------------------------------
     max_steps: int = _setting(
         3000,
         "gradient steps at most (shipped: 3000, the 60 s budget with FQE; legacy: 20000) (ours)",
+        ge=1,
+        cap=50_000,
     )
     eval_interval: int = _setting(
-        500, "evaluate the static recommendation every this many steps (ours)"
+        500,
+        "evaluate the static recommendation every this many steps (ours)",
+        ge=10,
+        cap=50_000,
     )
-    converge_window: int = _setting(5, "consecutive evaluations that must agree (ours)")
+    converge_window: int = _setting(
+        5, "consecutive evaluations that must agree (ours)", ge=1, cap=100
+    )
     converge_tolerance: float = _setting(
-        1.0, "max threshold units any of them may differ from the latest (ours)"
+        1.0,
+        "max threshold units any of them may differ from the latest (ours)",
+        ge=0.0,
     )
-    min_steps: int = _setting(0, "never stop by convergence before this many steps (ours)")
-    log_interval: int = _setting(100, "yield metrics every this many steps (ours)")
+    min_steps: int = _setting(
+        0, "never stop by convergence before this many steps (ours)", ge=0, cap=50_000
+    )
+    log_interval: int = _setting(
+        100, "yield metrics every this many steps (ours)", ge=1, cap=50_000
+    )
     replicates: int = _setting(
         2,
         "independently trained MQF replicates; the dynamic policy averages them (shipped: 2, "
         "the interval comes from fqe_replicates; legacy: 5, confidence = their agreement, spec: at least 5) (ours)",
+        ge=1,
+        cap=20,
     )
     replicate_mode: str = _setting(
         "seed", "seed (different init and batches) | bootstrap (also resample episodes) (ours)"
     )
-    grid_step: float = _setting(1.0, "step of the recommendation grid, threshold units (spec)")
-    confidence_radius: float = _setting(
-        2.0, "replicate agrees when its pair is within this Euclidean distance (spec)"
+    grid_step: float = _setting(
+        1.0, "step of the recommendation grid, threshold units (spec)", ge=0.5, le=100.0
     )
-    alternatives: int = _setting(3, "number of alternative pairs reported (spec)")
+    confidence_radius: float = _setting(
+        2.0,
+        "replicate agrees when its pair is within this Euclidean distance (spec)",
+        ge=0.0,
+    )
+    alternatives: int = _setting(3, "number of alternative pairs reported (spec)", ge=0, le=20)
     alternative_min_distance: float = _setting(
-        5.0, "min Euclidean distance between recommended/alternatives (spec)"
+        5.0,
+        "min Euclidean distance between recommended/alternatives (spec)",
+        ge=0.0,
     )
     eval_max_states: int = _setting(
-        4096, "states used per task when evaluating the grid (subsampled, seeded) (ours)"
+        4096,
+        "states used per task when evaluating the grid (subsampled, seeded) (ours)",
+        ge=1,
+        cap=20_000,
     )
 
     # --- execution ---------------------------------------------------------
-    seed: int = _setting(0, "one seed drives init, batches, splits and bootstrap (ours)")
+    seed: int = _setting(
+        0, "one seed drives init, batches, splits and bootstrap (ours)", ge=0, lt=2**63
+    )
     torch_threads: int = _setting(
-        1, "torch intra-op threads during training (job engine: 1 per job)"
+        1,
+        "torch intra-op threads during training (job engine: 1 per job)",
+        ge=1,
+        cap=2,
     )
     deterministic: bool = _setting(
         True, "torch.use_deterministic_algorithms during training (ours)"
@@ -287,12 +373,18 @@ class MQFConfig:
 
     @classmethod
     def from_overrides(
-        cls, overrides: Mapping[str, Any] | None = None, *, base: MQFConfig | None = None
+        cls,
+        overrides: Mapping[str, Any] | None = None,
+        *,
+        base: MQFConfig | None = None,
+        limits: bool = True,
     ) -> MQFConfig:
         """A config with ``overrides`` applied on ``base`` (defaults when None).
 
         Values may be strings (coerced by field type).  Raises ConfigError
-        naming the key for unknown keys, uncoercible or out-of-range values.
+        naming the key for unknown keys, uncoercible or out-of-range values,
+        and (``limits``) for a value above its ``cap`` or a run whose
+        :func:`estimated_work` exceeds :data:`WORK_MAX` (:func:`check_limits`).
         """
         base = base or cls()
         overrides = dict(overrides or {})
@@ -303,12 +395,16 @@ class MQFConfig:
             if key not in fields:
                 raise ConfigError(str(key), f"unknown setting; known: {', '.join(sorted(fields))}")
             values[key] = coerce_value(key, hints[key], raw)
-        return cls(**values)
+        config = cls(**values)
+        if limits:
+            check_limits(config)
+        return config
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> MQFConfig:
-        """Exact inverse of :meth:`to_dict` (used when loading artifacts)."""
-        return cls.from_overrides(data)
+        """Exact inverse of :meth:`to_dict` (used when loading artifacts): a stored model
+        loads whatever the training limits are now."""
+        return cls.from_overrides(data, limits=False)
 
 
 LEGACY: dict[str, Any] = {
@@ -387,25 +483,54 @@ def parse_set_args(items: Iterable[str]) -> dict[str, str]:
     return out
 
 
+def _bound_text(f: dataclasses.Field, *, caps: bool = True) -> str:
+    """``"an integer in [1, 512]"``, ``"in (0, 1]"``, ``">= 0"``: a field's bounds in words."""
+    m = f.metadata
+    lo = m.get("ge", m.get("gt"))
+    hi = m.get("cap") if caps and "cap" in m else m.get("le", m.get("lt"))
+    kind = "an integer " if f.type in (int, "int") else ""
+    fmt = (lambda v: f"{v:,}") if f.type in (int, "int") else (lambda v: f"{v:g}")
+    if lo is not None and hi is not None:
+        left = "[" if "ge" in m else "("
+        right = ")" if hi == m.get("lt") and "cap" not in m else "]"
+        if hi == 2**63:
+            return f"{kind}in {left}{fmt(lo)}, 2^63)"
+        return f"{kind}in {left}{fmt(lo)}, {fmt(hi)}{right}"
+    if lo is not None:
+        return f"{kind}{'>=' if 'ge' in m else '>'} {fmt(lo)}"
+    return ""
+
+
+def _check_bounds(c: MQFConfig, *, caps: bool) -> None:
+    for f in dataclasses.fields(c):
+        m, v = f.metadata, getattr(c, f.name)
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            continue
+        ok = (
+            ("ge" not in m or v >= m["ge"])
+            and ("gt" not in m or v > m["gt"])
+            and ("le" not in m or v <= m["le"])
+            and ("lt" not in m or v < m["lt"])
+        )
+        if not ok:
+            raise ConfigError(f.name, f"must be {_bound_text(f)}, got {v!r}")
+        if caps and "cap" in m and v > m["cap"]:
+            raise ConfigError(
+                f.name,
+                f"must be at most {m['cap']:,} (the training limit, {LIMITS_DOC}), got {v!r}",
+            )
+
+
 def _validate(c: MQFConfig) -> None:
     def need(key: str, ok: bool, what: str) -> None:
         if not ok:
             raise ConfigError(key, f"{what}, got {getattr(c, key)!r}")
 
+    _check_bounds(c, caps=False)
     need("basis", c.basis in BASES, f"one of {BASES}")
-    need("order", 1 <= c.order <= 12, "an integer in [1, 12]")
-    need("hidden_layers", 1 <= c.hidden_layers <= 8, "an integer in [1, 8]")
-    need("hidden_width", 1 <= c.hidden_width <= 4096, "an integer in [1, 4096]")
     need("activation", c.activation in ("tanh", "relu"), "tanh or relu")
     need("mixer", c.mixer in MIXERS, f"one of {MIXERS}")
-    need("qmix_embed_dim", 1 <= c.qmix_embed_dim <= 1024, "an integer in [1, 1024]")
-    need("qmix_hyper_width", 1 <= c.qmix_hyper_width <= 1024, "an integer in [1, 1024]")
-    need("gamma", 0.0 <= c.gamma < 1.0, "in [0, 1)")
-    need("lr", 0.0 < c.lr <= 1.0, "in (0, 1]")
-    need("batch_size", 1 <= c.batch_size <= 1_000_000, "an integer in [1, 1e6]")
-    need("tau", 0.0 < c.tau <= 1.0, "in (0, 1]")
     need("loss", c.loss in LOSSES, f"one of {LOSSES}")
-    need("huber_delta", c.huber_delta > 0, "positive")
     need("max_method", c.max_method in MAX_METHODS, f"one of {MAX_METHODS}")
     if c.max_method == "exact" and c.basis == "fourier":
         raise ConfigError(
@@ -413,44 +538,84 @@ def _validate(c: MQFConfig) -> None:
             "exact maximum needs basis polynomial or legendre, not fourier; "
             "set max_method=sampled or max_method=in_support",
         )
-    need("n_action_samples", 2 <= c.n_action_samples <= 1_000_000, "an integer in [2, 1e6]")
-    need("conservative_alpha", c.conservative_alpha >= 0, "non-negative")
-    need("grad_clip", c.grad_clip >= 0, "non-negative (0 = off)")
     need("eval_weights", c.eval_weights in EVAL_WEIGHTS, f"one of {EVAL_WEIGHTS}")
     from models.rewards import REWARDS
 
     need("reward", c.reward in REWARDS, f"one of {tuple(sorted(REWARDS))}")
-    need("reward_c", c.reward_c > 0, "positive")
     need("estimator", c.estimator in ESTIMATORS, f"one of {ESTIMATORS}")
-    need("fqe_replicates", 1 <= c.fqe_replicates <= 64, "an integer in [1, 64]")
-    need("fqe_tau", 0.0 < c.fqe_tau <= 1.0, "in (0, 1]")
     need("fqe_start", c.fqe_start in FQE_STARTS, f"one of {FQE_STARTS}")
-    need("value_tolerance", c.value_tolerance >= 0, "non-negative")
-    need("td_tolerance", c.td_tolerance >= 0, "non-negative")
-    need("decision_interval", 1 <= c.decision_interval <= 10_000, "an integer >= 1")
-    need("val_fraction", 0.0 <= c.val_fraction < 1.0, "in [0, 1)")
-    need("angle_scale", c.angle_scale > 0, "positive")
-    need("effort_scale", c.effort_scale > 0, "positive")
-    need("max_steps", 1 <= c.max_steps <= 10_000_000, "an integer in [1, 1e7]")
-    need("eval_interval", c.eval_interval >= 1, "an integer >= 1")
-    need("converge_window", c.converge_window >= 1, "an integer >= 1")
-    need("converge_tolerance", c.converge_tolerance >= 0, "non-negative")
-    need("min_steps", c.min_steps >= 0, "non-negative")
-    need("log_interval", c.log_interval >= 1, "an integer >= 1")
-    need("replicates", 1 <= c.replicates <= 64, "an integer in [1, 64]")
     need("replicate_mode", c.replicate_mode in REPLICATE_MODES, f"one of {REPLICATE_MODES}")
-    need("grid_step", c.grid_step > 0, "positive")
-    need("confidence_radius", c.confidence_radius >= 0, "non-negative")
-    need("alternatives", 0 <= c.alternatives <= 20, "an integer in [0, 20]")
-    need("alternative_min_distance", c.alternative_min_distance >= 0, "non-negative")
-    need("eval_max_states", c.eval_max_states >= 1, "an integer >= 1")
-    need("seed", 0 <= c.seed < 2**63, "an integer in [0, 2^63)")
-    need("torch_threads", 1 <= c.torch_threads <= 256, "an integer in [1, 256]")
+
+
+#: The most torch threads a job uses (the field's cap): a worker's EXOTUNE_TORCH_THREADS above it
+#: is lowered to it.
+TORCH_THREADS_MAX: int = MQFConfig.__dataclass_fields__["torch_threads"].metadata["cap"]
+
+LIMITS_DOC = "what one job may ask of a 2-core, 24 GiB machine, docs/adr/0017"
+"""Where the caps come from (quoted in the errors)."""
+
+#: The most :func:`estimated_work` a job may ask for: about 38x the shipped defaults' work
+#: (3,000 steps, ~60 s on one thread), 20 to 40 minutes of one thread on the 2-core machine
+#: at the rates ``bench/bench_train_limits.py`` measured (docs/benchmarks.md); it admits the
+#: public code's settings (:data:`PUBLIC_CODE`, 3,000 steps) and :data:`LEGACY`.
+WORK_MAX = 2.5e12
+
+
+def estimated_work(c: MQFConfig) -> float:
+    """Multiply-adds of a whole run, roughly: ``max_steps x batch_size x networks x
+    (hidden_layers x hidden_width^2 + sampled actions x n_basis)``.
+
+    The networks are the MQF replicates plus (``estimator=fqe``) the FQE ones; the
+    sampled actions count when the max or the conservative term samples them.
+    """
+    networks = c.replicates + (c.fqe_replicates if c.estimator == "fqe" else 0)
+    sampled = c.max_method == "sampled" or c.conservative_alpha > 0
+    per_sample = c.hidden_layers * c.hidden_width**2 + (
+        c.n_action_samples * c.n_basis if sampled else 0
+    )
+    return float(c.max_steps) * c.batch_size * networks * per_sample
+
+
+def check_limits(c: MQFConfig) -> None:
+    """The caps (``cap`` in the fields' metadata) and :data:`WORK_MAX`; ConfigError naming
+    the setting past its cap, or ``max_steps`` for too much work altogether."""
+    _check_bounds(c, caps=True)
+    work = estimated_work(c)
+    if work > WORK_MAX:
+        most = int(WORK_MAX // (work / c.max_steps))
+        raise ConfigError(
+            "max_steps",
+            f"the run's estimated work max_steps x batch_size x networks x (hidden_layers x "
+            f"hidden_width^2 + sampled actions x n_basis) is {work:.3g}, more than the limit "
+            f"{WORK_MAX:.3g} ({LIMITS_DOC}); with these sizes max_steps may be at most "
+            f"{most:,}, or make the networks, the batch or the replicates smaller",
+        )
 
 
 def config_help() -> dict[str, str]:
     """Setting name -> its help (the field's ``metadata["help"]``), in declaration order."""
     return {f.name: f.metadata["help"] for f in dataclasses.fields(MQFConfig)}
+
+
+def _schema_bounds(m: Mapping[str, Any]) -> dict[str, Any]:
+    """JSON Schema's words for a field's bounds (the cap, when there is one, is its maximum)."""
+    out: dict[str, Any] = {}
+    if "ge" in m:
+        out["minimum"] = m["ge"]
+    if "gt" in m:
+        out["exclusiveMinimum"] = m["gt"]
+    if "cap" in m:
+        out["maximum"] = m["cap"]
+    elif "le" in m:
+        out["maximum"] = m["le"]
+    elif "lt" in m:
+        out["exclusiveMaximum"] = m["lt"]
+    return out
+
+
+def config_bounds() -> dict[str, str]:
+    """Setting name -> its bounds in words (the caps included), for the CLI help; "" if none."""
+    return {f.name: _bound_text(f) for f in dataclasses.fields(MQFConfig)}
 
 
 def config_schema() -> dict[str, Any]:
@@ -465,6 +630,7 @@ def config_schema() -> dict[str, Any]:
                 "type": kinds[hints[f.name]],
                 "default": f.default,
                 "description": f.metadata["help"],
+                **_schema_bounds(f.metadata),
             }
             for f in dataclasses.fields(MQFConfig)
         },
@@ -474,10 +640,15 @@ def config_schema() -> dict[str, Any]:
 __all__ = [
     "LEGACY",
     "PUBLIC_CODE",
+    "TORCH_THREADS_MAX",
+    "WORK_MAX",
     "ConfigError",
     "MQFConfig",
+    "check_limits",
     "coerce_value",
+    "config_bounds",
     "config_help",
     "config_schema",
+    "estimated_work",
     "parse_set_args",
 ]

@@ -32,6 +32,12 @@ highest held value and stops when values and TD errors settle (``watch/...``
 and ``fqe/...`` metrics); ``estimator=legacy`` is the earlier argmax of the
 dynamic Q (``MQFConfig.legacy()``).
 
+Health: a run whose loss diverges stops with :class:`TrainingUnhealthy` (no model):
+a non-finite loss or Q value, or a TD loss (``losses/td``, ``fqe/td``) above
+``DIVERGED_FACTOR`` times the median of its first ``HEALTH_BASELINE`` logged
+values after the first (warm-up); ``finish()`` raises it too for a non-finite
+offline evaluation (:func:`check_health`, ADR 0017).
+
 Weights: the stored model, its recommendations and policy use
 ``config.eval_weights`` (default ``target``: the Polyak-averaged target
 weights, the same ones whose recommendation training watched for
@@ -89,6 +95,79 @@ FORMAT = "exotune-mqf"
 FORMAT_VERSION = 1
 
 ProgressFn = Callable[[int, dict[str, Any]], None]
+
+#: A TD loss this many times its early level means the run diverged (ADR 0017: healthy runs
+#: measured here peak at 9-13x it with the shipped settings and ~100x with hard target
+#: updates at gamma 0.999; diverged ones pass 10^4x within a few hundred steps).
+DIVERGED_FACTOR = 1000.0
+#: Logged values after the first (warm-up: the untrained network) whose median is the early level.
+HEALTH_BASELINE = 5
+#: Losses watched, and the Q values that must stay finite.
+HEALTH_LOSSES = ("losses/td", "fqe/td")
+HEALTH_FINITE = ("losses/td", "fqe/td", "q/mean", "q/target_mean")
+
+
+class TrainingUnhealthy(ValueError):
+    """Training diverged (or its evaluation is not finite): no model; the message says why."""
+
+    def __init__(self, message: str, step: int, metrics: dict[str, Any]) -> None:
+        super().__init__(message)
+        self.step, self.metrics = step, metrics
+
+
+def _num(x: float) -> str:
+    return f"{x:,.3g}" if abs(x) < 1000 else f"{x:,.0f}"
+
+
+class HealthCheck:
+    """Watches the logged metrics of one run (see the module doc); ``check`` raises on divergence."""
+
+    def __init__(self) -> None:
+        self.early: dict[str, list[float]] = {k: [] for k in HEALTH_LOSSES}
+
+    def check(self, step: int, metrics: dict[str, Any]) -> None:
+        for key in HEALTH_FINITE:
+            v = metrics.get(key)
+            if v is not None and not np.isfinite(v):
+                raise TrainingUnhealthy(
+                    f"training diverged: {key} became {v} at step {step:,}", step, metrics
+                )
+        for key in HEALTH_LOSSES:
+            v = metrics.get(key)
+            if v is None:
+                continue
+            early = self.early[key]
+            if len(early) <= HEALTH_BASELINE:  # the first is the warm-up, then the baseline
+                early.append(float(v))
+                continue
+            base = float(np.median(early[1:]))
+            if v > DIVERGED_FACTOR * base:
+                raise TrainingUnhealthy(
+                    f"training diverged: the loss rose from {_num(base)} to {_num(v)} "
+                    f"({key} at step {step:,}, more than {DIVERGED_FACTOR:g}x its early level, "
+                    f"the median of logged values 2-{HEALTH_BASELINE + 1}); lower lr or "
+                    f"gamma, or set grad_clip",
+                    step,
+                    metrics,
+                )
+
+
+def check_evaluation(evaluation: dict[str, Any], step: int) -> None:
+    """The offline evaluation's numbers must be finite (a None is "could not be computed")."""
+    bad = [
+        k
+        for k in ("td_error", "average_value")
+        if evaluation.get(k) is not None and not np.isfinite(evaluation[k])
+    ]
+    values = [v["mean"] for vals in evaluation.get("pair_values", {}).values() for v in vals]
+    if any(not np.isfinite(v) for v in values):
+        bad.append("pair_values")
+    if bad:
+        raise TrainingUnhealthy(
+            f"training diverged: the offline evaluation's {', '.join(bad)} is not finite",
+            step,
+            {},
+        )
 
 
 def library_versions() -> dict[str, str]:
@@ -351,10 +430,13 @@ class TrainingRun:
                     "mqf_td": tol_td,
                 },
             )
+        health = HealthCheck()
         with torch_runtime(c.torch_threads, c.deterministic):
             for step, metrics in loop:
                 self.last_metrics = metrics
-                yield step, plain(metrics)
+                out = plain(metrics)
+                health.check(step, out)
+                yield step, out
 
     def finish(self) -> TrainedModel:
         """Build the model (recommendations, evaluation, manifest) from the current weights."""
@@ -390,6 +472,8 @@ class TrainingRun:
             )
         if self.fqe is not None:
             evaluation["pair_values"] = pair_values
+        check_evaluation(evaluation, int(self.learner.step))
+        if self.fqe is not None:
             evaluation["fqe"] = self.fqe.summary()
             evaluation["method"] = (
                 "The recommended pair is the recorded pair whose value of being held for the "
@@ -470,4 +554,12 @@ def fit(
     return run.finish()
 
 
-__all__ = ["TrainedModel", "TrainingRun", "fit", "iter_fit", "library_versions", "ArtifactError"]
+__all__ = [
+    "ArtifactError",
+    "TrainedModel",
+    "TrainingRun",
+    "TrainingUnhealthy",
+    "fit",
+    "iter_fit",
+    "library_versions",
+]

@@ -9,6 +9,7 @@ from backend.api.deps import JobDep, PageDep, PatientDep, SessionDep, SettingsDe
 from backend.api.responses import errors, from_row
 from backend.auth.principal import actor_names
 from backend.db import Job
+from backend.errors import ErrorResponse
 from backend.jobs import registry
 from backend.jobs import service as jobs
 from backend.schemas import JobOut, JobRef, JobsCreated, Page, TrainRequest
@@ -36,12 +37,26 @@ def job_out(rows: list[Job], *, db: Session) -> list[JobOut]:
     "/patients/{patient_id}/models",
     status_code=status.HTTP_202_ACCEPTED,
     response_model=JobsCreated,
-    responses=errors(404, 422),
+    responses={
+        **errors(404, 422),
+        429: {
+            "model": ErrorResponse,
+            "description": "The requester already has EXOTUNE_JOBS_PER_REQUESTER jobs queued "
+            "or running: wait Retry-After s, or cancel one",
+            "headers": {
+                "Retry-After": {"description": "seconds to wait", "schema": {"type": "integer"}}
+            },
+        },
+    },
 )
 def start_training(
     patient: PatientDep, body: TrainRequest, request: Request, db: SessionDep, settings: SettingsDep
 ) -> JobsCreated:
-    """Queue training of a task's model, the combined model, or all of them."""
+    """Queue training of a task's model, the combined model, or all of them.
+
+    Every setting has the bounds its schema states (the caps are what one job may ask of
+    the 2-core machine), and the run's estimated work is bounded too; past a bound: 422
+    naming the setting (``config.<name>``). Queued jobs run round-robin by requester."""
     principal = getattr(request.state, "principal", None)
     created = jobs.create_jobs(
         patient,
@@ -51,6 +66,7 @@ def start_training(
         session_ids=body.sessions,
         since=body.since,
         requested_by=getattr(principal, "actor", None),
+        limit=settings.jobs_per_requester,
     )
     db.commit()  # enqueue only after the rows are committed
     jobs.enqueue(settings, [j.id for j in created], db_factory=request.app.state.db.session)

@@ -27,13 +27,21 @@ from backend.cli.common import (
 
 
 def _config_epilog() -> str:
-    from models.config import MQFConfig, config_help
+    from models.config import WORK_MAX, MQFConfig, config_bounds, config_help
 
     defaults = MQFConfig()
-    lines = ["settings for --set KEY=VALUE (default; meaning):"]
+    bounds = config_bounds()
+    lines = ["settings for --set KEY=VALUE (default; allowed; meaning):"]
     for key, text in config_help().items():
-        lines.append(f"  {key} ({getattr(defaults, key)!r})")
+        allowed = f"; {bounds[key]}" if bounds[key] else ""
+        lines.append(f"  {key} ({getattr(defaults, key)!r}{allowed})")
         lines.extend(textwrap.wrap(text, 88, initial_indent="      ", subsequent_indent="      "))
+    lines += textwrap.wrap(
+        "and altogether: max_steps x batch_size x networks (replicates, + fqe_replicates with "
+        "estimator=fqe) x (hidden_layers x hidden_width^2 + n_action_samples x n_basis when "
+        f"actions are sampled) at most {WORK_MAX:.3g} (about half an hour of one thread)",
+        88,
+    )
     return "\n".join(lines)
 
 
@@ -127,7 +135,11 @@ def cmd_train(args: argparse.Namespace) -> None:
     if args.save or args.background:
         with db.session() as s:
             p = patient(args.code, db=s)
-            created = run(lambda: jobs.create_jobs(p, scope, overrides, db=s, requested_by="cli"))
+            created = run(
+                lambda: jobs.create_jobs(
+                    p, scope, overrides, db=s, requested_by="cli", limit=conf.jobs_per_requester
+                )
+            )
             ids = [j.id for j in created]
         results = _run_jobs(conf, db, ids, background=args.background)
     else:
@@ -156,7 +168,7 @@ def _train_foreground(db, code: str, scope: str, overrides: dict[str, str]) -> l
     """Train in this process without storing anything."""
     from backend.jobs import dataset
     from backend.jobs import service as jobs
-    from models.train import iter_fit
+    from models.train import TrainingUnhealthy, iter_fit
 
     config = jobs.parse_config(overrides)
     with db.session() as s:
@@ -170,10 +182,15 @@ def _train_foreground(db, code: str, scope: str, overrides: dict[str, str]) -> l
         bar = progress(f"training {name}")
         training = iter_fit(episodes, config, task=task)
         step = 0
-        for step, _metrics in training:
-            bar(step, config.max_steps, f"step {step}")
+        try:
+            for step, _metrics in training:
+                bar(step, config.max_steps, f"step {step}")
+            model = training.finish()
+        except TrainingUnhealthy as exc:
+            bar(config.max_steps, config.max_steps, f"failed at step {step}")
+            results.append({"scope": name, "task": task, "status": "failed", "error": str(exc)})
+            continue
         bar(config.max_steps, config.max_steps, f"done at step {step}")
-        model = training.finish()
         results.append({"scope": name, "task": task, "status": "succeeded", **_model_result(model)})
     return results
 

@@ -2,11 +2,18 @@
 
 Everything a job does is written to its row: status, progress, metric series,
 heartbeat, error. Cancellation is a flag on the row that the trainer polls
-between steps. A model row is written only when training finished.
+between steps; a row gone (its patient was deleted) stops it the same way. A
+model row is written only when training finished and was healthy
+(``models.train.TrainingUnhealthy`` ends the job ``failed`` with its reason).
+
+A worker's "run job N" is a wake-up: ``run_next`` claims the queued job whose
+requester is served least (fewest running, longest since their last start),
+round-robin, with the same one conditional UPDATE as ``claim`` (ADR 0017).
 """
 
 from __future__ import annotations
 
+import datetime as dt
 import hashlib
 import logging
 import os
@@ -15,12 +22,17 @@ import threading
 import time
 from typing import Any, cast
 
-from sqlalchemy import CursorResult, select, update
+from sqlalchemy import CursorResult, func, select, update
+from sqlalchemy.orm import Session
 
 from backend.db import Database, Job, Model, Patient, utcnow
 from backend.jobs import dataset
+from backend.jobs.service import PATIENT_DELETED
 from backend.settings import Settings
 from models.config import MQFConfig
+
+#: A claim that lost its candidate to another worker picks again, at most this often.
+CLAIM_TRIES = 5
 
 log = logging.getLogger("exotune.jobs")
 
@@ -70,23 +82,81 @@ class Heartbeat(threading.Thread):
 
 def claim(db: Database, job_id: int) -> bool:
     """queued -> running, atomically: a duplicate delivery of the same job does nothing."""
-    now = utcnow()
     with db.session() as s:
-        res = s.execute(
-            update(Job)
-            .where(Job.id == job_id, Job.status == "queued", Job.cancel_requested.is_(False))
-            .values(
-                status="running",
-                started_at=now,
-                heartbeat_at=now,
-                worker=worker_name(),
-                attempts=Job.attempts + 1,
-                progress=0.0,
-                steps_done=0,
-                error=None,
-            )
+        return _claim(s, job_id)
+
+
+def fair_candidate(s: Session) -> int | None:
+    """The queued job to run next: of the requester with fewest running jobs, then longest
+    since one of theirs last started (never first), their oldest; None if nothing is queued."""
+    queued = s.execute(
+        select(Job.id, Job.requested_by)
+        .where(Job.status == "queued", Job.cancel_requested.is_(False))
+        .order_by(Job.id)
+    ).all()
+    if not queued:
+        return None
+    running = dict(
+        s.execute(
+            select(Job.requested_by, func.count())
+            .where(Job.status == "running")
+            .group_by(Job.requested_by)
+        ).all()
+    )
+    last_start = dict(
+        s.execute(
+            select(Job.requested_by, func.max(Job.started_at))
+            .where(Job.started_at.is_not(None))
+            .group_by(Job.requested_by)
+        ).all()
+    )
+    first: dict[str | None, int] = {}
+    for job_id, who in queued:
+        first.setdefault(who, job_id)
+    never = utcnow().replace(year=1)
+
+    def served(who: str | None) -> tuple[int, dt.datetime, int]:
+        started = last_start.get(who)
+        if started is not None and started.tzinfo is None:  # SQLite hands back naive UTC
+            started = started.replace(tzinfo=dt.UTC)
+        return running.get(who, 0), started or never, first[who]
+
+    return first[min(first, key=served)]
+
+
+def claim_next(db: Database) -> int | None:
+    """Claim the fairest queued job (``fair_candidate``); its id, or None if none is left.
+
+    Another worker may take the candidate first: the conditional UPDATE then changes
+    nothing and the next candidate is tried."""
+    for _ in range(CLAIM_TRIES):
+        with db.session() as s:
+            job_id = fair_candidate(s)
+            if job_id is None:
+                return None
+            if _claim(s, job_id):
+                return job_id
+    return None
+
+
+def _claim(s: Session, job_id: int) -> bool:
+    """The one conditional UPDATE: queued (and not cancelled) -> running."""
+    now = utcnow()
+    res = s.execute(
+        update(Job)
+        .where(Job.id == job_id, Job.status == "queued", Job.cancel_requested.is_(False))
+        .values(
+            status="running",
+            started_at=now,
+            heartbeat_at=now,
+            worker=worker_name(),
+            attempts=Job.attempts + 1,
+            progress=0.0,
+            steps_done=0,
+            error=None,
         )
-        return cast(CursorResult, res).rowcount == 1
+    )
+    return cast(CursorResult, res).rowcount == 1
 
 
 def _finish(
@@ -105,15 +175,33 @@ def _thin(series: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return series[::2] if len(series) >= SERIES_POINTS else series
 
 
+def run_next(db: Database, settings: Settings, woken_by: int) -> str:
+    """A worker's "run job ``woken_by``": run the fairest queued job (often another one)."""
+    job_id = claim_next(db)
+    if job_id is None:
+        log.info("job %s woke the worker but nothing is queued: skipped", woken_by)
+        return "skipped"
+    if job_id != woken_by:
+        log.info("job %s woke the worker; job %s is fairer and runs first", woken_by, job_id)
+    return _run_claimed(db, settings, job_id)
+
+
 def run_job(db: Database, settings: Settings, job_id: int) -> str:
     """Run job ``job_id`` to its end; returns the final status ("skipped" if not claimable)."""
     if not claim(db, job_id):
         log.info("job %s is not queued (already taken, cancelled or finished): skipped", job_id)
         return "skipped"
+    return _run_claimed(db, settings, job_id)
+
+
+def _run_claimed(db: Database, settings: Settings, job_id: int) -> str:
     beat = Heartbeat(db, job_id, settings.job_heartbeat_s)
     beat.start()
     try:
         return _train(db, settings, job_id)
+    except _PatientGone:
+        log.info("job %s cancelled: %s (its row went with the patient)", job_id, PATIENT_DELETED)
+        return "cancelled"
     except Exception as exc:  # noqa: BLE001 - every failure ends the job with a readable error
         log.exception("job %s failed", job_id)
         _finish(db, job_id, "failed", f"{type(exc).__name__}: {exc}")
@@ -122,14 +210,21 @@ def run_job(db: Database, settings: Settings, job_id: int) -> str:
         beat.stop()
 
 
+class _PatientGone(Exception):
+    """The job's row went with its patient while it ran."""
+
+
 def _train(db: Database, settings: Settings, job_id: int) -> str:
+    from models.config import TORCH_THREADS_MAX
+
     with db.session() as s:
         job = s.get(Job, job_id)
-        assert job is not None
-        patient = s.get(Patient, job.patient_id)
-        assert patient is not None
-        overrides = {"torch_threads": settings.torch_threads, **job.config}
-        config = MQFConfig.from_overrides(overrides)
+        patient = s.get(Patient, job.patient_id) if job is not None else None
+        if job is None or patient is None:
+            raise _PatientGone
+        # the worker's setting, within the training limit (models.config)
+        threads = min(settings.torch_threads, TORCH_THREADS_MAX)
+        config = MQFConfig.from_overrides({"torch_threads": threads, **job.config})
         episodes = dataset.training_set(
             patient, job.task, db=s, session_ids=job.session_ids, since=job.since
         )
@@ -138,30 +233,50 @@ def _train(db: Database, settings: Settings, job_id: int) -> str:
 
     last_check = [0.0]
     cancelled = [False]
+    gone = [False]
 
     def should_stop() -> bool:
         now = time.monotonic()
         if now - last_check[0] >= REPORT_EVERY_S:
             last_check[0] = now
             with db.session() as s:
-                cancelled[0] = bool(s.scalar(select(Job.cancel_requested).where(Job.id == job_id)))
+                flag = s.scalar(select(Job.cancel_requested).where(Job.id == job_id))
+            gone[0] = flag is None
+            cancelled[0] = bool(flag) or gone[0]
         return cancelled[0]
 
-    from models.train import iter_fit  # torch: only where training runs, not in the web process
+    from models.train import TrainingUnhealthy, iter_fit  # torch: only where training runs
 
     run = iter_fit(episodes, config, task=task, should_stop=should_stop)
     series: list[dict[str, Any]] = []
     last_write = 0.0
     step = 0
     latest: dict[str, Any] = {}
-    for step, metrics in run:
-        latest = metrics
-        series = _thin(series + [{"step": step, **{k: metrics.get(k) for k in SERIES_KEYS}}])
-        now = time.monotonic()
-        if now - last_write >= REPORT_EVERY_S:
-            last_write = now
-            _progress(db, job_id, step, config.max_steps, latest, series)
+    try:
+        for step, metrics in run:
+            latest = metrics
+            series = _thin(series + [{"step": step, **{k: metrics.get(k) for k in SERIES_KEYS}}])
+            now = time.monotonic()
+            if now - last_write >= REPORT_EVERY_S:
+                last_write = now
+                _progress(db, job_id, step, config.max_steps, latest, series)
+    except TrainingUnhealthy as exc:  # diverged: no model, the reason in words on the job
+        series = _thin(
+            series + [{"step": exc.step, **{k: exc.metrics.get(k) for k in SERIES_KEYS}}]
+        )
+        _finish(
+            db,
+            job_id,
+            "failed",
+            str(exc),
+            steps_done=exc.step,
+            metrics={"latest": _scalars(exc.metrics), "series": series},
+        )
+        log.warning("job %s failed: %s", job_id, exc)
+        return "failed"
     if cancelled[0] or should_stop():
+        if gone[0]:
+            raise _PatientGone
         _finish(
             db,
             job_id,
@@ -173,7 +288,19 @@ def _train(db: Database, settings: Settings, job_id: int) -> str:
         log.info("job %s cancelled at step %s", job_id, step)
         return "cancelled"
 
-    model = run.finish()
+    try:
+        model = run.finish()
+    except TrainingUnhealthy as exc:  # the offline evaluation is not usable
+        _finish(
+            db,
+            job_id,
+            "failed",
+            str(exc),
+            steps_done=step,
+            metrics={"latest": _scalars(latest), "series": series},
+        )
+        log.warning("job %s failed: %s", job_id, exc)
+        return "failed"
     blob = model.to_bytes()
     manifest = model.manifest
     recommendation = _estimates(db, patient_id, manifest)
@@ -183,25 +310,9 @@ def _train(db: Database, settings: Settings, job_id: int) -> str:
         "series": series,
         "training": manifest.get("training", {}),
     }
-    # One transaction: the model row and the job's success, or neither.
+    # One transaction: the job's success and the model row, or neither. The job first: if it
+    # is no longer running (reaped, cancelled, or gone with its patient) no model is added.
     with db.session() as s:
-        row = Model(
-            patient_id=patient_id,
-            job_id=job_id,
-            scope=scope,
-            task=task,
-            tasks=manifest["tasks"],
-            config=manifest["config"],
-            reward=manifest["reward"],
-            dataset=dataset_info,
-            metrics=manifest.get("metrics", {}) | {"training": manifest.get("training", {})},
-            evaluation=manifest.get("evaluation", {}),
-            recommendation=recommendation,
-            versions=manifest.get("versions", {}),
-            artifact=blob,
-            artifact_sha256=hashlib.sha256(blob).hexdigest(),
-        )
-        s.add(row)
         res = s.execute(
             update(Job)
             .where(Job.id == job_id, Job.status == "running")
@@ -213,14 +324,32 @@ def _train(db: Database, settings: Settings, job_id: int) -> str:
                 metrics=metrics,
             )
         )
-        if (
-            cast(CursorResult, res).rowcount != 1
-        ):  # reaped or cancelled meanwhile: the model must not appear
+        if cast(CursorResult, res).rowcount != 1:
             s.rollback()
+            if s.get(Job, job_id) is None:
+                raise _PatientGone
             log.warning(
                 "job %s was no longer running when it finished; its model is discarded", job_id
             )
             return "discarded"
+        s.add(
+            Model(
+                patient_id=patient_id,
+                job_id=job_id,
+                scope=scope,
+                task=task,
+                tasks=manifest["tasks"],
+                config=manifest["config"],
+                reward=manifest["reward"],
+                dataset=dataset_info,
+                metrics=manifest.get("metrics", {}) | {"training": manifest.get("training", {})},
+                evaluation=manifest.get("evaluation", {}),
+                recommendation=recommendation,
+                versions=manifest.get("versions", {}),
+                artifact=blob,
+                artifact_sha256=hashlib.sha256(blob).hexdigest(),
+            )
+        )
     log.info("job %s succeeded at step %s", job_id, step)
     return "succeeded"
 
@@ -236,7 +365,8 @@ def _estimates(db: Database, patient_id: int, manifest: dict[str, Any]) -> dict[
     out: dict[str, Any] = {}
     with db.session() as s:
         patient = s.get(Patient, patient_id)
-        assert patient is not None  # the job's patient: deleting it cascades to the job
+        if patient is None:  # deleted since training began: the job went with it
+            raise _PatientGone
         for task in manifest["tasks"]:
             try:
                 out[task] = recommend.stored_recommendation(patient, task, db=s)

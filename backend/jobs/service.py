@@ -4,7 +4,10 @@ What a job trains on is ``backend.jobs.dataset``; the models it leaves, their
 recommendations and the applied settings are ``backend.jobs.registry``.
 
 A job is created (row committed) first and enqueued after: a failed enqueue
-leaves the job visibly queued, and the reaper sends it again.
+leaves the job visibly queued, and the reaper sends it again. One requester may
+have at most ``Settings.jobs_per_requester`` jobs queued or running (429 past it),
+and the workers take queued jobs round-robin by requester (``runner.claim_next``;
+ADR 0017). Deleting a patient cancels its jobs first (``cancel_patient_jobs``).
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ import logging
 from collections.abc import Sequence
 from typing import Any
 
-from sqlalchemy import select, update
+from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from backend import services
@@ -25,6 +28,12 @@ from backend.settings import Settings
 from models.config import ConfigError, MQFConfig
 
 log = logging.getLogger("exotune.jobs")
+
+#: Seconds a requester over the job limit is told to wait (``Retry-After``): about the
+#: time the shipped defaults take to train one task's model (docs/benchmarks.md).
+RETRY_AFTER_S = 60
+#: The error a job of a deleted patient ends with (the runner's log; the row goes with the patient).
+PATIENT_DELETED = "patient deleted"
 
 
 # --- lookups -----------------------------------------------------------------------------------
@@ -68,10 +77,17 @@ def create_jobs(
     session_ids: Sequence[int] | None = None,
     since: dt.date | None = None,
     requested_by: str | None = None,
+    limit: int | None = None,
 ) -> list[Job]:
-    """Validate everything a worker would trip over, then add queued job rows (caller commits)."""
+    """Validate everything a worker would trip over, then add queued job rows (caller commits).
+
+    ``limit``: the most jobs ``requested_by`` may have queued or running, these included
+    (``Settings.jobs_per_requester``); past it a 429 with ``Retry-After``.
+    """
     config = parse_config(overrides)
     plans = dataset.plan(patient, scope, db=db)
+    if limit is not None and requested_by is not None:
+        check_job_limit(requested_by, len(plans), limit, db=db)
     if session_ids is not None:
         owned = set(db.scalars(select(Episode.session_id).where(Episode.patient_id == patient.id)))
         missing = sorted(set(session_ids) - owned)
@@ -102,6 +118,33 @@ def create_jobs(
     db.add_all(jobs)
     db.flush()
     return jobs
+
+
+def active_jobs(requested_by: str, *, db: Session) -> int:
+    """How many jobs ``requested_by`` has queued or running."""
+    return int(
+        db.scalar(
+            select(func.count())
+            .select_from(Job)
+            .where(Job.requested_by == requested_by, Job.status.in_(("queued", "running")))
+        )
+        or 0
+    )
+
+
+def check_job_limit(requested_by: str, adding: int, limit: int, *, db: Session) -> None:
+    """A 429 naming the limit when ``adding`` more jobs would take ``requested_by`` past it."""
+    active = active_jobs(requested_by, db=db)
+    if active + adding > limit:
+        raise ApiError(
+            429,
+            "too_many_jobs",
+            f"at most {limit} training jobs may be queued or running per requester "
+            f"(EXOTUNE_JOBS_PER_REQUESTER); you have {active} and this request adds {adding}: "
+            f"wait for one to finish or cancel one, then try again",
+            column="scope",
+            headers={"Retry-After": str(RETRY_AFTER_S)},
+        )
 
 
 def enqueue(settings: Settings, job_ids: Sequence[int], *, db_factory) -> None:  # noqa: ANN001
@@ -137,3 +180,22 @@ def cancel_job(job: Job, *, db: Session) -> Job:
         job.cancel_requested = True
     db.flush()
     return job
+
+
+def cancel_patient_jobs(patient: Patient, *, db: Session) -> None:
+    """Before the patient is deleted (same transaction): its queued jobs end cancelled, its
+    running ones get the cancel flag. The rows then go with the patient (ON DELETE CASCADE);
+    a worker running one finds its row gone at its next check and stops without a model
+    (``runner``: cancelled, "patient deleted")."""
+    db.execute(
+        update(Job)
+        .where(Job.patient_id == patient.id, Job.status.in_(("queued", "running")))
+        .values(cancel_requested=True, error=PATIENT_DELETED)
+        .execution_options(synchronize_session=False)
+    )
+    db.execute(
+        update(Job)
+        .where(Job.patient_id == patient.id, Job.status == "queued")
+        .values(status="cancelled", finished_at=utcnow())
+        .execution_options(synchronize_session=False)
+    )

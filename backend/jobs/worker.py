@@ -18,7 +18,7 @@ from functools import lru_cache
 from backend.db import Database
 from backend.jobs.engine import RUN_JOB, make_celery
 from backend.jobs.reaper import Reaper
-from backend.jobs.runner import run_job
+from backend.jobs.runner import run_next
 from backend.settings import Settings, get_settings
 
 log = logging.getLogger("exotune.jobs")
@@ -36,7 +36,8 @@ def build_worker_app(settings: Settings):  # noqa: ANN201
 
     @app.task(name=RUN_JOB, acks_late=True, ignore_result=True)
     def run(job_id: int) -> str:
-        return run_job(_process_db(settings.database_url, os.getpid()), settings, int(job_id))
+        # "run job N" wakes the worker; it runs the fairest queued job (runner.run_next)
+        return run_next(_process_db(settings.database_url, os.getpid()), settings, int(job_id))
 
     return app
 

@@ -8,11 +8,15 @@ import pytest
 
 from models import config as config_module
 from models.config import (
+    LEGACY,
     PUBLIC_CODE,
+    WORK_MAX,
     ConfigError,
     MQFConfig,
+    config_bounds,
     config_help,
     config_schema,
+    estimated_work,
     parse_set_args,
 )
 
@@ -155,8 +159,96 @@ def test_roundtrip_dict_and_docs():
         "type": "number",
         "default": 0.99,
         "description": docs["gamma"],
+        "minimum": 0.0,
+        "exclusiveMaximum": 1.0,
     }
     assert schema["hidden_width"]["type"] == "integer" and schema["basis"]["type"] == "string"
     assert schema["deterministic"]["type"] == "boolean"
     # every default in the schema is the config's own default
     assert MQFConfig.from_overrides({k: v["default"] for k, v in schema.items()}) == MQFConfig()
+
+
+# --- the training limits (ADR 0017) -----------------------------------------------------------
+
+#: What a security probe got a 202 for: each far past what the 2-core machine can train.
+PROBE = {
+    "max_steps": 10_000_000,
+    "hidden_width": 4096,
+    "hidden_layers": 8,
+    "replicates": 64,
+    "batch_size": 1_000_000,
+    "torch_threads": 256,
+}
+
+
+def test_every_number_has_bounds_and_the_schema_states_them():
+    schema = config_schema()["properties"]
+    for f in dataclasses.fields(MQFConfig):
+        if schema[f.name]["type"] not in ("integer", "number"):
+            continue
+        prop = schema[f.name]
+        assert "minimum" in prop or "exclusiveMinimum" in prop, f.name
+        assert config_bounds()[f.name], f.name
+        if "cap" in f.metadata:
+            assert prop["maximum"] == f.metadata["cap"]
+    # what the probe set is capped, each cap in the schema
+    assert {k: schema[k]["maximum"] for k in PROBE} == {
+        "max_steps": 50_000,
+        "hidden_width": 512,
+        "hidden_layers": 6,
+        "replicates": 20,
+        "batch_size": 4096,
+        "torch_threads": 2,
+    }
+
+
+@pytest.mark.parametrize("key", sorted(PROBE))
+def test_a_value_past_its_cap_names_the_setting_and_the_cap(key):
+    cap = config_schema()["properties"][key]["maximum"]
+    with pytest.raises(ConfigError) as e:
+        MQFConfig.from_overrides({key: PROBE[key]})
+    assert e.value.key == key
+    assert f"at most {cap:,}" in str(e.value) and str(PROBE[key]) in str(e.value)
+    # the cap itself is allowed (in a short run: the work is bounded too)
+    assert MQFConfig.from_overrides({"max_steps": 100, key: cap}).to_dict()[key] == cap
+
+
+def test_a_value_below_its_minimum_names_the_setting():
+    for key, bad, words in (
+        ("eval_interval", 1, "[10, 50,000]"),
+        ("grid_step", 0.01, "[0.5, 100]"),
+        ("lr", 0.0, "(0, 1]"),
+        ("seed", -1, "[0, 2^63)"),
+    ):
+        with pytest.raises(
+            ConfigError, match=rf"^{key}: must be .*{__import__('re').escape(words)}"
+        ):
+            MQFConfig.from_overrides({key: bad})
+
+
+def test_the_work_of_a_whole_run_is_bounded_too():
+    # every setting under its cap, together hours of training: refused, naming max_steps
+    big = {"hidden_width": 512, "hidden_layers": 6, "batch_size": 4096, "max_steps": 3000}
+    cfg = MQFConfig.from_overrides(big, limits=False)
+    assert estimated_work(cfg) > WORK_MAX
+    with pytest.raises(ConfigError) as e:
+        MQFConfig.from_overrides(big)
+    assert e.value.key == "max_steps" and f"{WORK_MAX:.3g}" in str(e.value)
+    most = int(str(e.value).split("max_steps may be at most ")[1].split(",")[0].replace(" ", ""))
+    assert estimated_work(MQFConfig.from_overrides({**big, "max_steps": most})) <= WORK_MAX
+    # the shipped defaults, the public code's settings and the legacy product fit
+    for c in (MQFConfig(), MQFConfig.public_code(), MQFConfig.legacy()):
+        assert estimated_work(c) <= WORK_MAX
+    assert (
+        estimated_work(MQFConfig.from_overrides({**LEGACY, **PUBLIC_CODE}, limits=False)) > WORK_MAX
+    )
+
+
+def test_a_stored_config_past_todays_caps_still_loads():
+    # models trained before the caps (or on a bigger worker) keep loading: from_dict skips them
+    stored = {**MQFConfig().to_dict(), "torch_threads": 8, "max_steps": 100_000}
+    assert MQFConfig.from_dict(stored).torch_threads == 8
+    with pytest.raises(ConfigError):
+        MQFConfig.from_overrides(stored)
+    with pytest.raises(ConfigError):  # but what makes no sense never loads
+        MQFConfig.from_dict({**stored, "gamma": 1.5})

@@ -367,3 +367,60 @@ def test_gamma0_learns_the_reward():
         target = np.clip(d[mask], 20, 50)
         assert np.corrcoef(pol[mask, col], target)[0, 1] > 0.85
         assert np.abs(pol[mask, col] - target).mean() < 5.0
+
+
+# --- training health (ADR 0017) ---------------------------------------------------------------
+
+
+def test_a_diverging_run_stops_with_the_reason_in_words(small_episodes):
+    from models.train import DIVERGED_FACTOR, TrainingUnhealthy
+
+    # no target smoothing, the largest learning rate, a 1,000-step horizon, unbounded units
+    cfg = tiny(
+        max_steps=1000,
+        min_steps=1000,
+        log_interval=10,
+        lr=1.0,
+        tau=1.0,
+        gamma=0.999,
+        activation="relu",
+    )
+    run = iter_fit(small_episodes, cfg, task="vertical")
+    seen = []
+    with pytest.raises(TrainingUnhealthy) as e:
+        for _step, metrics in run:
+            seen.append(metrics["losses/td"])
+    msg = str(e.value)
+    assert msg.startswith("training diverged: the loss rose from ")
+    assert e.value.step < 1000 and e.value.metrics["losses/td"] > DIVERGED_FACTOR * min(seen)
+
+
+def test_a_healthy_run_is_not_stopped_by_the_health_check(small_episodes):
+    from models.train import DIVERGED_FACTOR
+
+    # the shipped learning rate and target smoothing: the loss moves (values propagate) but
+    # stays far below the divergence factor, and the model is built
+    cfg = tiny(max_steps=1000, min_steps=1000, log_interval=10)
+    run = iter_fit(small_episodes, cfg, task="vertical")
+    losses = [m["losses/td"] for _, m in run]
+    early = float(np.median(losses[1:6]))
+    assert len(losses) >= 100 and max(losses[6:]) < DIVERGED_FACTOR / 10 * early
+    assert run.finish().manifest["training"]["steps"] == 1000
+
+
+def test_a_non_finite_loss_or_evaluation_is_unhealthy():
+    from models.train import HealthCheck, TrainingUnhealthy, check_evaluation
+
+    health = HealthCheck()
+    for step in range(1, 7):
+        health.check(step * 10, {"losses/td": 1.0, "fqe/td": 0.5, "q/mean": 2.0})
+    health.check(70, {"losses/td": 999.0, "fqe/td": 499.0})  # under 1000x: healthy
+    with pytest.raises(TrainingUnhealthy, match=r"fqe/td at step 80, more than 1000x"):
+        health.check(80, {"losses/td": 1.0, "fqe/td": 501.0})
+    with pytest.raises(TrainingUnhealthy, match="q/mean became nan at step 90"):
+        HealthCheck().check(90, {"losses/td": 1.0, "q/mean": float("nan")})
+    check_evaluation({"td_error": 0.1, "average_value": None, "pair_values": {}}, 5)
+    with pytest.raises(TrainingUnhealthy, match="td_error, pair_values is not finite"):
+        check_evaluation(
+            {"td_error": float("inf"), "pair_values": {"v": [{"mean": float("nan")}]}}, 5
+        )

@@ -181,8 +181,11 @@ function updateCard(card, job) {
   if (job.finished_at) bits.push(`finished ${fmtDate(job.finished_at)}`);
   card.detail.textContent = bits.join(" · ");
   card.cancel.hidden = FINAL.has(job.status) || job.cancel_requested;
+  // a failed job's reason (e.g. "training diverged: the loss rose from 0.8 to 23,686") in red;
+  // a cancelled one's reason, when it has one, in plain text
   replace(card.error, job.status === "failed" && job.error
-    ? h("div", { class: "banner banner-error", role: "alert" }, h("p", { class: "banner-title" }, "Training failed"), h("p", {}, job.error)) : null);
+    ? h("div", { class: "banner banner-error", role: "alert" }, h("p", { class: "banner-title" }, "Training failed"), h("p", {}, job.error))
+    : job.status === "cancelled" && job.error ? h("p", { class: "muted small" }, `Cancelled: ${job.error}`) : null);
   replace(card.link, job.model_id ? h("a", { href: `#/patients/${card.patientId}/recommendations`, class: "btn btn-small" }, `See the recommendation of model ${job.model_id}`) : null);
   card.points = lossPoints(job);
   if (card.points.length) {
