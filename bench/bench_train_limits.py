@@ -37,9 +37,10 @@ CASES = [
     ("public code (3x256, batch 512, sampled max)", dict(PUBLIC_CODE)),
     ("hidden_width 512 (cap)", {"hidden_width": 512}),
     ("hidden_layers 6 (cap)", {"hidden_layers": 6}),
-    ("batch_size 4096 (cap)", {"batch_size": 4096}),
-    ("replicates 20 (cap)", {"replicates": 20}),
-    ("fqe_replicates 20 (cap)", {"fqe_replicates": 20}),
+    ("batch_size 1024 (cap)", {"batch_size": 1024}),
+    ("batch_size 4096 (the cap before this measurement)", {"batch_size": 4096}),
+    ("replicates 10 (cap)", {"replicates": 10}),
+    ("fqe_replicates 10 (cap)", {"fqe_replicates": 10}),
     ("legacy (5 replicates, no FQE)", {"reward": "paper", "estimator": "legacy", "replicates": 5}),
 ]
 
@@ -88,7 +89,7 @@ def main() -> None:
     # the widest network with the largest batch (2 + 5 networks): the memory of a step grows
     # about linearly from here with the layers and the networks (not run at all caps at once
     # on the shared machine)
-    big = {"hidden_width": 512, "batch_size": 4096, "max_steps": 5}
+    big = {"hidden_width": 512, "batch_size": 1024, "max_steps": 5}
     assert estimated_work(MQFConfig.from_overrides(big)) <= WORK_MAX
     t_big = step_seconds(eps, big | {"max_steps": 5}, 2)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20

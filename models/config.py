@@ -13,6 +13,13 @@ Unknown keys and out-of-range values raise :class:`ConfigError` whose message
 names the key.  String values (the CLI) are coerced by the field's type with
 :func:`coerce_value`.
 
+Bounds live in each field's metadata too (``ge``/``gt``/``le``/``lt``: where a value
+stops making sense; ``cap``: the most one training job may ask of the 2-core, 24 GiB
+machine, ADR 0017); ``config_schema`` states them as ``minimum``/``maximum`` and
+``config_bounds`` in words.  A config built from overrides must also keep its
+:func:`estimated_work` under :data:`WORK_MAX` (:func:`check_limits`); a stored
+model's config (:meth:`MQFConfig.from_dict`) is not held to the caps.
+
 Shipped defaults and the public code
 ------------------------------------
 The defaults are what the product ships with.  :data:`PUBLIC_CODE` lists
@@ -172,7 +179,7 @@ class MQFConfig:
         256,
         "joint transitions per gradient step, same indices for both agents (shipped: 256; public code: 512)",
         ge=1,
-        cap=4096,
+        cap=1024,
     )
     tau: float = _setting(
         0.02,
@@ -251,7 +258,7 @@ class MQFConfig:
         "FQE replicates, each on a per-pair bootstrap resample of the training episodes: the "
         "interval of a pair's value (ours)",
         ge=1,
-        cap=20,
+        cap=10,
     )
     fqe_tau: float = _setting(
         0.05,
@@ -282,13 +289,13 @@ class MQFConfig:
         3000,
         "gradient steps at most (shipped: 3000, the 60 s budget with FQE; legacy: 20000) (ours)",
         ge=1,
-        cap=50_000,
+        cap=40_000,
     )
     eval_interval: int = _setting(
         500,
         "evaluate the static recommendation every this many steps (ours)",
         ge=10,
-        cap=50_000,
+        cap=40_000,
     )
     converge_window: int = _setting(
         5, "consecutive evaluations that must agree (ours)", ge=1, cap=100
@@ -299,17 +306,17 @@ class MQFConfig:
         ge=0.0,
     )
     min_steps: int = _setting(
-        0, "never stop by convergence before this many steps (ours)", ge=0, cap=50_000
+        0, "never stop by convergence before this many steps (ours)", ge=0, cap=40_000
     )
     log_interval: int = _setting(
-        100, "yield metrics every this many steps (ours)", ge=1, cap=50_000
+        100, "yield metrics every this many steps (ours)", ge=1, cap=40_000
     )
     replicates: int = _setting(
         2,
         "independently trained MQF replicates; the dynamic policy averages them (shipped: 2, "
         "the interval comes from fqe_replicates; legacy: 5, confidence = their agreement, spec: at least 5) (ours)",
         ge=1,
-        cap=20,
+        cap=10,
     )
     replicate_mode: str = _setting(
         "seed", "seed (different init and batches) | bootstrap (also resample episodes) (ours)"
@@ -554,24 +561,32 @@ TORCH_THREADS_MAX: int = MQFConfig.__dataclass_fields__["torch_threads"].metadat
 LIMITS_DOC = "what one job may ask of a 2-core, 24 GiB machine, docs/adr/0017"
 """Where the caps come from (quoted in the errors)."""
 
-#: The most :func:`estimated_work` a job may ask for: about 38x the shipped defaults' work
-#: (3,000 steps, ~60 s on one thread), 20 to 40 minutes of one thread on the 2-core machine
-#: at the rates ``bench/bench_train_limits.py`` measured (docs/benchmarks.md); it admits the
-#: public code's settings (:data:`PUBLIC_CODE`, 3,000 steps) and :data:`LEGACY`.
-WORK_MAX = 2.5e12
+#: The work of one sample outside the hidden layers' multiply-adds (inputs, basis, max,
+#: optimiser): fitted so that width 512 costs what it measured against the shipped width 64
+#: (19.6x a step, ``bench/bench_train_limits.py``).
+SAMPLE_OVERHEAD = 30_000
+
+#: The most :func:`estimated_work` a job may ask for: about 15x the shipped defaults' run
+#: (3,000 steps, ~60 s on one thread on a quiet machine), half an hour or so of one thread
+#: at the rates ``bench/bench_train_limits.py`` measured (docs/benchmarks.md; large batches
+#: and many networks cost up to ~2.5x what the estimate says); it admits the public code's
+#: settings (:data:`PUBLIC_CODE`, 3,000 steps) and :data:`LEGACY`.
+WORK_MAX = 3.5e12
 
 
 def estimated_work(c: MQFConfig) -> float:
     """Multiply-adds of a whole run, roughly: ``max_steps x batch_size x networks x
-    (hidden_layers x hidden_width^2 + sampled actions x n_basis)``.
+    (hidden_layers x hidden_width^2 + sampled actions x n_basis + SAMPLE_OVERHEAD)``.
 
     The networks are the MQF replicates plus (``estimator=fqe``) the FQE ones; the
     sampled actions count when the max or the conservative term samples them.
     """
     networks = c.replicates + (c.fqe_replicates if c.estimator == "fqe" else 0)
     sampled = c.max_method == "sampled" or c.conservative_alpha > 0
-    per_sample = c.hidden_layers * c.hidden_width**2 + (
-        c.n_action_samples * c.n_basis if sampled else 0
+    per_sample = (
+        c.hidden_layers * c.hidden_width**2
+        + (c.n_action_samples * c.n_basis if sampled else 0)
+        + SAMPLE_OVERHEAD
     )
     return float(c.max_steps) * c.batch_size * networks * per_sample
 
@@ -586,7 +601,8 @@ def check_limits(c: MQFConfig) -> None:
         raise ConfigError(
             "max_steps",
             f"the run's estimated work max_steps x batch_size x networks x (hidden_layers x "
-            f"hidden_width^2 + sampled actions x n_basis) is {work:.3g}, more than the limit "
+            f"hidden_width^2 + sampled actions x n_basis + {SAMPLE_OVERHEAD:,}) is {work:.3g}, "
+            f"more than the limit "
             f"{WORK_MAX:.3g} ({LIMITS_DOC}); with these sizes max_steps may be at most "
             f"{most:,}, or make the networks, the batch or the replicates smaller",
         )
@@ -640,6 +656,7 @@ def config_schema() -> dict[str, Any]:
 __all__ = [
     "LEGACY",
     "PUBLIC_CODE",
+    "SAMPLE_OVERHEAD",
     "TORCH_THREADS_MAX",
     "WORK_MAX",
     "ConfigError",

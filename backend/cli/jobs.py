@@ -27,7 +27,7 @@ from backend.cli.common import (
 
 
 def _config_epilog() -> str:
-    from models.config import WORK_MAX, MQFConfig, config_bounds, config_help
+    from models.config import SAMPLE_OVERHEAD, WORK_MAX, MQFConfig, config_bounds, config_help
 
     defaults = MQFConfig()
     bounds = config_bounds()
@@ -39,7 +39,8 @@ def _config_epilog() -> str:
     lines += textwrap.wrap(
         "and altogether: max_steps x batch_size x networks (replicates, + fqe_replicates with "
         "estimator=fqe) x (hidden_layers x hidden_width^2 + n_action_samples x n_basis when "
-        f"actions are sampled) at most {WORK_MAX:.3g} (about half an hour of one thread)",
+        f"actions are sampled + {SAMPLE_OVERHEAD:,}) at most {WORK_MAX:.3g} (about half an "
+        "hour of one thread)",
         88,
     )
     return "\n".join(lines)

@@ -193,11 +193,11 @@ def test_every_number_has_bounds_and_the_schema_states_them():
             assert prop["maximum"] == f.metadata["cap"]
     # what the probe set is capped, each cap in the schema
     assert {k: schema[k]["maximum"] for k in PROBE} == {
-        "max_steps": 50_000,
+        "max_steps": 40_000,
         "hidden_width": 512,
         "hidden_layers": 6,
-        "replicates": 20,
-        "batch_size": 4096,
+        "replicates": 10,
+        "batch_size": 1024,
         "torch_threads": 2,
     }
 
@@ -215,7 +215,7 @@ def test_a_value_past_its_cap_names_the_setting_and_the_cap(key):
 
 def test_a_value_below_its_minimum_names_the_setting():
     for key, bad, words in (
-        ("eval_interval", 1, "[10, 50,000]"),
+        ("eval_interval", 1, "[10, 40,000]"),
         ("grid_step", 0.01, "[0.5, 100]"),
         ("lr", 0.0, "(0, 1]"),
         ("seed", -1, "[0, 2^63)"),
@@ -228,7 +228,7 @@ def test_a_value_below_its_minimum_names_the_setting():
 
 def test_the_work_of_a_whole_run_is_bounded_too():
     # every setting under its cap, together hours of training: refused, naming max_steps
-    big = {"hidden_width": 512, "hidden_layers": 6, "batch_size": 4096, "max_steps": 3000}
+    big = {"hidden_width": 512, "hidden_layers": 6, "batch_size": 1024, "max_steps": 3000}
     cfg = MQFConfig.from_overrides(big, limits=False)
     assert estimated_work(cfg) > WORK_MAX
     with pytest.raises(ConfigError) as e:

@@ -33,7 +33,7 @@ TINY = {
 #: About 2 ms a step here: a few seconds of training, long enough to be caught mid-run.
 FEW_SECONDS = {**TINY, "max_steps": 3000, "min_steps": 3000}
 #: Runs until cancelled (minutes at the max_steps cap).
-ENDLESS = {**TINY, "max_steps": 50_000, "min_steps": 50_000}
+ENDLESS = {**TINY, "max_steps": 40_000, "min_steps": 40_000}
 
 
 def wait_for(

@@ -181,3 +181,30 @@ def test_a_failed_enqueue_leaves_the_job_queued_and_the_reaper_sends_it(tmp_path
             final = api.wait_status(j["id"], ("succeeded", "failed"))
         assert final["status"] == "succeeded", final["error"]
         assert final["attempts"] == 1
+
+
+@pytest.mark.slow
+def test_a_real_worker_takes_queued_jobs_round_robin_by_requester(tmp_path):
+    import httpx
+
+    from backend.auth.scopes import KEY_SCOPES
+
+    # no worker while the jobs are queued: the admin's three, then an API key's one
+    with serve(tmp_path, EXOTUNE_WORKERS="0") as api:
+        pid = api.patient("ENGINE-FAIR")
+        api.upload(pid)
+        mine = [api.train(pid, "vertical", TINY)[0]["id"] for _ in range(3)]
+        key = api.http.post("/api-keys", json={"name": "fair", "scopes": list(KEY_SCOPES)})
+        assert key.status_code == 201, key.text
+        with httpx.Client(
+            base_url=api.base + "/api/v1", headers={"X-API-Key": key.json()["key"]}, timeout=60
+        ) as other:
+            r = other.post(f"/patients/{pid}/models", json={"scope": "vertical", "config": TINY})
+            assert r.status_code == 202, r.text
+            [theirs] = [j["id"] for j in r.json()["jobs"]]
+        # one worker runs them one at a time: the key's job second, not last
+        with spawn(["worker"], base_env(tmp_path / "data"), tmp_path / "worker.log"):
+            done = [api.wait_status(j, ("succeeded", "failed")) for j in (*mine, theirs)]
+    assert all(d["status"] == "succeeded" for d in done), [d["error"] for d in done]
+    started = sorted(done, key=lambda d: d["started_at"])
+    assert [d["id"] for d in started] == [mine[0], theirs, mine[1], mine[2]]

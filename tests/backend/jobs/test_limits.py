@@ -16,6 +16,7 @@ from sqlalchemy import func, select
 from backend.db import Database, Job, Model, Patient
 from backend.jobs import runner
 from backend.jobs.runner import claim_next, run_job
+from models.config import WORK_MAX
 from tests.backend.jobs.conftest import ENDLESS, TINY, wait_for
 from tests.backend.jobs.test_api_jobs import _upload
 from tests.conftest import table_counts
@@ -68,7 +69,7 @@ def test_too_much_work_altogether_is_422_on_max_steps(client, patient, database)
     r = _train(
         client,
         patient["id"],
-        {"hidden_width": 512, "hidden_layers": 6, "batch_size": 4096, "replicates": 20},
+        {"hidden_width": 512, "hidden_layers": 6, "batch_size": 1024, "replicates": 10},
     )
     assert r.status_code == 422, r.text
     [err] = r.json()["errors"]
@@ -79,7 +80,7 @@ def test_too_much_work_altogether_is_422_on_max_steps(client, patient, database)
 def test_openapi_states_the_bounds_and_the_429(client):
     schema = client.get("/api/v1/openapi.json").json()
     props = schema["components"]["schemas"]["TrainRequest"]["properties"]["config"]["properties"]
-    assert (props["max_steps"]["minimum"], props["max_steps"]["maximum"]) == (1, 50_000)
+    assert (props["max_steps"]["minimum"], props["max_steps"]["maximum"]) == (1, 40_000)
     assert props["lr"]["exclusiveMinimum"] == 0 and props["lr"]["maximum"] == 1
     answers = schema["paths"]["/api/v1/patients/{patient_id}/models"]["post"]["responses"]
     assert "Retry-After" in answers["429"]["headers"]
@@ -91,10 +92,10 @@ def test_train_help_lists_each_settings_bounds(capsys):
     with pytest.raises(SystemExit):
         main(["train", "--help"])
     out = " ".join(capsys.readouterr().out.split())
-    assert "max_steps (3000; an integer in [1, 50,000])" in out
+    assert "max_steps (3000; an integer in [1, 40,000])" in out
     assert "hidden_width (64; an integer in [1, 512])" in out
     assert "torch_threads (1; an integer in [1, 2])" in out
-    assert "at most 2.5e+12" in out
+    assert f"at most {WORK_MAX:.3g}" in out
 
 
 # --- the per-requester limit -----------------------------------------------------------------
