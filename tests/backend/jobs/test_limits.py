@@ -98,6 +98,14 @@ def test_train_help_lists_each_settings_bounds(capsys):
     assert f"at most {WORK_MAX:.3g}" in out
 
 
+def test_train_refuses_a_setting_past_its_cap_naming_it(cli_env, capsys):
+    from backend.cli import main
+
+    assert main(["train", "P-NONE", "--set", "max_steps=10000000"]) == 1
+    err = capsys.readouterr().err
+    assert "max_steps: must be at most 40,000" in err and "10000000" in err
+
+
 # --- the per-requester limit -----------------------------------------------------------------
 
 
