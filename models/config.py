@@ -566,12 +566,12 @@ LIMITS_DOC = "what one job may ask of a 2-core, 24 GiB machine, docs/adr/0017"
 #: (19.6x a step, ``bench/bench_train_limits.py``).
 SAMPLE_OVERHEAD = 30_000
 
-#: The most :func:`estimated_work` a job may ask for: about 15x the shipped defaults' run
+#: The most :func:`estimated_work` a job may ask for: about 18x the shipped defaults' run
 #: (3,000 steps, ~60 s on one thread on a quiet machine), half an hour or so of one thread
 #: at the rates ``bench/bench_train_limits.py`` measured (docs/benchmarks.md; large batches
 #: and many networks cost up to ~2.5x what the estimate says); it admits the public code's
-#: settings (:data:`PUBLIC_CODE`, 3,000 steps) and :data:`LEGACY`.
-WORK_MAX = 3.5e12
+#: settings (:data:`PUBLIC_CODE`, 3,000 steps, also with 5 replicates) and :data:`LEGACY`.
+WORK_MAX = 4e12
 
 
 def estimated_work(c: MQFConfig) -> float:
