@@ -227,6 +227,18 @@ def test_deleting_a_patient_cancels_its_running_job_without_a_model(
     assert runner.run_next(database, settings, queued["id"]) == "skipped"
 
 
+def test_a_job_whose_patient_went_between_claim_and_start_ends_cancelled(
+    client, patient, database, settings
+):
+    _upload(client, patient["id"])
+    [job] = _train(client, patient["id"], TINY).json()["jobs"]
+    assert runner.claim(database, job["id"])
+    assert client.delete(f"/api/v1/patients/{patient['id']}").status_code == 204
+    assert runner._run_claimed(database, settings, job["id"]) == "cancelled"
+    with database.session() as s:
+        assert s.scalar(select(func.count()).select_from(Model)) == 0
+
+
 # --- training health -------------------------------------------------------------------------
 
 
