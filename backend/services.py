@@ -36,6 +36,7 @@ from backend.errors import ApiError, not_found
 from backend.ingest import UploadMeta, ingest
 from backend.ingest.recording import recording_sha256
 from backend.ingest.types import IngestResult
+from backend.jobs.cancel import cancel_patient_jobs
 from backend.labels import code_skeleton, first_difference, normal_code
 from backend.schemas import SessionOut
 from models.episode import Episode as DataEpisode
@@ -169,8 +170,6 @@ def update_patient(
 
 def delete_patient(p: Patient, *, db: Session) -> None:
     """Delete the patient and everything of theirs; their training jobs are cancelled first."""
-    from backend.jobs.service import cancel_patient_jobs  # the jobs package imports this module
-
     cancel_patient_jobs(p, db=db)
     db.delete(p)
     db.flush()

@@ -27,7 +27,7 @@ from sqlalchemy.orm import Session
 
 from backend.db import Database, Job, Model, Patient, utcnow
 from backend.jobs import dataset
-from backend.jobs.service import PATIENT_DELETED
+from backend.jobs.cancel import PATIENT_DELETED
 from backend.settings import Settings
 from models.config import MQFConfig
 

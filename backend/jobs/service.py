@@ -33,7 +33,6 @@ log = logging.getLogger("exotune.jobs")
 #: time the shipped defaults take to train one task's model (docs/benchmarks.md).
 RETRY_AFTER_S = 60
 #: The error a job of a deleted patient ends with (the runner's log; the row goes with the patient).
-PATIENT_DELETED = "patient deleted"
 
 
 # --- lookups -----------------------------------------------------------------------------------
@@ -180,22 +179,3 @@ def cancel_job(job: Job, *, db: Session) -> Job:
         job.cancel_requested = True
     db.flush()
     return job
-
-
-def cancel_patient_jobs(patient: Patient, *, db: Session) -> None:
-    """Before the patient is deleted (same transaction): its queued jobs end cancelled, its
-    running ones get the cancel flag. The rows then go with the patient (ON DELETE CASCADE);
-    a worker running one finds its row gone at its next check and stops without a model
-    (``runner``: cancelled, "patient deleted")."""
-    db.execute(
-        update(Job)
-        .where(Job.patient_id == patient.id, Job.status.in_(("queued", "running")))
-        .values(cancel_requested=True, error=PATIENT_DELETED)
-        .execution_options(synchronize_session=False)
-    )
-    db.execute(
-        update(Job)
-        .where(Job.patient_id == patient.id, Job.status == "queued")
-        .values(status="cancelled", finished_at=utcnow())
-        .execution_options(synchronize_session=False)
-    )
