@@ -40,6 +40,7 @@ from backend.db import Database
 from backend.errors import (
     REQUEST_ID_KEY,
     ApiError,
+    DomainError,
     ErrorResponse,
     HTTPError,
     install_error_handlers,
@@ -179,7 +180,7 @@ class BodyLimit:
         if isinstance(route, APIRoute) and required_scope(route) != UNMAPPED:
             try:
                 await anyio.to_thread.run_sync(guard.admit, Request(scope, receive, send))
-            except ApiError as exc:  # raised inside FastAPI's body reading: as an HTTP error
+            except (ApiError, DomainError) as exc:  # inside FastAPI's body reading: as HTTP
                 raise exc.as_http() from None
         streams = isinstance(route, APIRoute) and route.body_field is None
         bound = self.upload_limit if streams else JSON_BODY_LIMIT

@@ -59,6 +59,10 @@ class DomainError(Exception):
     def problems(self) -> list[Problem]:
         return [Problem(code=self.code, message=self.message, column=self.column)]
 
+    def as_http(self, headers: dict[str, str] | None = None) -> HTTPError:
+        """As an HTTP exception, for code that lets only those through (``ApiError.as_http``)."""
+        return HTTPError(domain_status(self), self.problems, headers)
+
 
 class NotFound(DomainError):
     """The thing asked for does not exist (or the caller may not see it)."""
@@ -90,8 +94,15 @@ class Busy(DomainError):
 
     code = "too_many_requests"
 
-    def __init__(self, message: str, *, retry_after: int = 1, column: str | None = None):
-        super().__init__(message, column=column)
+    def __init__(
+        self,
+        message: str,
+        *,
+        retry_after: int = 1,
+        column: str | None = None,
+        code: str | None = None,
+    ):
+        super().__init__(message, column=column, code=code)
         self.retry_after = int(retry_after)
 
 
@@ -145,8 +156,8 @@ class HTTPError(StarletteHTTPException):
         self.problems = problems
 
 
-def not_found(what: str, ident: Any) -> ApiError:
-    return ApiError(404, "not_found", f"{what} {ident} does not exist")
+def not_found(what: str, ident: Any) -> NotFound:
+    return NotFound(f"{what} {ident} does not exist")
 
 
 def error_body(problems: list[Problem]) -> dict[str, Any]:

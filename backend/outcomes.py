@@ -27,7 +27,7 @@ from sqlalchemy.orm import Session
 
 from backend import services
 from backend.db import Database, Episode, EpisodeOutcome, Patient, Rating
-from backend.errors import ApiError
+from backend.errors import Invalid, NotFound
 from backend.jobs.dataset import is_trainable
 from backend.outcome_store import BATCH_SAMPLES as BATCH_SAMPLES
 from backend.outcome_store import FIGHTING as FIGHTING
@@ -367,9 +367,7 @@ def rate_pair(
         .limit(1)
     )
     if recorded is None:
-        raise ApiError(
-            404,
-            "not_found",
+        raise NotFound(
             f"patient {patient.code} has no episodes of task {task!r} at thresholds "
             f"{biceps_threshold:g}/{triceps_threshold:g}",
             column="biceps_threshold",
@@ -400,9 +398,7 @@ def _valid_rating(rating: Any) -> int:
         and 1 <= rating <= 5
     )
     if not ok:
-        raise ApiError(
-            422, "invalid", f"rating must be a whole number 1 to 5, not {rating!r}", column="rating"
-        )
+        raise Invalid(f"rating must be a whole number 1 to 5, not {rating!r}", column="rating")
     return int(rating)
 
 

@@ -32,7 +32,7 @@ from backend.db import (
     encode_channels,
     insert_session_file,
 )
-from backend.errors import ApiError, not_found
+from backend.errors import Conflict, not_found
 from backend.ingest import UploadMeta, ingest
 from backend.ingest.recording import recording_sha256
 from backend.ingest.types import IngestResult
@@ -86,11 +86,10 @@ def get_patient_by_code(code: str, *, db: Session) -> Patient | None:
     rows = db.scalars(_visible(select(Patient).where(Patient.code == code), db)).all()
     if len(rows) > 1:
         ids = ", ".join(str(p.id) for p in rows)
-        raise ApiError(
-            409,
-            "ambiguous",
+        raise Conflict(
             f"several patients have the code {code!r} (ids {ids}); rename all but one first",
             column="code",
+            code="ambiguous",
         )
     return rows[0] if rows else None
 
@@ -112,16 +111,13 @@ def _refuse_taken_code(code: str, *, db: Session, renaming: int | None = None) -
     if not twins:
         return
     if any(t.code == code for t in twins):
-        raise ApiError(
-            409, "conflict", f"a patient with code {code!r} already exists", column="code"
-        )
+        raise Conflict(f"a patient with code {code!r} already exists", column="code")
     twin = twins[0]
-    raise ApiError(
-        409,
-        "confusable",
+    raise Conflict(
         f"the code {code!r} looks like the code {twin.code!r} of patient {twin.id} "
         f"({first_difference(code, twin.code)}); choose a code that cannot be mistaken for it",
         column="code",
+        code="confusable",
     )
 
 

@@ -17,7 +17,7 @@ from sqlalchemy.orm import Session
 from backend.auth import passwords, tokens
 from backend.auth.scopes import invalid_key_scopes
 from backend.db import USER_ROLES, ApiKey, AuthSession, Patient, PatientAccess, User, utcnow
-from backend.errors import ApiError, not_found
+from backend.errors import Conflict, Invalid, not_found
 from backend.settings import Settings
 
 USERNAME = re.compile(r"^[a-z0-9][a-z0-9._@-]{0,63}$")
@@ -50,35 +50,29 @@ def get_all_users(*, db: Session, limit: int = 50, offset: int = 0) -> tuple[lis
 def _check_password(password: str) -> None:
     why = passwords.check_policy(password)
     if why:
-        raise ApiError(422, "weak_password", why, column="password")
+        raise Invalid(why, column="password", code="weak_password")
 
 
 def create_user(username: str, password: str, role: str, *, db: Session) -> User:
     """A new user; 409 when the name is taken, 422 for a bad name, role or password."""
     name = normalize_username(username)
     if not USERNAME.match(name):
-        raise ApiError(
-            422,
-            "invalid",
+        raise Invalid(
             "username: 1-64 characters of a-z, 0-9, '.', '_', '@', '-', starting with a letter or digit",
             column="username",
         )
     if role not in USER_ROLES:
-        raise ApiError(
-            422, "invalid", f"role must be one of {', '.join(USER_ROLES)}", column="role"
-        )
+        raise Invalid(f"role must be one of {', '.join(USER_ROLES)}", column="role")
     _check_password(password)
     if get_user_by_name(name, db=db) is not None:
-        raise ApiError(409, "conflict", f"a user named {name!r} already exists", column="username")
+        raise Conflict(f"a user named {name!r} already exists", column="username")
     u = User(username=name, password_hash=passwords.hash_password(password), role=role)
     db.add(u)
     try:
         with db.begin_nested():
             db.flush()
     except IntegrityError as exc:
-        raise ApiError(
-            409, "conflict", f"a user named {name!r} already exists", column="username"
-        ) from exc
+        raise Conflict(f"a user named {name!r} already exists", column="username") from exc
     return u
 
 
@@ -114,9 +108,7 @@ def set_disabled(user: User, disabled: bool, *, db: Session) -> None:
 
 def set_role(user: User, role: str, *, db: Session) -> None:
     if role not in USER_ROLES:
-        raise ApiError(
-            422, "invalid", f"role must be one of {', '.join(USER_ROLES)}", column="role"
-        )
+        raise Invalid(f"role must be one of {', '.join(USER_ROLES)}", column="role")
     user.role = role
     db.flush()
 
@@ -170,12 +162,12 @@ def create_key(
     """A new key: (its secret, shown once; its row, which keeps only the digest)."""
     bad = invalid_key_scopes(scopes)
     if bad:
-        raise ApiError(422, "invalid", f"unknown scopes: {', '.join(bad)}", column="scopes")
+        raise Invalid(f"unknown scopes: {', '.join(bad)}", column="scopes")
     if not scopes:
-        raise ApiError(422, "invalid", "a key needs at least one scope", column="scopes")
+        raise Invalid("a key needs at least one scope", column="scopes")
     name = name.strip()
     if not name:
-        raise ApiError(422, "invalid", "name must not be blank", column="name")
+        raise Invalid("name must not be blank", column="name")
     secret = tokens.new_secret(tokens.KEY_PREFIX)
     key = ApiKey(
         name=name[:100],
@@ -228,9 +220,7 @@ def grant(user: User, patient_id: int, *, db: Session, granted_by: int | None) -
         .limit(1)
     )
     if twin is not None:
-        raise ApiError(
-            409,
-            "conflict",
+        raise Conflict(
             f"{user.username} already sees patient {twin} with the code {code!r}; "
             "rename one of the two first",
             column="code",

@@ -19,7 +19,7 @@ from sqlalchemy.orm import Session
 
 from backend import services
 from backend.db import Episode, Patient
-from backend.errors import ApiError
+from backend.errors import Invalid
 from models.data import (
     EmptyDatasetError,
     InsufficientThresholdsError,
@@ -38,9 +38,9 @@ _CODES = {
 }
 
 
-def _refused(exc: ValueError, message: str) -> ApiError:
+def _refused(exc: ValueError, message: str) -> Invalid:
     """422 naming the scope, with the code of ``exc``'s kind of refusal."""
-    return ApiError(422, _CODES[type(exc)], message, column="scope")
+    return Invalid(message, column="scope", code=_CODES[type(exc)])
 
 
 def is_trainable(flags: Sequence[str] | None) -> bool:
@@ -53,15 +53,14 @@ def plan(patient: Patient, scope: str, *, db: Session) -> list[ModelPlan]:
     try:
         return plan_models(services.patient_tasks(patient, db=db), scope)
     except EmptyDatasetError as exc:
-        raise ApiError(
-            422,
-            "no_data",
+        raise Invalid(
             f"patient {patient.code} has no sessions yet: upload sessions first",
             column="scope",
+            code="no_data",
         ) from exc
     except ScopeError as exc:
-        raise ApiError(
-            422, "invalid_scope", f"patient {patient.code}: {exc}", column="scope"
+        raise Invalid(
+            f"patient {patient.code}: {exc}", column="scope", code="invalid_scope"
         ) from exc
 
 

@@ -16,7 +16,7 @@ from sqlalchemy.orm import Session
 
 from backend import services
 from backend.db import AppliedSetting, Model, Patient
-from backend.errors import ApiError
+from backend.errors import Invalid
 from backend.jobs import dataset
 from models.recommendation import Recommendation  # torch-free: the web process reads these
 
@@ -81,30 +81,6 @@ def recommendation_item(model: Model, task: str, *, stale: bool) -> ModelRecomme
     )
 
 
-def recommendations(
-    patient: Patient, *, db: Session, task: str | None = None
-) -> list[ModelRecommendation]:
-    """Per task: the newest task model's recommendation, else the newest combined model's."""
-    tasks = [task] if task is not None else services.patient_tasks(patient, db=db)
-    models = list(
-        db.scalars(select(Model).where(Model.patient_id == patient.id).order_by(Model.id.desc()))
-    )
-    items = []
-    stale_cache: dict[int, bool] = {}
-    for t in tasks:
-        chosen = next((m for m in models if m.task == t), None) or next(
-            (m for m in models if m.task is None and t in m.tasks), None
-        )
-        if chosen is None:
-            continue
-        if chosen.id not in stale_cache:
-            stale_cache[chosen.id] = is_stale(chosen, db=db)
-        item = recommendation_item(chosen, t, stale=stale_cache[chosen.id])
-        if item is not None:
-            items.append(item)
-    return items
-
-
 def record_applied(
     patient: Patient,
     *,
@@ -121,11 +97,8 @@ def record_applied(
         # one answer whether the model is missing or another patient's: no existence oracle
         model = db.get(Model, model_id)
         if model is None or model.patient_id != patient.id:
-            raise ApiError(
-                422,
-                "invalid",
-                f"model {model_id} is not a model of patient {patient.code}",
-                column="model_id",
+            raise Invalid(
+                f"model {model_id} is not a model of patient {patient.code}", column="model_id"
             )
     row = AppliedSetting(
         patient_id=patient.id,

@@ -22,7 +22,7 @@ from sqlalchemy.orm import Session
 
 from backend import services
 from backend.db import JOB_FINAL, Episode, Job, Patient, utcnow
-from backend.errors import ApiError
+from backend.errors import Busy, Conflict, Invalid
 from backend.jobs import dataset
 from backend.settings import Settings
 from models.config import ConfigError, MQFConfig
@@ -59,9 +59,9 @@ def parse_config(overrides: dict[str, Any]) -> MQFConfig:
     try:
         return MQFConfig.from_overrides(overrides)
     except ConfigError as exc:
-        raise ApiError(422, "invalid_config", str(exc), column=f"config.{exc.key}") from exc
+        raise Invalid(str(exc), column=f"config.{exc.key}", code="invalid_config") from exc
     except (TypeError, ValueError) as exc:
-        raise ApiError(422, "invalid_config", str(exc), column="config") from exc
+        raise Invalid(str(exc), column="config", code="invalid_config") from exc
 
 
 # --- jobs --------------------------------------------------------------------------------------
@@ -91,11 +91,8 @@ def create_jobs(
         owned = set(db.scalars(select(Episode.session_id).where(Episode.patient_id == patient.id)))
         missing = sorted(set(session_ids) - owned)
         if missing:
-            raise ApiError(
-                422,
-                "invalid",
-                f"sessions {missing} are not sessions of patient {patient.code}",
-                column="sessions",
+            raise Invalid(
+                f"sessions {missing} are not sessions of patient {patient.code}", column="sessions"
             )
     jobs = []
     for plan in plans:
@@ -135,14 +132,13 @@ def check_job_limit(requested_by: str, adding: int, limit: int, *, db: Session) 
     """A 429 naming the limit when ``adding`` more jobs would take ``requested_by`` past it."""
     active = active_jobs(requested_by, db=db)
     if active + adding > limit:
-        raise ApiError(
-            429,
-            "too_many_jobs",
+        raise Busy(
             f"at most {limit} training jobs may be queued or running per requester "
             f"(EXOTUNE_JOBS_PER_REQUESTER); you have {active} and this request adds {adding}: "
             f"wait for one to finish or cancel one, then try again",
             column="scope",
-            headers={"Retry-After": str(RETRY_AFTER_S)},
+            retry_after=RETRY_AFTER_S,
+            code="too_many_jobs",
         )
 
 
@@ -172,7 +168,7 @@ def enqueue(settings: Settings, job_ids: Sequence[int], *, db_factory) -> None: 
 def cancel_job(job: Job, *, db: Session) -> Job:
     """Cancel: a queued job ends at once; a running one stops at the trainer's next check."""
     if job.status in JOB_FINAL:
-        raise ApiError(409, "conflict", f"job {job.id} already {job.status}")
+        raise Conflict(f"job {job.id} already {job.status}")
     if job.status == "queued":
         job.status, job.finished_at, job.cancel_requested = "cancelled", utcnow(), True
     else:

@@ -95,14 +95,14 @@ def test_the_service_normalises_whoever_calls_and_the_row_keeps_its_skeleton(dat
 
     from backend import services
     from backend.db import Patient
-    from backend.errors import ApiError
+    from backend.errors import Conflict, domain_status
 
     with database.session() as s:
         p = services.create_patient(DECOMPOSED, db=s)
         assert (p.code, p.code_skeleton) == (COMPOSED, labels.code_skeleton(COMPOSED))
-        with pytest.raises(ApiError) as exc:
+        with pytest.raises(Conflict) as exc:
             services.create_patient("\u00c1-7", db=s)  # the same code, composed
-        assert exc.value.status == 409
+        assert domain_status(exc.value) == 409
         assert services.get_patient_by_code(DECOMPOSED, db=s) is p
     with database.session() as s:
         (row,) = s.scalars(select(Patient)).all()
