@@ -28,7 +28,6 @@ from sqlalchemy.orm import Session
 from backend import services
 from backend.db import Database, Episode, EpisodeOutcome, Patient, Rating
 from backend.errors import Invalid, NotFound
-from backend.jobs.dataset import is_trainable
 from backend.outcome_store import BATCH_SAMPLES as BATCH_SAMPLES
 from backend.outcome_store import FIGHTING as FIGHTING
 from backend.outcome_store import compute as compute
@@ -36,6 +35,7 @@ from backend.outcome_store import outcome_rows as outcome_rows
 from backend.outcome_store import serialised_rows as serialised_rows
 from backend.outcome_store import store as store
 from backend.report.tables import to_csv
+from backend.training.dataset import is_trainable
 from models import outcomes as om
 from models.episode import Episode as DataEpisode
 

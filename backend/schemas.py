@@ -334,7 +334,7 @@ class Confirmation(BaseModel):
 
 
 class Recommendation(BaseModel):
-    """Mirrors ``backend.jobs.registry.ModelRecommendation`` (``models.recommend.Recommendation``
+    """Mirrors ``backend.training.registry.ModelRecommendation`` (``models.recommend.Recommendation``
     plus the model's id, scope, creation time and staleness; None when no model covers the
     task). From the estimator (``estimator: "surrogate"``) or, for a legacy model, its Q."""
 

@@ -36,9 +36,9 @@ from backend.errors import Conflict, not_found
 from backend.ingest import UploadMeta, ingest
 from backend.ingest.recording import recording_sha256
 from backend.ingest.types import IngestResult
-from backend.jobs.cancel import cancel_patient_jobs
 from backend.labels import code_skeleton, first_difference, normal_code
 from backend.schemas import SessionOut
+from backend.training.cancel import cancel_patient_jobs
 from models.episode import Episode as DataEpisode
 
 

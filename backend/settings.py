@@ -37,7 +37,7 @@ class Settings(BaseSettings):
     )
     job_heartbeat_s: Annotated[float, Field(gt=0)] = 15
     workers: Annotated[int, Field(ge=0)] = 1
-    # training jobs one requester may have queued or running at once (backend.jobs.service):
+    # training jobs one requester may have queued or running at once (backend.training.service):
     # more are refused with 429, so one clinician cannot fill the queue ahead of the others
     jobs_per_requester: Annotated[int, Field(ge=1)] = 10
     # torch threads per training job, and of the web process (proposals, policy): on a busy

@@ -18,8 +18,8 @@ product states is checked against how often the recommendation is truly within
 delta of the best (calibration).
 
 With ``mqf=True`` (``exotune validate --mqf``; grid design) every patient-task
-also trains MQF: two training jobs, created by ``backend.jobs.service.create_jobs``
-and run by ``backend.jobs.runner.run_job`` (the worker's code, in this process)
+also trains MQF: two training jobs, created by ``backend.training.service.create_jobs``
+and run by ``backend.training.runner.run_job`` (the worker's code, in this process)
 on the patient's uploaded episodes, with small training settings
 (``MQF_SETTINGS``, overridable, reported with the result).  Scored the same way:
 
@@ -201,8 +201,8 @@ class Pipeline:
 
         from backend import services
         from backend.db import Job, Model
-        from backend.jobs import service as jobs
-        from backend.jobs.runner import run_job
+        from backend.training import service as jobs
+        from backend.training.runner import run_job
         from models.train import TrainedModel
 
         with self.db.session() as s:

@@ -69,7 +69,7 @@ def stop_leftovers(data_dir: Path) -> None:
     """End processes still running on this benchmark's data directory (the server's worker).
 
     A safety net: ``exotune serve``'s embedded workers are killed with it
-    (``backend.jobs.worker._die_with_parent``), but anything they started, or a server
+    (``backend.training.worker._die_with_parent``), but anything they started, or a server
     that did not end, must not load the next run. Only processes whose environment names
     this run's data directory are touched.
     """

@@ -51,9 +51,9 @@ def prepare(data_dir: Path) -> int:
     from backend.auth import service as auth
     from backend.db import Database
     from backend.demo import DEMO_CODE, seed_demo
-    from backend.jobs import registry, runner
-    from backend.jobs import service as jobs
     from backend.settings import Settings
+    from backend.training import registry, runner
+    from backend.training import service as jobs
 
     for key in [k for k in os.environ if k.startswith("EXOTUNE_")]:
         del os.environ[key]

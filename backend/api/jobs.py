@@ -10,9 +10,9 @@ from backend.api.responses import errors, from_row
 from backend.auth.principal import actor_names
 from backend.db import Job
 from backend.errors import ErrorResponse
-from backend.jobs import registry
-from backend.jobs import service as jobs
 from backend.schemas import JobOut, JobRef, JobsCreated, Page, TrainRequest
+from backend.training import registry
+from backend.training import service as jobs
 
 router = APIRouter(tags=["jobs"])
 

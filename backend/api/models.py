@@ -14,7 +14,6 @@ from backend.api.responses import content_disposition, errors, from_row
 from backend.auth.principal import actor_names
 from backend.db import AppliedSetting, Model
 from backend.errors import ApiError
-from backend.jobs import registry
 from backend.lru import LRU
 from backend.recommendations import answer
 from backend.schemas import (
@@ -28,6 +27,7 @@ from backend.schemas import (
     Recommendation,
     Recommendations,
 )
+from backend.training import registry
 from models.policy import hold_thresholds
 
 if TYPE_CHECKING:

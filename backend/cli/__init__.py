@@ -24,9 +24,9 @@ def cmd_serve(args: argparse.Namespace) -> None:
     from backend.auth.web import proxy_options
     from backend.demo import seed_demo
     from backend.ingest import preload
-    from backend.jobs.reaper import Reaper
-    from backend.jobs.worker import WorkerSupervisor
     from backend.memory import tune_allocator
+    from backend.training.reaper import Reaper
+    from backend.training.worker import WorkerSupervisor
 
     tune_allocator()
     # SQLite: checkpoints after commits, in a thread, not in the requests (backend.db)

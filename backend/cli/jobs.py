@@ -107,7 +107,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_worker(args: argparse.Namespace) -> None:
-    from backend.jobs.worker import run_worker
+    from backend.training.worker import run_worker
 
     run_worker(settings(), concurrency=args.concurrency, loglevel=args.loglevel)
 
@@ -124,7 +124,7 @@ def _scope(args: argparse.Namespace) -> str:
 
 
 def cmd_train(args: argparse.Namespace) -> None:
-    from backend.jobs import service as jobs
+    from backend.training import service as jobs
     from models.config import ConfigError, parse_set_args
 
     conf, db = database()
@@ -167,8 +167,8 @@ def _model_result(model: Any) -> dict[str, Any]:  # noqa: ANN401 - a models.trai
 
 def _train_foreground(db, code: str, scope: str, overrides: dict[str, str]) -> list[dict[str, Any]]:  # noqa: ANN001
     """Train in this process without storing anything."""
-    from backend.jobs import dataset
-    from backend.jobs import service as jobs
+    from backend.training import dataset
+    from backend.training import service as jobs
     from models.train import TrainingUnhealthy, iter_fit
 
     config = jobs.parse_config(overrides)
@@ -199,9 +199,9 @@ def _train_foreground(db, code: str, scope: str, overrides: dict[str, str]) -> l
 def _run_jobs(conf, db, ids: list[int], *, background: bool) -> list[dict[str, Any]]:  # noqa: ANN001
     """Run (or enqueue and follow) jobs, with one progress bar each, then read their models."""
     from backend.db import JOB_FINAL, Job, Model
-    from backend.jobs import registry
-    from backend.jobs import service as jobs
-    from backend.jobs.runner import run_job
+    from backend.training import registry
+    from backend.training import service as jobs
+    from backend.training.runner import run_job
     from models.train import TrainedModel
 
     if background:

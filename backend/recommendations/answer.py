@@ -23,7 +23,6 @@ from sqlalchemy.orm import Session
 
 from backend import outcomes, services
 from backend.db import AppliedSetting, Episode, Model, Patient, SessionRecord
-from backend.jobs import registry
 from backend.recommendations.assessment import (
     CONFIRM_EPISODES,
     PairScore,
@@ -32,6 +31,7 @@ from backend.recommendations.assessment import (
 )
 from backend.recommendations.evidence import Evidence, load_evidence
 from backend.recommendations.objective import objective_summary
+from backend.training import registry
 from models.outcomes import pair_outcomes
 from models.recommendation import support_of
 

@@ -31,9 +31,9 @@ from backend import __version__, analysis, outcomes, services
 from backend.auth.principal import actor_names
 from backend.db import AppliedSetting, Episode, Model, Patient, SessionRecord, utcnow
 from backend.errors import ApiError
-from backend.jobs import registry
 from backend.recommendations import answer
 from backend.schemas import Recommendation
+from backend.training import registry
 from models.episode import Episode as DataEpisode
 
 #: Keys of a per-pair row that say which pair it is, not how it went.

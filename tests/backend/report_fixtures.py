@@ -45,8 +45,8 @@ def upload(client, pid: int, task: str, seed: int, name: str, **fields) -> dict:
 
 
 def make_trained(client, database, settings, code: str = "P-REPORT") -> Trained:  # noqa: ANN001
-    from backend.jobs import runner
-    from tests.backend.jobs.conftest import TINY
+    from backend.training import runner
+    from tests.backend.training.conftest import TINY
 
     r = client.post("/api/v1/patients", json={"code": code, "notes": PATIENT_NOTES})
     assert r.status_code == 201, r.text

@@ -125,7 +125,7 @@ TINY = {"max_steps": 200, "fqe_replicates": 2}
 
 def test_mqf_path_scores_the_models_the_training_jobs_make(tmp_path):
     from backend import services
-    from backend.jobs import dataset
+    from backend.training import dataset
     from models.config import MQFConfig
     from models.simulator import paper_grid, sample_population
     from models.train import fit

@@ -99,7 +99,7 @@ def test_reading_a_session_records_its_patient(clinician, stored, database):
 def test_training_leaves_one_entry(clinician, stored, database):
     from backend.ingest.writers import to_canonical_csv
     from models.simulator import simulate_episodes
-    from tests.backend.jobs.conftest import TINY
+    from tests.backend.training.conftest import TINY
 
     pid = stored["patient"]["id"]
     eps = simulate_episodes(["vertical"], [(20, 25), (30, 35)], episodes_per_pair=3, duration_s=6.0)

@@ -106,9 +106,9 @@ def _race_upload_with_delete(client, patient, database) -> None:  # noqa: ANN001
 def objects(client, stored, database, settings) -> dict:
     """A session, an episode, a job and a model (trained by the real runner) of one patient."""
     from backend.ingest.writers import to_canonical_csv
-    from backend.jobs.runner import run_job
+    from backend.training.runner import run_job
     from models.simulator import simulate_episodes
-    from tests.backend.jobs.conftest import TINY
+    from tests.backend.training.conftest import TINY
 
     pid = stored["patient"]["id"]
     eps = simulate_episodes(["vertical"], [(20, 25), (30, 35)], episodes_per_pair=3, duration_s=6.0)

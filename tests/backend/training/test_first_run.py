@@ -8,7 +8,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.backend.jobs.conftest import base_env, free_port, spawn, wait_for
+from tests.backend.training.conftest import base_env, free_port, spawn, wait_for
 
 pytestmark = pytest.mark.slow
 

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from backend.cli import main
-from tests.backend.jobs.conftest import TINY, base_env, spawn
+from tests.backend.training.conftest import TINY, base_env, spawn
 
 pytestmark = pytest.mark.slow
 

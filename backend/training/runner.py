@@ -26,9 +26,9 @@ from sqlalchemy import CursorResult, func, select, update
 from sqlalchemy.orm import Session
 
 from backend.db import Database, Job, Model, Patient, utcnow
-from backend.jobs import dataset
-from backend.jobs.cancel import PATIENT_DELETED
 from backend.settings import Settings
+from backend.training import dataset
+from backend.training.cancel import PATIENT_DELETED
 from models.config import MQFConfig
 
 #: A claim that lost its candidate to another worker picks again, at most this often.

@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from backend.jobs.reaper import reap_once
-from backend.jobs.runner import run_job
-from tests.backend.jobs.conftest import TINY
+from backend.training.reaper import reap_once
+from backend.training.runner import run_job
+from tests.backend.training.conftest import TINY
 from tests.conftest import table_counts
 
 

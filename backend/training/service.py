@@ -1,7 +1,7 @@
 """Use cases on training jobs (every function takes ``db=`` keyword-only).
 
-What a job trains on is ``backend.jobs.dataset``; the models it leaves, their
-recommendations and the applied settings are ``backend.jobs.registry``.
+What a job trains on is ``backend.training.dataset``; the models it leaves, their
+recommendations and the applied settings are ``backend.training.registry``.
 
 A job is created (row committed) first and enqueued after: a failed enqueue
 leaves the job visibly queued, and the reaper sends it again. One requester may
@@ -23,8 +23,8 @@ from sqlalchemy.orm import Session
 from backend import services
 from backend.db import JOB_FINAL, Episode, Job, Patient, utcnow
 from backend.errors import Busy, Conflict, Invalid
-from backend.jobs import dataset
 from backend.settings import Settings
+from backend.training import dataset
 from models.config import ConfigError, MQFConfig
 
 log = logging.getLogger("exotune.jobs")
@@ -144,7 +144,7 @@ def check_job_limit(requested_by: str, adding: int, limit: int, *, db: Session) 
 
 def enqueue(settings: Settings, job_ids: Sequence[int], *, db_factory) -> None:  # noqa: ANN001
     """Send "run job N" for committed jobs; a failure leaves them queued for the reaper."""
-    from backend.jobs.engine import send_run_job
+    from backend.training.engine import send_run_job
 
     for job_id in job_ids:
         try:

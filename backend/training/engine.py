@@ -3,7 +3,7 @@
 Celery only carries "run job N"; the job row is the truth. Tasks are
 acknowledged late so that with Redis a lost worker's message is redelivered;
 the embedded SQLAlchemy transport cannot do that (nor revoke), which is why the
-reaper exists (``backend/jobs/reaper.py``).
+reaper exists (``backend/training/reaper.py``).
 """
 
 from __future__ import annotations

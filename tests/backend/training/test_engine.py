@@ -11,7 +11,15 @@ import numpy as np
 import pytest
 
 from models.train import TrainedModel
-from tests.backend.jobs.conftest import ENDLESS, FEW_SECONDS, TINY, base_env, serve, spawn, wait_for
+from tests.backend.training.conftest import (
+    ENDLESS,
+    FEW_SECONDS,
+    TINY,
+    base_env,
+    serve,
+    spawn,
+    wait_for,
+)
 from tests.conftest import REDIS_URL
 
 

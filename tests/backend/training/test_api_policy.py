@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from backend.jobs.runner import run_job
+from backend.training.runner import run_job
 from models.policy import hold_thresholds
-from tests.backend.jobs.conftest import TINY
-from tests.backend.jobs.test_api_jobs import _upload
+from tests.backend.training.conftest import TINY
+from tests.backend.training.test_api_jobs import _upload
 
 
 @pytest.fixture

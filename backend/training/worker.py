@@ -17,10 +17,10 @@ from functools import lru_cache
 from pathlib import Path
 
 from backend.db import Database
-from backend.jobs.engine import RUN_JOB, make_celery
-from backend.jobs.reaper import Reaper
-from backend.jobs.runner import run_next
 from backend.settings import Settings, get_settings
+from backend.training.engine import RUN_JOB, make_celery
+from backend.training.reaper import Reaper
+from backend.training.runner import run_next
 
 log = logging.getLogger("exotune.jobs")
 

@@ -108,7 +108,7 @@ class Reaper(threading.Thread):
 
     def __init__(self, db: Database, settings: Settings, interval: float | None = None):
         super().__init__(daemon=True, name="exotune-reaper")
-        from backend.jobs.engine import send_run_job
+        from backend.training.engine import send_run_job
 
         self.db, self.settings = db, settings
         self.interval = (

@@ -14,11 +14,11 @@ import pytest
 from sqlalchemy import func, select
 
 from backend.db import Database, Job, Model, Patient
-from backend.jobs import runner
-from backend.jobs.runner import claim_next, run_job
+from backend.training import runner
+from backend.training.runner import claim_next, run_job
 from models.config import WORK_MAX
-from tests.backend.jobs.conftest import ENDLESS, TINY, wait_for
-from tests.backend.jobs.test_api_jobs import _upload
+from tests.backend.training.conftest import ENDLESS, TINY, wait_for
+from tests.backend.training.test_api_jobs import _upload
 from tests.conftest import table_counts
 
 #: A probe's settings that each got a 202 before the caps (one run: ~48 h of the worker).
@@ -118,7 +118,7 @@ def limit_two(settings):
 def test_past_the_job_limit_a_requester_gets_429_and_others_do_not(
     limit_two, client, patient, database
 ):
-    from backend.jobs import service
+    from backend.training import service
 
     _upload(client, patient["id"])
     for _ in range(2):

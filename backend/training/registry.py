@@ -17,7 +17,7 @@ from sqlalchemy.orm import Session
 from backend import services
 from backend.db import AppliedSetting, Model, Patient
 from backend.errors import Invalid
-from backend.jobs import dataset
+from backend.training import dataset
 from models.recommendation import Recommendation  # torch-free: the web process reads these
 
 
