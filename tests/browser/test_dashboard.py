@@ -556,10 +556,12 @@ def test_recommendation_card_marks_a_never_recorded_pair(page, server):
     assert "Never recorded" in card.query_selector("[data-testid=never-recorded]").text_content()
     assert "Nearest recorded pair: 20/30 (10 episodes)" in text
     assert "stale" in text and "60%" in text
-    assert "12 held-out episodes" in text and "TD error 0.0123" in text
+    assert "12 held-out episodes" in text
+    assert "TD error" not in text and "td error0.0123" in text  # the training's figures: details
     assert "combined over all tasks" in text
     fqe = card.query_selector("[data-testid=fqe]").text_content()
-    assert "the nearest recorded pair 20/30 at 0.412" in fqe and "best pair is 25/30" in fqe
+    assert "rates the nearest recorded pair 20/30 at 0.412" in fqe and "best pair is 25/30" in fqe
+    assert "not used to choose it" in fqe
     p.click("text=Method, in full")
     assert p.is_visible("text=Offline evaluation only: <b>no</b> new sessions.")
     w.shot("never-recorded")
@@ -623,7 +625,10 @@ def test_recommendation_card_from_the_estimate(page, server):
     ]
     text = card.text_content()
     assert "No setting has been recorded as applied" in text
-    assert "chance that this pair is as good as the best pair" in text
+    from backend.recommendations.answer import CONFIDENCE_DEFINITION
+
+    assert CONFIDENCE_DEFINITION in text  # the one sentence, as in the report and FHIR
+    assert "score units" not in text
     assert "Balanced (default)" in text and "No model trained yet" in text
     assert (
         "edge of what was recorded: record"

@@ -60,11 +60,10 @@ function evaluationWords(ev) {
   const sentences = [];
   if (ev.held_out === true) sentences.push(`Checked on ${plural(ev.n_episodes ?? 0, "held-out episode")} the model never trained on${ev.n_transitions ? ` (${fmt(ev.n_transitions, 0)} transitions)` : ""}.`);
   else if (ev.held_out === false) sentences.push("There were too few episodes to hold any out, so these scores use the training episodes and are optimistic.");
-  if (typeof ev.td_error === "number") sentences.push(`TD error ${fmt(ev.td_error, 4)}: how far the model's values are from its own one-step predictions (lower is more self-consistent).`);
-  if (typeof ev.average_value === "number") sentences.push(`Average value ${fmt(ev.average_value, 3)}.`);
   if (typeof ev.rank_correlation === "number") sentences.push(`Across the recorded pairs, the model ranks pairs like the observed rewards do with a rank correlation of ${fmt(ev.rank_correlation, 2)} (1 = the same order).`);
   out.push(h("p", {}, sentences.join(" ") || "See the method below."));
-  const extras = Object.entries(ev).filter(([k, v]) => !["held_out", "n_episodes", "n_transitions", "td_error", "average_value", "rank_correlation", "method", "per_pair"].includes(k)
+  // the training's own figures (TD error, average value, ...) are for the details below
+  const extras = Object.entries(ev).filter(([k, v]) => !["held_out", "n_episodes", "n_transitions", "rank_correlation", "method", "per_pair"].includes(k)
     && (typeof v === "number" || typeof v === "string" || typeof v === "boolean"));
   if (ev.method || extras.length || ev.per_pair?.length) {
     out.push(h("details", { class: "method" }, h("summary", {}, "Method, in full, and the check per recorded pair"),
@@ -194,10 +193,10 @@ function objectiveBlock(patient, r, refresh) {
 function fqeBlock(r) {
   if (!r.fqe) return null;
   const f = r.fqe;
-  return h("div", { "data-testid": "fqe" }, h("h4", {}, "The model's own estimate (FQE)"),
-    h("p", {}, `Model #${f.model_id} values ${f.value_at[0] === r.biceps_threshold && f.value_at[1] === r.triceps_threshold ? "this pair" : `the nearest recorded pair ${fmt(f.value_at[0], 1)}/${fmt(f.value_at[1], 1)}`} at `,
-      withInterval(f.value, 3, ""), `; its own best pair is ${fmt(f.best.biceps_threshold, 1)}/${fmt(f.best.triceps_threshold, 1)} (`, withInterval(f.best.value, 3, ""), ")."),
-    h("p", { class: "hint" }, f.definition));
+  return h("details", { class: "method", "data-testid": "fqe" }, h("summary", {}, "The trained model's own estimate (research)"),
+    h("p", {}, `Model #${f.model_id} rates ${f.value_at[0] === r.biceps_threshold && f.value_at[1] === r.triceps_threshold ? "this pair" : `the nearest recorded pair ${fmt(f.value_at[0], 1)}/${fmt(f.value_at[1], 1)}`} at `,
+      withInterval(f.value, 3, null, ""), ` on its own reward scale; its own best pair is ${fmt(f.best.biceps_threshold, 1)}/${fmt(f.best.triceps_threshold, 1)} (`, withInterval(f.best.value, 3, null, ""), "). It is shown beside the recommendation, not used to choose it."),
+    h("p", { class: "hint" }, `Method: ${f.definition}.`));
 }
 
 function recommendationCard(patient, r, appliedList, onApplied, refresh) {
