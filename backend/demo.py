@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from backend import services
+from backend import patients, sessions
 from backend.db import Database
 from backend.ingest import UploadMeta
 from backend.ingest.writers import to_canonical_csv, to_model_data_csv, to_raw_log
@@ -93,21 +93,21 @@ def seed_demo(
 ) -> bool:
     """Create the demo patient with its sessions unless it exists; True when created.
 
-    Every file goes through ``services.import_session``, the upload path.
+    Every file goes through ``sessions.import_session``, the upload path.
     """
     with db.session() as s:
-        if services.get_patient_by_code(DEMO_CODE, db=s) is not None:
+        if patients.get_patient_by_code(DEMO_CODE, db=s) is not None:
             return False
     files, truth = demo_files(**kwargs)
     start = dt.date(2026, 1, 5)
     with db.session() as s:
-        patient = services.create_patient(
+        patient = patients.create_patient(
             DEMO_CODE,
             "Simulated patient (profile 'typical'): the paper's 7x7 threshold grid for two tasks.",
             db=s,
         )
         for i, (task, name, data) in enumerate(files):
-            services.import_session(
+            sessions.import_session(
                 patient,
                 name,
                 data,

@@ -10,7 +10,7 @@ character (``=``, ``+``, ``-``, ``@``): it lands in exported CSVs
 A patient code is kept in Unicode NFC (:func:`normal_code`): ``A`` + U+0301 and
 ``Á`` are one code. Two codes that merely look alike (Latin ``P-A``, Cyrillic
 ``Р-А``, Greek ``P-Α``; ``O`` and ``0``) share their UTS #39 confusable skeleton
-(:func:`code_skeleton`, ICU's ``SpoofChecker``); ``backend.services`` refuses a code
+(:func:`code_skeleton`, ICU's ``SpoofChecker``); ``backend.patients`` refuses a code
 whose skeleton a patient the caller sees already has (ADR 0016). ``Patient.code``
 normalises and stores the skeleton whenever it is set (``backend.db``).
 

@@ -4,7 +4,7 @@
 inserts the rows inside the caller's transaction (``services.import_session``'s, or
 ``backend.outcomes.refresh``'s), the JSON columns serialised once with orjson.  The
 reading side, the refresh and the ratings are ``backend.outcomes`` (which re-exports
-these names); this module sits below ``backend.services`` so that the upload use
+these names); this module sits below ``backend.sessions`` so that the upload use
 case can store outcomes without an import cycle.
 """
 

@@ -3,7 +3,7 @@
 ``models.outcomes`` defines every metric (pure numpy); this module stores its result
 per episode (table ``episode_outcome``: metrics, flexion, extension, the per-movement
 table, ``outcomes_version``) inside the upload's transaction (``backend.outcome_store``,
-below ``backend.services``; its names are re-exported here), recomputes rows whose
+below ``backend.sessions``; its names are re-exported here), recomputes rows whose
 version is older (``refresh``: ``exotune serve`` and ``exotune db upgrade``), and
 answers per episode (``episode_outcomes_of``) and per pair (``pair_outcomes_of``),
 ratings included. Design: ``docs/design/outcomes.md`` ("Outcome metrics").
@@ -25,7 +25,7 @@ import orjson
 from sqlalchemy import Text, or_, select, type_coerce
 from sqlalchemy.orm import Session
 
-from backend import services
+from backend import rows, sessions
 from backend.db import Database, Episode, EpisodeOutcome, Patient, Rating
 from backend.errors import Invalid, NotFound
 from backend.outcome_store import BATCH_SAMPLES as BATCH_SAMPLES
@@ -88,7 +88,7 @@ def refresh(
 ) -> int:
     """Recompute stale outcomes, ``batch`` episodes per transaction; how many were recomputed.
 
-    Reads the episodes through ``services.load_episodes`` (the one loader, so annotation
+    Reads the episodes through ``sessions.load_episodes`` (the one loader, so annotation
     channels come along), one session at a time within a batch.
     """
     with database.session() as s:
@@ -111,7 +111,7 @@ def refresh(
                     continue
                 episodes.extend(
                     e
-                    for e in services.load_episodes(patient, db=s, session_ids=[sid])
+                    for e in sessions.load_episodes(patient, db=s, session_ids=[sid])
                     if e.id in wanted
                 )
             got = [int(e.id) for e in episodes]  # type: ignore[arg-type]
@@ -409,6 +409,6 @@ def list_ratings(
     stmt = select(Rating).where(Rating.patient_id == patient.id)
     if task is not None:
         stmt = stmt.where(Rating.task == task)
-    return services.page(
+    return rows.page(
         stmt, Rating.created_at.desc(), Rating.id.desc(), db=db, limit=limit, offset=offset
     )

@@ -4,7 +4,7 @@
 patients (``models.simulator.sample_population``) is recorded as the design
 says and sent through the real pipeline on a temporary database of its own
 (never a clinic's): simulated episodes are written as canonical session files
-and imported with ``services.import_session`` (ingestion, storage, outcome
+and imported with ``sessions.import_session`` (ingestion, storage, outcome
 metrics), then recommended by ``backend.recommendations.assessment`` (the clinical
 objective and the pair surrogate, exactly what the API answers) and, for
 ``--design adaptive``, recorded round by round where
@@ -161,23 +161,23 @@ class Pipeline:
         self.db.dispose()
 
     def new_patient(self, code: str) -> int:
-        from backend import services
+        from backend import patients
 
         with self.db.session() as s:
-            p = services.create_patient(code, "simulated (exotune validate)", db=s)
+            p = patients.create_patient(code, "simulated (exotune validate)", db=s)
             s.commit()
             return p.id
 
     def upload(self, patient_id: int, task: str, episodes: Sequence[Any], name: str) -> None:
         """The episodes written as one canonical session file and imported like an upload."""
-        from backend import services
+        from backend import patients, sessions
         from backend.ingest import UploadMeta
         from backend.ingest.writers import to_canonical_csv
 
         content = to_canonical_csv(episodes)
         with self.db.session() as s:
-            patient = services.get_patient(patient_id, db=s)
-            services.import_session(
+            patient = patients.get_patient(patient_id, db=s)
+            sessions.import_session(
                 patient, name, content, UploadMeta(task=task), db=s, recorded_at=dt.date.today()
             )
             s.commit()
@@ -185,12 +185,12 @@ class Pipeline:
     def recommend(self, patient_id: int, task: str, bounds: Any = None) -> Any:
         """What ``GET /recommendations`` answers for the task: the surface's assessment
         behind the task's one assessment (``backend.recommendations.assessment``)."""
-        from backend import services
+        from backend import patients
         from backend.recommendations.assessment import assess_task
         from backend.recommendations.evidence import load_evidence
 
         with self.db.session() as s:
-            patient = services.get_patient(patient_id, db=s)
+            patient = patients.get_patient(patient_id, db=s)
             return assess_task(load_evidence(patient, task, db=s, bounds=bounds)).require()
 
     def train(self, patient_id: int, task: str, overrides: Mapping[str, Any]) -> Any:
@@ -199,14 +199,14 @@ class Pipeline:
         answers ``(models.train.TrainedModel, the job's seconds)``."""
         from sqlalchemy import select
 
-        from backend import services
+        from backend import patients
         from backend.db import Job, Model
         from backend.training import service as jobs
         from backend.training.runner import run_job
         from models.train import TrainedModel
 
         with self.db.session() as s:
-            patient = services.get_patient(patient_id, db=s)
+            patient = patients.get_patient(patient_id, db=s)
             (job,) = jobs.create_jobs(
                 patient, task, dict(overrides), db=s, requested_by="exotune validate"
             )
@@ -235,10 +235,10 @@ class Pipeline:
 
     def propose(self, patient_id: int, task: str, count: int, seed: int) -> Any:
         """What ``POST /proposals`` answers (``models.proposals.Proposals``)."""
-        from backend import proposals, services
+        from backend import patients, proposals
 
         with self.db.session() as s:
-            patient = services.get_patient(patient_id, db=s)
+            patient = patients.get_patient(patient_id, db=s)
             return proposals.proposals_for(
                 patient, task, db=s, count=count, bounds=GRID_BOUNDS, seed=seed
             ).result

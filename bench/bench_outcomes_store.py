@@ -11,7 +11,7 @@ on SQLite, rolled back). Also, for the choice of representation, the same
 movements inserted as one row per movement into a scratch table.
 
 (b) The outcomes answer: the demo's shape (49 pairs x 10 episodes x 800 samples,
-one task) stored through ``services.store_session``; ``GET
+one task) stored through ``sessions.store_session``; ``GET
 /api/v1/patients/{id}/outcomes`` in process, the app's own ``Server-Timing``
 (``app;dur=``) median over ``--serve-repeat`` requests.
 
@@ -64,7 +64,7 @@ def _episodes(df: pd.DataFrame, starts: np.ndarray) -> list:
 
 def _stored_db(tmp: Path, episodes: list):
     """A migrated SQLite database holding ``episodes`` (their outcomes removed again)."""
-    from backend import migrate, services
+    from backend import migrate, patients, sessions
     from backend.db import Database, EpisodeOutcome
     from backend.ingest.types import IngestResult
 
@@ -72,8 +72,8 @@ def _stored_db(tmp: Path, episodes: list):
     migrate.upgrade(url)
     db = Database(url)
     with db.session() as s:
-        p = services.create_patient("BENCH-UP", db=s)
-        sess = services.store_session(
+        p = patients.create_patient("BENCH-UP", db=s)
+        sess = sessions.store_session(
             p, IngestResult("canonical", "cd" * 32, 1, episodes), b"x", db=s, task="vertical"
         )
         ids = [e.id for e in sess.episodes]
@@ -152,7 +152,7 @@ def upload_cost(rows: int, repeat: int, tmp: Path) -> dict:
 def serve_cost(repeat: int, tmp: Path) -> dict:
     from fastapi.testclient import TestClient
 
-    from backend import services
+    from backend import patients, sessions
     from backend.app import create_app
     from backend.auth import service
     from backend.db import Database
@@ -167,8 +167,8 @@ def serve_cost(repeat: int, tmp: Path) -> dict:
     db = Database(settings.database_url)
     eps = simulate_episodes("vertical", paper_grid(), episodes_per_pair=10, duration_s=40.0)
     with db.session() as s:
-        p = services.create_patient("BENCH-SERVE", db=s)
-        services.store_session(
+        p = patients.create_patient("BENCH-SERVE", db=s)
+        sessions.store_session(
             p, IngestResult("canonical", "ef" * 32, 1, eps), b"x", db=s, task="vertical"
         )
         pid = p.id

@@ -5,7 +5,7 @@
 On a migrated SQLite file with ``--patients`` patients (codes ``P-000001``...), times
 in one run, alternately, ``--repeat`` times each:
 
-- ``services._refuse_taken_code`` for a free code: the skeleton of the new code
+- ``patients._refuse_taken_code`` for a free code: the skeleton of the new code
   (ICU) and one indexed query on ``patient.code_skeleton`` (what create and rename do);
 - the scan it replaces: every code read and its skeleton computed in Python.
 
@@ -40,7 +40,7 @@ def main() -> int:
 
     from sqlalchemy import insert, select
 
-    from backend import labels, migrate, services
+    from backend import labels, migrate, patients
     from backend.db import Database, Patient
 
     first = subprocess.run(
@@ -81,7 +81,7 @@ def main() -> int:
             for k in range(args.repeat):
                 new = f"Q-{k:06d}"
                 t = time.perf_counter()
-                services._refuse_taken_code(new, db=s)
+                patients._refuse_taken_code(new, db=s)
                 indexed.append(time.perf_counter() - t)
                 t = time.perf_counter()
                 key = labels.code_skeleton(new)

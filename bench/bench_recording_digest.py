@@ -21,7 +21,7 @@ from bench.common import machine  # noqa: E402
 
 
 def main() -> None:
-    from backend import migrate, services
+    from backend import migrate, sessions
     from backend.db import Database, Patient
     from backend.ingest import UploadMeta, ingest
     from backend.ingest.recording import recording_sha256
@@ -50,7 +50,7 @@ def main() -> None:
                 p = Patient(code=f"P{i}")
                 s.add(p)
                 s.flush()
-                services.import_session(p, "f.csv", data, meta, db=s)
+                sessions.import_session(p, "f.csv", data, meta, db=s)
         db.dispose()
         fill_s = []
         for _ in range(args.repeat):

@@ -47,7 +47,7 @@ TINY = {
 
 def prepare(data_dir: Path) -> int:
     """Demo patient, a model per task, an applied setting per task; returns the patient id."""
-    from backend import migrate, services
+    from backend import migrate, patients
     from backend.auth import service as auth
     from backend.db import Database
     from backend.demo import DEMO_CODE, seed_demo
@@ -66,7 +66,7 @@ def prepare(data_dir: Path) -> int:
         admin_id = admin.id
     seed_demo(db, data_dir)
     with db.session() as s:
-        patient = services.get_patient_by_code(DEMO_CODE, db=s)
+        patient = patients.get_patient_by_code(DEMO_CODE, db=s)
         assert patient is not None
         pid = patient.id
         job_ids = [j.id for j in jobs.create_jobs(patient, "all", TINY, db=s)]
@@ -74,7 +74,7 @@ def prepare(data_dir: Path) -> int:
         status = runner.run_job(db, settings, job_id)
         assert status == "succeeded", (job_id, status)
     with db.session() as s:
-        patient = services.get_patient(pid, db=s)
+        patient = patients.get_patient(pid, db=s)
         for task, pair in (("vertical", (30.0, 30.0)), ("horizontal", (42.0, 27.0))):
             registry.record_applied(
                 patient,

@@ -3,7 +3,7 @@
     .venv/bin/python bench/bench_report_fonts.py [--repeat 7] [--before REV]
 
 Prepares, in a temporary SQLite database, a patient with two tasks on the paper's
-7 x 7 grid (3 episodes per pair, 8 s each, through ``services.import_session``) and
+7 x 7 grid (3 episodes per pair, 8 s each, through ``sessions.import_session``) and
 collects its report once. Then renders the same ``Report`` alternately with the
 report code of revision ``--before`` (Helvetica, read with ``git show`` and loaded
 under other module names) and with today's (DejaVu Sans embedded), ``--repeat``
@@ -76,7 +76,7 @@ def main() -> int:
     ap.add_argument("--before", default=BEFORE)
     args = ap.parse_args()
 
-    from backend import migrate, services
+    from backend import migrate, patients, sessions
     from backend.db import Database
     from backend.ingest import UploadMeta
     from backend.ingest.writers import to_canonical_csv
@@ -110,15 +110,15 @@ def main() -> int:
         db = Database(url)
         for name, (code, *tasks) in cases.items():
             with db.session() as s:
-                p = services.create_patient(code, db=s)
+                p = patients.create_patient(code, db=s)
                 for seed, task in enumerate(tasks, 1):
                     eps = simulate_episodes(
                         [task], grid, episodes_per_pair=3, duration_s=8.0, seed=seed
                     )
                     meta = UploadMeta(task=task)
-                    services.import_session(p, f"{seed}.csv", to_canonical_csv(eps), meta, db=s)
+                    sessions.import_session(p, f"{seed}.csv", to_canonical_csv(eps), meta, db=s)
             with db.session() as s:
-                report = collect.collect(services.get_patient(p.id, db=s), db=s)
+                report = collect.collect(patients.get_patient(p.id, db=s), db=s)
             timings: dict[str, list[float]] = {"before": [], "after": []}
             sizes = {}
             for mod, key in ((before, "before"), (new_pdf, "after")):

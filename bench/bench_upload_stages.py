@@ -30,11 +30,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 #: (module, function) of every stage timed, in the order an upload runs them
 STAGES = (
     ("backend.api.upload", "read_multipart"),
-    ("backend.services", "ingest"),
-    ("backend.services", "insert_session_file"),
+    ("backend.sessions.service", "ingest"),
+    ("backend.sessions.service", "insert_session_file"),
     ("backend.outcomes", "serialised_rows"),
-    ("backend.services", "store_session"),
-    ("backend.services", "session_answer"),
+    ("backend.sessions.service", "store_session"),
+    ("backend.sessions", "session_answer"),
 )
 
 

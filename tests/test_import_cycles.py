@@ -104,7 +104,9 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
 
 def test_no_import_cycle_in_backend_or_models():
     graph = import_graph(ROOT, PACKAGES)
-    assert "models.outcomes.compute" in graph and "backend.services" in graph  # it read them
+    assert (
+        "models.outcomes.compute" in graph and "backend.sessions.service" in graph
+    )  # it read them
     cycle = find_cycle(graph)
     assert cycle is None, "import cycle: " + " -> ".join(cycle or [])
 

@@ -9,7 +9,7 @@ from typing import Annotated, Literal
 import orjson
 from fastapi import APIRouter, Query, Response
 
-from backend import analysis, outcomes, services
+from backend import analysis, outcomes, sessions
 from backend.api.deps import PatientDep, SessionDep
 from backend.api.responses import FastJSON, errors
 from backend.db import Patient
@@ -45,7 +45,7 @@ def parse_pairs(text: str | None) -> set[tuple[float, float]] | None:
 
 
 def resolve_task(patient: Patient, task: str | None, *, db) -> str:  # noqa: ANN001
-    tasks = services.patient_tasks(patient, db=db)
+    tasks = sessions.patient_tasks(patient, db=db)
     if task is None:
         if len(tasks) == 1:
             return tasks[0]
@@ -70,7 +70,7 @@ def resolve_task(patient: Patient, task: str | None, *, db) -> str:  # noqa: ANN
 @router.get("/patients/{patient_id}/tasks", response_model=TaskList, responses=errors(404, 422))
 def list_tasks(patient: PatientDep, db: SessionDep) -> TaskList:
     """The task labels among a patient's episodes."""
-    return TaskList(tasks=services.patient_tasks(patient, db=db))
+    return TaskList(tasks=sessions.patient_tasks(patient, db=db))
 
 
 #: Rendered traces answers by what they are computed from (the episodes' keys, the
@@ -108,16 +108,16 @@ def get_traces(
     """Mean and 95% t-interval of angle and efforts per step, per threshold pair of a task."""
     task = resolve_task(patient, task, db=db)
     selected = parse_pairs(pairs)
-    keys = services.episode_keys(patient, db=db, task=task, pairs=selected)
+    keys = sessions.episode_keys(patient, db=db, task=task, pairs=selected)
     key = (task, align, points, tuple(keys))  # the task: the answer names it
     body = _TRACES.get(key)
     if body is not None:
         return Response(body, media_type=FastJSON.media_type)
-    episodes = services.load_episodes(patient, db=db, task=task, pairs=selected)
+    episodes = sessions.load_episodes(patient, db=db, task=task, pairs=selected)
     answer = FastJSON(
         {"task": task, "align": align, "pairs": analysis.traces(episodes, align, points=points)}
     )
-    if [services.episode_key(e) for e in episodes] == keys:  # else an upload came in between
+    if [sessions.episode_key(e) for e in episodes] == keys:  # else an upload came in between
         _TRACES.put(key, bytes(answer.body))
     return answer
 
@@ -146,15 +146,15 @@ def get_summary(
 ) -> Response:
     """Per threshold pair: mean efforts, range of motion, moving share, smoothness, paper reward."""
     task = resolve_task(patient, task, db=db)
-    keys = services.episode_keys(patient, db=db, task=task)
+    keys = sessions.episode_keys(patient, db=db, task=task)
     stored = outcomes.metrics_by_episode([k[0] for k in keys], db=db)
     # The episodes' keys and their stored outcome metrics (which a refresh may change) say
     # what the summary is computed from.
     key = (c, tuple(keys), hashlib.sha256(orjson.dumps(stored, option=_SORTED)).digest())
     pairs = _SUMMARIES.get(key)
     if pairs is None:
-        episodes = services.load_episodes(patient, db=db, task=task)
-        if [services.episode_key(e) for e in episodes] == keys:
+        episodes = sessions.load_episodes(patient, db=db, task=task)
+        if [sessions.episode_key(e) for e in episodes] == keys:
             pairs = analysis.summary(episodes, c, stored)
             _SUMMARIES.put(key, pairs)
         else:  # an upload came in between

@@ -11,7 +11,7 @@ from fastapi import Depends, Path, Query, Request, Security
 from fastapi.security import APIKeyCookie, APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
-from backend import services
+from backend import rows
 from backend.auth import access, guard
 from backend.auth.principal import COOKIE
 from backend.db import Episode, Job, Model, Patient, SessionRecord
@@ -62,7 +62,7 @@ def resolver(table: type[R], param: str) -> Callable[..., R]:
     patient_of: Callable[[R], int] = attrgetter(column.key)
 
     def resolve(request: Request, db: Session, **path: int) -> R:
-        row = services.get_or_404(table, path[param], what, db=db)
+        row = rows.get_or_404(table, path[param], what, db=db)
         guard.authorize_patient(request, patient_of(row), db=db)
         return row
 

@@ -7,7 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Response, status
 from sqlalchemy.orm import Session
 
-from backend import services
+from backend import patients
 from backend.api.deps import PageDep, PatientDep, SessionDep
 from backend.api.responses import errors, from_row
 from backend.db import Patient
@@ -30,10 +30,10 @@ CODE_TAKEN: dict[int | str, dict[str, Any]] = {
 }
 
 
-def _out(patients: list[Patient], *, db: Session) -> list[PatientOut]:
+def _out(rows: list[Patient], *, db: Session) -> list[PatientOut]:
     """The patients as answered, with their session and episode counts and tasks."""
-    stats = services.patient_stats([p.id for p in patients], db=db)
-    return [from_row(PatientOut, p, **vars(stats[p.id])) for p in patients]
+    stats = patients.patient_stats([p.id for p in rows], db=db)
+    return [from_row(PatientOut, p, **vars(stats[p.id])) for p in rows]
 
 
 @router.post(
@@ -44,7 +44,7 @@ def _out(patients: list[Patient], *, db: Session) -> list[PatientOut]:
 )
 def create_patient(body: PatientCreate, db: SessionDep) -> PatientOut:
     """Create a patient identified by a pseudonymous code, stored in Unicode NFC."""
-    p = services.create_patient(body.code, body.notes, db=db)
+    p = patients.create_patient(body.code, body.notes, db=db)
     return _out([p], db=db)[0]
 
 
@@ -55,7 +55,7 @@ def list_patients(
     q: Annotated[str | None, Query(max_length=64, description="code contains")] = None,
 ) -> Page[PatientOut]:
     """List patients, optionally those whose code contains ``q``."""
-    rows, total = services.get_all_patients(db=db, limit=page.limit, offset=page.offset, q=q)
+    rows, total = patients.get_all_patients(db=db, limit=page.limit, offset=page.offset, q=q)
     return Page(items=_out(rows, db=db), total=total)
 
 
@@ -70,7 +70,7 @@ def get_patient(patient: PatientDep, db: SessionDep) -> PatientOut:
 )
 def update_patient(patient: PatientDep, body: PatientUpdate, db: SessionDep) -> PatientOut:
     """Change a patient's code (NFC; not to a look-alike of another's) or notes."""
-    services.update_patient(
+    patients.update_patient(
         patient, db=db, code=body.code, notes=body.notes, fields=body.model_fields_set
     )
     return _out([patient], db=db)[0]
@@ -79,5 +79,5 @@ def update_patient(patient: PatientDep, body: PatientUpdate, db: SessionDep) -> 
 @router.delete("/{patient_id}", status_code=status.HTTP_204_NO_CONTENT, responses=errors(404, 422))
 def delete_patient(patient: PatientDep, db: SessionDep) -> Response:
     """Delete a patient with all their sessions."""
-    services.delete_patient(patient, db=db)
+    patients.delete_patient(patient, db=db)
     return Response(status_code=status.HTTP_204_NO_CONTENT)

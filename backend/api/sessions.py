@@ -13,7 +13,7 @@ from fastapi.responses import JSONResponse
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
 from sqlalchemy.orm import Session
 
-from backend import services
+from backend import sessions
 from backend.api.deps import (
     EpisodeDep,
     PageDep,
@@ -98,9 +98,9 @@ def _parse_form(fields: dict[str, str]) -> UploadForm:
 
 
 def _import_and_answer(*args: Any, db: Session, **kwargs: Any) -> tuple[SessionOut, bool]:
-    """``services.import_session``, then the session's answer: ``(answer, duplicate)``."""
-    s, duplicate = services.import_session(*args, db=db, **kwargs)
-    return services.session_answer(s, db=db), duplicate
+    """``sessions.import_session``, then the session's answer: ``(answer, duplicate)``."""
+    s, duplicate = sessions.import_session(*args, db=db, **kwargs)
+    return sessions.session_answer(s, db=db), duplicate
 
 
 @router.post(
@@ -172,14 +172,14 @@ async def upload_session(
 )
 def list_sessions(patient: PatientDep, db: SessionDep, page: PageDep) -> Page[SessionOut]:
     """List a patient's sessions, newest first, with their episodes."""
-    rows, total = services.get_all_sessions(patient, db=db, limit=page.limit, offset=page.offset)
+    rows, total = sessions.get_all_sessions(patient, db=db, limit=page.limit, offset=page.offset)
     return Page(items=[SessionOut.model_validate(s) for s in rows], total=total)
 
 
 @router.get("/sessions/{session_id}", response_model=SessionOut, responses=errors(404, 422))
 def get_session(session: SessionRecordDep, db: SessionDep) -> SessionOut:
     """Read one session with its episodes and warnings."""
-    return services.session_answer(session, db=db)
+    return sessions.session_answer(session, db=db)
 
 
 @router.delete(
@@ -187,7 +187,7 @@ def get_session(session: SessionRecordDep, db: SessionDep) -> SessionOut:
 )
 def delete_session(session: SessionRecordDep, db: SessionDep) -> Response:
     """Delete a session, its episodes and its stored file."""
-    services.delete_session(session, db=db)
+    sessions.delete_session(session, db=db)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
@@ -201,7 +201,7 @@ def delete_session(session: SessionRecordDep, db: SessionDep) -> Response:
 )
 def export_session(session: SessionRecordDep, db: SessionDep) -> Response:
     """The session's episodes as a canonical CSV (no identifiers, no raw extras)."""
-    episodes = services.load_episodes(session.patient, db=db, session_ids=[session.id])
+    episodes = sessions.load_episodes(session.patient, db=db, session_ids=[session.id])
     body = to_canonical_csv(episodes)
     return Response(
         body,
@@ -221,7 +221,7 @@ def export_session(session: SessionRecordDep, db: SessionDep) -> Response:
 def raw_session(session: SessionRecordDep, db: SessionDep) -> Response:
     """The uploaded bytes exactly as received."""
     return Response(
-        services.raw_file(session, db=db),
+        sessions.raw_file(session, db=db),
         media_type="application/octet-stream",
         headers={
             "Content-Disposition": content_disposition(f"session-{session.id}-raw", "csv"),
@@ -238,4 +238,4 @@ def raw_session(session: SessionRecordDep, db: SessionDep) -> Response:
 )
 def episode_samples(episode: EpisodeDep, db: SessionDep) -> FastJSON:
     """One episode's time series (time from 0 s, angle in degrees, efforts 0-100)."""
-    return FastJSON(services.episode_arrays(episode, db=db))
+    return FastJSON(sessions.episode_arrays(episode, db=db))

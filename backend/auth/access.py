@@ -18,7 +18,7 @@ from backend.auth.principal import Principal
 from backend.db import Patient, PatientAccess
 
 PRINCIPAL_KEY = "principal"  # Session.info key: the request's principal
-VISIBLE_KEY = "visible_patients"  # Session.info key: read by services.get_all_patients
+VISIBLE_KEY = "visible_patients"  # Session.info key: read by patients.get_all_patients
 AUDIT_KEY = "audit"  # Session.info key: the request's AuditContext
 
 

@@ -28,7 +28,7 @@ from sqlalchemy import event, select
 from sqlalchemy.orm import Session
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from backend import services, writable
+from backend import rows, writable
 from backend.auth.principal import Principal
 from backend.db import AuditEntry, Database
 from backend.errors import internal_error, request_id_var, send_error
@@ -219,7 +219,7 @@ def get_all(
         stmt = stmt.where(AuditEntry.at >= _utc(since))
     if until is not None:
         stmt = stmt.where(AuditEntry.at < _utc(until))
-    return services.page(
+    return rows.page(
         stmt, AuditEntry.at.desc(), AuditEntry.id.desc(), db=db, limit=limit, offset=offset
     )
 

@@ -74,9 +74,9 @@ def refresh_outcomes(db: Database) -> int:
 
 
 def patient(code: str, *, db: Session) -> Patient:
-    from backend import services
+    from backend import patients
 
-    p = services.get_patient_by_code(code, db=db)
+    p = patients.get_patient_by_code(code, db=db)
     if p is None:
         raise CliError(f"no patient with code {code!r}")
     return p

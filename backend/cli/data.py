@@ -105,7 +105,7 @@ def profiles_help() -> str:
 
 
 def cmd_import(args: argparse.Namespace) -> None:
-    from backend import services
+    from backend import patients, sessions
     from backend.ingest import IngestError, UploadMeta
     from backend.labels import check_code, check_task
 
@@ -137,10 +137,10 @@ def cmd_import(args: argparse.Namespace) -> None:
         )
         try:
             with db.session() as s:
-                patient = run(lambda: services.get_patient_by_code(args.code, db=s)) or run(
-                    lambda: services.create_patient(args.code, db=s)
+                patient = run(lambda: patients.get_patient_by_code(args.code, db=s)) or run(
+                    lambda: patients.create_patient(args.code, db=s)
                 )
-                sess, duplicate = services.import_session(patient, path.name, data, meta, db=s)
+                sess, duplicate = sessions.import_session(patient, path.name, data, meta, db=s)
                 if duplicate:
                     again = (
                         ""

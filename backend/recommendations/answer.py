@@ -21,7 +21,7 @@ import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from backend import outcomes, services
+from backend import outcomes, sessions
 from backend.db import AppliedSetting, Episode, Model, Patient, SessionRecord
 from backend.recommendations.assessment import (
     CONFIRM_EPISODES,
@@ -340,7 +340,7 @@ def recommendations(
     patient: Patient, *, db: Session, task: str | None = None
 ) -> list[registry.ModelRecommendation]:
     """Per task with usable episodes (or just ``task``): :func:`recommendation`."""
-    tasks = [task] if task is not None else services.patient_tasks(patient, db=db)
+    tasks = [task] if task is not None else sessions.patient_tasks(patient, db=db)
     items = []
     for t in tasks:
         evidence = load_evidence(patient, t, db=db)

@@ -27,7 +27,7 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from backend import __version__, analysis, outcomes, services
+from backend import __version__, analysis, outcomes, sessions
 from backend.auth.principal import actor_names
 from backend.db import AppliedSetting, Episode, Model, Patient, SessionRecord, utcnow
 from backend.errors import ApiError
@@ -421,7 +421,7 @@ def traces_of(
 
 def resolve_tasks(patient: Patient, task: str | None, *, db: Session) -> list[str]:
     """The report's tasks: ``task`` (404 when the patient has none of it) or all of them."""
-    tasks = services.patient_tasks(patient, db=db)
+    tasks = sessions.patient_tasks(patient, db=db)
     if task is None:
         return tasks
     if task not in tasks:
@@ -464,7 +464,7 @@ def collect(
                 m = registry.get_model(mid, db=db)
                 models[mid] = (m, _model_info(m, bool(rec.get("stale"))))
             model = models[mid]
-        episodes = services.load_episodes(patient, db=db, task=t)
+        episodes = sessions.load_episodes(patient, db=db, task=t)
         rows = pair_metrics(episodes, db=db)
         outcomes.set_scores(rows, answer.pair_scores(patient, t, db=db))
         pairs = evidence_of(rows)

@@ -1,7 +1,7 @@
-"""Stopping a patient's jobs when the patient is deleted (``services.delete_patient``).
+"""Stopping a patient's jobs when the patient is deleted (``patients.delete_patient``).
 
 Apart from ``jobs.service`` because it needs nothing but the job table: the patient use
-cases call it, and ``jobs.service`` (which reads episodes through ``services``) would
+cases call it, and ``jobs.service`` (which reads episodes through ``sessions``) would
 make an import cycle of them.
 """
 

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from backend import services
+from backend import sessions
 from backend.db import Episode, Patient
 from backend.errors import Invalid
 from models.data import (
@@ -51,7 +51,7 @@ def is_trainable(flags: Sequence[str] | None) -> bool:
 def plan(patient: Patient, scope: str, *, db: Session) -> list[ModelPlan]:
     """The models to train for a requested scope (``all``, ``combined`` or a task); 422 if none."""
     try:
-        return plan_models(services.patient_tasks(patient, db=db), scope)
+        return plan_models(sessions.patient_tasks(patient, db=db), scope)
     except EmptyDatasetError as exc:
         raise Invalid(
             f"patient {patient.code} has no sessions yet: upload sessions first",
@@ -78,7 +78,7 @@ def training_set(
     """
     episodes = [
         e
-        for e in services.load_episodes(
+        for e in sessions.load_episodes(
             patient, db=db, task=task, session_ids=session_ids, since=since
         )
         if is_trainable(e.flags)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from backend import services
+from backend import rows
 from backend.db import AppliedSetting, Model, Patient
 from backend.errors import Invalid
 from backend.training import dataset
@@ -23,13 +23,13 @@ from models.recommendation import Recommendation  # torch-free: the web process 
 
 def get_model(model_id: int, *, db: Session) -> Model:
     """The model, or a 404."""
-    return services.get_or_404(Model, model_id, "model", db=db)
+    return rows.get_or_404(Model, model_id, "model", db=db)
 
 
 def get_all_models(
     patient: Patient, *, db: Session, limit: int = 50, offset: int = 0
 ) -> tuple[list[Model], int]:
-    return services.page(
+    return rows.page(
         select(Model).where(Model.patient_id == patient.id),
         Model.id.desc(),
         db=db,
@@ -121,7 +121,7 @@ def get_all_applied(
     base = select(AppliedSetting).where(AppliedSetting.patient_id == patient.id)
     if task is not None:
         base = base.where(AppliedSetting.task == task)
-    return services.page(
+    return rows.page(
         base,
         AppliedSetting.created_at.desc(),
         AppliedSetting.id.desc(),

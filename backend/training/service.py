@@ -20,7 +20,7 @@ from typing import Any
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
-from backend import services
+from backend import rows
 from backend.db import JOB_FINAL, Episode, Job, Patient, utcnow
 from backend.errors import Busy, Conflict, Invalid
 from backend.settings import Settings
@@ -40,13 +40,13 @@ RETRY_AFTER_S = 60
 
 def get_job(job_id: int, *, db: Session) -> Job:
     """The job, or a 404."""
-    return services.get_or_404(Job, job_id, "job", db=db)
+    return rows.get_or_404(Job, job_id, "job", db=db)
 
 
 def get_all_jobs(
     patient: Patient, *, db: Session, limit: int = 50, offset: int = 0
 ) -> tuple[list[Job], int]:
-    return services.page(
+    return rows.page(
         select(Job).where(Job.patient_id == patient.id),
         Job.id.desc(),
         db=db,

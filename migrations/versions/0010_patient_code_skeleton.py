@@ -2,7 +2,7 @@
 
 Every stored code is rewritten in Unicode NFC (canonically equivalent, so the same
 text) and gets its UTS #39 skeleton in ``patient.code_skeleton``, indexed:
-``backend.services`` refuses a new code whose skeleton a patient the caller sees
+``backend.patients`` refuses a new code whose skeleton a patient the caller sees
 already has, in one indexed query. The index is not unique: codes are unique per
 user, not in the database (ADR 0004), and an old database may hold look-alike
 codes; they are kept as they are (the admin renames one).

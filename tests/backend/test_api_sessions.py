@@ -378,12 +378,12 @@ def test_a_file_with_carriage_returns_only_is_a_422_saying_so(client, patient, d
 def test_an_unhandled_error_carries_the_request_id_that_is_logged(
     client, patient, monkeypatch, caplog
 ):
-    from backend import services
+    from backend import sessions
 
     def broken(*a, **k):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(services, "import_session", broken)
+    monkeypatch.setattr(sessions, "import_session", broken)
     data = (SAMPLES / "canonical-example.csv").read_bytes()
     with caplog.at_level("ERROR", logger="exotune"):
         r = upload(client, patient["id"], "c.csv", data, task="vertical")

@@ -17,10 +17,10 @@ from tests.conftest import SAMPLES
 
 
 def _new_patient(db: Database, code: str) -> int:
-    from backend import services
+    from backend import patients
 
     with db.session() as s:
-        return services.create_patient(code, db=s).id
+        return patients.create_patient(code, db=s).id
 
 
 def _delete(db: Database, table: str, ident: int) -> None:

@@ -215,7 +215,7 @@ def test_0009_gives_stored_sessions_the_digest_an_upload_of_their_recording_has(
     stored twice before it keeps the digest on the first session only (both stay)."""
     import sqlalchemy as sa
 
-    from backend import services
+    from backend import sessions
     from backend.db import SessionRecord
     from backend.ingest import UploadMeta
     from backend.ingest.recording import recording_sha256
@@ -258,7 +258,7 @@ def test_0009_gives_stored_sessions_the_digest_an_upload_of_their_recording_has(
         assert digests == {1: recording_sha256(_episodes()), 2: None}
         patient = s.get(Patient, 1)
         data = to_canonical_csv(_episodes())
-        got, duplicate = services.import_session(
+        got, duplicate = sessions.import_session(
             patient, "again.csv", data, UploadMeta(task="vertical"), db=s
         )
         assert duplicate and got.id == 1

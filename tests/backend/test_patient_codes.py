@@ -93,17 +93,17 @@ def test_a_look_alike_only_invisible_patients_have_is_free(client, client_as) ->
 def test_the_service_normalises_whoever_calls_and_the_row_keeps_its_skeleton(database) -> None:
     from sqlalchemy import select
 
-    from backend import services
+    from backend import patients
     from backend.db import Patient
     from backend.errors import Conflict, domain_status
 
     with database.session() as s:
-        p = services.create_patient(DECOMPOSED, db=s)
+        p = patients.create_patient(DECOMPOSED, db=s)
         assert (p.code, p.code_skeleton) == (COMPOSED, labels.code_skeleton(COMPOSED))
         with pytest.raises(Conflict) as exc:
-            services.create_patient("\u00c1-7", db=s)  # the same code, composed
+            patients.create_patient("\u00c1-7", db=s)  # the same code, composed
         assert domain_status(exc.value) == 409
-        assert services.get_patient_by_code(DECOMPOSED, db=s) is p
+        assert patients.get_patient_by_code(DECOMPOSED, db=s) is p
     with database.session() as s:
         (row,) = s.scalars(select(Patient)).all()
         row.code = CYRILLIC  # any assignment keeps the skeleton in step

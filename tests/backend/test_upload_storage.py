@@ -15,7 +15,7 @@ import orjson
 import pytest
 from sqlalchemy import delete, select
 
-from backend import migrate, outcome_store, outcomes, services
+from backend import migrate, outcome_store, outcomes, patients, sessions
 from backend.db import (
     Database,
     EpisodeSeries,
@@ -47,7 +47,7 @@ def _import(db: Database, data: bytes, code: str = "P1") -> int:
         p = Patient(code=code)
         s.add(p)
         s.flush()
-        session, duplicate = services.import_session(
+        session, duplicate = sessions.import_session(
             p, "f.csv", data, UploadMeta(task="vertical"), db=s
         )
         assert not duplicate
@@ -83,8 +83,8 @@ def test_upload_keeps_the_bytes_the_series_and_the_outcomes(database, canonical)
     sid = _import(database, canonical)
     with database.session() as s:
         assert s.get(SessionFile, sid).data == canonical
-        rec = services.get_session(sid, db=s)
-        eps = services.load_episodes(rec.patient, db=s, session_ids=[sid])
+        rec = sessions.get_session(sid, db=s)
+        eps = sessions.load_episodes(rec.patient, db=s, session_ids=[sid])
         stored = {
             r.episode_id: r.metrics
             for r in s.execute(
@@ -104,8 +104,8 @@ def test_upload_keeps_the_bytes_the_series_and_the_outcomes(database, canonical)
 def _answer_equals_the_orm_answer(db: Database, sid: int) -> SessionOut:
     """``session_answer`` (one Core query) is what validating the ORM session gives."""
     with db.session() as s:
-        rec = services.get_session(sid, db=s)
-        fast = services.session_answer(rec, db=s)
+        rec = sessions.get_session(sid, db=s)
+        fast = sessions.session_answer(rec, db=s)
         assert fast == SessionOut.model_validate(rec)
         assert fast.episodes
         return fast
@@ -322,10 +322,10 @@ def test_the_database_keeps_each_recording_once_per_patient(database, canonical)
         p, q = Patient(code="P1"), Patient(code="P2")
         s.add_all([p, q])
         s.flush()
-        services.store_session(p, result, canonical, db=s)
+        sessions.store_session(p, result, canonical, db=s)
         with pytest.raises(IntegrityError), s.begin_nested():
-            services.store_session(p, again, canonical, db=s)
-        services.store_session(q, again, canonical, db=s)  # another patient's: stored
+            sessions.store_session(p, again, canonical, db=s)
+        sessions.store_session(q, again, canonical, db=s)  # another patient's: stored
         stored = s.scalars(select(SessionRecord.content_sha256)).all()
     assert stored == [result.content_sha256] * 2
 
@@ -337,7 +337,7 @@ def test_a_stored_recording_digest_is_the_one_its_series_give_back(database, can
     sid = _import(database, canonical)
     with database.session() as s:
         rec = s.get(SessionRecord, sid)
-        loaded = services.load_episodes(rec.patient, db=s, session_ids=[sid])
+        loaded = sessions.load_episodes(rec.patient, db=s, session_ids=[sid])
         assert rec.content_sha256 == recording_sha256(loaded)
 
 
@@ -356,7 +356,7 @@ def test_two_files_of_one_recording_uploaded_at_once_store_it_once(pg_url, canon
     db = Database(pg_url)
     try:
         with db.session() as s:
-            pid = services.create_patient("P-RACE", db=s).id
+            pid = patients.create_patient("P-RACE", db=s).id
         before = table_counts(db)
         crlf = canonical.replace(b"\n", b"\r\n")  # another file of the same recording
         meta = UploadMeta(task="vertical")
@@ -364,11 +364,11 @@ def test_two_files_of_one_recording_uploaded_at_once_store_it_once(pg_url, canon
 
         def upload_second() -> None:
             with db.session() as s:
-                got, dup = services.import_session(s.get(Patient, pid), "b.csv", crlf, meta, db=s)
+                got, dup = sessions.import_session(s.get(Patient, pid), "b.csv", crlf, meta, db=s)
                 second.update(id=got.id, duplicate=dup)
 
         with db.session() as s:
-            first, dup = services.import_session(
+            first, dup = sessions.import_session(
                 s.get(Patient, pid), "a.csv", canonical, meta, db=s
             )
             assert not dup

@@ -124,7 +124,7 @@ TINY = {"max_steps": 200, "fqe_replicates": 2}
 
 
 def test_mqf_path_scores_the_models_the_training_jobs_make(tmp_path):
-    from backend import services
+    from backend import patients
     from backend.training import dataset
     from models.config import MQFConfig
     from models.simulator import paper_grid, sample_population
@@ -170,7 +170,7 @@ def test_mqf_path_scores_the_models_the_training_jobs_make(tmp_path):
             pipe, "DIRECT", profile, REPORT_SEED + validate.DATA_SEED_OFFSET + 0, duration
         )
         with pipe.db.session() as s:
-            eps = dataset.training_set(services.get_patient(pid, db=s), "vertical", db=s)
+            eps = dataset.training_set(patients.get_patient(pid, db=s), "vertical", db=s)
     finally:
         pipe.close()
     legacy = fit(

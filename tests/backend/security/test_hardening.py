@@ -45,7 +45,7 @@ def test_api_answers_are_not_cached(client):
 def test_a_413_and_a_500_have_the_headers_too(settings, database, monkeypatch):
     from fastapi.testclient import TestClient
 
-    from backend import services
+    from backend import patients
     from backend.app import create_app
     from tests.conftest import session_headers
 
@@ -60,7 +60,7 @@ def test_a_413_and_a_500_have_the_headers_too(settings, database, monkeypatch):
         def boom(*a, **k):  # noqa: ANN002, ANN003, ANN202
             raise RuntimeError("secret detail")
 
-        monkeypatch.setattr(services, "get_all_patients", boom)
+        monkeypatch.setattr(patients, "get_all_patients", boom)
         r = c.get("/api/v1/patients")
         assert r.status_code == 500 and "secret detail" not in r.text
         assert_headers(r)
