@@ -3,9 +3,16 @@
     .venv/bin/python bench/bench_dashboard.py [--repeat N]
 
 Starts ``exotune serve --demo`` on a free loopback port and measures, from navigation
-to ``/#/patients/1/task/vertical?pairs=...`` until the heatmap and the selected pairs'
-traces are drawn (the plot divs' ``data-state="drawn"``, set once charts.js drew their
-SVG; the task view loads no Plotly, docs/adr/0014):
+to ``/#/patients/1/task/vertical?pairs=...``, two milestones (docs/adr/0021):
+
+- heatmap and card visible: the heatmap drawn (SVG, ``data-state="drawn"``) and the
+  recommendation's line (``task-recommendation``) filled;
+- traces interactive: the selected pairs' traces drawn by Plotly (``data-state="drawn"``
+  on a ``.js-plotly-plot``) with its mode bar's image download present. On the code
+  before 2026-12-24 (SVG traces, no Plotly: docs/adr/0014) the traces' ``data-state``
+  alone, so that the same bench measures before and after;
+
+in these cases:
 
 - cold: a fresh browser profile (empty HTTP cache, no compiled-code cache) per run;
 - warm: the same profile, third visit (HTTP cache and V8's code cache warm: Chromium
@@ -19,10 +26,11 @@ view (decoded sizes: what the browser parses). Then, in fresh profiles, the sign
 (no credentials) and the patient list and a patient's page (signed in) are opened and
 left until the network is idle (500 ms without traffic): none of them may fetch Plotly.
 
-Targets: cold, 4 pairs at most 1.5 s and 2.5 MB; 49 pairs at most 2.5 s; at most 1.7 MB
-of JavaScript for the task view; no Plotly before a view draws a chart. Prints markdown
-tables (with the load average before and after), writes bench/out/dashboard.json; exits
-with status 1 when a target is missed.
+Targets, cold: heatmap and card visible, 4 pairs at most 1.5 s; traces interactive,
+4 pairs at most 2.5 s and 49 pairs at most 3.5 s; 4 pairs at most 2.5 MB transferred;
+at most 1.7 MB of JavaScript for the task view; no Plotly on a page without charts.
+Prints markdown tables (with the load average before and after), writes
+bench/out/dashboard.json; exits with status 1 when a target is missed.
 
 Credentials: an API key made with ``exotune apikey create``, sent as a bearer header,
 so the measurement does not depend on the sign-in form.
@@ -54,7 +62,8 @@ ARGS = [
 ]
 FOUR = ["20-25", "30-30", "40-35", "50-50"]
 ALL = [f"{b}-{t}" for b in range(20, 55, 5) for t in range(20, 55, 5)]
-TARGETS = {"4 pairs": 1.5, "49 pairs": 2.5}
+# (heatmap and card visible, traces interactive) per selection, cold, s; None: no target
+TARGETS = {"4 pairs": (1.5, 2.5), "49 pairs": (None, 3.5)}
 BYTES_TARGET = 2.5e6
 JS_TARGET = 1.7e6
 NO_CHART_PAGES = {  # label: (hash route, signed in, selector that shows the page is there)
@@ -117,6 +126,7 @@ TIMELINE_JS = """() => {
     const key = r.name.includes('/summary') ? 'summary' : r.name.includes('/traces') ? 'traces'
       : r.name.includes('/outcomes') ? 'outcomes'
       : r.name.includes('/vendor/') && r.name.includes('plotly') ? 'plotly'
+      : r.name.includes('/recommendations') ? 'recommendations'
       : r.name.includes('/auth/me') ? 'auth/me' : r.name.endsWith('/js/main.js') ? 'main.js' : null;
     if (key) { out[key + ' request'] = r.startTime; out[key + ' answer'] = r.responseEnd; }
   }
@@ -131,14 +141,45 @@ PLOTLY_FETCHES_JS = """() => performance.getEntriesByType('resource')
   .map(r => r.name).filter(n => n.toLowerCase().includes('plotly'))"""
 
 
+# Per signal, bands then means: how many pairs have a drawn trace (a finite point). Plotly's
+# figure data (``el.data``, its ``meta``), or on the code before the SVG paths.
+DRAWN_JS = """() => { const el = document.querySelector('[data-testid=traces-plot]');
+  return [true, false].flatMap(band => ['angle', 'biceps', 'triceps'].map(signal => el.data
+    ? el.data.filter(t => t.meta && t.meta.signal === signal && t.meta.band === band
+        && t.y.some(v => typeof v === 'number' && isFinite(v))).length
+    : [...el.querySelectorAll(`path[data-signal=${signal}][data-band=${band}]`)]
+        .filter(e => /^M-?[0-9]/.test(e.getAttribute('d') || '')).length)); }"""
+DOWNLOAD = '.modebar-btn[data-title="Download plot as a PNG"]'
+# Run in every page before its scripts: when each milestone's element first appears (ms from
+# navigation), seen by a MutationObserver as the DOM changes, so that a main thread busy with
+# Plotly does not delay the reading as the benchmark's own polling would be.
+MILESTONES_JS = """(() => {
+  const seen = window.__exotuneSeen = {};
+  const checks = {
+    heatmap: '[data-testid=heatmap-plot][data-state="drawn"]',
+    card: '[data-testid=task-recommendation] p',
+    traces: '[data-testid=traces-plot][data-state="drawn"]',
+    modebar: '[data-testid=traces-plot].js-plotly-plot DOWNLOAD',
+  };
+  const look = () => {
+    for (const [k, sel] of Object.entries(checks)) {
+      if (!(k in seen) && document.querySelector(sel)) seen[k] = performance.now();
+    }
+  };
+  new MutationObserver(look).observe(document, { subtree: true, childList: true, attributes: true,
+    attributeFilter: ['data-state'] });
+})();""".replace("DOWNLOAD", DOWNLOAD)
+
+
 def load(
     page, base: str, pairs: list[str], timeline: list | None = None, js: list | None = None
-) -> tuple[float, int]:
-    """Navigate and wait until both plots are drawn; (seconds, bytes received).
+) -> tuple[float, float, int]:
+    """Navigate and wait for the two milestones; (heatmap and card s, traces s, bytes received),
+    seconds from navigation as the page saw them (``MILESTONES_JS``).
 
     ``timeline``: gets the page's milestones (ms from navigation: requests, answers,
-    Plotly ready, summary handled, heatmap and traces drawn). ``js``: gets the decoded
-    bytes of the JavaScript files the page loaded.
+    Plotly ready, summary handled, heatmap, card and traces drawn). ``js``: gets the
+    decoded bytes of the JavaScript files the page loaded.
     """
     received = [0]
     cdp = page.context.new_cdp_session(page)
@@ -149,27 +190,25 @@ def load(
     )
     url = f"{base}/#/patients/1/task/vertical?pairs={','.join(pairs)}"
     page.goto("about:blank")
-    t0 = time.perf_counter()
     page.goto(url)
     page.wait_for_selector('[data-testid=heatmap-plot][data-state="drawn"]', timeout=60_000)
-    page.wait_for_selector(
-        f'[data-testid=traces-plot][data-state="drawn"][data-pairs="{len(pairs)}"]', timeout=60_000
-    )
-    dt = time.perf_counter() - t0
-    drawn = page.evaluate(
-        """() => ['true', 'false'].flatMap(band => ['angle', 'biceps', 'triceps'].map(signal =>
-            [...document.querySelectorAll(`[data-testid=traces-plot] path[data-signal=${signal}][data-band=${band}]`)]
-              .filter(e => /^M-?[0-9]/.test(e.getAttribute('d') || '')).length))"""
-    )
+    page.wait_for_selector("[data-testid=task-recommendation] p", timeout=60_000)
+    traces = f'[data-testid=traces-plot][data-state="drawn"][data-pairs="{len(pairs)}"]'
+    page.wait_for_selector(traces, timeout=60_000)
+    plotly = bool(page.evaluate(PLOTLY_FETCHES_JS))
+    if plotly:  # Plotly's traces: drawn, and the mode bar there
+        page.wait_for_selector(f"{traces}.js-plotly-plot {DOWNLOAD}", state="attached")
+    seen = page.evaluate("window.__exotuneSeen")
+    first = max(seen["heatmap"], seen["card"]) / 1000
+    dt = (max(seen["traces"], seen["modebar"]) if plotly else seen["traces"]) / 1000
+    drawn = page.evaluate(DRAWN_JS)
     assert drawn == [len(pairs)] * 6, drawn  # a band and a mean drawn per signal and pair
-    # the task view draws without Plotly (docs/adr/0014)
-    assert not page.evaluate(PLOTLY_FETCHES_JS), "the task view fetched Plotly"
     if timeline is not None:
         timeline.append(page.evaluate(TIMELINE_JS))
     if js is not None:
         js.append(page.evaluate(JS_BYTES_JS))
     cdp.detach()
-    return dt, received[0]
+    return first, dt, received[0]
 
 
 def no_chart_page(page, base: str, route: str, selector: str) -> list[str]:
@@ -204,7 +243,7 @@ def main() -> None:
             profiles = Path(tmp) / "profiles"
 
             def context(n: int | str, signed_in: bool = True):
-                return pw.chromium.launch_persistent_context(
+                c = pw.chromium.launch_persistent_context(
                     profiles / str(n),
                     executable_path=CHROMIUM,
                     args=ARGS,
@@ -212,6 +251,8 @@ def main() -> None:
                     viewport={"width": 1280, "height": 800},
                     extra_http_headers={"Authorization": f"Bearer {key}"} if signed_in else {},
                 )
+                c.add_init_script(MILESTONES_JS)
+                return c
 
             # One throw-away load: the server's first requests (imports, caches) are not measured.
             # Every visit is left until the network is idle before the next one starts: the
@@ -225,29 +266,37 @@ def main() -> None:
             c.close()
             n = 0
             for label, pairs in (("4 pairs", FOUR), ("49 pairs", ALL)):
-                cold, cold_bytes, warm, cold_tl, warm_tl, cold_js = [], [], [], [], [], []
+                cold, cold_first, cold_bytes, warm, warm_first = [], [], [], [], []
+                cold_tl, warm_tl, cold_js = [], [], []
                 for _ in range(args.repeat):
                     n += 1
                     c = context(n)
                     page = c.pages[0] if c.pages else c.new_page()
-                    dt, nbytes = load(page, base, pairs, cold_tl, cold_js)
+                    first, dt, nbytes = load(page, base, pairs, cold_tl, cold_js)
+                    cold_first.append(first)
                     cold.append(dt)
                     cold_bytes.append(nbytes)
                     load(page, base, pairs)
-                    dt, _ = load(page, base, pairs, warm_tl)  # third visit: V8's code cache
+                    first, dt, _ = load(page, base, pairs, warm_tl)  # third visit: V8's code cache
+                    warm_first.append(first)
                     warm.append(dt)
                     page.wait_for_load_state("networkidle", timeout=120_000)
                     c.close()
                 results["runs"][label] = {
+                    "cold_first_s": cold_first,
                     "cold_s": cold,
+                    "warm_first_s": warm_first,
                     "warm_s": warm,
                     "cold_bytes": cold_bytes,
+                    "cold_first_median_s": statistics.median(cold_first),
                     "cold_median_s": statistics.median(cold),
+                    "warm_first_median_s": statistics.median(warm_first),
                     "warm_median_s": statistics.median(warm),
                     "bytes_median": statistics.median(cold_bytes),
                     "cold_js_bytes": cold_js,
                     "js_bytes_median": statistics.median(cold_js),
-                    "target_s": TARGETS[label],
+                    "target_first_s": TARGETS[label][0],
+                    "target_s": TARGETS[label][1],
                     "cold_timeline_ms": cold_tl,
                     "warm_timeline_ms": warm_tl,
                 }
@@ -280,16 +329,24 @@ def main() -> None:
         return fmt.format(v) + " (over)"
 
     print(
-        "| selection | cold load (s) | target (s) | warm load (s) | bytes, cold (MB) "
-        "| byte target (MB) | JavaScript to draw (MB, uncompressed) | target (MB) |"
+        "| selection | heatmap and card, cold (s) | target (s) | traces interactive, cold (s) "
+        "| target (s) | heatmap and card, warm (s) | traces interactive, warm (s) "
+        "| bytes, cold (MB) | byte target (MB) | JavaScript to draw (MB, uncompressed) | target (MB) |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- " * 11 + "|")
     for label, r in results["runs"].items():
         four = label == "4 pairs"
         nbytes = r["bytes_median"] / 1e6
+        t_first = r["target_first_s"]
+        first = (
+            mark(r["cold_first_median_s"], t_first, f"{label} heatmap and card cold")
+            if t_first
+            else f"{r['cold_first_median_s']:.2f}"
+        )
         print(
-            f"| {label} | {mark(r['cold_median_s'], r['target_s'], f'{label} cold')} | {r['target_s']} "
-            f"| {r['warm_median_s']:.2f} "
+            f"| {label} | {first} | {t_first or '–'} "
+            f"| {mark(r['cold_median_s'], r['target_s'], f'{label} traces cold')} | {r['target_s']} "
+            f"| {r['warm_first_median_s']:.2f} | {r['warm_median_s']:.2f} "
             f"| {mark(nbytes, BYTES_TARGET / 1e6, f'{label} bytes') if four else f'{nbytes:.2f}'} "
             f"| {BYTES_TARGET / 1e6 if four else '–'} "
             f"| {mark(r['js_bytes_median'] / 1e6, JS_TARGET / 1e6, f'{label} JavaScript')} "
@@ -307,12 +364,15 @@ def main() -> None:
     keys = [
         "main.js answer",
         "auth/me answer",
-        "summary request",
         "summary answer",
         "outcomes answer",
+        "recommendations answer",
         "traces answer",
-        "traces-drawn",
+        "plotly answer",
         "heatmap-drawn",
+        "card-drawn",
+        "plotly-ready",
+        "traces-drawn",
     ]
     print("| selection, visit | " + " | ".join(keys) + " |")
     print("| --- " * (len(keys) + 1) + "|")

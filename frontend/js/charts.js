@@ -1,7 +1,7 @@
-// The one module that draws charts. The task view's heatmap and traces are SVG drawn here
-// (docs/adr/0013, 0014); the training curves and the policy view are drawn with exotune's
-// partial Plotly.js bundle (scatter; vendored in frontend/vendor/), loaded when one of those
-// views first draws: no other page fetches it.
+// The one module that draws charts. The task view's heatmap is SVG drawn here (docs/adr/0013);
+// its traces, the training curves and the policy view are drawn with exotune's partial Plotly.js
+// bundle (scatter; vendored in frontend/vendor/), loaded when one of those views first draws
+// (the task view preloads it as it opens, docs/adr/0021): no other page fetches it.
 // Colours: Okabe-Ito, safe for colour-blind readers; heatmaps in viridis.
 
 export const COLORS = {
@@ -73,6 +73,7 @@ function rgba(hex, alpha) {
 export function purge(el) {
   if (!el) return;
   if (window.Plotly && el._fullLayout) window.Plotly.purge(el);
+  legendBound.delete(el);
   el.replaceChildren();
 }
 
@@ -279,14 +280,21 @@ export async function heatmap(el, pairs, opts) {
 
 // --- traces with 95% bands, one panel per pair (the paper's Figures 6 and 7) ------------------
 //
-// Drawn as SVG by this module, like the heatmap: per pair a panel with, per signal, the band as
-// a filled outline and the mean as a line, a legend that hides and shows a signal or the bands,
-// and a hover readout of the three means with their intervals at the step under the pointer.
-// Plotly drew them until 2026-12-22: on a cold first view its script run and its first drawing
-// (mostly compiling its code on the main thread) were about 1.2 s of the 2.5 s the view took on
-// a two-core machine (docs/adr/0014).
+// Drawn with Plotly (the partial bundle, loaded on the view's first Plotly chart): one subplot
+// per pair, each with its own x and y axes (`xaxis{n}`/`yaxis{n}` domains), so a box zoom, a pan
+// or a double-click reset acts on one panel only; the mode bar's image download names the task
+// and the pairs. Per pair and signal a band trace (fill "toself", one closed outline per run of
+// steps with an interval; none for a pair of fewer than two episodes) and a mean trace, with
+// `meta` {signal, band, pair, few}; four legend entries (the signals and the bands) hide and
+// show them, kept across redraws; the unified hover reads out the step's means with their 95%
+// intervals. A pair of fewer than three episodes is marked "few episodes" and its band is grey:
+// an interval from two episodes fills the panel and would mislead. SVG until 2026-12-24; Plotly
+// again for zoom, pan and download (docs/adr/0021, which supersedes 0014's traces decision).
 
-const TRACE_GEOMETRY = { l: 52, r: 12, t: 4, b: 44, titlePx: 22, gapPx: 26, gapXPx: 18 };
+const TRACE_GEOMETRY = { l: 52, r: 12, t: 34, b: 44, titlePx: 22, gapPx: 26, gapXPx: 18 };
+const FEW_EPISODES = 3; // fewer: the pair is marked, its band grey
+const FEW_BAND = "rgba(140,149,159,0.18)";
+const BAND_KEY = "bands";
 
 export function traceGrid(n, width) {
   const maxCols = Math.max(1, Math.floor(width / 150));
@@ -312,39 +320,45 @@ function niceStep(span, count) {
   return [1, 2, 2.5, 5, 10].map((m) => m * p).find((s) => s >= raw);
 }
 
-const clamp = (v, lo, hi) => (v === null ? null : Math.min(hi, Math.max(lo, v)));
-const stepText = (x, align) => (align === "normalized" ? `${Math.round(x)}% of the episode` : `step ${Math.round(x)}`);
-/** The index of the step nearest to x in an ascending array. */
-function nearest(steps, x) {
-  let lo = 0, hi = steps.length - 1;
-  while (hi - lo > 1) {
-    const mid = (lo + hi) >> 1;
-    if (steps[mid] < x) lo = mid; else hi = mid;
-  }
-  return Math.abs(steps[hi] - x) < Math.abs(steps[lo] - x) ? hi : lo;
+/** The image download's file name: the task and the pairs (no patient), safe in a file name. */
+export function tracesFileName(task, pairs) {
+  const safe = (s) => String(s).replace(/[^A-Za-z0-9_-]+/g, "_").replace(/^_+|_+$/g, "") || "task";
+  const keys = pairs.map((p) => `${p.biceps_threshold}-${p.triceps_threshold}`);
+  return `traces_${safe(task)}_${keys.length <= 8 ? keys.join("_") : `${keys.length}-pairs`}`;
 }
-// What the legend has hidden, per plot element: kept across redraws of the same plot.
+
+// What the legend has hidden, per plot element (signals and "bands"): kept across redraws.
 const hiddenLayers = new WeakMap();
+// The plot elements whose legend handlers are bound (Plotly's purge drops them) and those whose
+// keyboard handler is (an element's own listener, kept).
+const legendBound = new WeakSet();
+const keysBound = new WeakSet();
+
+/** Whether trace `t` (its meta) is shown with these entries hidden. */
+function shownWith(meta, hidden) {
+  if (meta.legend) return hidden.has(meta.legend) ? "legendonly" : true;
+  return !hidden.has(meta.signal) && !(meta.band && hidden.has(BAND_KEY));
+}
 
 /**
- * Draw the traces answer: angle, biceps and triceps mean with 95% band per pair panel. Each
- * signal's bands are `path[data-signal][data-band=true]` and its means `path[data-band=false]`,
- * one per pair (`data-pair` "b-t"), with `data-runs`: the number of points of each unbroken run.
+ * Draw the traces answer: angle, biceps and triceps mean with 95% band, one subplot per pair.
+ * opts: {align: "step" | "normalized", task (for the image download's file name)}.
  */
-export async function traces(el, answer, { align }) {
+export async function traces(el, answer, { align, task = "" }) {
   const pairs = answer.pairs;
   const g = TRACE_GEOMETRY;
-  if (!pairs.length) { el.replaceChildren(); return; }
+  if (!pairs.length) { purge(el); return; }
+  const Plotly = await loadPlotly();
   const width = Math.max(240, el.clientWidth || 900);
   const { cols, rows } = traceGrid(pairs.length, width);
   const plotW = width - g.l - g.r;
   const panelW = plotW / cols, innerW = panelW - g.gapXPx;
   const panelH = Math.max(150, Math.min(300, panelW * 0.62));
   const rowPx = panelH + g.titlePx + g.gapPx;
-  const height = g.t + rows * rowPx - g.gapPx + g.b;
-  // Shared ranges: every step recorded, and the means and the physical range (angle 0-135 deg,
-  // efforts 0-100); a band wider than that (few episodes) is cut at the panel's edge rather
-  // than squashing every mean line.
+  const plotH = rows * rowPx - g.gapPx;
+  // Shared starting ranges: every step recorded, and the means and the physical range (angle
+  // 0-135 deg, efforts 0-100); a band wider than that (few episodes) is cut at the panel's edge
+  // rather than squashing every mean line. Each panel then zooms on its own.
   let xMax = align === "normalized" ? 100 : 1, lo = 0, hi = 100;
   for (const p of pairs) {
     if (p.step.length) xMax = Math.max(xMax, p.step[p.step.length - 1]);
@@ -357,208 +371,148 @@ export async function traces(el, answer, { align }) {
     }
   }
   const yLo = Math.min(-5, lo - 5), yHi = Math.max(hi + 10, 140);
-  const panel = (i) => {
-    const r = Math.floor(i / cols), c = i % cols;
-    const x0 = g.l + c * panelW + g.gapXPx / 2, y0 = g.t + r * rowPx + g.titlePx;
-    return { x0, y0, X: (x) => x0 + (x / xMax) * innerW, Y: (v) => y0 + panelH - ((clamp(v, yLo, yHi) - yLo) / (yHi - yLo)) * panelH };
-  };
-  // (whole steps in step mode: a tick between two steps would be labelled with a rounded one;
-  // niceStep's only fractions are below 1 and 2.5)
+  // (whole steps in step mode: a tick between two steps would be labelled with a rounded one)
   const nice = niceStep(xMax, Math.max(2, Math.floor(innerW / 70)));
   const xStep = align === "normalized" || Number.isInteger(nice) ? nice : nice < 1 ? 1 : 2;
-  const yTicks = [];
-  for (let v = Math.ceil(yLo / 50) * 50; v <= yHi; v += 50) yTicks.push(v);
-  const f1 = (v) => v.toFixed(1);
+  const hidden = hiddenLayers.get(el) || new Set();
+  hiddenLayers.set(el, hidden);
+  const num = (v) => (v === null || v === undefined ? "–" : v.toFixed(1));
+  const few = (p) => p.episodes < FEW_EPISODES;
+  const label = (p) => (panelW >= 260
+    ? `bi-th ${p.biceps_threshold}, tri-th ${p.triceps_threshold} · ${p.episodes} episodes${few(p) ? " · few episodes" : ""}`
+    : `${p.biceps_threshold} / ${p.triceps_threshold} (n=${p.episodes}${few(p) ? ", few" : ""})`);
+  const stepTitle = align === "normalized" ? "%{x:.0f}% of the episode" : "step %{x:.0f}";
 
-  const label = (p) => (panelW >= 260 ? `bi-th ${p.biceps_threshold}, tri-th ${p.triceps_threshold} · ${p.episodes} episodes`
-    : `${p.biceps_threshold} / ${p.triceps_threshold} (n=${p.episodes})`);
-  const names = pairs.map((p) => `${p.biceps_threshold}/${p.triceps_threshold}`).join(", ");
-  const svg = svgEl("svg", { viewBox: `0 0 ${width} ${height}`, width: "100%", class: "traces", "font-size": 11,
-    "font-family": FONT.family, role: "img", tabindex: 0,
-    "aria-label": `Angle and effort traces, mean and 95% confidence interval per step, of the pairs ${names}. `
-      + "Arrow keys read out the values step by step; up and down change the pair." });
-  const grid = [], frames = [], text = svgEl("g", { fill: "#57606a" });
-  const layers = Object.fromEntries(SIGNALS.map((s) => [s.key, {
-    band: svgEl("g", { "data-layer": `${s.key}-band`, fill: rgba(COLORS[s.key], BAND_ALPHA), stroke: "none" }),
-    mean: svgEl("g", { "data-layer": s.key, fill: "none", stroke: COLORS[s.key], "stroke-width": 1.8, "stroke-linejoin": "round", "stroke-linecap": "round" }),
-  }]));
+  const layout = {
+    font: { ...FONT, size: 11 },
+    height: g.t + plotH + g.b,
+    margin: { l: g.l, r: g.r, t: g.t, b: g.b, autoexpand: false },
+    hovermode: "x unified",
+    hoverlabel: { namelength: -1, font: { size: 12 } },
+    showlegend: true,
+    legend: { orientation: "h", x: 0, xanchor: "left", y: 1, yanchor: "bottom", yref: "paper", font: { size: 12 },
+      itemclick: "toggle", itemdoubleclick: false },
+    paper_bgcolor: "rgba(0,0,0,0)",
+    plot_bgcolor: "rgba(0,0,0,0)",
+    // a user's zoom is kept across redraws of the same pairs and alignment
+    uirevision: `${align}|${pairs.map((p) => `${p.biceps_threshold}-${p.triceps_threshold}`).join(",")}`,
+    annotations: [
+      { xref: "paper", yref: "paper", x: 0.5, y: 0, yshift: -26, yanchor: "top", showarrow: false, font: { size: 12 },
+        text: align === "normalized" ? "Normalised time (% of episode)" : "Step number" },
+      { xref: "paper", yref: "paper", x: 0, xshift: -38, y: 0.5, textangle: -90, showarrow: false, font: { size: 11 },
+        text: "Angle (°) · effort (0–100)" },
+    ],
+  };
+  const data = [];
   pairs.forEach((p, i) => {
-    const { x0, y0, X, Y } = panel(i);
+    const n = i ? String(i + 1) : "";
+    const r = Math.floor(i / cols), c = i % cols;
+    const x0 = (c * panelW + g.gapXPx / 2) / plotW, x1 = (c * panelW + g.gapXPx / 2 + innerW) / plotW;
+    const top = r * rowPx + g.titlePx, y1 = 1 - top / plotH, y0 = 1 - (top + panelH) / plotH;
+    const axis = { showline: true, mirror: true, linecolor: "#9aa4ad", gridcolor: "#eceff2", zeroline: false,
+      ticks: "", tickfont: { size: 11, color: "#57606a" } };
+    layout[`xaxis${n}`] = { ...axis, domain: [x0, x1], anchor: `y${n}`, range: [0, xMax], dtick: xStep,
+      showticklabels: i + cols >= pairs.length,
+      unifiedhovertitle: { text: `biceps ${p.biceps_threshold} / triceps ${p.triceps_threshold} · ${p.episodes} episodes<br>${stepTitle}` } };
+    layout[`yaxis${n}`] = { ...axis, domain: [y0, y1], anchor: `x${n}`, range: [yLo, yHi], dtick: 50, showticklabels: c === 0 };
+    layout.annotations.push({ xref: "paper", yref: "paper", x: (x0 + x1) / 2, y: y1, yanchor: "bottom", yshift: 2,
+      showarrow: false, font: { size: 12, color: few(p) ? "#57606a" : COLORS.ink }, text: label(p),
+      name: `title ${p.biceps_threshold}-${p.triceps_threshold}` });
     const key = `${p.biceps_threshold}-${p.triceps_threshold}`;
-    const x1 = x0 + innerW, y1 = y0 + panelH;
-    frames.push(`M${f1(x0)},${f1(y0)}H${f1(x1)}V${f1(y1)}H${f1(x0)}Z`);
-    for (let x = xStep; x < xMax; x += xStep) grid.push(`M${f1(X(x))},${f1(y0)}V${f1(y1)}`);
-    for (const v of yTicks) grid.push(`M${f1(x0)},${f1(Y(v))}H${f1(x1)}`);
-    text.append(svgEl("text", { x: f1((x0 + x1) / 2), y: f1(y0 - 6), "text-anchor": "middle", "font-size": 12, fill: COLORS.ink,
-      "data-testid": "trace-title" }, label(p)));
-    if (i + cols >= pairs.length) {
-      for (let x = 0; x <= xMax + 1e-9; x += xStep) {
-        text.append(svgEl("text", { x: f1(X(x)), y: f1(y1 + 14), "text-anchor": "middle" }, Math.round(x)));
+    const on = { xaxis: `x${n}`, yaxis: `y${n}`, type: "scatter", mode: "lines", showlegend: false };
+    // Bands from two episodes on (a single episode has no interval), one closed outline per run
+    // of steps where the interval exists, the runs separated by gaps.
+    if (p.episodes >= 2) {
+      for (const s of SIGNALS) {
+        const b = p[s.key], x = [], y = [];
+        for (let k = 0; k < p.step.length;) {
+          if (b.lo[k] === null || b.hi[k] === null) { k++; continue; }
+          let j = k;
+          while (j < p.step.length && b.lo[j] !== null && b.hi[j] !== null) j++;
+          for (let q = k; q < j; q++) { x.push(p.step[q]); y.push(b.hi[q]); }
+          for (let q = j - 1; q >= k; q--) { x.push(p.step[q]); y.push(b.lo[q]); }
+          x.push(null); y.push(null);
+          k = j;
+        }
+        const meta = { signal: s.key, band: true, pair: key, few: few(p) };
+        data.push({ ...on, x, y, fill: "toself", fillcolor: few(p) ? FEW_BAND : rgba(COLORS[s.key], BAND_ALPHA),
+          line: { width: 0 }, hoverinfo: "skip", name: `${s.name}: 95% CI`, meta, visible: shownWith(meta, hidden) });
       }
-    }
-    if (i % cols === 0) {
-      for (const v of yTicks) text.append(svgEl("text", { x: f1(x0 - 4), y: f1(Y(v) + 4), "text-anchor": "end" }, v));
     }
     for (const s of SIGNALS) {
       const b = p[s.key];
-      // the mean as a line broken where it is missing; the band as closed outlines, one per
-      // run of steps where it exists
-      const runs = [];
-      let d = "", n = 0;
-      for (let k = 0; k < p.step.length; k++) {
-        if (b.mean[k] === null) { if (n) runs.push(n); if (n === 1) d += "h0"; n = 0; continue; }
-        d += `${n ? "L" : "M"}${f1(X(p.step[k]))},${f1(Y(b.mean[k]))}`;
-        n++;
-      }
-      if (n) runs.push(n);
-      if (n === 1) d += "h0"; // a lone point: a dot (round caps), not nothing
-      layers[s.key].mean.append(svgEl("path", { d, "data-signal": s.key, "data-band": "false", "data-pair": key, "data-runs": runs.join(",") }));
-      let bd = "";
-      const bandRuns = [];
-      for (let k = 0; k < p.step.length;) {
-        if (b.lo[k] === null || b.hi[k] === null) { k++; continue; }
-        let j = k;
-        while (j < p.step.length && b.lo[j] !== null && b.hi[j] !== null) j++;
-        for (let q = k; q < j; q++) bd += `${q === k ? "M" : "L"}${f1(X(p.step[q]))},${f1(Y(b.hi[q]))}`;
-        for (let q = j - 1; q >= k; q--) bd += `L${f1(X(p.step[q]))},${f1(Y(b.lo[q]))}`;
-        bd += "Z";
-        bandRuns.push(j - k);
-        k = j;
-      }
-      layers[s.key].band.append(svgEl("path", { d: bd, "data-signal": s.key, "data-band": "true", "data-pair": key, "data-runs": bandRuns.join(",") }));
+      const ci = b.mean.map((m, k) => (m !== null && b.lo[k] !== null && b.hi[k] !== null
+        ? ` (95% CI ${num(b.lo[k])} – ${num(b.hi[k])})` : ""));
+      const meta = { signal: s.key, band: false, pair: key, few: few(p) };
+      data.push({ ...on, x: p.step, y: b.mean, connectgaps: false, line: { color: COLORS[s.key], width: 1.8 },
+        name: s.name, text: ci, hovertemplate: `${s.short} %{y:.1f}${s.unit}%{text}<extra></extra>`,
+        meta, visible: shownWith(meta, hidden) });
     }
   });
-  svg.append(
-    svgEl("path", { d: grid.join(""), stroke: "#eceff2", fill: "none" }),
-    ...SIGNALS.map((s) => layers[s.key].band),
-    ...SIGNALS.map((s) => layers[s.key].mean),
-    svgEl("path", { d: frames.join(""), stroke: "#9aa4ad", fill: "none" }),
-    text,
-    svgEl("text", { x: g.l + plotW / 2, y: height - 8, "text-anchor": "middle", "font-size": 12, fill: COLORS.ink },
-      align === "normalized" ? "Normalised time (% of episode)" : "Step number"),
-    svgEl("text", { x: 14, y: g.t + (height - g.t - g.b) / 2, "text-anchor": "middle", "font-size": 11, fill: COLORS.ink,
-      transform: `rotate(-90 14 ${g.t + (height - g.t - g.b) / 2})` }, "Angle (°) · effort (0–100)"),
-  );
-  // The pointer's step: a rule across its panel and a dot on each mean.
-  const cursor = svgEl("g", { "pointer-events": "none", display: "none" });
-  const rule = svgEl("line", { stroke: "#57606a", "stroke-width": 1, "stroke-dasharray": "3 3" });
-  const dots = Object.fromEntries(SIGNALS.map((s) => [s.key, svgEl("circle", { r: 3.5, fill: COLORS[s.key], stroke: "#fff", "stroke-width": 1 })]));
-  cursor.append(rule, ...Object.values(dots));
-  svg.append(cursor);
-
-  // The legend: a signal or the bands hidden and shown by a button (kept across redraws).
-  const hidden = hiddenLayers.get(el) || new Set();
-  hiddenLayers.set(el, hidden);
-  const apply = () => {
-    for (const s of SIGNALS) {
-      layers[s.key].mean.style.display = hidden.has(s.key) ? "none" : "";
-      layers[s.key].band.style.display = hidden.has(s.key) || hidden.has("bands") ? "none" : "";
-    }
-  };
-  const legend = document.createElement("div");
-  legend.className = "trace-legend";
-  legend.setAttribute("role", "group");
-  legend.setAttribute("aria-label", "Show or hide");
-  const entries = [...SIGNALS.map((s) => [s.key, s.name, COLORS[s.key]]), ["bands", "95% confidence bands", "#8c959f"]];
-  for (const [k, name, colour] of entries) {
-    const btn = document.createElement("button");
-    btn.type = "button";
-    btn.className = "trace-key";
-    btn.dataset.layer = k;
-    btn.setAttribute("aria-pressed", String(!hidden.has(k)));
-    const swatch = document.createElement("span");
-    swatch.className = k === "bands" ? "swatch swatch-band" : "swatch";
-    swatch.style.setProperty("--c", colour);
-    btn.append(swatch, name);
-    btn.addEventListener("click", () => {
-      if (hidden.has(k)) hidden.delete(k); else hidden.add(k);
-      btn.setAttribute("aria-pressed", String(!hidden.has(k)));
-      apply();
-    });
-    legend.append(btn);
+  // The legend: one entry per signal and one for the bands, traces without data of their own;
+  // a click hides or shows every panel's traces of the entry (a signal: its means and bands).
+  for (const s of SIGNALS) {
+    const meta = { legend: s.key };
+    data.push({ type: "scatter", mode: "lines", x: [null], y: [null], name: s.name, line: { color: COLORS[s.key], width: 2.5 },
+      hoverinfo: "skip", meta, visible: shownWith(meta, hidden) });
   }
-  apply();
+  const bandMeta = { legend: BAND_KEY };
+  data.push({ type: "scatter", mode: "lines", x: [null], y: [null], name: "95% confidence bands", fill: "toself",
+    fillcolor: rgba("#8c959f", 0.35), line: { width: 0 }, hoverinfo: "skip", meta: bandMeta, visible: shownWith(bandMeta, hidden) });
 
-  const tip = chartTip("trace-tip");
-  tip.setAttribute("role", "status");
-  const box = document.createElement("div");
-  box.className = "trace-box";
-  box.append(svg, tip);
-  el.replaceChildren(legend, box);
-  const num = (v, d = 1) => (v === null || v === undefined ? "–" : v.toFixed(d));
-  const hide = () => { tip.hidden = true; cursor.setAttribute("display", "none"); at = null; };
-  // The readout of pair i at its step index k: the rule, a dot on each mean shown, the label.
+  const names = pairs.map((p) => `${p.biceps_threshold}/${p.triceps_threshold}`).join(", ");
+  el.setAttribute("role", "img");
+  el.tabIndex = 0;
+  el.setAttribute("aria-label", `Angle and effort traces, mean and 95% confidence interval per step, of the pairs ${names}. `
+    + "Arrow keys read out the values step by step; up and down change the pair.");
+  await Plotly.react(el, data, layout, { ...CONFIG, toImageButtonOptions: { ...CONFIG.toImageButtonOptions, filename: tracesFileName(task, pairs) } });
+  el.exotunePairs = pairs;
+  if (!legendBound.has(el)) bindLegend(el, Plotly);
+  if (!keysBound.has(el)) bindKeys(el, Plotly);
+}
+
+/** The legend's entries hide and show every panel's traces of the entry (a signal: its means and bands). */
+function bindLegend(el, Plotly) {
+  legendBound.add(el);
+  el.on("plotly_legendclick", (ev) => {
+    const k = ev.data[ev.curveNumber]?.meta?.legend;
+    if (!k) return false;
+    const h = hiddenLayers.get(el);
+    if (h.has(k)) h.delete(k); else h.add(k);
+    Plotly.restyle(el, { visible: el.data.map((t) => shownWith(t.meta, h)) });
+    return false; // handled here: Plotly's own toggle would hide the entry's empty trace only
+  });
+  el.on("plotly_legenddoubleclick", () => false);
+}
+
+function bindKeys(el, Plotly) {
+  keysBound.add(el);
+  // Keyboard: focus the traces, then arrows move the readout along the steps (with Shift, a
+  // tenth of the episode at a time) and up and down to the previous and next pair.
   let at = null;
-  const show = (i, k) => {
-    const p = pairs[i], P = panel(i);
-    at = { i, k };
-    const px = P.X(p.step[k]);
-    rule.setAttribute("x1", f1(px)); rule.setAttribute("x2", f1(px));
-    rule.setAttribute("y1", f1(P.y0)); rule.setAttribute("y2", f1(P.y0 + panelH));
-    const lines = [`biceps ${p.biceps_threshold} / triceps ${p.triceps_threshold} · ${p.episodes} episodes`, stepText(p.step[k], align)];
-    for (const s of SIGNALS) {
-      const b = p[s.key], m = b.mean[k];
-      const dot = dots[s.key];
-      dot.setAttribute("visibility", m === null || hidden.has(s.key) ? "hidden" : "visible");
-      if (m !== null) { dot.setAttribute("cx", f1(px)); dot.setAttribute("cy", f1(P.Y(m))); }
-      if (hidden.has(s.key)) continue; // what the legend hid is not read out either
-      const ci = b.lo[k] !== null && b.hi[k] !== null ? ` (95% CI ${num(b.lo[k])} – ${num(b.hi[k])})` : "";
-      lines.push(`${s.short} ${num(m)}${s.unit}${m === null ? "" : ci}`);
-    }
-    cursor.removeAttribute("display");
-    setTip(tip, lines);
-    // beside the rule at the panel's top, clear of the dots: right of it, or left near the edge
-    const m = svg.getScreenCTM(), bb = box.getBoundingClientRect();
-    const rx = m.a * px + m.e - bb.left, top = m.d * P.y0 + m.f - bb.top + 4;
-    tip.style.left = `${rx + 10 + tip.offsetWidth <= bb.width ? rx + 10 : Math.max(0, rx - 10 - tip.offsetWidth)}px`;
-    tip.style.top = `${top}px`;
-  };
-  // Pointer (a mouse moving, a pen or a finger touching): the pair under it, the nearest step.
-  const pointAt = (ev) => {
-    const q = new DOMPoint(ev.clientX, ev.clientY).matrixTransform(svg.getScreenCTM().inverse());
-    const c = Math.floor((q.x - g.l) / panelW), row = Math.floor((q.y - g.t) / rowPx), i = row * cols + c;
-    if (c < 0 || c >= cols || row < 0 || i >= pairs.length) { hide(); return; }
-    const p = pairs[i], P = panel(i);
-    const x = ((q.x - P.x0) / innerW) * xMax;
-    const last = p.step[p.step.length - 1];
-    const half = p.step.length > 1 ? (last - p.step[0]) / (p.step.length - 1) / 2 : xMax / 100;
-    // outside the frame, or past the end of a pair shorter than the longest one
-    if (!p.step.length || q.x < P.x0 - 4 || q.x > P.x0 + innerW + 4 || q.y < P.y0 || q.y > P.y0 + panelH
-      || x > last + half) { hide(); return; }
-    show(i, nearest(p.step, x));
-  };
-  svg.addEventListener("pointermove", pointAt);
-  svg.addEventListener("pointerdown", pointAt);
-  svg.addEventListener("pointerleave", (ev) => { if (ev.pointerType !== "touch") hide(); });
-  // Keyboard: focus the traces, then arrows move along the steps (with Shift, a tenth of the
-  // episode at a time) and up and down to the previous and next pair; Escape hides the readout.
-  const firstWith = (i, dir) => {
-    for (let j = i; j >= 0 && j < pairs.length; j += dir) if (pairs[j].step.length) return j;
-    return null;
-  };
-  svg.addEventListener("focus", () => {
-    const i = firstWith(0, 1);
-    if (i !== null && !at) show(i, 0);
-  });
-  svg.addEventListener("blur", hide);
-  svg.addEventListener("keydown", (ev) => {
-    if (ev.key === "Escape") { hide(); return; }
-    const cur = at ?? (firstWith(0, 1) === null ? null : { i: firstWith(0, 1), k: 0 });
-    if (!cur) return;
-    const n = pairs[cur.i].step.length;
-    const by = ev.shiftKey ? Math.max(1, Math.round(n / 10)) : 1;
-    let { i, k } = cur;
-    if (ev.key === "ArrowRight") k = Math.min(n - 1, k + by);
+  el.addEventListener("keydown", (ev) => {
+    const ps = el.exotunePairs || [];
+    if (!el._fullLayout) return; // purged: nothing drawn
+    if (ev.key === "Escape") { Plotly.Fx.unhover(el); at = null; return; }
+    if (!["ArrowLeft", "ArrowRight", "ArrowUp", "ArrowDown"].includes(ev.key)) return;
+    let i = at && at.i < ps.length ? at.i : 0, k = at ? at.k : -1;
+    const len = (j) => ps[j].step.length;
+    const by = ev.shiftKey ? Math.max(1, Math.round(len(i) / 10)) : 1;
+    if (ev.key === "ArrowRight") k = Math.min(len(i) - 1, k + by);
     else if (ev.key === "ArrowLeft") k = Math.max(0, k - by);
-    else if (ev.key === "ArrowDown" || ev.key === "ArrowUp") {
-      const j = firstWith(i + (ev.key === "ArrowDown" ? 1 : -1), ev.key === "ArrowDown" ? 1 : -1);
-      if (j === null) return;
-      k = Math.min(pairs[j].step.length - 1, Math.round((k / Math.max(1, n - 1)) * (pairs[j].step.length - 1)));
+    else {
+      const j = i + (ev.key === "ArrowDown" ? 1 : -1);
+      if (j < 0 || j >= ps.length) return;
+      k = Math.min(len(j) - 1, Math.round((Math.max(0, k) / Math.max(1, len(i) - 1)) * (len(j) - 1)));
       i = j;
-    } else return;
+    }
+    if (!len(i)) return;
     ev.preventDefault();
-    show(i, k);
+    at = { i, k: Math.max(0, k) };
+    const n = i ? String(i + 1) : "";
+    Plotly.Fx.hover(el, { xval: ps[i].step[at.k] }, `x${n}y${n}`);
   });
+  el.addEventListener("blur", () => { at = null; if (el._fullLayout) Plotly.Fx.unhover(el); });
 }
 
 // --- training loss ------------------------------------------------------------------------------

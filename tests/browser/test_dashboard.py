@@ -55,32 +55,28 @@ def heat_cell(page, b: int, t: int):
 
 
 def signal_traces(page) -> tuple[list[dict], list[dict]]:
-    """The traces plot's bands and means (SVG drawn by charts.js), one entry per signal: the
-    pairs it holds and the points of each unbroken run over all its pairs, read from the
-    paths' geometry (a mean's run: its points; a band's: its steps, half its outline).
-    Every coordinate must be a finite number inside the figure."""
+    """The traces plot's bands and means (Plotly's figure data, one trace per pair and signal,
+    docs/adr/0021), one entry per signal: the pairs it holds and the points of each unbroken
+    run over all its pairs (a mean's run: its points; a band's: its steps, half its outline).
+    Every point must be a finite number or a gap (null)."""
     drawn = page.evaluate(
         """() => { const out = {};
-          const svg = document.querySelector('[data-testid=traces-plot] svg');
-          const [, , w, h] = svg.getAttribute('viewBox').split(' ').map(Number);
-          let outside = 0;
-          for (const e of svg.querySelectorAll('path[data-signal]')) {
-            const k = e.dataset.signal + '|' + e.dataset.band, band = e.dataset.band === 'true';
-            const t = out[k] ||= { meta: { signal: e.dataset.signal, band, pairs: [] }, runs: [] };
-            t.meta.pairs.push(e.dataset.pair);
-            const d = e.getAttribute('d');
-            for (const piece of d.split('M').slice(1)) {
-              const points = 1 + (piece.match(/L/g) || []).length;
-              t.runs.push(band ? points / 2 : points);
-            }
-            for (const xy of d.match(/-?[0-9.]+,-?[0-9.]+|NaN|Infinity|undefined/g) || []) {
-              const [x, y] = xy.split(',').map(Number);
-              if (!(x >= 0 && x <= w && y >= 0 && y <= h)) outside += 1;
+          const el = document.querySelector('[data-testid=traces-plot]');
+          let bad = 0;
+          for (const t of el.data.filter(t => t.meta && t.meta.signal)) {
+            const k = t.meta.signal + '|' + t.meta.band, band = t.meta.band;
+            const e = out[k] ||= { meta: { signal: t.meta.signal, band, pairs: [] }, runs: [] };
+            e.meta.pairs.push(t.meta.pair);
+            let n = 0;
+            for (const v of [...t.y, null]) {
+              if (v === null) { if (n) e.runs.push(band ? n / 2 : n); n = 0; continue; }
+              if (typeof v !== 'number' || !isFinite(v)) bad += 1;
+              n += 1;
             }
           }
-          return { traces: Object.values(out), outside }; }"""
+          return { traces: Object.values(out), bad }; }"""
     )
-    assert drawn["outside"] == 0, f"{drawn['outside']} points not finite or outside the figure"
+    assert drawn["bad"] == 0, f"{drawn['bad']} points not finite"
     traces = drawn["traces"]
     return [t for t in traces if t["meta"]["band"]], [t for t in traces if not t["meta"]["band"]]
 
@@ -195,8 +191,8 @@ def test_whole_flow(page, server):
         f"""document.querySelector('[data-job="{job_id}"] [data-testid=loss-plot]').data[0].y.length"""
     )
     assert loss >= 1
-    # the training curve is the first chart drawn with Plotly: the vendored partial bundle,
-    # fetched once, by its content hash
+    # the task view's traces and the training curve are drawn with Plotly: the vendored
+    # partial bundle, fetched once (by the task view), by its content hash
     name, sha = pinned_plotly()
     bundle = f"{server.base}/static/vendor/{sha[:16]}/{name}"
     assert [u for *_, u in w.responses if "plotly" in u.lower()] == [bundle]

@@ -72,7 +72,10 @@ export async function renderTask(main, route) {
   const task = route.params.task;
   const signal = viewSignal();
   // Everything the first drawing needs is asked for at once: the patient, the summary, the
-  // outcomes and the traces of the pairs in the URL (the charts are SVG: no library to load).
+  // outcomes, the traces of the pairs in the URL, and Plotly's bytes (downloaded, not run: its
+  // script runs once the heatmap and the recommendation are painted, then draws the traces;
+  // docs/adr/0021).
+  charts.prefetchPlotly();
   const early = {
     summary: api.summary(route.params.patientId, task, { signal }),
     traces: null,
@@ -133,13 +136,17 @@ export async function renderTask(main, route) {
         picker),
       h("section", { class: "card traces-card", "aria-labelledby": "tr-h" },
         h("div", { class: "section-head" }, tracesTitle, alignBox),
-        h("p", { class: "hint" }, "Solid lines: mean over the pair's episodes; shaded: 95% confidence interval (none where fewer than two episodes cover a step). Red: motor angle (°); blue: biceps effort; purple: triceps effort (0–100)."),
+        h("p", { class: "hint" }, "Solid lines: mean over the pair's episodes; shaded: 95% confidence interval (none where fewer than two episodes cover a step; grey for a pair of fewer than three episodes, marked \"few episodes\"). Red: motor angle (°); blue: biceps effort; purple: triceps effort (0–100). Drag to zoom into a panel, double-click to reset it; the camera icon saves the traces as an image."),
         tracesStatus,
         h("div", { class: "traces-with-panels" }, tracesEl, panelsEl))));
   heatEl.append(loading("Loading the summary…"));
 
   let timer = null;
   let inflight = null;
+  // The first traces drawing waits for the grid and the recommendation's line to be painted:
+  // running Plotly's script takes the main thread for a while (docs/adr/0021).
+  let paintedFirst;
+  const firstPaint = new Promise((r) => { paintedFirst = r; });
   const drawTraces = async () => {
     const want = [...view.selected.values()].sort((a, b) => a[0] - b[0] || a[1] - b[1]);
     tracesTitle.textContent = `Traces: ${plural(want.length, "selected pair")}`;
@@ -191,9 +198,11 @@ export async function renderTask(main, route) {
       replace(tracesStatus, empty("None of the selected pairs has been recorded."));
       return;
     }
+    await firstPaint;
+    if (signal.aborted) return;
     replace(tracesStatus);
     try {
-      await charts.traces(tracesEl, { pairs: shown }, { align });
+      await charts.traces(tracesEl, { pairs: shown }, { align, task });
     } catch (err) {
       // said here, and the rest of the view (heatmap, picker, recommendation) goes on
       // without the traces
@@ -207,8 +216,8 @@ export async function renderTask(main, route) {
     tracesEl.dataset.pairs = String(shown.length);
     tracesEl.dataset.align = align;
   };
-  // The traces are SVG scaled to their box: redrawn (new columns, finer points) when the box's
-  // width changes by more than a tenth, as a window is resized or a tablet turned.
+  // Plotly resizes the traces with their box; they are redrawn (new columns, finer points) when
+  // the box's width changes by more than a tenth, as a window is resized or a tablet turned.
   let drawnWidth = 0;
   const resized = new ResizeObserver(() => {
     const w = tracesEl.clientWidth;
@@ -239,6 +248,7 @@ export async function renderTask(main, route) {
     summary = await early.summary;
     performance.mark("exotune:summary");
   } catch (err) {
+    paintedFirst(); // no grid to wait for
     if (err.name === "AbortError") return;
     // A task with no episodes yet (a fitting just started from the card above) has no summary.
     replace(heatEl, err.status === 404
@@ -276,6 +286,7 @@ export async function renderTask(main, route) {
   };
 
   if (!pairs.length) {
+    paintedFirst();
     replace(heatEl, empty(`No episodes of task ${task} yet.`));
     return;
   }
@@ -438,23 +449,29 @@ export async function renderTask(main, route) {
   // after the browser has painted it (a frame, or 100 ms in a background tab).
   const heatDrawn = drawHeat();
   heatDrawn.catch(() => {}); // reported by the await below, not as an unhandled rejection meanwhile
-  await Promise.race([new Promise((r) => { requestAnimationFrame(() => setTimeout(r, 0)); }), new Promise((r) => { setTimeout(r, 100); })]);
+  const painted = () => Promise.race([new Promise((r) => { requestAnimationFrame(() => setTimeout(r, 0)); }),
+    new Promise((r) => { setTimeout(r, 100); })]);
+  await painted();
   if (signal.aborted) return;
   drawPicker();
   drawPanels();
-  await Promise.all([heatDrawn, urlPairs ? firstTraces : drawTraces()]);
-  syncUrl();
-
   // The recommended pair, as a star on the grid, and in one line with its confidence and flags.
-  recommendation.then((item) => {
+  const cardShown = recommendation.then((item) => {
     if (!item || signal.aborted) return;
     view.marks = [{ b: item.biceps_threshold, t: item.triceps_threshold, label: "recommended" }];
     replace(recLine, h("p", {}, h("strong", {}, `★ Recommended: biceps ${fmt(item.biceps_threshold, 1)} / triceps ${fmt(item.triceps_threshold, 1)}`),
       typeof item.confidence === "number" ? ` — ${Math.round(item.confidence * 100)}% chance it is within a small margin of the best. ` : " ",
       h("a", { href: `#/patients/${patient.id}/recommendations` }, "What changes for the patient")),
     (item.messages || []).length ? h("ul", { class: "rec-flags" }, item.messages.map((m) => h("li", {}, `⚠ ${m.charAt(0).toUpperCase()}${m.slice(1)}.`))) : null);
+    performance.mark("exotune:card-drawn");
     if (bs.includes(item.biceps_threshold) && ts.includes(item.triceps_threshold)) drawHeat();
   }).catch((err) => {
     if (err.status !== 404 && err.name !== "AbortError") showError("The recommendation could not be loaded", err);
   });
+  // Then the traces: once the grid and the recommendation's line are painted, or 1 s after the
+  // grid when the recommendation is still being computed (a first estimate can take seconds).
+  heatDrawn.catch(() => {}).then(() => Promise.race([cardShown, new Promise((r) => { setTimeout(r, 1000); })]))
+    .then(painted).then(paintedFirst);
+  await Promise.all([heatDrawn, urlPairs ? firstTraces : drawTraces()]);
+  syncUrl();
 }
