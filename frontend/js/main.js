@@ -55,6 +55,7 @@ function showUser() {
   replace(document.getElementById("user-name"), h("span", { class: "user-icon", "aria-hidden": "true" }, "●"), " ",
     h("span", { "data-testid": "signed-in-user" }, u.name),
     u.role ? h("span", { class: "badge" }, u.role) : null);
+  document.getElementById("signout").title = `Signed in as ${u.name}${u.role ? ` (${u.role})` : ""}`;
 }
 
 // Views announce changes the top bar shows (no view imports this module).

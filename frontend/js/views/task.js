@@ -12,7 +12,7 @@ import { patientShell } from "./shell.js";
 // The summary's own quantities. Range of motion and SPARC are outcome metrics (range_deg,
 // sparc), listed once, from the outcomes answer with every other outcome metric.
 export const METRICS = {
-  score: { label: "Objective score", digits: 2, better: "higher", note: "the patient's objective for this task, which the recommendation ranks: the mean of the pair's episode scores with its 95% interval (0 is a typical patient)" },
+  score: { label: "Objective score", digits: 2, better: "higher", note: "the patient's objective for this task, which the recommendation ranks: the pair's expected score from all the episodes (neighbouring pairs share what they show), with its 95% interval, the same number the recommendation and the report show (0 is a typical patient)" },
   biceps_mean: { label: "Mean biceps effort", digits: 1, better: "lower", note: "0–100; lower means less effort for the patient" },
   triceps_mean: { label: "Mean triceps effort", digits: 1, better: "lower", note: "0–100; lower means less effort for the patient" },
   moving_share: { label: "Moving share (%)", digits: 0, scale: 100, note: "share of the time the elbow was moving" },
