@@ -35,16 +35,8 @@ ALIASES: dict[str, tuple[str, ...]] = {
 }
 
 REQUIRED = ("time_s", "angle_deg", "biceps_effort", "triceps_effort")
-NUMERIC = (
-    "time_s",
-    "angle_deg",
-    "biceps_effort",
-    "triceps_effort",
-    "biceps_threshold",
-    "triceps_threshold",
-    "biceps_gain",
-    "triceps_gain",
-)
+THRESHOLDS = ("biceps_threshold", "triceps_threshold")
+NUMERIC = (*REQUIRED, *THRESHOLDS, "biceps_gain", "triceps_gain")
 TEXT = ("task", "episode", "device_type", "intention", "fighting", "tuning_needed")
 
 

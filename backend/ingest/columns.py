@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import io
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 import pandas as pd
@@ -71,6 +72,10 @@ def _show(v: object) -> str:
     return repr(s if len(s) <= 24 else s[:24] + "...")
 
 
+def _not_a(column: str, what: str, value: object, row: int) -> str:
+    return f"Row {row}, {column}: {_show(value)} is not {what}."
+
+
 def to_float(
     values: np.ndarray,
     rows: np.ndarray,
@@ -115,21 +120,17 @@ def to_float(
             )
             nonfinite[idx[words]] = True
             failed[idx[words]] = False
-        if failed.any():
-            bad = values[failed]
-            problems.add_rows(
-                "not_numeric",
-                rows[failed],
+        for code, where, what in (
+            ("not_numeric", failed, "a number"),
+            ("not_finite", nonfinite, "a finite number"),
+        ):
+            problems.add_where(
+                code,
+                where,
+                rows,
                 column,
-                lambda k, r: f"Row {r}, {column}: {_show(bad[k])} is not a number.",
-            )
-        if nonfinite.any():
-            bad_nf = values[nonfinite]
-            problems.add_rows(
-                "not_finite",
-                rows[nonfinite],
-                column,
-                lambda k, r: f"Row {r}, {column}: {_show(bad_nf[k])} is not a finite number.",
+                partial(_not_a, column, what),
+                values,
             )
         out = np.where(failed | nonfinite, np.nan, num)
     if not empty_ok and empty.any():
@@ -177,16 +178,15 @@ def to_label_codes(
             table[i] = codes[w]
         elif w:
             unknown[i] = True
-    bad = unknown[inv]
-    if bad.any():
-        shown = values[bad]
-        allowed = ", ".join(CHANNEL_LABELS[field_name])
-        problems.add_rows(
-            "unknown_label",
-            rows[bad],
-            column,
-            lambda k, r: f"Row {r}, {column}: {_show(shown[k])} is not one of {allowed}.",
-        )
+    allowed = ", ".join(CHANNEL_LABELS[field_name])
+    problems.add_where(
+        "unknown_label",
+        unknown[inv],
+        rows,
+        column,
+        lambda v, r: f"Row {r}, {column}: {_show(v)} is not one of {allowed}.",
+        values,
+    )
     return table[inv]
 
 

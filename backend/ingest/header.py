@@ -266,14 +266,14 @@ def read_header_table(
     _drop_truncated_last_row(blank, wrong, nf, hn, line_no, warnings)
     if blank.all():
         raise fail("header_only", "The file has a header row but no data rows.", row=hdr_row)
-    if wrong.any():
-        bad_nf = nf[wrong]
-        bad.add_rows(
-            "field_count",
-            line_no[wrong],
-            None,
-            lambda k, r: f"Row {r} has {bad_nf[k]} values but the header has {hn} columns.",
-        )
+    bad.add_where(
+        "field_count",
+        wrong,
+        line_no,
+        None,
+        lambda v, r: f"Row {r} has {v} values but the header has {hn} columns.",
+        nf,
+    )
     keep = ~(blank | wrong)
 
     if "device_type" in hm.fields:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -67,6 +68,29 @@ class Problems:
         self._counts[key] = already + n
         if already + n > self.cap and already <= self.cap:
             self.items.append(Problem(code, "", None, column))
+
+    def add_where(
+        self,
+        code: str,
+        where: np.ndarray,
+        rows: np.ndarray,
+        column: str | None,
+        message: Callable[[Any, int], str],
+        values: np.ndarray | None = None,
+    ) -> None:
+        """``add_rows`` for the rows where the mask ``where`` holds (nothing where none does).
+
+        ``message(value, row)`` gets the row's entry of ``values`` (``None`` without them).
+        """
+        if not where.any():
+            return
+        picked = values[where] if values is not None else None
+        self.add_rows(
+            code,
+            rows[where],
+            column,
+            lambda k, r: message(None if picked is None else picked[k], r),
+        )
 
     def extend(self, other: Problems) -> None:
         """Add every problem of ``other`` (its cap summaries included)."""

@@ -5,11 +5,12 @@
 from __future__ import annotations
 
 import csv
-from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 import pandas as pd
 
+from backend.ingest.aliases import NUMERIC
 from backend.ingest.columns import Table, align, line_numbers, read_csv, to_float
 from backend.ingest.detect import RAW_DATA_FIELDS, RAW_PARAM_FIELDS, is_number
 from backend.ingest.problems import Problems, fail, warn_truncated
@@ -21,11 +22,8 @@ RAW_PARAM_COLS = {"biceps_threshold": 3, "triceps_threshold": 4}
 _K_BLANK, _K_E, _K_OTHER, _K_NUMBER, _K_GAINS, _K_BAD = range(6)
 
 
-def _param_range_message(f: str, vals: np.ndarray) -> Callable[[int, int], str]:
-    def msg(k: int, r: int) -> str:
-        return f"Row {r}: the {f.replace('_', ' ')} {float(vals[k]):g} is outside 0-100."
-
-    return msg
+def _param_out_of_range(name: str, value: float, row: int) -> str:
+    return f"Row {row}: the {name} {float(value):g} is outside 0-100."
 
 
 def read_raw(
@@ -101,53 +99,50 @@ def read_raw(
             kind = kind.copy()
             kind[final] = _K_BLANK
     bad_line = kind == _K_BAD
-    if bad_line.any():
-        bad.add_rows(
-            "unrecognised_line",
-            line_no[bad_line],
-            None,
-            lambda k, r: (
-                f"Row {r} is neither a data row (E/H,...), a gains line nor a "
-                "Dual Mode parameter line."
-            ),
-        )
+    bad.add_where(
+        "unrecognised_line",
+        bad_line,
+        line_no,
+        None,
+        lambda _, r: (
+            f"Row {r} is neither a data row (E/H,...), a gains line nor a Dual Mode parameter line."
+        ),
+    )
     is_num = kind == _K_NUMBER
     param = is_num & (nf == RAW_PARAM_FIELDS)
-    bad_param = is_num & (nf != RAW_PARAM_FIELDS)
-    if bad_param.any():
-        v = nf[bad_param]
-        problems.add_rows(
-            "field_count",
-            line_no[bad_param],
-            None,
-            lambda k, r: (
-                f"Row {r} looks like a Dual Mode parameter line but has {v[k]} values; "
-                f"it must have {RAW_PARAM_FIELDS}."
-            ),
-        )
+    problems.add_where(
+        "field_count",
+        is_num & (nf != RAW_PARAM_FIELDS),
+        line_no,
+        None,
+        lambda v, r: (
+            f"Row {r} looks like a Dual Mode parameter line but has {v} values; "
+            f"it must have {RAW_PARAM_FIELDS}."
+        ),
+        nf,
+    )
     gains = (kind == _K_GAINS) & (nf == 1)
-    bad_gains = (kind == _K_GAINS) & (nf != 1)
-    if bad_gains.any():
-        problems.add_rows(
-            "unrecognised_line",
-            line_no[bad_gains],
-            None,
-            lambda k, r: f"Row {r} is not a valid gains line (two numbers separated by a space).",
-        )
+    problems.add_where(
+        "unrecognised_line",
+        (kind == _K_GAINS) & (nf != 1),
+        line_no,
+        None,
+        lambda _, r: f"Row {r} is not a valid gains line (two numbers separated by a space).",
+    )
     data = (kind == _K_E) | (kind == _K_OTHER)
     short = data & (nf < RAW_DATA_FIELDS)
-    if short.any():
-        v = nf[short]
-        bad.add_rows(
-            "field_count",
-            line_no[short],
-            None,
-            lambda k, r: (
-                f"Row {r} has {v[k]} values; a data row needs at least {RAW_DATA_FIELDS} "
-                "(device_type, time, tricep_emg, bicep_emg, tricep_effort, bicep_effort, "
-                "joint_position, battery_current, sync_bit)."
-            ),
-        )
+    bad.add_where(
+        "field_count",
+        short,
+        line_no,
+        None,
+        lambda v, r: (
+            f"Row {r} has {v} values; a data row needs at least {RAW_DATA_FIELDS} "
+            "(device_type, time, tricep_emg, bicep_emg, tricep_effort, bicep_effort, "
+            "joint_position, battery_current, sync_bit)."
+        ),
+        nf,
+    )
     elbow = (kind == _K_E) & ~short
     if not elbow.any():
         if problems or bad:
@@ -168,15 +163,15 @@ def read_raw(
         if param.any():
             v[param] = to_float(df[c].to_numpy()[param], prow, f, problems)
             out = (v < 0) | (v > 100)
-            if out.any():
-                vals = v[out]
-                problems.add_rows(
-                    "out_of_range",
-                    line_no[out],
-                    f,
-                    _param_range_message(f, vals),
-                )
-                v[out] = np.nan  # reported once, at the parameter line
+            problems.add_where(
+                "out_of_range",
+                out,
+                line_no,
+                f,
+                partial(_param_out_of_range, f.replace("_", " ")),
+                v,
+            )
+            v[out] = np.nan  # reported once, at the parameter line
         th[f] = v
     last = np.maximum.accumulate(np.where(param, np.arange(n), -1))
     glast = np.maximum.accumulate(np.where(gains, np.arange(n), -1))
@@ -184,19 +179,7 @@ def read_raw(
     rows = line_no[elbow]
     lp = last[elbow]
     cols: dict[str, np.ndarray] = {}
-    colnames = {
-        f: f
-        for f in (
-            "time_s",
-            "angle_deg",
-            "biceps_effort",
-            "triceps_effort",
-            "biceps_threshold",
-            "triceps_threshold",
-            "biceps_gain",
-            "triceps_gain",
-        )
-    }
+    colnames = {f: f for f in NUMERIC}
     for f, c in RAW_COLS.items():
         cols[f] = to_float(df[c].to_numpy()[elbow], rows, f, bad)
     before = lp < 0

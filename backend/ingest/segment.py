@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
 from backend.ingest.columns import Table
@@ -21,13 +19,6 @@ SATURATED = 100.0
 
 def _fmt(v: float) -> str:
     return f"{v:g}"
-
-
-def _range_message(name: str, vals: np.ndarray, what: str) -> Callable[[int, int], str]:
-    def msg(k: int, r: int) -> str:
-        return f"Row {r}, {name}: {_fmt(float(vals[k]))} is {what}."
-
-    return msg
 
 
 def check_ranges(t: Table, problems: Problems) -> None:
@@ -51,30 +42,24 @@ def check_ranges(t: Table, problems: Problems) -> None:
             continue
         if v.min() >= lo and v.max() <= hi:  # quick screen; NaN falls through to the mask
             continue
-        bad = (v < lo) | (v > hi)
-        if bad.any():
-            vals = v[bad]
-            name = t.colnames.get(f, f)
-            problems.add_rows(
-                "out_of_range",
-                t.rows[bad],
-                name,
-                _range_message(name, vals, what),
-            )
+        _out_of_range(t, problems, f, (v < lo) | (v > hi), what)
     for f in ("biceps_gain", "triceps_gain"):
         v = t.cols.get(f)
-        if v is None:
-            continue
-        bad = v <= 0
-        if bad.any():
-            vals = v[bad]
-            name = t.colnames.get(f, f)
-            problems.add_rows(
-                "out_of_range",
-                t.rows[bad],
-                name,
-                _range_message(name, vals, "not positive (a gain must be positive)"),
-            )
+        if v is not None:
+            _out_of_range(t, problems, f, v <= 0, "not positive (a gain must be positive)")
+
+
+def _out_of_range(t: Table, problems: Problems, f: str, bad: np.ndarray, what: str) -> None:
+    """An ``out_of_range`` problem for each row of column ``f`` where ``bad`` holds."""
+    name = t.colnames.get(f, f)
+    problems.add_where(
+        "out_of_range",
+        bad,
+        t.rows,
+        name,
+        lambda v, r: f"Row {r}, {name}: {_fmt(float(v))} is {what}.",
+        t.cols[f],
+    )
 
 
 def _changes(v: np.ndarray) -> np.ndarray:

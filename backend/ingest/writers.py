@@ -21,18 +21,10 @@ from typing import Any
 import numpy as np
 
 from backend.csvsafe import cell
+from backend.ingest.aliases import REQUIRED, THRESHOLDS
 from models.episode import CHANNEL_LABELS, CHANNELS, Episode
 
-CANONICAL_COLUMNS = (
-    "time_s",
-    "angle_deg",
-    "biceps_effort",
-    "triceps_effort",
-    "biceps_threshold",
-    "triceps_threshold",
-    "task",
-    "episode",
-)
+CANONICAL_COLUMNS = (*REQUIRED, *THRESHOLDS, "task", "episode")
 
 _IMU = ("accl_x", "accl_y", "accl_z", "gyro_x", "gyro_y", "gyro_z", "mag_x", "mag_y", "mag_z")
 MODEL_DATA_ELBOW = (
