@@ -45,6 +45,18 @@ def group_by_pair(episodes: Iterable[Episode]) -> dict[GroupKey, list[Episode]]:
     )
 
 
+def _pair_entry(key: GroupKey, group: Sequence[Episode]) -> dict[str, Any]:
+    """The start of a pair's answer (traces and summary alike): its thresholds, gains and count."""
+    th_b, th_t, g_b, g_t = key
+    return {
+        "biceps_threshold": th_b,
+        "triceps_threshold": th_t,
+        "biceps_gain": g_b,
+        "triceps_gain": g_t,
+        "episodes": len(group),
+    }
+
+
 def _pad(rows: Sequence[np.ndarray]) -> np.ndarray:
     """Stack 1-D arrays of unequal length into a NaN-padded matrix (episodes x steps)."""
     width = max(len(r) for r in rows)
@@ -115,7 +127,7 @@ def traces(
     ``steps`` is the number of steps at full resolution either way.
     """
     out = []
-    for (th_b, th_t, g_b, g_t), group in group_by_pair(episodes).items():
+    for pair, group in group_by_pair(episodes).items():
         bands = {}
         for name, field in SIGNALS:
             if align == "normalized":
@@ -127,15 +139,9 @@ def traces(
         step = np.linspace(0, 100, NORMALIZED_POINTS) if align == "normalized" else np.arange(width)
         if points is not None:
             step, bands = downsample(step, bands, points)
-        entry: dict = {
-            "biceps_threshold": th_b,
-            "triceps_threshold": th_t,
-            "biceps_gain": g_b,
-            "triceps_gain": g_t,
-            "episodes": len(group),
-            "steps": width,
-            "step": np.round(step, decimals) if step.dtype.kind == "f" else step,
-        }
+        entry = _pair_entry(pair, group)
+        entry["steps"] = width
+        entry["step"] = np.round(step, decimals) if step.dtype.kind == "f" else step
         for name, b in bands.items():
             entry[name] = {k: (np.round(v, decimals) if k != "n" else v) for k, v in b.items()}
         out.append(entry)
@@ -184,15 +190,9 @@ def summary(
     """
     outcomes = outcomes or {}
     out = []
-    for (th_b, th_t, g_b, g_t), group in group_by_pair(episodes).items():
+    for pair, group in group_by_pair(episodes).items():
         per = [episode_metrics(e, c, outcomes.get(e.id)) for e in group]
-        entry: dict = {
-            "biceps_threshold": th_b,
-            "triceps_threshold": th_t,
-            "biceps_gain": g_b,
-            "triceps_gain": g_t,
-            "episodes": len(group),
-        }
+        entry = _pair_entry(pair, group)
         for key in per[0]:
             vals = [float(v) for p in per if (v := p[key]) is not None]
             entry[key] = float(np.mean(vals)) if vals else None
