@@ -115,6 +115,35 @@ def _pair_components(task: str, biceps: float, triceps: float) -> list[dict[str,
     ]
 
 
+def _observation(
+    code: dict[str, Any],
+    patient: str,
+    device: str,
+    period: dict[str, str],
+    value: dict[str, Any],
+    comps: list[dict[str, Any]],
+) -> dict[str, Any]:
+    """An activity Observation of the patient with the device (over ``period`` when known):
+    ``value`` (its ``value[x]``, or none) and the components."""
+    return {
+        "resourceType": "Observation",
+        "status": "final",
+        "category": [
+            {
+                "coding": [
+                    {"system": OBSERVATION_CATEGORY, "code": "activity", "display": "Activity"}
+                ]
+            }
+        ],
+        "code": code,
+        "subject": _ref(patient),
+        "device": _ref(device),
+        **({"effectivePeriod": period} if period else {}),
+        **value,
+        "component": comps,
+    }
+
+
 def _pair_observation(
     t: TaskReport, p: PairEvidence, patient: str, device: str, period: dict[str, str]
 ) -> dict[str, Any]:
@@ -141,22 +170,14 @@ def _pair_observation(
                     "valueQuantity": _quantity(x, info),
                 }
             )
-    return {
-        "resourceType": "Observation",
-        "status": "final",
-        "category": [
-            {
-                "coding": [
-                    {"system": OBSERVATION_CATEGORY, "code": "activity", "display": "Activity"}
-                ]
-            }
-        ],
-        "code": _metric_code("pair-metrics", "Outcome metrics at one EMG threshold pair"),
-        "subject": _ref(patient),
-        "device": _ref(device),
-        **({"effectivePeriod": period} if period else {}),
-        "component": comps,
-    }
+    return _observation(
+        _metric_code("pair-metrics", "Outcome metrics at one EMG threshold pair"),
+        patient,
+        device,
+        period,
+        {},
+        comps,
+    )
 
 
 def _trace_observation(
@@ -173,25 +194,16 @@ def _trace_observation(
                 "valueSampledData": _sampled(values, tr.period_s),
             }
         )
-    return {
-        "resourceType": "Observation",
-        "status": "final",
-        "category": [
-            {
-                "coding": [
-                    {"system": OBSERVATION_CATEGORY, "code": "activity", "display": "Activity"}
-                ]
-            }
-        ],
-        "code": _metric_code(
+    return _observation(
+        _metric_code(
             "elbow-angle-trace", f"Mean elbow angle over the episodes at the pair ({tr.episodes})"
         ),
-        "subject": _ref(patient),
-        "device": _ref(device),
-        **({"effectivePeriod": period} if period else {}),
-        "valueSampledData": _sampled(tr.mean, tr.period_s),
-        "component": comps,
-    }
+        patient,
+        device,
+        period,
+        {"valueSampledData": _sampled(tr.mean, tr.period_s)},
+        comps,
+    )
 
 
 def _score(value: float) -> dict[str, Any]:
