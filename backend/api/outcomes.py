@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Request, Response, status
 
@@ -15,6 +15,14 @@ from backend.report import tables
 from backend.schemas import EpisodeRatingCreate, Outcomes, Page, PairRatingCreate, RatingOut
 
 router = APIRouter(tags=["outcomes"])
+
+
+#: both rating routes: 201 with the stored rating
+_RATING_CREATED: dict[str, Any] = {
+    "status_code": status.HTTP_201_CREATED,
+    "response_model": RatingOut,
+    "responses": errors(404, 422),
+}
 
 
 def _rater(request: Request) -> dict[str, str | None]:
@@ -52,12 +60,7 @@ def get_outcomes(
     return FastJSON(answer)
 
 
-@router.post(
-    "/episodes/{episode_id}/ratings",
-    status_code=status.HTTP_201_CREATED,
-    response_model=RatingOut,
-    responses=errors(404, 422),
-)
+@router.post("/episodes/{episode_id}/ratings", **_RATING_CREATED)
 def rate_episode(
     episode: EpisodeDep, body: EpisodeRatingCreate, request: Request, db: SessionDep
 ) -> RatingOut:
@@ -66,12 +69,7 @@ def rate_episode(
     return RatingOut.model_validate(row)
 
 
-@router.post(
-    "/patients/{patient_id}/ratings",
-    status_code=status.HTTP_201_CREATED,
-    response_model=RatingOut,
-    responses=errors(404, 422),
-)
+@router.post("/patients/{patient_id}/ratings", **_RATING_CREATED)
 def rate_pair(
     patient: PatientDep, body: PairRatingCreate, request: Request, db: SessionDep
 ) -> RatingOut:
