@@ -16,6 +16,7 @@ from backend.db import Patient
 from backend.errors import ApiError
 from backend.lru import LRU
 from backend.report import tables
+from backend.report.collect import check_task
 from backend.schemas import Summary, TaskList, Traces
 from models.rewards import DEFAULT_C
 
@@ -56,14 +57,7 @@ def resolve_task(patient: Patient, task: str | None, *, db) -> str:  # noqa: ANN
             + (f"the tasks {', '.join(tasks)}" if tasks else "no sessions yet"),
             column="task",
         )
-    if task not in tasks:
-        raise ApiError(
-            404,
-            "not_found",
-            f"patient {patient.code} has no episodes of task {task!r}"
-            + (f"; tasks: {', '.join(tasks)}" if tasks else ""),
-            column="task",
-        )
+    check_task(patient, task, tasks)
     return task
 
 

@@ -424,15 +424,21 @@ def resolve_tasks(patient: Patient, task: str | None, *, db: Session) -> list[st
     tasks = services.patient_tasks(patient, db=db)
     if task is None:
         return tasks
+    check_task(patient, task, tasks, none="; the patient has no sessions yet")
+    return [task]
+
+
+def check_task(patient: Patient, task: str, tasks: Sequence[str], *, none: str = "") -> None:
+    """404 unless ``task`` is one of the patient's ``tasks``, naming them (``none``: said
+    instead when there are none); the API's task parameter and the report's alike."""
     if task not in tasks:
         raise ApiError(
             404,
             "not_found",
             f"patient {patient.code} has no episodes of task {task!r}"
-            + (f"; tasks: {', '.join(tasks)}" if tasks else "; the patient has no sessions yet"),
+            + (f"; tasks: {', '.join(tasks)}" if tasks else none),
             column="task",
         )
-    return [task]
 
 
 def collect(

@@ -98,3 +98,27 @@ def test_a_repeated_summary_is_answered_alike_and_refreshed_outcomes_are_seen(
     assert first[(20, 20)]["range_of_motion_deg"] != 77.0
     _upload(client, pid, seed=5, pairs=[(20.0, 20.0)])
     assert summary()[(20, 20)]["episodes"] == 4
+
+
+def test_an_unknown_task_is_named_with_the_patients_tasks_in_the_api_and_the_report(
+    client, patient
+):
+    """One check (``report.collect.check_task``): the traces and the report say the same,
+    but for a patient without sessions, where the report says so."""
+    pid = patient["id"]
+
+    def message(path: str) -> str:
+        r = client.get(f"/api/v1/patients/{pid}/{path}", params={"task": "nope"})
+        assert r.status_code == 404, r.text
+        (err,) = r.json()["errors"]
+        assert (err["code"], err["column"]) == ("not_found", "task")
+        return err["message"]
+
+    assert message("traces") == "patient P-TEST has no episodes of task 'nope'"
+    assert message("report") == (
+        "patient P-TEST has no episodes of task 'nope'; the patient has no sessions yet"
+    )
+    _upload(client, pid, seed=4)
+    said = "patient P-TEST has no episodes of task 'nope'; tasks: vertical"
+    assert message("traces") == said
+    assert message("report") == said
