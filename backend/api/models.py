@@ -10,13 +10,14 @@ from fastapi import APIRouter, Query, Request, Response, status
 from sqlalchemy.orm import Session
 
 from backend.api.deps import ModelDep, PageDep, PatientDep, SessionDep
-from backend.api.responses import content_disposition, errors, from_row
+from backend.api.responses import errors, from_row
 from backend.auth.principal import actor_names
 from backend.db import AppliedSetting, Model
 from backend.errors import ApiError
 from backend.jobs import registry
 from backend.lru import LRU
 from backend.recommendations import answer
+from backend.report.tables import download, download_responses
 from backend.schemas import (
     AppliedCreate,
     AppliedOut,
@@ -62,20 +63,16 @@ def get_model(model: ModelDep, db: SessionDep) -> ModelOut:
 @router.get(
     "/models/{model_id}/download",
     response_class=Response,
-    responses={
-        200: {"content": {"application/octet-stream": {}}, "description": "the model artifact"},
-        **errors(404, 422),
-    },
+    responses=download_responses("application/octet-stream", "the model artifact"),
 )
 def download_model(model: ModelDep) -> Response:
     """The artifact: a JSON manifest and safetensors weights (``models.train.TrainedModel.from_bytes``)."""
-    return Response(
+    return download(
         model.artifact,
-        media_type="application/octet-stream",
-        headers={
-            "Content-Disposition": content_disposition(f"exotune-model-{model.id}", "bin"),
-            "X-Content-SHA256": model.artifact_sha256,
-        },
+        f"exotune-model-{model.id}",
+        "bin",
+        "application/octet-stream",
+        sha256=model.artifact_sha256,
     )
 
 

@@ -37,10 +37,7 @@ def _rater(request: Request) -> dict[str, str | None]:
     "/patients/{patient_id}/outcomes",
     response_model=Outcomes,
     response_class=FastJSON,
-    responses={
-        200: {"content": {"text/csv": {}}, "description": "JSON, or CSV with format=csv"},
-        **errors(404, 422),
-    },
+    responses=tables.download_responses("text/csv", "JSON, or CSV with format=csv"),
 )
 def get_outcomes(
     patient: PatientDep,

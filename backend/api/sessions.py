@@ -22,13 +22,14 @@ from backend.api.deps import (
     SessionRecordDep,
     SettingsDep,
 )
-from backend.api.responses import FastJSON, content_disposition, errors
+from backend.api.responses import FastJSON, errors
 from backend.api.upload import read_multipart
 from backend.errors import ApiError
 from backend.ingest import UploadMeta
 from backend.ingest.writers import to_canonical_csv
 from backend.labels import check_task
 from backend.memory import release_free_memory
+from backend.report.tables import download, download_responses
 from backend.schemas import DuplicateUpload, Page, Samples, SessionOut
 
 router = APIRouter(tags=["sessions"])
@@ -194,39 +195,27 @@ def delete_session(session: SessionRecordDep, db: SessionDep) -> Response:
 @router.get(
     "/sessions/{session_id}/export",
     response_class=Response,
-    responses={
-        200: {"content": {"text/csv": {}}, "description": "canonical CSV"},
-        **errors(404, 422),
-    },
+    responses=download_responses("text/csv", "canonical CSV"),
 )
 def export_session(session: SessionRecordDep, db: SessionDep) -> Response:
     """The session's episodes as a canonical CSV (no identifiers, no raw extras)."""
     episodes = services.load_episodes(session.patient, db=db, session_ids=[session.id])
-    body = to_canonical_csv(episodes)
-    return Response(
-        body,
-        media_type="text/csv",
-        headers={"Content-Disposition": content_disposition(f"session-{session.id}", "csv")},
-    )
+    return download(to_canonical_csv(episodes), f"session-{session.id}", "csv", "text/csv")
 
 
 @router.get(
     "/sessions/{session_id}/raw",
     response_class=Response,
-    responses={
-        200: {"content": {"application/octet-stream": {}}, "description": "the uploaded bytes"},
-        **errors(404, 422),
-    },
+    responses=download_responses("application/octet-stream", "the uploaded bytes"),
 )
 def raw_session(session: SessionRecordDep, db: SessionDep) -> Response:
     """The uploaded bytes exactly as received."""
-    return Response(
+    return download(
         services.raw_file(session, db=db),
-        media_type="application/octet-stream",
-        headers={
-            "Content-Disposition": content_disposition(f"session-{session.id}-raw", "csv"),
-            "X-Content-SHA256": session.sha256,
-        },
+        f"session-{session.id}-raw",
+        "csv",
+        "application/octet-stream",
+        sha256=session.sha256,
     )
 
 

@@ -404,3 +404,22 @@ def test_an_upload_without_a_file_or_not_multipart_is_422(client, patient, datab
     as_json = client.post(url, json={"task": "vertical"})
     assert as_json.status_code == 422 and "multipart" in as_json.json()["errors"][0]["message"]
     assert table_counts(database) == before
+
+
+def test_a_sessions_downloads_are_named_typed_and_the_raw_one_carries_its_digest(client, patient):
+    """The export and the raw file (``report.tables.download``): name, type, digest header."""
+    data = (SAMPLES / "canonical-example.csv").read_bytes()
+    s = upload(client, patient["id"], "c.csv", data, task="vertical").json()
+    raw = client.get(f"/api/v1/sessions/{s['id']}/raw")
+    assert raw.headers["content-type"] == "application/octet-stream"
+    assert raw.headers["content-disposition"] == (
+        f'attachment; filename="session-{s["id"]}-raw.csv"; '
+        f"filename*=UTF-8''session-{s['id']}-raw.csv"
+    )
+    assert raw.headers["x-content-sha256"] == s["sha256"] == hashlib.sha256(raw.content).hexdigest()
+    exported = client.get(f"/api/v1/sessions/{s['id']}/export")
+    assert exported.headers["content-type"] == "text/csv; charset=utf-8"
+    assert exported.headers["content-disposition"] == (
+        f"attachment; filename=\"session-{s['id']}.csv\"; filename*=UTF-8''session-{s['id']}.csv"
+    )
+    assert "x-content-sha256" not in exported.headers

@@ -6,6 +6,8 @@ engine itself is exercised with real workers in ``test_engine.py``).
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 import pytest
 
@@ -251,6 +253,12 @@ def test_a_model_download_loads_without_the_service(client, trained):
 
     r = client.get(f"/api/v1/models/{trained['model_id']}/download")
     assert r.status_code == 200
+    assert r.headers["content-type"] == "application/octet-stream"
+    name = f"exotune-model-{trained['model_id']}.bin"
+    assert r.headers["content-disposition"] == (
+        f"attachment; filename=\"{name}\"; filename*=UTF-8''{name}"
+    )
+    assert r.headers["x-content-sha256"] == hashlib.sha256(r.content).hexdigest()
     model = TrainedModel.from_bytes(r.content)
     assert model.manifest["task"] == "vertical"
 
