@@ -58,14 +58,26 @@ def _p(text: str, style: str = "body") -> Paragraph:
     return Paragraph(fonts.markup(text, s.fontName), s)
 
 
+def _two_columns(left: Any, right: Any, half: float) -> Table:
+    """``left`` and ``right`` side by side, each in a column ``half`` wide (and 4 pt apart)."""
+    cols = Table([[left, right]], colWidths=[half + 4, half + 4], hAlign="LEFT")
+    cols.setStyle(
+        _style([("LEFTPADDING", (0, 0), (-1, -1), 0), ("VALIGN", (0, 0), (-1, -1), "TOP")])
+    )
+    return cols
+
+
 def _style(commands: list[tuple[Any, ...]]) -> TableStyle:
     """A table style whose cells default to the report's font (a table's own is Helvetica)."""
     return TableStyle([("FONT", (0, 0), (-1, -1), fonts.FONT), *commands])
 
 
-def _table(header: list[str], rows: list[list[str]], widths: list[float]) -> Table:
+def _table(
+    header: list[str], rows: list[list[str]], width: float, shares: tuple[float, ...]
+) -> Table:
+    """A table ``width`` wide, its columns taking the ``shares`` of it."""
     data = [[_p(h, "cell") for h in header]] + [[_p(c, "cell") for c in r] for r in rows]
-    t = Table(data, colWidths=widths, repeatRows=1, hAlign="LEFT")
+    t = Table(data, colWidths=[width * s for s in shares], repeatRows=1, hAlign="LEFT")
     t.setStyle(
         _style(
             [
@@ -112,20 +124,16 @@ def _task_page(report: Report, t: TaskReport, width: float) -> list[Flowable]:
             _table(
                 content.comparison_header(t),
                 content.comparison_rows(t),
-                [width * 0.37, width * 0.22, width * 0.22, width * 0.19],
+                width,
+                (0.37, 0.22, 0.22, 0.19),
             )
         )
         out += [_p(n, "small") for n in content.comparison_notes(t)]
     half = (width - 8) / 2
-    pics = Table(
-        [[figures.heatmap(t, half, 215), figures.traces(t.traces, half, 215)]],
-        colWidths=[half + 4, half + 4],
-        hAlign="LEFT",
-    )
-    pics.setStyle(
-        _style([("LEFTPADDING", (0, 0), (-1, -1), 0), ("VALIGN", (0, 0), (-1, -1), "TOP")])
-    )
-    out += [Spacer(1, 4), pics]
+    out += [
+        Spacer(1, 4),
+        _two_columns(figures.heatmap(t, half, 215), figures.traces(t.traces, half, 215), half),
+    ]
 
     sessions, more = content.session_rows(t)
     left: list[Flowable] = [
@@ -134,7 +142,8 @@ def _task_page(report: Report, t: TaskReport, width: float) -> list[Flowable]:
         _table(
             ["Session", "Recorded", "Episodes", "Trained on"],
             sessions,
-            [half * f for f in (0.18, 0.42, 0.18, 0.22)],
+            half,
+            (0.18, 0.42, 0.18, 0.22),
         ),
     ]
     if more:
@@ -143,21 +152,18 @@ def _task_page(report: Report, t: TaskReport, width: float) -> list[Flowable]:
     right: list[Flowable] = [_p("Settings applied", "h2")]
     if applied:
         right.append(
-            _table(
-                ["When", "Pair", "Source", "By"],
-                applied,
-                [half * f for f in (0.36, 0.16, 0.22, 0.26)],
-            )
+            _table(["When", "Pair", "Source", "By"], applied, half, (0.36, 0.16, 0.22, 0.26))
         )
         if earlier:
             right.append(_p(earlier, "small"))
     else:
         right.append(_p("None recorded yet.", "small"))
-    cols = Table([[left, right]], colWidths=[half + 4, half + 4], hAlign="LEFT")
-    cols.setStyle(
-        _style([("LEFTPADDING", (0, 0), (-1, -1), 0), ("VALIGN", (0, 0), (-1, -1), "TOP")])
-    )
-    out += [cols, _p("Method", "h2"), _p(content.method_text(t), "small"), _p("Provenance", "h2")]
+    out += [
+        _two_columns(left, right, half),
+        _p("Method", "h2"),
+        _p(content.method_text(t), "small"),
+        _p("Provenance", "h2"),
+    ]
     out += [_p(line, "small") for line in content.provenance_lines(report, t)]
     return out
 
