@@ -46,6 +46,7 @@ import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -595,32 +596,22 @@ def run(
     with tempfile.TemporaryDirectory(prefix="exotune-validate-") as tmp:
         pipe = Pipeline(Path(tmp))
         try:
+            run_case = (
+                partial(run_grid_case, episodes=episodes, mqf=settings)
+                if design == "grid"
+                else partial(run_adaptive_case, budget=budget, per_round=per_round)
+            )
             for i, prof in enumerate(sample_population(profiles, seed)):
                 for task in tasks:
-                    if design == "grid":
-                        c = run_grid_case(
-                            pipe,
-                            prof,
-                            task,
-                            episodes=episodes,
-                            seed=seed,
-                            duration_s=duration_s,
-                            index=i,
-                            mqf=settings,
-                            noise_seed=noise_seed,
-                        )
-                    else:
-                        c = run_adaptive_case(
-                            pipe,
-                            prof,
-                            task,
-                            budget=budget,
-                            per_round=per_round,
-                            seed=seed,
-                            duration_s=duration_s,
-                            index=i,
-                            noise_seed=noise_seed,
-                        )
+                    c = run_case(
+                        pipe,
+                        prof,
+                        task,
+                        seed=seed,
+                        duration_s=duration_s,
+                        index=i,
+                        noise_seed=noise_seed,
+                    )
                     cases.append(c)
                     if progress:
                         progress(
