@@ -153,15 +153,7 @@ def record_applied(
     """Record which pair the clinician set on the device, and where it came from."""
     principal = getattr(request.state, "principal", None)
     row = registry.record_applied(
-        patient,
-        db=db,
-        task=body.task,
-        biceps_threshold=body.biceps_threshold,
-        triceps_threshold=body.triceps_threshold,
-        source=body.source,
-        model_id=body.model_id,
-        notes=body.notes,
-        applied_by=getattr(principal, "actor", None),
+        patient, db=db, **body.model_dump(), applied_by=getattr(principal, "actor", None)
     )
     return applied_out([row], db=db)[0]
 
