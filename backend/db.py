@@ -12,7 +12,7 @@ import sqlite3
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 from sqlalchemy import (
@@ -67,6 +67,8 @@ class Base(DeclarativeBase):
 #: Ids are never reused (a deleted patient's id would mix two audit histories): SQLite's
 #: AUTOINCREMENT keeps a high-water mark; PostgreSQL's sequences never go back (migration 0004).
 NEVER_REUSED = {"sqlite_autoincrement": True}
+#: a row of one patient's: deleted with the patient, indexed (one definition for every such table)
+PatientRef = Annotated[int, mapped_column(ForeignKey("patient.id", ondelete="CASCADE"), index=True)]
 
 
 class Patient(Base):
@@ -110,9 +112,7 @@ class SessionRecord(Base):
     )
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    patient_id: Mapped[int] = mapped_column(
-        ForeignKey("patient.id", ondelete="CASCADE"), index=True
-    )
+    patient_id: Mapped[PatientRef]
     task: Mapped[str | None] = mapped_column(
         String(64)
     )  # the upload's task; episodes carry their own
@@ -161,9 +161,7 @@ class Episode(Base):
     session_id: Mapped[int] = mapped_column(
         ForeignKey("session.id", ondelete="CASCADE"), index=True
     )
-    patient_id: Mapped[int] = mapped_column(
-        ForeignKey("patient.id", ondelete="CASCADE"), index=True
-    )
+    patient_id: Mapped[PatientRef]
     index: Mapped[int] = mapped_column(Integer)
     task: Mapped[str] = mapped_column(String(64), index=True)
     biceps_threshold: Mapped[float] = mapped_column(Float)
@@ -239,9 +237,7 @@ class Rating(Base):
     __tablename__ = "rating"
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    patient_id: Mapped[int] = mapped_column(
-        ForeignKey("patient.id", ondelete="CASCADE"), index=True
-    )
+    patient_id: Mapped[PatientRef]
     episode_id: Mapped[int | None] = mapped_column(
         ForeignKey("episode.id", ondelete="CASCADE"), index=True
     )
@@ -324,9 +320,7 @@ class Job(Base):
     __table_args__ = NEVER_REUSED
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    patient_id: Mapped[int] = mapped_column(
-        ForeignKey("patient.id", ondelete="CASCADE"), index=True
-    )
+    patient_id: Mapped[PatientRef]
     scope: Mapped[str] = mapped_column(String(64))  # a task name, or "combined"
     task: Mapped[str | None] = mapped_column(String(64))  # null for the combined model
     status: Mapped[str] = mapped_column(String(16), default="queued", index=True)
@@ -356,9 +350,7 @@ class Model(Base):
     __table_args__ = NEVER_REUSED
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    patient_id: Mapped[int] = mapped_column(
-        ForeignKey("patient.id", ondelete="CASCADE"), index=True
-    )
+    patient_id: Mapped[PatientRef]
     # A job makes at most one model; the job's model_id is read from here.
     job_id: Mapped[int | None] = mapped_column(
         ForeignKey("job.id", ondelete="SET NULL"), unique=True
@@ -384,9 +376,7 @@ class AppliedSetting(Base):
     __tablename__ = "applied_setting"
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    patient_id: Mapped[int] = mapped_column(
-        ForeignKey("patient.id", ondelete="CASCADE"), index=True
-    )
+    patient_id: Mapped[PatientRef]
     task: Mapped[str] = mapped_column(String(64))
     biceps_threshold: Mapped[float] = mapped_column(Float)
     triceps_threshold: Mapped[float] = mapped_column(Float)
