@@ -133,13 +133,8 @@ async def upload_session(
     form = _parse_form(body.fields)
     if body.content is None:
         raise ApiError(422, "invalid", "file: the form has no file part", column="file")
-    meta = UploadMeta(
-        task=form.task,  # stripped and checked by the form (backend.labels); blank is None
-        biceps_threshold=form.biceps_threshold,
-        triceps_threshold=form.triceps_threshold,
-        min_episode_s=settings.min_episode_s,
-        on_bad_rows=form.on_bad_rows,
-    )
+    # the task stripped and checked by the form (backend.labels); blank is None
+    meta = UploadMeta.given(form, min_episode_s=settings.min_episode_s)
     sha256 = body.sha256
     try:
         # the answer is read in the same worker thread: a 1,000-episode answer is tens of

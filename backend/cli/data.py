@@ -128,13 +128,7 @@ def cmd_import(args: argparse.Namespace) -> None:
             print(f"{name}: larger than the limit of {conf.max_upload_mb:g} MB", file=sys.stderr)
             failed += 1
             continue
-        meta = UploadMeta(
-            task=args.task,
-            biceps_threshold=args.biceps_threshold,
-            triceps_threshold=args.triceps_threshold,
-            min_episode_s=conf.min_episode_s,
-            on_bad_rows=args.on_bad_rows,
-        )
+        meta = UploadMeta.given(args, min_episode_s=conf.min_episode_s)
         try:
             with db.session() as s:
                 patient = run(lambda: services.get_patient_by_code(args.code, db=s)) or run(

@@ -6,6 +6,7 @@ Episodes are :class:`models.episode.Episode`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from models.episode import Episode
 
@@ -46,6 +47,31 @@ class UploadMeta:
     #: damaged rows (wrong field count, unreadable cells): ``"strict"`` refuses the
     #: file naming each, ``"skip"`` leaves them out (at most 1% of the rows) with a warning
     on_bad_rows: str = "strict"
+
+    @classmethod
+    def given(cls, uploader: UploaderFields, *, min_episode_s: float) -> UploadMeta:
+        """What an uploader gave (the API's form, the command line's arguments), with the
+        shortest episode the settings keep."""
+        return cls(
+            task=uploader.task,
+            biceps_threshold=uploader.biceps_threshold,
+            triceps_threshold=uploader.triceps_threshold,
+            min_episode_s=min_episode_s,
+            on_bad_rows=uploader.on_bad_rows,
+        )
+
+
+class UploaderFields(Protocol):
+    """The fields of an upload its uploader gives besides the file."""
+
+    @property
+    def task(self) -> str | None: ...
+    @property
+    def biceps_threshold(self) -> float | None: ...
+    @property
+    def triceps_threshold(self) -> float | None: ...
+    @property
+    def on_bad_rows(self) -> str: ...
 
 
 @dataclass
