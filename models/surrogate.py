@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -337,14 +337,19 @@ def _scales(theta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tens
     )
 
 
-def _neg_log_posterior(
-    theta: torch.Tensor,
-    x: torch.Tensor,
-    ybar: torch.Tensor,
-    counts: torch.Tensor,
-    ss_within: float,
-    n_total: int,
-) -> torch.Tensor:
+class _Pooled(NamedTuple):
+    """The scores pooled per input, all the marginal likelihood needs (exactly): the
+    normalised inputs, their mean standardised scores and episode counts, the
+    within-input sum of squares, and the number of episodes."""
+
+    x: torch.Tensor
+    ybar: torch.Tensor
+    counts: torch.Tensor
+    ss_within: float
+    n_total: int
+
+
+def _neg_log_posterior(theta: torch.Tensor, data: _Pooled) -> torch.Tensor:
     """Negative log posterior of ``theta = [log ls_b, log ls_t, log signal, log noise, mean]``."""
     ls, os_, nz = _scales(theta)
     log_prior = (
@@ -353,18 +358,12 @@ def _neg_log_posterior(
         + _lognormal_logpdf(nz, *PRIORS["noise"])
         - 0.5 * (theta[4] / MEAN_PRIOR_SD) ** 2
     )
-    return _neg_log_marginal(theta, x, ybar, counts, ss_within, n_total) - log_prior
+    return _neg_log_marginal(theta, data) - log_prior
 
 
-def _neg_log_marginal(
-    theta: torch.Tensor,
-    x: torch.Tensor,
-    ybar: torch.Tensor,
-    counts: torch.Tensor,
-    ss_within: float,
-    n_total: int,
-) -> torch.Tensor:
+def _neg_log_marginal(theta: torch.Tensor, data: _Pooled) -> torch.Tensor:
     """``-log p(every episode's score | theta)`` computed from the pooled pairs (exact)."""
+    x, ybar, counts, ss_within, n_total = data
     m = x.shape[0]
     ls, os_, nz = _scales(theta)
     mu = theta[4]
@@ -381,9 +380,7 @@ def _neg_log_marginal(
     return nll + 0.5 * torch.log(counts).sum()
 
 
-def _fit_hyperparameters(
-    x: torch.Tensor, ybar: torch.Tensor, counts: torch.Tensor, ss_within: float, n_total: int
-) -> Hyperparameters:
+def _fit_hyperparameters(data: _Pooled) -> Hyperparameters:
     """Posterior mode of the pooled marginal likelihood (see module doc) under ``PRIORS``.
 
     L-BFGS from each of ``FIT_STARTS``; the lowest objective wins (deterministic).
@@ -395,21 +392,21 @@ def _fit_hyperparameters(
             math.log(ls0),
             math.log(PRIORS["outputscale"][0]),
             math.log(PRIORS["noise"][0]),
-            float(ybar.mean()),
+            float(data.ybar.mean()),
         ]
         theta = torch.tensor(start, dtype=DTYPE, requires_grad=True)
         opt = torch.optim.LBFGS([theta], lr=1.0, max_iter=200, line_search_fn="strong_wolfe")
 
         def closure(theta: torch.Tensor = theta, opt: torch.optim.LBFGS = opt) -> torch.Tensor:
             opt.zero_grad()
-            loss = _neg_log_posterior(theta, x, ybar, counts, ss_within, n_total)
+            loss = _neg_log_posterior(theta, data)
             loss.backward()
             return loss
 
         try:
             opt.step(closure)
             with torch.no_grad():
-                loss = float(_neg_log_posterior(theta, x, ybar, counts, ss_within, n_total))
+                loss = float(_neg_log_posterior(theta, data))
         except (RuntimeError, torch.linalg.LinAlgError):
             continue
         if not math.isfinite(loss):
@@ -507,11 +504,13 @@ def fit_surrogate(pairs: Any, scores: Any, bounds: Any) -> PairSurrogate:
     ss_within = float(((z - zbar[cell]) ** 2).sum())
     x = torch.as_tensor(bnd.normalise(inputs), dtype=DTYPE)
     hyper = _fit_hyperparameters(
-        x,
-        torch.as_tensor(zbar, dtype=DTYPE),
-        torch.as_tensor(n_cell, dtype=DTYPE),
-        ss_within,
-        n,
+        _Pooled(
+            x,
+            torch.as_tensor(zbar, dtype=DTYPE),
+            torch.as_tensor(n_cell, dtype=DTYPE),
+            ss_within,
+            n,
+        )
     )
     pair_means = np.bincount(inverse, weights=s, minlength=len(uniq)) / counts
     return PairSurrogate(

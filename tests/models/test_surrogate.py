@@ -106,11 +106,13 @@ def test_pooled_likelihood_equals_the_gp_on_every_episode():
     pooled = float(
         S._neg_log_marginal(
             theta.double(),
-            torch.tensor(bounds.normalise(uniq)),
-            torch.tensor(zbar),
-            torch.tensor(counts, dtype=torch.float64),
-            ss,
-            len(z),
+            S._Pooled(
+                torch.tensor(bounds.normalise(uniq)),
+                torch.tensor(zbar),
+                torch.tensor(counts, dtype=torch.float64),
+                ss,
+                len(z),
+            ),
         )
     )
     x_all = torch.tensor(bounds.normalise(pairs))
