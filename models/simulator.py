@@ -873,6 +873,12 @@ def _onset_delay(t: np.ndarray, angle: np.ndarray, drive: np.ndarray) -> float:
     return float(np.median(delays)) if delays else float("nan")
 
 
+def _check_pair(b: float, t: float) -> None:
+    """A pair the device can be set to: both thresholds in 0..100."""
+    if not (0.0 <= b <= 100.0 and 0.0 <= t <= 100.0):
+        raise ValueError(f"thresholds ({b}, {t}) outside 0..100")
+
+
 def simulate_episodes(
     tasks: str | Iterable[str],
     pairs: Iterable[tuple[float, float]],
@@ -898,8 +904,7 @@ def simulate_episodes(
     if episodes_per_pair < 0:
         raise ValueError("episodes_per_pair must be non-negative")
     for b, t in pair_list:
-        if not (0.0 <= b <= 100.0 and 0.0 <= t <= 100.0):
-            raise ValueError(f"thresholds ({b}, {t}) outside 0..100")
+        _check_pair(b, t)
     p = _profile(profile)
     specs: list[_Spec] = []
     for task in task_list:
@@ -927,8 +932,7 @@ def simulate_episode(
 ) -> SimulatedEpisode:
     """One episode (``index`` 0); see ``simulate_episodes``."""
     b, t = float(biceps_threshold), float(triceps_threshold)
-    if not (0.0 <= b <= 100.0 and 0.0 <= t <= 100.0):
-        raise ValueError(f"thresholds ({b}, {t}) outside 0..100")
+    _check_pair(b, t)
     spec = _Spec(0, task, b, t, int(repeat), _seed_key(seed, task, b, t, int(repeat), paired))
     return _simulate(
         [spec],

@@ -514,8 +514,12 @@ def test_demo_size_batch_runs():
 
 
 def test_bad_arguments():
-    with pytest.raises(ValueError):
-        simulate_episode("vertical", 120, 20)
+    for bad in ((120.0, 20.0), (20.0, -1.0)):
+        said = rf"thresholds \({bad[0]}, {bad[1]}\) outside 0\.\.100"
+        with pytest.raises(ValueError, match=said):
+            simulate_episode("vertical", *bad)
+        with pytest.raises(ValueError, match=said):
+            simulate_episodes("vertical", [(20, 20), bad])
     with pytest.raises(ValueError):
         simulate_episode("vertical", 20, 20, duration_s=0.0)
     with pytest.raises(ValueError):
