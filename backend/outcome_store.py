@@ -1,7 +1,7 @@
 """The ``episode_outcome`` rows of just-stored episodes: computed and inserted at upload.
 
 ``models.outcomes`` computes (``compute``: ``outcomes_many`` in batches); ``store``
-inserts the rows inside the caller's transaction (``services.import_session``'s, or
+inserts the rows inside the caller's transaction (``sessions.import_session``'s, or
 ``backend.outcomes.refresh``'s), the JSON columns serialised once with orjson.  The
 reading side, the refresh and the ratings are ``backend.outcomes`` (which re-exports
 these names); this module sits below ``backend.sessions`` so that the upload use

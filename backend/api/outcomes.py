@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Request, Response, status
 
@@ -17,6 +17,14 @@ from backend.schemas import EpisodeRatingCreate, Outcomes, Page, PairRatingCreat
 router = APIRouter(tags=["outcomes"])
 
 
+#: both rating routes: 201 with the stored rating
+_RATING_CREATED: dict[str, Any] = {
+    "status_code": status.HTTP_201_CREATED,
+    "response_model": RatingOut,
+    "responses": errors(404, 422),
+}
+
+
 def _rater(request: Request) -> dict[str, str | None]:
     principal = getattr(request.state, "principal", None)
     return {
@@ -29,10 +37,7 @@ def _rater(request: Request) -> dict[str, str | None]:
     "/patients/{patient_id}/outcomes",
     response_model=Outcomes,
     response_class=FastJSON,
-    responses={
-        200: {"content": {"text/csv": {}}, "description": "JSON, or CSV with format=csv"},
-        **errors(404, 422),
-    },
+    responses=tables.download_responses("text/csv", "JSON, or CSV with format=csv"),
 )
 def get_outcomes(
     patient: PatientDep,
@@ -52,12 +57,7 @@ def get_outcomes(
     return FastJSON(answer)
 
 
-@router.post(
-    "/episodes/{episode_id}/ratings",
-    status_code=status.HTTP_201_CREATED,
-    response_model=RatingOut,
-    responses=errors(404, 422),
-)
+@router.post("/episodes/{episode_id}/ratings", **_RATING_CREATED)
 def rate_episode(
     episode: EpisodeDep, body: EpisodeRatingCreate, request: Request, db: SessionDep
 ) -> RatingOut:
@@ -66,12 +66,7 @@ def rate_episode(
     return RatingOut.model_validate(row)
 
 
-@router.post(
-    "/patients/{patient_id}/ratings",
-    status_code=status.HTTP_201_CREATED,
-    response_model=RatingOut,
-    responses=errors(404, 422),
-)
+@router.post("/patients/{patient_id}/ratings", **_RATING_CREATED)
 def rate_pair(
     patient: PatientDep, body: PairRatingCreate, request: Request, db: SessionDep
 ) -> RatingOut:

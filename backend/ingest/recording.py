@@ -6,7 +6,7 @@ that: for each episode in order, ``models.episode.Episode.content_hash`` (task, 
 gains, angle and efforts as float64) and its ``time_s`` as little-endian float64. Not in it:
 where the rows were in the file, the flags, warnings, optional channels (an annotated
 export of a recording is still that recording). A patient has each recording once
-(``services.import_session``, ADR 0018); migration 0009 computed it for the sessions
+(``sessions.import_session``, ADR 0018); migration 0009 computed it for the sessions
 already stored, from their series.
 """
 
