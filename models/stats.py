@@ -6,6 +6,8 @@ intervals), fitted Q evaluation (``models.fqe``: across replicates), the
 closed-loop value (``models.validation``) and the backend's traces
 (``backend.analysis.band``).
 
+* ``Z975``: the 97.5% quantile of the standard normal (a Gaussian posterior's 95% interval,
+  ``backend.recommendations.assessment``; the limit of ``t975``).
 * ``t975(df)``: the 97.5% quantile of Student's t (exact table to 30 degrees of
   freedom, then the Cornish-Fisher expansion, relative error < 2e-8).
 * ``t975_of_counts(n)``: elementwise ``t975(n - 1)`` of an array of counts, NaN below 2.
@@ -25,6 +27,9 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+
+#: The 97.5% quantile of the standard normal distribution.
+Z975 = 1.959963984540054
 
 #: A quantity's support: (lowest, highest) value it can take, None on an unbounded side.
 Support = tuple[float | None, float | None]
@@ -71,7 +76,7 @@ def t975(df: int) -> float:
         raise ValueError("df must be >= 1")
     if df <= 30:
         return _T975[df - 1]
-    z = 1.959963984540054
+    z = Z975
     g1 = (z**3 + z) / 4
     g2 = (5 * z**5 + 16 * z**3 + 3 * z) / 96
     g3 = (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / 384

@@ -35,6 +35,7 @@ from backend.errors import Invalid, NoData
 from backend.lru import LRU
 from backend.recommendations.evidence import Evidence, Pair
 from models.objective import MIN_DELTA
+from models.stats import Z975 as Z95  # the surface's posterior is Gaussian
 
 if TYPE_CHECKING:  # models.surrogate imports torch: the web process loads it on first use
     from models.surrogate import Assessment, Bounds, EdgeNote, PairSurrogate
@@ -43,7 +44,6 @@ if TYPE_CHECKING:  # models.surrogate imports torch: the web process loads it on
 CONFIRM_EPISODES = 2
 ALTERNATIVES = 3  # alternative pairs reported
 ALTERNATIVE_MIN_DISTANCE = 5.0  # threshold units (Euclidean) between reported pairs
-Z95 = 1.959963984540054  # the normal 97.5% quantile: the surface's posterior is Gaussian
 _CACHE: LRU[TaskAssessment] = LRU(64)
 
 
