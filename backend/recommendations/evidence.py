@@ -11,8 +11,11 @@ from __future__ import annotations
 
 import datetime as dt
 import hashlib
+from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
+from types import MappingProxyType
 from typing import Any, Literal
 
 import numpy as np
@@ -47,13 +50,14 @@ class Evidence:
     def n_episodes(self) -> int:
         return len(self.outcomes)
 
-    @property
-    def counts(self) -> dict[Pair, int]:
-        """Episodes per recorded (biceps, triceps) pair."""
-        out: dict[Pair, int] = {}
-        for o in self.outcomes:
-            out[o.pair] = out.get(o.pair, 0) + 1
-        return out
+    @cached_property
+    def counts(self) -> Mapping[Pair, int]:
+        """Episodes per recorded (biceps, triceps) pair, in the order first recorded.
+
+        Counted once per evidence (read-only): the assessment, the answer's words and each
+        proposal's reason ask for it, and a large patient has tens of thousands of episodes.
+        """
+        return MappingProxyType(dict(Counter(map(tuple, self.pairs.tolist()))))
 
     def at(self, pair: Pair) -> list[StoredOutcome]:
         """The episodes recorded at ``pair``."""
