@@ -17,13 +17,18 @@ in-process caches). Per run, with count 10:
 again, (c) six at once by one API key (seeds 1..6, none cached: each one's status and
 time), (d) six at once by six API keys (seeds 11..16), (e) the web process's peak
 resident memory (``VmHWM``) over the run. The keys hold only ``patients:read`` and
-``recommendations:read`` (the probe's scopes; such a key cannot make keys: the six are
-issued by the admin). ``--before DIR``: another source tree (e.g. ``git worktree add
-/tmp/before 24013fd``) run by this venv's Python with ``PYTHONPATH=DIR`` from ``DIR``,
-alternated with this tree (or ``--after DIR``) ``--rounds`` times; the module each server imports is checked
-(``backend.__file__`` under the same environment) and printed. Load averages are
+``recommendations:read`` (read scopes only, like the probe's key; such a key cannot make
+keys: the six are issued by the admin). ``--before DIR``: another source tree (e.g. ``git
+worktree add /tmp/before 24013fd``) run by this venv's Python with ``PYTHONPATH=DIR``
+from ``DIR``, alternated with this tree (or ``--after DIR``) ``--rounds`` times; the
+module each server imports is checked (``backend.__file__`` under the same environment)
+and printed. Load averages are
 printed per run: the machine may be shared. Prints a markdown table and writes
 ``bench/out/proposals_load.json``.
+
+``--profile DATA_DIR`` (a data directory a run made for this tree): one cold
+``backend.proposals.proposals_for`` on its patient in this process, its stages timed
+(reading the outcomes, the evidence, the assessment), then another seed under cProfile.
 """
 
 from __future__ import annotations
