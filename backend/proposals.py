@@ -189,19 +189,22 @@ def proposals_for(
     from models.proposals import propose
     from models.surrogate import Bounds
 
-    evidence = load_evidence(patient, task, db=db, bounds=bounds)
-    bnd = Bounds.parse(evidence.bounds)
-    # A pure function of the evidence (the scored pairs carry the data, ratings and
-    # objective; the bounds), the count and the seed, as the assessment it rests on: kept
-    # for the next view of the same data (the task view asks for it on every visit).
-    key = evidence.fingerprint("proposals", count, seed)
-    result = _PROPOSED.get(key)
-    assessment = None
-    if result is None:
-        with heavy(principal, "proposals"):
+    # the caller's share is checked before anything is read: a refusal costs nothing, and
+    # reading a large patient's evidence is itself work
+    with heavy(principal, "proposals"):
+        evidence = load_evidence(patient, task, db=db, bounds=bounds)
+        bnd = Bounds.parse(evidence.bounds)
+        # A pure function of the evidence (the scored pairs carry the data, ratings and
+        # objective; the bounds), the count and the seed, as the assessment it rests on:
+        # kept for the next view of the same data (the task view asks on every visit).
+        key = evidence.fingerprint("proposals", count, seed)
+        result = _PROPOSED.get(key)
+        assessment = None
+        if evidence.n_episodes:
+            assessment = assess_task(evidence, seed=seed)  # cached with the result
+        if result is None:
             surrogate = raw = None
-            if evidence.n_episodes:
-                assessment = assess_task(evidence, seed=seed)
+            if assessment is not None:
                 surrogate, raw = assessment.surrogate, assessment.require()
             try:
                 result = propose(
@@ -218,9 +221,7 @@ def proposals_for(
                 raise Invalid(str(exc), column="count") from exc
             if assessment is not None:
                 result = _worded(result, assessment)
-        _PROPOSED.put(key, result)
-    elif evidence.n_episodes:
-        assessment = assess_task(evidence, seed=seed)  # cached with the result
+            _PROPOSED.put(key, result)
     return TaskProposals(
         task=task,
         result=result,

@@ -20,13 +20,14 @@ value, so one pair carries one number with one interval everywhere:
   answer is assembled (``backend.recommendations.answer``).
 
 Assessments are kept in-process by the evidence's fingerprint and the seed (the same
-data gives the same assessment; stored samples never change).
+data gives the same assessment; stored samples never change), without the episodes'
+outcome metrics (``Evidence.slim``): a hit is answered with the asking request's evidence.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -212,8 +213,8 @@ def assess_task(evidence: Evidence, *, seed: int = 0) -> TaskAssessment:
         )
     key = evidence.fingerprint(int(seed))
     cached = _CACHE.get(key)
-    if cached is not None:
-        return cached
+    if cached is not None:  # the same data: this request's evidence with the kept result
+        return replace(cached, evidence=evidence)
     from models.surrogate import Bounds, assess, fit_surrogate, interval, recorded_lattice
 
     try:
@@ -278,5 +279,5 @@ def assess_task(evidence: Evidence, *, seed: int = 0) -> TaskAssessment:
         gap=gap,
         seed=int(seed),
     )
-    _CACHE.put(key, result)
+    _CACHE.put(key, replace(result, evidence=evidence.slim()))
     return result

@@ -13,7 +13,7 @@ import datetime as dt
 import hashlib
 from collections import Counter
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from types import MappingProxyType
 from typing import Any, Literal
@@ -48,7 +48,7 @@ class Evidence:
 
     @property
     def n_episodes(self) -> int:
-        return len(self.outcomes)
+        return len(self.scores)
 
     @cached_property
     def counts(self) -> Mapping[Pair, int]:
@@ -58,6 +58,12 @@ class Evidence:
         proposal's reason ask for it, and a large patient has tens of thousands of episodes.
         """
         return MappingProxyType(dict(Counter(map(tuple, self.pairs.tolist()))))
+
+    def slim(self) -> Evidence:
+        """The same evidence without the episodes' outcome metrics (what a cached assessment
+        keeps: a large patient's outcomes are tens of MiB, and every answer that reads
+        them gets the evidence of its own request)."""
+        return replace(self, outcomes=())
 
     def at(self, pair: Pair) -> list[StoredOutcome]:
         """The episodes recorded at ``pair``."""

@@ -43,7 +43,7 @@ api.setUnauthorizedHandler(() => {
   showUser();
   if (!expiredNotice) {
     expiredNotice = true;
-    toast("Your sign-in has expired. Sign in again to continue where you were.", { kind: "warning" });
+    toast("Your sign-in has expired. Sign in again to continue where you were.", { kind: "warning", keep: true });
   }
   navigate("/signin");
 });

@@ -47,7 +47,7 @@ export function toast(message, { kind = "info", errors = null, requestId = null,
   const box = document.getElementById("toasts");
   if (!box) return;
   const close = h("button", { type: "button", class: "toast-close", "aria-label": "Dismiss message" }, "×");
-  const el = h("div", { class: `toast toast-${kind}`, role: kind === "error" ? "alert" : "status", dataset: { keep: keep ? "true" : "false" } },
+  const el = h("div", { class: `toast toast-${kind}`, role: kind === "error" ? "alert" : "status", dataset: { page: keep ? NEXT_PAGE : pageOf() } },
     h("div", { class: "toast-body" },
       h("p", { class: "toast-title" }, message),
       errors && errors.length ? h("ul", { class: "error-list" }, errorItems(errors)) : null,
@@ -60,13 +60,21 @@ export function toast(message, { kind = "info", errors = null, requestId = null,
   if (ms) setTimeout(() => el.remove(), ms);
 }
 
-/** Remove the messages of the page being left (those not shown with `keep`). */
+const NEXT_PAGE = "(next)";
+/** The page a message belongs to: the address without its query (a selection, a metric). */
+const pageOf = () => location.hash.split("?")[0] || "#/";
+
+/**
+ * Remove the messages of pages other than the one now open. A message shown with `keep`
+ * belongs to the page opened next (it is shown just before navigating there).
+ */
 export function clearPageToasts() {
   const box = document.getElementById("toasts");
   if (!box) return;
+  const here = pageOf();
   for (const el of [...box.children]) {
-    if (el.dataset.keep === "true") el.dataset.keep = "false"; // kept across one page change
-    else el.remove();
+    if (el.dataset.page === NEXT_PAGE) el.dataset.page = here;
+    else if (el.dataset.page !== here) el.remove();
   }
 }
 

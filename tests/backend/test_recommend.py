@@ -181,7 +181,14 @@ def test_assessment_is_cached_by_evidence_and_objective(client, patient, databas
     with database.session() as s:
         p = s.get(Patient, patient["id"])
         first = assess_task(load_evidence(p, "vertical", db=s))
-        assert assess_task(load_evidence(p, "vertical", db=s)) is first  # cached
+        again = assess_task(load_evidence(p, "vertical", db=s))
+        assert again.raw is first.raw and again.surrogate is first.surrogate  # cached
+        assert again.evidence.outcomes and again.evidence is not first.evidence  # its own
+        from backend.recommendations.assessment import _CACHE
+
+        kept = _CACHE.get(first.evidence.fingerprint(0))
+        assert kept is not None and kept.evidence.outcomes == ()  # kept without the metrics
+        assert kept.evidence.n_episodes == 18 and kept.evidence.counts == first.evidence.counts
         other = assess_task(
             load_evidence(p, "vertical", db=s, objective=Objective.make("largest_range"))
         )

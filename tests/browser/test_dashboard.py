@@ -479,7 +479,7 @@ def test_training_can_be_cancelled(page, server):
     p.wait_for_selector("text=Train a model")
     p.check("input[name=scope][value=horizontal]")
     p.click("text=Training settings")
-    p.fill("input[name=max_steps]", "200000")
+    p.fill("input[name=max_steps]", "40000")  # the cap: long enough to be caught running
     p.click("text=Start training")
     job = p.wait_for_selector('[data-testid=job][data-status="running"]', timeout=120_000)
     job_id = job.get_attribute("data-job")
@@ -690,3 +690,20 @@ def test_a_list_that_cannot_be_loaded_says_why_in_its_place(page, server):
     )
     assert "the list is refused on purpose" in banner.text_content()
     assert p.query_selector("[data-testid=policy-plot]") is None
+
+
+def test_a_message_belongs_to_the_page_it_came_from(page, server):
+    """An error shown on one page is gone when another page opens (it would cover that
+    page's own controls); the expired sign-in's notice survives the move to sign in."""
+    w, p = page, page.page
+    sign_in(w, server, then="#/patients/1/recommendations")
+    sel = '[data-testid=recommendation][data-task="vertical"]'
+    card = p.wait_for_selector(sel, timeout=180_000)
+    card.query_selector("details.advanced summary").click()
+    for box in card.query_selector_all("details.advanced input[type=number]"):
+        box.fill("")  # no thresholds
+    card.query_selector("details.advanced button[type=submit]").click()
+    p.wait_for_selector(".toast-error >> text=Check the thresholds")
+    p.click("a.brand")  # another page: the patient list
+    p.wait_for_selector("[data-testid=patients-table]")
+    assert p.query_selector(".toast-error") is None
