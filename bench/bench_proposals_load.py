@@ -206,8 +206,8 @@ def profile(data: Path, top: int) -> None:
     from backend import proposals
     from backend.cli.common import database
     from backend.outcomes import episode_outcomes_of
+    from backend.patients import get_all_patients
     from backend.recommendations import assessment, evidence
-    from backend.services import get_all_patients
 
     torch.set_num_threads(1)  # as a request gets (backend/app.py)
     _, db = database()
