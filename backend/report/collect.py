@@ -30,7 +30,7 @@ from sqlalchemy.orm import Session
 from backend import __version__, analysis, outcomes, sessions
 from backend.auth.principal import actor_names
 from backend.db import AppliedSetting, Episode, Model, Patient, SessionRecord, utcnow
-from backend.errors import ApiError
+from backend.errors import NotFound
 from backend.recommendations import answer
 from backend.schemas import Recommendation
 from backend.training import registry
@@ -429,12 +429,10 @@ def resolve_tasks(patient: Patient, task: str | None, *, db: Session) -> list[st
 
 
 def check_task(patient: Patient, task: str, tasks: Sequence[str], *, none: str = "") -> None:
-    """404 unless ``task`` is one of the patient's ``tasks``, naming them (``none``: said
+    """:class:`NotFound` (404) unless ``task`` is one of the patient's ``tasks``, naming them (``none``: said
     instead when there are none); the API's task parameter and the report's alike."""
     if task not in tasks:
-        raise ApiError(
-            404,
-            "not_found",
+        raise NotFound(
             f"patient {patient.code} has no episodes of task {task!r}"
             + (f"; tasks: {', '.join(tasks)}" if tasks else none),
             column="task",
