@@ -379,7 +379,7 @@ export async function traces(el, answer, { align, task = "" }) {
   const num = (v) => (v === null || v === undefined ? "–" : v.toFixed(1));
   const few = (p) => p.episodes < FEW_EPISODES;
   const label = (p) => (panelW >= 260
-    ? `bi-th ${p.biceps_threshold}, tri-th ${p.triceps_threshold} · ${p.episodes} episodes${few(p) ? " · few episodes" : ""}`
+    ? `biceps ${p.biceps_threshold} / triceps ${p.triceps_threshold} · ${p.episodes} episodes${few(p) ? " · few episodes" : ""}`
     : `${p.biceps_threshold} / ${p.triceps_threshold} (n=${p.episodes}${few(p) ? ", few" : ""})`);
   const stepTitle = align === "normalized" ? "%{x:.0f}% of the episode" : "step %{x:.0f}";
 
@@ -415,7 +415,7 @@ export async function traces(el, answer, { align, task = "" }) {
       showticklabels: i + cols >= pairs.length,
       unifiedhovertitle: { text: `biceps ${p.biceps_threshold} / triceps ${p.triceps_threshold} · ${p.episodes} episodes<br>${stepTitle}` } };
     layout[`yaxis${n}`] = { ...axis, domain: [y0, y1], anchor: `x${n}`, range: [yLo, yHi], dtick: 50, showticklabels: c === 0 };
-    layout.annotations.push({ xref: "paper", yref: "paper", x: (x0 + x1) / 2, y: y1, yanchor: "bottom", yshift: 2,
+    layout.annotations.push({ xref: "paper", yref: "paper", x: (x0 + x1) / 2, xanchor: "center", y: y1, yanchor: "bottom", yshift: 2,
       showarrow: false, font: { size: 12, color: few(p) ? "#57606a" : COLORS.ink }, text: label(p),
       name: `title ${p.biceps_threshold}-${p.triceps_threshold}` });
     const key = `${p.biceps_threshold}-${p.triceps_threshold}`;

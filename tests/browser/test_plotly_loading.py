@@ -98,12 +98,24 @@ def test_no_plotly_before_a_view_draws_with_it_and_the_task_view_draws_its_trace
     angle = next(t for t in bands if t["signal"] == "angle")
     assert angle["fill"].replace(" ", "").startswith("rgba(213,94,0,0.22")  # translucent
     assert [t.split(" ·")[0] for t in fig["titles"]] == [
-        "bi-th 20, tri-th 25",
-        "bi-th 30, tri-th 30",
-        "bi-th 40, tri-th 35",
-        "bi-th 50, tri-th 50",
+        "biceps 20 / triceps 25",
+        "biceps 30 / triceps 30",
+        "biceps 40 / triceps 35",
+        "biceps 50 / triceps 50",
     ]
     assert not any("few episodes" in t for t in fig["titles"]), "the demo's pairs have 10"
+    # each panel's title is drawn over its own panel, none over another's
+    boxes = p.evaluate(
+        """() => [...document.querySelectorAll('[data-testid=traces-plot] .annotation')]
+             .map(a => { const r = a.getBoundingClientRect();
+                         return [r.left, r.right, Math.round(r.top)]; })"""
+    )
+    rows: dict[int, list] = {}
+    for left, right, top in boxes:
+        rows.setdefault(top, []).append((left, right))
+    for row in rows.values():
+        row.sort()
+        assert all(a[1] <= b[0] for a, b in zip(row, row[1:], strict=False)), row
 
 
 def test_the_sign_in_page_at_a_chart_address_fetches_no_plotly(page, server):
