@@ -25,7 +25,7 @@ const VIEWS = {
 
 const main = document.getElementById("main");
 // Views that always draw a Plotly chart: their address is enough to start fetching Plotly.
-const CHART_VIEWS = new Set(["policy"]);
+const CHART_VIEWS = new Set(["policy", "task"]); // the task view draws its traces with Plotly
 
 // Nothing fails only in the console: unexpected errors are shown too.
 window.addEventListener("error", (e) => {
