@@ -71,7 +71,7 @@ NEVER_REUSED = {"sqlite_autoincrement": True}
 PatientRef = Annotated[int, mapped_column(ForeignKey("patient.id", ondelete="CASCADE"), index=True)]
 
 
-class Patient(Base):
+class PatientRow(Base):
     __tablename__ = "patient"
     __table_args__ = NEVER_REUSED
 
@@ -87,7 +87,7 @@ class Patient(Base):
         DateTime(timezone=True), default=utcnow, onupdate=utcnow
     )
 
-    sessions: Mapped[list[SessionRecord]] = relationship(
+    sessions: Mapped[list[SessionRow]] = relationship(
         back_populates="patient", cascade="all, delete-orphan", passive_deletes=True
     )
 
@@ -99,7 +99,7 @@ class Patient(Base):
         return code
 
 
-class SessionRecord(Base):
+class SessionRow(Base):
     """One uploaded session file and what was parsed from it."""
 
     __tablename__ = "session"
@@ -129,17 +129,17 @@ class SessionRecord(Base):
     notes: Mapped[str | None] = mapped_column(Text)
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
-    patient: Mapped[Patient] = relationship(back_populates="sessions")
-    episodes: Mapped[list[Episode]] = relationship(
+    patient: Mapped[PatientRow] = relationship(back_populates="sessions")
+    episodes: Mapped[list[EpisodeRow]] = relationship(
         back_populates="session",
         cascade="all, delete-orphan",
         passive_deletes=True,
-        order_by="Episode.index",
+        order_by="EpisodeRow.index",
     )
-    file: Mapped[SessionFile] = relationship(cascade="all, delete-orphan", passive_deletes=True)
+    file: Mapped[SessionFileRow] = relationship(cascade="all, delete-orphan", passive_deletes=True)
 
 
-class SessionFile(Base):
+class SessionFileRow(Base):
     """The uploaded bytes, kept so every number can be traced back to them."""
 
     __tablename__ = "session_file"
@@ -150,7 +150,7 @@ class SessionFile(Base):
     data: Mapped[bytes] = mapped_column(LargeBinary)
 
 
-class Episode(Base):
+class EpisodeRow(Base):
     __tablename__ = "episode"
     __table_args__ = (
         UniqueConstraint("session_id", "index", name="uq_episode_session_index"),
@@ -174,10 +174,12 @@ class Episode(Base):
     first_row: Mapped[int | None] = mapped_column(Integer)
     flags: Mapped[list[str]] = mapped_column(JSON, default=list)
 
-    session: Mapped[SessionRecord] = relationship(back_populates="episodes")
-    series: Mapped[EpisodeSeries] = relationship(cascade="all, delete-orphan", passive_deletes=True)
+    session: Mapped[SessionRow] = relationship(back_populates="episodes")
+    series: Mapped[EpisodeSeriesRow] = relationship(
+        cascade="all, delete-orphan", passive_deletes=True
+    )
     #: What the episode did (``backend/outcomes.py``); loaded with the episode for its answer.
-    outcome: Mapped[EpisodeOutcome | None] = relationship(
+    outcome: Mapped[OutcomeRow | None] = relationship(
         cascade="all, delete-orphan", passive_deletes=True, lazy="selectin"
     )
 
@@ -185,7 +187,7 @@ class Episode(Base):
 SERIES_FIELDS = EPISODE_ARRAYS
 
 
-class EpisodeSeries(Base):
+class EpisodeSeriesRow(Base):
     """An episode's time series as whole little-endian float64 arrays (ADR 0001)."""
 
     __tablename__ = "episode_series"
@@ -204,7 +206,7 @@ class EpisodeSeries(Base):
         return {name: decode_array(getattr(self, name)) for name in SERIES_FIELDS}
 
 
-class EpisodeOutcome(Base):
+class OutcomeRow(Base):
     """An episode's outcome metrics (``models.outcomes``), computed once at upload.
 
     ``metrics`` / ``flexion`` / ``extension``: ``{name: float | None}``; ``movements``:
@@ -227,7 +229,7 @@ class EpisodeOutcome(Base):
     computed_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
 
-class Rating(Base):
+class RatingRow(Base):
     """A clinician's rating (1 to 5) of an episode or of a threshold pair as a whole.
 
     Episode ratings carry their episode's task and thresholds as well, so the ratings of
@@ -265,9 +267,11 @@ def insert_session_file(db: Session, session_id: int, data: bytes) -> None:
     """
     conn = db.connection()
     if conn.dialect.name != "sqlite" or not data:
-        conn.execute(insert(SessionFile).values(session_id=session_id, data=data))
+        conn.execute(insert(SessionFileRow).values(session_id=session_id, data=data))
         return
-    conn.execute(insert(SessionFile).values(session_id=session_id, data=func.zeroblob(len(data))))
+    conn.execute(
+        insert(SessionFileRow).values(session_id=session_id, data=func.zeroblob(len(data)))
+    )
     raw = conn.connection.driver_connection
     assert isinstance(raw, sqlite3.Connection)
     (rowid,) = raw.execute(
@@ -313,7 +317,7 @@ JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
 JOB_FINAL = ("succeeded", "failed", "cancelled")
 
 
-class Job(Base):
+class JobRow(Base):
     """One training request. The row, not the broker, is the truth about a job."""
 
     __tablename__ = "job"
@@ -343,7 +347,7 @@ class Job(Base):
     finished_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True))
 
 
-class Model(Base):
+class ModelRow(Base):
     """A trained model: artifact bytes (JSON manifest + safetensors) and what it recommends."""
 
     __tablename__ = "model"
@@ -370,7 +374,7 @@ class Model(Base):
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
 
-class AppliedSetting(Base):
+class AppliedSettingRow(Base):
     """What the clinician actually set on the device, and whether it came from a recommendation."""
 
     __tablename__ = "applied_setting"
@@ -387,7 +391,7 @@ class AppliedSetting(Base):
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
 
-class ObjectiveSetting(Base):
+class ObjectiveRow(Base):
     """What "better for the patient" means for one patient and task (``models.objective``).
 
     ``weights`` null: the preset's; ``bounds`` null: the default threshold range.
@@ -414,7 +418,7 @@ class ObjectiveSetting(Base):
 USER_ROLES = ("admin", "clinician", "viewer")
 
 
-class User(Base):
+class UserRow(Base):
     """A person who signs in. ``user`` is a reserved word in PostgreSQL, hence ``app_user``."""
 
     __tablename__ = "app_user"
@@ -431,7 +435,7 @@ class User(Base):
     )
 
 
-class PatientAccess(Base):
+class PatientAccessRow(Base):
     """A clinician or viewer may see this patient (granted by an admin, or as its creator)."""
 
     __tablename__ = "patient_access"
@@ -448,7 +452,7 @@ class PatientAccess(Base):
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
 
-class ApiKey(Base):
+class ApiKeyRow(Base):
     """A clinic tool's key: only the SHA-256 digest of the secret is kept."""
 
     __tablename__ = "api_key"
@@ -465,7 +469,7 @@ class ApiKey(Base):
     revoked_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True))
 
 
-class AuthSession(Base):
+class AuthSessionRow(Base):
     """One sign-in. Cookie and bearer token carry the same secret; only its digest is kept."""
 
     __tablename__ = "auth_session"
@@ -481,7 +485,7 @@ class AuthSession(Base):
     end_reason: Mapped[str | None] = mapped_column(String(32))  # logout, expired, disabled, ...
 
 
-class AuditEntry(Base):
+class AuditRow(Base):
     """Append-only: who touched what, when, with which outcome.
 
     Patient id and code are plain columns, not a foreign key, so that the entries

@@ -19,7 +19,7 @@ from sqlalchemy import JSON, DateTime, Integer, column, table
 from sqlalchemy.orm import Session
 from sqlalchemy.types import TypeDecorator
 
-from backend.db import EpisodeOutcome, utcnow
+from backend.db import OutcomeRow, utcnow
 from models import outcomes as om
 from models.episode import Episode as DataEpisode
 
@@ -111,7 +111,7 @@ _JSON_COLUMNS = ("metrics", "flexion", "extension", "movements")
 #: orjson (the JSON type's ``json.dumps`` was a third of the upload's outcome cost); SQLite
 #: keeps the text, PostgreSQL casts it (``::JSON``).
 _FAST = table(
-    EpisodeOutcome.__tablename__,
+    OutcomeRow.__tablename__,
     column("episode_id", Integer),
     column("outcomes_version", Integer),
     *(column(c, _SerialisedJSON()) for c in _JSON_COLUMNS),

@@ -26,7 +26,7 @@ from sqlalchemy import Text, or_, select, type_coerce
 from sqlalchemy.orm import Session
 
 from backend import rows, sessions
-from backend.db import Database, Episode, EpisodeOutcome, Patient, Rating
+from backend.db import Database, EpisodeRow, OutcomeRow, PatientRow, RatingRow
 from backend.errors import Invalid, NotFound
 from backend.outcome_store import BATCH_SAMPLES as BATCH_SAMPLES
 from backend.outcome_store import FIGHTING as FIGHTING
@@ -67,15 +67,15 @@ class StoredOutcome:
 def stale_episode_ids(*, db: Session) -> list[int]:
     """Episodes with no outcomes, or outcomes of an older ``OUTCOMES_VERSION``."""
     stmt = (
-        select(Episode.id)
-        .outerjoin(EpisodeOutcome, EpisodeOutcome.episode_id == Episode.id)
+        select(EpisodeRow.id)
+        .outerjoin(OutcomeRow, OutcomeRow.episode_id == EpisodeRow.id)
         .where(
             or_(
-                EpisodeOutcome.episode_id.is_(None),
-                EpisodeOutcome.outcomes_version < om.OUTCOMES_VERSION,
+                OutcomeRow.episode_id.is_(None),
+                OutcomeRow.outcomes_version < om.OUTCOMES_VERSION,
             )
         )
-        .order_by(Episode.id)
+        .order_by(EpisodeRow.id)
     )
     return list(db.scalars(stmt))
 
@@ -99,14 +99,14 @@ def refresh(
         with database.session() as s:
             by_session: dict[tuple[int, int], set[int]] = {}
             for ep_id, sid, pid in s.execute(
-                select(Episode.id, Episode.session_id, Episode.patient_id).where(
-                    Episode.id.in_(ids)
+                select(EpisodeRow.id, EpisodeRow.session_id, EpisodeRow.patient_id).where(
+                    EpisodeRow.id.in_(ids)
                 )
             ):
                 by_session.setdefault((pid, sid), set()).add(ep_id)
             episodes: list[DataEpisode] = []
             for (pid, sid), wanted in by_session.items():
-                patient = s.get(Patient, pid)
+                patient = s.get(PatientRow, pid)
                 if patient is None:
                     continue
                 episodes.extend(
@@ -115,7 +115,7 @@ def refresh(
                     if e.id in wanted
                 )
             got = [int(e.id) for e in episodes]  # type: ignore[arg-type]
-            s.query(EpisodeOutcome).filter(EpisodeOutcome.episode_id.in_(got)).delete(
+            s.query(OutcomeRow).filter(OutcomeRow.episode_id.in_(got)).delete(
                 synchronize_session=False
             )
             store(got, episodes, db=s)
@@ -132,18 +132,18 @@ def _pair_key(task: str, th_b: float, th_t: float) -> tuple[str, float, float]:
     return (task, float(th_b), float(th_t))
 
 
-def _ratings(patient: Patient, task: str, *, db: Session) -> tuple[dict, dict]:
+def _ratings(patient: PatientRow, task: str, *, db: Session) -> tuple[dict, dict]:
     """``({episode_id: [ratings]}, {(task, th_b, th_t): [pair ratings]})`` of a task."""
     by_episode: dict[int, list[float]] = {}
     by_pair: dict[tuple[str, float, float], list[float]] = {}
     rows = db.execute(
         select(
-            Rating.episode_id,
-            Rating.task,
-            Rating.biceps_threshold,
-            Rating.triceps_threshold,
-            Rating.rating,
-        ).where(Rating.patient_id == patient.id, Rating.task == task)
+            RatingRow.episode_id,
+            RatingRow.task,
+            RatingRow.biceps_threshold,
+            RatingRow.triceps_threshold,
+            RatingRow.rating,
+        ).where(RatingRow.patient_id == patient.id, RatingRow.task == task)
     )
     for ep_id, r_task, th_b, th_t, value in rows:
         if ep_id is None:
@@ -167,7 +167,7 @@ def _loads(value: Any) -> Any:
 
 
 def episode_outcomes_of(
-    patient: Patient, task: str, *, db: Session, trainable_only: bool = True
+    patient: PatientRow, task: str, *, db: Session, trainable_only: bool = True
 ) -> list[StoredOutcome]:
     """The stored outcomes of a patient's episodes of ``task``, in upload order.
 
@@ -176,22 +176,19 @@ def episode_outcomes_of(
     """
     stmt = (
         select(
-            Episode.id,
-            Episode.session_id,
-            Episode.task,
-            Episode.biceps_threshold,
-            Episode.triceps_threshold,
-            Episode.biceps_gain,
-            Episode.triceps_gain,
-            Episode.flags,
-            *(
-                _raw_json(c)
-                for c in (EpisodeOutcome.metrics, EpisodeOutcome.flexion, EpisodeOutcome.extension)
-            ),
+            EpisodeRow.id,
+            EpisodeRow.session_id,
+            EpisodeRow.task,
+            EpisodeRow.biceps_threshold,
+            EpisodeRow.triceps_threshold,
+            EpisodeRow.biceps_gain,
+            EpisodeRow.triceps_gain,
+            EpisodeRow.flags,
+            *(_raw_json(c) for c in (OutcomeRow.metrics, OutcomeRow.flexion, OutcomeRow.extension)),
         )
-        .join(EpisodeOutcome, EpisodeOutcome.episode_id == Episode.id)
-        .where(Episode.patient_id == patient.id, Episode.task == task)
-        .order_by(Episode.session_id, Episode.index)
+        .join(OutcomeRow, OutcomeRow.episode_id == EpisodeRow.id)
+        .where(EpisodeRow.patient_id == patient.id, EpisodeRow.task == task)
+        .order_by(EpisodeRow.session_id, EpisodeRow.index)
     )
     by_episode, by_pair = _ratings(patient, task, db=db)
     out = []
@@ -212,7 +209,7 @@ def rating_summary(values: Iterable[float]) -> dict[str, float | int | None]:
     return {"mean": math.fsum(vals) / len(vals) if vals else None, "count": len(vals)}
 
 
-def pair_outcomes_of(patient: Patient, task: str, *, db: Session) -> list[dict[str, Any]]:
+def pair_outcomes_of(patient: PatientRow, task: str, *, db: Session) -> list[dict[str, Any]]:
     """Per threshold pair and gains (never pooled): episodes, metrics with 95% t-intervals,
     and the pair's ratings (its episodes' and its own).
 
@@ -250,7 +247,7 @@ def pair_outcomes_of(patient: Patient, task: str, *, db: Session) -> list[dict[s
 
 
 def outcomes_answer(
-    patient: Patient,
+    patient: PatientRow,
     task: str,
     *,
     db: Session,
@@ -284,9 +281,7 @@ def metrics_by_episode(episode_ids: Sequence[Any], *, db: Session) -> dict[int, 
     if not ids:
         return {}
     rows = db.execute(
-        select(EpisodeOutcome.episode_id, EpisodeOutcome.metrics).where(
-            EpisodeOutcome.episode_id.in_(ids)
-        )
+        select(OutcomeRow.episode_id, OutcomeRow.metrics).where(OutcomeRow.episode_id.in_(ids))
     )
     return {ep_id: metrics for ep_id, metrics in rows}
 
@@ -318,16 +313,16 @@ def outcomes_csv(answer: dict[str, Any]) -> str:
 
 
 def rate_episode(
-    episode: Episode,
+    episode: EpisodeRow,
     rating: int,
     note: str | None = None,
     *,
     db: Session,
     rated_by: str | None = None,
     rated_by_name: str | None = None,
-) -> Rating:
+) -> RatingRow:
     """Store a rating of one episode (its task and thresholds kept with it)."""
-    row = Rating(
+    row = RatingRow(
         patient_id=episode.patient_id,
         episode_id=episode.id,
         task=episode.task,
@@ -344,7 +339,7 @@ def rate_episode(
 
 
 def rate_pair(
-    patient: Patient,
+    patient: PatientRow,
     task: str,
     biceps_threshold: float,
     triceps_threshold: float,
@@ -354,15 +349,15 @@ def rate_pair(
     db: Session,
     rated_by: str | None = None,
     rated_by_name: str | None = None,
-) -> Rating:
+) -> RatingRow:
     """Store a rating of a threshold pair as a whole; 404 unless the patient recorded it."""
     recorded = db.scalar(
-        select(Episode.id)
+        select(EpisodeRow.id)
         .where(
-            Episode.patient_id == patient.id,
-            Episode.task == task,
-            Episode.biceps_threshold == float(biceps_threshold),
-            Episode.triceps_threshold == float(triceps_threshold),
+            EpisodeRow.patient_id == patient.id,
+            EpisodeRow.task == task,
+            EpisodeRow.biceps_threshold == float(biceps_threshold),
+            EpisodeRow.triceps_threshold == float(triceps_threshold),
         )
         .limit(1)
     )
@@ -372,7 +367,7 @@ def rate_pair(
             f"{biceps_threshold:g}/{triceps_threshold:g}",
             column="biceps_threshold",
         )
-    row = Rating(
+    row = RatingRow(
         patient_id=patient.id,
         episode_id=None,
         task=task,
@@ -403,12 +398,12 @@ def _valid_rating(rating: Any) -> int:
 
 
 def list_ratings(
-    patient: Patient, *, db: Session, task: str | None = None, limit: int = 50, offset: int = 0
-) -> tuple[list[Rating], int]:
+    patient: PatientRow, *, db: Session, task: str | None = None, limit: int = 50, offset: int = 0
+) -> tuple[list[RatingRow], int]:
     """A patient's ratings, newest first (optionally of one task)."""
-    stmt = select(Rating).where(Rating.patient_id == patient.id)
+    stmt = select(RatingRow).where(RatingRow.patient_id == patient.id)
     if task is not None:
-        stmt = stmt.where(Rating.task == task)
+        stmt = stmt.where(RatingRow.task == task)
     return rows.page(
-        stmt, Rating.created_at.desc(), Rating.id.desc(), db=db, limit=limit, offset=offset
+        stmt, RatingRow.created_at.desc(), RatingRow.id.desc(), db=db, limit=limit, offset=offset
     )

@@ -12,9 +12,9 @@ from sqlalchemy import Select, func, select
 from sqlalchemy.orm import Session
 
 from backend.db import (
-    Episode,
-    Patient,
-    SessionRecord,
+    EpisodeRow,
+    PatientRow,
+    SessionRow,
 )
 from backend.errors import Conflict
 from backend.labels import code_skeleton, first_difference, normal_code
@@ -22,25 +22,25 @@ from backend.rows import get_or_404, page
 from backend.training.cancel import cancel_patient_jobs
 
 
-def get_patient(patient_id: int, *, db: Session) -> Patient:
+def get_patient(patient_id: int, *, db: Session) -> PatientRow:
     """The patient, or a 404."""
-    return get_or_404(Patient, patient_id, "patient", db=db)
+    return get_or_404(PatientRow, patient_id, "patient", db=db)
 
 
 def _visible(stmt: Select, db: Session) -> Select:
     """``stmt`` on patients narrowed to those the request's principal may see (if bound)."""
     visible = db.info.get("visible_patients")
-    return stmt if visible is None else stmt.where(Patient.id.in_(visible))
+    return stmt if visible is None else stmt.where(PatientRow.id.in_(visible))
 
 
-def get_patient_by_code(code: str, *, db: Session) -> Patient | None:
+def get_patient_by_code(code: str, *, db: Session) -> PatientRow | None:
     """The patient with ``code`` among those the caller sees; 409 if several have it.
 
     Codes are unique among the patients one user sees, not in the whole database
     (ADR 0004): an operator (CLI) sees them all and may meet two.
     """
     code = normal_code(code)
-    rows = db.scalars(_visible(select(Patient).where(Patient.code == code), db)).all()
+    rows = db.scalars(_visible(select(PatientRow).where(PatientRow.code == code), db)).all()
     if len(rows) > 1:
         ids = ", ".join(str(p.id) for p in rows)
         raise Conflict(
@@ -61,10 +61,12 @@ def _refuse_taken_code(code: str, *, db: Session, renaming: int | None = None) -
     patients the caller cannot see have is free: refusing it would tell the caller
     that they exist (ADR 0004).
     """
-    stmt = select(Patient.id, Patient.code).where(Patient.code_skeleton == code_skeleton(code))
+    stmt = select(PatientRow.id, PatientRow.code).where(
+        PatientRow.code_skeleton == code_skeleton(code)
+    )
     if renaming is not None:
-        stmt = stmt.where(Patient.id != renaming)
-    twins = db.execute(_visible(stmt, db).order_by(Patient.id).limit(10)).all()
+        stmt = stmt.where(PatientRow.id != renaming)
+    twins = db.execute(_visible(stmt, db).order_by(PatientRow.id).limit(10)).all()
     if not twins:
         return
     if any(t.code == code for t in twins):
@@ -80,37 +82,42 @@ def _refuse_taken_code(code: str, *, db: Session, renaming: int | None = None) -
 
 def get_all_patients(
     *, db: Session, limit: int = 50, offset: int = 0, q: str | None = None, visible_to=None
-) -> tuple[list[Patient], int]:
+) -> tuple[list[PatientRow], int]:
     """Patients by code; only those in ``visible_to`` (ids or a subquery) when given.
 
     By default the filter is the one the request's guard put on the session
     (``backend.auth.access``): a clinician or viewer lists only their patients.
     """
-    stmt = select(Patient)
+    stmt = select(PatientRow)
     visible = visible_to if visible_to is not None else db.info.get("visible_patients")
     if visible is not None:
-        stmt = stmt.where(Patient.id.in_(visible))
+        stmt = stmt.where(PatientRow.id.in_(visible))
     if q:
-        stmt = stmt.where(Patient.code.contains(normal_code(q), autoescape=True))
-    return page(stmt, Patient.code, db=db, limit=limit, offset=offset)
+        stmt = stmt.where(PatientRow.code.contains(normal_code(q), autoescape=True))
+    return page(stmt, PatientRow.code, db=db, limit=limit, offset=offset)
 
 
-def create_patient(code: str, notes: str | None = None, *, db: Session) -> Patient:
+def create_patient(code: str, notes: str | None = None, *, db: Session) -> PatientRow:
     """A new patient; 409 when a patient the caller can see has the code or a look-alike.
 
     The code is kept in NFC (``backend.labels.normal_code``), whoever calls.
     """
     code = normal_code(code)
     _refuse_taken_code(code, db=db)
-    p = Patient(code=code, notes=notes)
+    p = PatientRow(code=code, notes=notes)
     db.add(p)
     db.flush()
     return p
 
 
 def update_patient(
-    p: Patient, *, db: Session, code: str | None = None, notes: str | None = None, fields: set[str]
-) -> Patient:
+    p: PatientRow,
+    *,
+    db: Session,
+    code: str | None = None,
+    notes: str | None = None,
+    fields: set[str],
+) -> PatientRow:
     if "code" in fields and code is not None and normal_code(code) != p.code:
         code = normal_code(code)
         _refuse_taken_code(code, db=db, renaming=p.id)
@@ -121,7 +128,7 @@ def update_patient(
     return p
 
 
-def delete_patient(p: Patient, *, db: Session) -> None:
+def delete_patient(p: PatientRow, *, db: Session) -> None:
     """Delete the patient and everything of theirs; their training jobs are cancelled first."""
     cancel_patient_jobs(p, db=db)
     db.delete(p)
@@ -139,17 +146,17 @@ def patient_stats(patient_ids: Sequence[int], *, db: Session) -> dict[int, Patie
     """Session and episode counts and task names, for many patients in two queries."""
     sess = dict(
         db.execute(
-            select(SessionRecord.patient_id, func.count())
-            .where(SessionRecord.patient_id.in_(patient_ids))
-            .group_by(SessionRecord.patient_id)
+            select(SessionRow.patient_id, func.count())
+            .where(SessionRow.patient_id.in_(patient_ids))
+            .group_by(SessionRow.patient_id)
         ).all()
     )
     eps: dict[int, int] = {}
     tasks: dict[int, list[str]] = {}
     for pid, task, n in db.execute(
-        select(Episode.patient_id, Episode.task, func.count())
-        .where(Episode.patient_id.in_(patient_ids))
-        .group_by(Episode.patient_id, Episode.task)
+        select(EpisodeRow.patient_id, EpisodeRow.task, func.count())
+        .where(EpisodeRow.patient_id.in_(patient_ids))
+        .group_by(EpisodeRow.patient_id, EpisodeRow.task)
     ).all():
         eps[pid] = eps.get(pid, 0) + n
         tasks.setdefault(pid, []).append(task)

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 from sqlalchemy.orm import Session
 
-from backend.db import Patient
+from backend.db import PatientRow
 from backend.errors import Invalid
 from backend.limits import heavy
 from backend.lru import LRU
@@ -171,7 +171,7 @@ def _worded(result: Proposals, a: TaskAssessment) -> Proposals:
 
 
 def proposals_for(
-    patient: Patient,
+    patient: PatientRow,
     task: str,
     *,
     db: Session,

@@ -285,7 +285,7 @@ class ModelOut(BaseModel):
 
 
 class Support(BaseModel):
-    """Mirrors ``models.recommend.Support``."""
+    """Mirrors ``models.recommendation.Support``."""
 
     model_config = ConfigDict(from_attributes=True)
 
@@ -297,7 +297,7 @@ class Support(BaseModel):
 
 
 class Alternative(BaseModel):
-    """Mirrors ``models.recommend.Alternative`` (without its support)."""
+    """Mirrors ``models.recommendation.Alternative`` (without its support)."""
 
     model_config = ConfigDict(from_attributes=True)
 
@@ -334,7 +334,7 @@ class Confirmation(BaseModel):
 
 
 class Recommendation(BaseModel):
-    """Mirrors ``backend.training.registry.ModelRecommendation`` (``models.recommend.Recommendation``
+    """Mirrors ``backend.training.registry.ModelRecommendation`` (``models.recommendation.Recommendation``
     plus the model's id, scope, creation time and staleness; None when no model covers the
     task). From the estimator (``estimator: "surrogate"``) or, for a legacy model, its Q."""
 

@@ -11,7 +11,7 @@ objective and the pair surrogate, exactly what the API answers) and, for
 ``backend.proposals.proposals_for`` (what ``POST /proposals`` answers) says.
 
 Every recommendation is scored by the simulator's ground truth
-(``models.validation``): normalised regret, 0 = the best pair of the paper's
+(``models.ground_truth``): normalised regret, 0 = the best pair of the paper's
 grid, 1 = the median pair.  Fixed rules (always 20/20, always the grid's
 midpoint 35/35) are scored the same way, as yardsticks.  The confidence the
 product states is checked against how often the recommendation is truly within
@@ -30,7 +30,7 @@ on the patient's uploaded episodes, with small training settings
 * the clinical model's dynamic policy held with the device limits
   (``models.policy`` defaults) and run in closed loop on the simulated patient
   (``TrueValues.closed_loop``), its true value put on the pairs' regret scale by
-  ``models.validation.value_regret`` (negative: it beats the best static pair).
+  ``models.ground_truth.value_regret`` (negative: it beats the best static pair).
 
 Populations: the objective's defaults were chosen on ``TRAINING_SEED`` and
 confirmed on ``HELDOUT_SEED`` (``bench/choose_objective.py``); the figures this
@@ -52,8 +52,8 @@ from typing import Any
 
 import numpy as np
 
+from models.ground_truth import REPORT_SEED, TRUTH_EPISODES, TrueValues, regret, value_regret
 from models.simulator import PatientProfile, paper_grid, sample_population, simulate_episodes
-from models.validation import REPORT_SEED, TRUTH_EPISODES, TrueValues, regret, value_regret
 
 TASKS = ("vertical", "horizontal")
 GRID_BOUNDS = {"biceps": [20, 50], "triceps": [20, 50]}
@@ -201,7 +201,7 @@ class Pipeline:
         from sqlalchemy import select
 
         from backend import patients
-        from backend.db import Job, Model
+        from backend.db import JobRow, ModelRow
         from backend.training import service as jobs
         from backend.training.runner import run_job
         from models.train import TrainedModel
@@ -226,12 +226,12 @@ class Pipeline:
         seconds = time.perf_counter() - t0
         with self.db.session() as s:
             if status != "succeeded":
-                row = s.get(Job, job_id)
+                row = s.get(JobRow, job_id)
                 raise RuntimeError(
                     f"training job {job_id} ({task}, {dict(overrides)}) {status}: "
                     f"{row.error if row else 'no job row'}"
                 )
-            blob = s.scalars(select(Model.artifact).where(Model.job_id == job_id)).one()
+            blob = s.scalars(select(ModelRow.artifact).where(ModelRow.job_id == job_id)).one()
         return TrainedModel.from_bytes(blob), seconds
 
     def propose(self, patient_id: int, task: str, count: int, seed: int) -> Any:

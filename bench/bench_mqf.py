@@ -23,7 +23,7 @@
    time from the episode arrays to the model with its recommendation and
    interval, one torch thread.  ``--fqe-lengths 2000,5000,...``: how far the
    FQE pair moves with training length, with its ground-truth regret
-   (``models.validation``).  ``--set key=value`` overrides the config of both.
+   (``models.ground_truth``).  ``--set key=value`` overrides the config of both.
 
 Prints a markdown table and writes bench/out/mqf.json.  The machine is shared;
 numbers are medians of repeated timings where cheap, single runs otherwise.
@@ -394,8 +394,8 @@ def fqe_lengths(eps, lengths: list[int], threads: int, over: dict | None = None)
     final = model.pair_values()
     top = sorted(final, key=lambda v: -v["mean"])[:5]
     try:  # ground truth of the demo patient (the simulator's fixed score), when it is there
+        from models.ground_truth import TrueValues, regret
         from models.simulator import paper_grid
-        from models.validation import TrueValues, regret
 
         truth = TrueValues("typical", task)  # type: ignore[arg-type]
         grid = paper_grid()

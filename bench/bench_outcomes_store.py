@@ -65,7 +65,7 @@ def _episodes(df: pd.DataFrame, starts: np.ndarray) -> list:
 def _stored_db(tmp: Path, episodes: list):
     """A migrated SQLite database holding ``episodes`` (their outcomes removed again)."""
     from backend import migrate, patients, sessions
-    from backend.db import Database, EpisodeOutcome
+    from backend.db import Database, OutcomeRow
     from backend.ingest.types import IngestResult
 
     url = f"sqlite:///{tmp / 'upload.db'}"
@@ -77,7 +77,7 @@ def _stored_db(tmp: Path, episodes: list):
             p, IngestResult("canonical", "cd" * 32, 1, episodes), b"x", db=s, task="vertical"
         )
         ids = [e.id for e in sess.episodes]
-        s.query(EpisodeOutcome).delete()
+        s.query(OutcomeRow).delete()
     return db, ids
 
 

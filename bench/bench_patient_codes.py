@@ -41,7 +41,7 @@ def main() -> int:
     from sqlalchemy import insert, select
 
     from backend import labels, migrate, patients
-    from backend.db import Database, Patient
+    from backend.db import Database, PatientRow
 
     first = subprocess.run(
         [
@@ -69,7 +69,7 @@ def main() -> int:
         codes = [f"P-{i:06d}" for i in range(args.patients)]
         with db.session() as s:
             s.execute(
-                insert(Patient),
+                insert(PatientRow),
                 [
                     {"code": c, "code_skeleton": labels.code_skeleton(c), "created_at": now,
                      "updated_at": now}
@@ -85,7 +85,9 @@ def main() -> int:
                 indexed.append(time.perf_counter() - t)
                 t = time.perf_counter()
                 key = labels.code_skeleton(new)
-                hit = any(labels.code_skeleton(c) == key for c in s.scalars(select(Patient.code)))
+                hit = any(
+                    labels.code_skeleton(c) == key for c in s.scalars(select(PatientRow.code))
+                )
                 scanned.append(time.perf_counter() - t)
                 assert not hit
         db.dispose()

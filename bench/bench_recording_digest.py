@@ -22,7 +22,7 @@ from bench.common import machine  # noqa: E402
 
 def main() -> None:
     from backend import migrate, sessions
-    from backend.db import Database, Patient
+    from backend.db import Database, PatientRow
     from backend.ingest import UploadMeta, ingest
     from backend.ingest.recording import recording_sha256
 
@@ -47,7 +47,7 @@ def main() -> None:
         db = Database(url)
         with db.session() as s:
             for i in range(args.sessions):
-                p = Patient(code=f"P{i}")
+                p = PatientRow(code=f"P{i}")
                 s.add(p)
                 s.flush()
                 sessions.import_session(p, "f.csv", data, meta, db=s)

@@ -1,6 +1,6 @@
 """Choose the clinical objective's fixed reference scales and ``balanced`` weights.
 
-Run on the *training* population only (``models.validation.TRAINING_SEED``) and
+Run on the *training* population only (``models.ground_truth.TRAINING_SEED``) and
 confirm on the *held-out* one (``HELDOUT_SEED``); the reported figures come from
 ``exotune validate`` on a third population (``REPORT_SEED``).  Writes
 ``models/objective_defaults.json`` with ``--write``.
@@ -10,7 +10,7 @@ confirm on the *held-out* one (``HELDOUT_SEED``); the reported figures come from
 Per simulated patient and task it records the paper's 20..50 grid with
 ``--episodes`` episodes a pair, computes the outcome metrics of every episode,
 and scores a candidate weight vector by the normalised regret (ground truth,
-``models.validation``) of the pair with the best mean episode score.  The search
+``models.ground_truth``) of the pair with the best mean episode score.  The search
 is a seeded random search over the simplex followed by coordinate refinement.
 """
 
@@ -27,9 +27,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from models import objective as obj  # noqa: E402
+from models.ground_truth import HELDOUT_SEED, TRAINING_SEED, TrueValues, regret  # noqa: E402
 from models.outcomes import METRIC_NAMES, outcomes_many  # noqa: E402
 from models.simulator import paper_grid, sample_population, simulate_episodes  # noqa: E402
-from models.validation import HELDOUT_SEED, TRAINING_SEED, TrueValues, regret  # noqa: E402
 
 TASKS = ("vertical", "horizontal")
 DATA_SEED_OFFSET = 10_000

@@ -5,9 +5,9 @@ For each profile of the held-out population and each task: record the paper grid
 torch thread, the config's default reward), then run the policy in closed loop
 on the simulator, held by the device limits (``models.policy`` defaults) and
 free (``min_dwell_s=0, max_step=None``), and score both like the static pairs
-(``models.validation.TrueValues``: 20 common-random-number episodes).  Regret is
-``(best grid pair - value) / (best - median)`` (``models.validation.value_regret``, the
-scale ``models.validation.regret`` puts a static pair on; ``exotune validate --mqf`` uses
+(``models.ground_truth.TrueValues``: 20 common-random-number episodes).  Regret is
+``(best grid pair - value) / (best - median)`` (``models.ground_truth.value_regret``, the
+scale ``models.ground_truth.regret`` puts a static pair on; ``exotune validate --mqf`` uses
 the same functions).
 
     .venv/bin/python -m bench.closed_loop_policy [profiles] [--json]
@@ -23,9 +23,9 @@ import numpy as np
 
 from models.config import MQFConfig
 from models.episode import Episode
+from models.ground_truth import HELDOUT_SEED, TrueValues, value_regret
 from models.simulator import paper_grid, sample_population, simulate_episodes
 from models.train import fit
-from models.validation import HELDOUT_SEED, TrueValues, value_regret
 
 
 def main() -> None:

@@ -38,7 +38,7 @@ Defaults (``DEFAULT_MIN_DWELL_S = 2.0`` s, ``DEFAULT_MAX_STEP = 5.0`` units):
 simulator's closed loop uses it sample by sample); ``hold_thresholds`` applies
 them along one recorded or given sequence of states (the API's ``POST
 /models/{id}/policy``).  The policy's closed-loop value on the simulator is
-validation's (``models.validation.closed_loop_value``).
+validation's (``models.ground_truth.closed_loop_value``).
 
 Pure numpy; nothing here imports ``backend``.
 """

@@ -1,5 +1,5 @@
 """The typed reading of a stored task recommendation: :class:`Recommendation` with its
-:class:`Support` and :class:`Alternative` (computed by :mod:`models.recommend`).
+:class:`Support` and :class:`Alternative` (computed by :mod:`models.q_readout`).
 
 No torch here: the web process reads recommendations without loading the learning core.
 """

@@ -3,7 +3,7 @@
 Pure numpy (no scipy: the web process imports ``models`` and stays light).  One
 definition each, used by the outcome metrics (``models.outcomes``: per-pair
 intervals), fitted Q evaluation (``models.fqe``: across replicates), the
-closed-loop value (``models.validation``) and the backend's traces
+closed-loop value (``models.ground_truth``) and the backend's traces
 (``backend.analysis.band``).
 
 * ``Z975``: the 97.5% quantile of the standard normal (a Gaussian posterior's 95% interval,

@@ -81,7 +81,7 @@ from models.mqf import (
     torch_runtime,
 )
 from models.networks import MQFNet
-from models.recommend import (
+from models.q_readout import (
     Recommendation,
     grid_values,
     policy_thresholds,

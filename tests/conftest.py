@@ -117,14 +117,14 @@ def user_password_hash() -> str:
 @pytest.fixture
 def make_user(database, user_password_hash):
     """``make_user(role, username=None) -> user id``, password ``TEST_USER_PASSWORD``."""
-    from backend.db import User
+    from backend.db import UserRow
 
     counter = iter(range(1, 10_000))
 
     def make(role: str, username: str | None = None) -> int:
         name = username or f"{role}{next(counter)}"
         with database.session() as s:
-            u = User(username=name, password_hash=user_password_hash, role=role)
+            u = UserRow(username=name, password_hash=user_password_hash, role=role)
             s.add(u)
             s.flush()
             return u.id
@@ -158,7 +158,7 @@ def client_as(app, database, make_user) -> Iterator:
 
     from fastapi.testclient import TestClient
 
-    from backend.db import User
+    from backend.db import UserRow
 
     with contextlib.ExitStack() as stack:
 
@@ -166,7 +166,7 @@ def client_as(app, database, make_user) -> Iterator:
             uid = make_user(role, username)
             c = stack.enter_context(TestClient(app, raise_server_exceptions=False))
             with database.session() as s:
-                name = s.get(User, uid).username
+                name = s.get(UserRow, uid).username
             c.headers.update(session_headers(database, name))
             c.user_id = uid  # type: ignore[attr-defined]
             return c

@@ -12,7 +12,7 @@ from fastapi import APIRouter, Query, Response
 from backend import analysis, outcomes, sessions
 from backend.api.deps import PatientDep, SessionDep
 from backend.api.responses import FastJSON, errors
-from backend.db import Patient
+from backend.db import PatientRow
 from backend.errors import ApiError
 from backend.lru import LRU
 from backend.report import tables
@@ -45,7 +45,7 @@ def parse_pairs(text: str | None) -> set[tuple[float, float]] | None:
     return out
 
 
-def resolve_task(patient: Patient, task: str | None, *, db) -> str:  # noqa: ANN001
+def resolve_task(patient: PatientRow, task: str | None, *, db) -> str:  # noqa: ANN001
     tasks = sessions.patient_tasks(patient, db=db)
     if task is None:
         if len(tasks) == 1:

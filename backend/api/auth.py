@@ -12,7 +12,7 @@ from backend.auth.audit import STATE_KEY, AuditContext
 from backend.auth.guard import WWW_AUTHENTICATE, client_of, server_secret, unauthorized
 from backend.auth.principal import COOKIE, Principal, session_expiry
 from backend.auth.schemas import LoginOut, LoginRequest, Me, UserOut
-from backend.db import AuthSession
+from backend.db import AuthSessionRow
 from backend.errors import ApiError, ErrorResponse
 
 #: Public: included without the guard (only this route and health are).
@@ -108,7 +108,7 @@ def me(request: Request, db: SessionDep, settings: SettingsDep) -> Me:
     p = _principal(request)
     expires = None
     if p.session_id is not None:
-        s = db.get(AuthSession, p.session_id)
+        s = db.get(AuthSessionRow, p.session_id)
         expires = session_expiry(s, settings) if s is not None else None
     return Me(
         kind=p.kind,  # type: ignore[arg-type]

@@ -14,7 +14,7 @@ from sqlalchemy.orm import Session
 from backend import rows
 from backend.auth import access, guard
 from backend.auth.principal import COOKIE
-from backend.db import Episode, Job, Model, Patient, SessionRecord
+from backend.db import EpisodeRow, JobRow, ModelRow, PatientRow, SessionRow
 from backend.errors import ErrorResponse
 from backend.schemas import MAX_ID
 from backend.settings import Settings
@@ -79,11 +79,11 @@ def resolver(table: type[R], param: str) -> Callable[..., R]:
     return resolve
 
 
-PatientDep = Annotated[Patient, Depends(resolver(Patient, "patient_id"))]
-SessionRecordDep = Annotated[SessionRecord, Depends(resolver(SessionRecord, "session_id"))]
-EpisodeDep = Annotated[Episode, Depends(resolver(Episode, "episode_id"))]
-JobDep = Annotated[Job, Depends(resolver(Job, "job_id"))]
-ModelDep = Annotated[Model, Depends(resolver(Model, "model_id"))]
+PatientDep = Annotated[PatientRow, Depends(resolver(PatientRow, "patient_id"))]
+SessionRecordDep = Annotated[SessionRow, Depends(resolver(SessionRow, "session_id"))]
+EpisodeDep = Annotated[EpisodeRow, Depends(resolver(EpisodeRow, "episode_id"))]
+JobDep = Annotated[JobRow, Depends(resolver(JobRow, "job_id"))]
+ModelDep = Annotated[ModelRow, Depends(resolver(ModelRow, "model_id"))]
 
 
 class PageParams:

@@ -8,7 +8,7 @@ from sqlalchemy.orm import Session
 from backend.api.deps import JobDep, PageDep, PatientDep, SessionDep, SettingsDep
 from backend.api.responses import errors, from_row
 from backend.auth.principal import actor_names
-from backend.db import Job
+from backend.db import JobRow
 from backend.errors import ErrorResponse
 from backend.schemas import JobOut, JobRef, JobsCreated, Page, TrainRequest
 from backend.training import registry
@@ -17,7 +17,7 @@ from backend.training import service as jobs
 router = APIRouter(tags=["jobs"])
 
 
-def job_out(rows: list[Job], *, db: Session) -> list[JobOut]:
+def job_out(rows: list[JobRow], *, db: Session) -> list[JobOut]:
     """The jobs as answered, each with the id of the model it made and the display name of
     who asked for it (one query each for all)."""
     model_ids = registry.model_ids_of_jobs([j.id for j in rows], db=db)

@@ -12,7 +12,7 @@ from sqlalchemy.orm import Session
 from backend.api.deps import ModelDep, PageDep, PatientDep, SessionDep
 from backend.api.responses import errors, from_row
 from backend.auth.principal import actor_names
-from backend.db import AppliedSetting, Model
+from backend.db import AppliedSettingRow, ModelRow
 from backend.errors import ApiError
 from backend.lru import LRU
 from backend.recommendations import answer
@@ -40,7 +40,7 @@ policy_router = APIRouter(tags=["policy"])
 applied_router = APIRouter(tags=["applied"])
 
 
-def model_out(m: Model, *, db: Session) -> ModelOut:
+def model_out(m: ModelRow, *, db: Session) -> ModelOut:
     """The registry row as answered, saying whether its data changed since."""
     return from_row(ModelOut, m, stale=registry.is_stale(m, db=db))
 
@@ -92,7 +92,7 @@ def get_recommendations(
 _LOADED: LRU[TrainedModel] = LRU(16)
 
 
-def _loaded(model: Model) -> TrainedModel:
+def _loaded(model: ModelRow) -> TrainedModel:
     """The model's weights, loaded once per artifact (by content hash) and kept for the next call."""
     trained = _LOADED.get(model.artifact_sha256)
     if trained is None:
@@ -158,7 +158,7 @@ def record_applied(
     return applied_out([row], db=db)[0]
 
 
-def applied_out(rows: Sequence[AppliedSetting], *, db: Session) -> list[AppliedOut]:
+def applied_out(rows: Sequence[AppliedSettingRow], *, db: Session) -> list[AppliedOut]:
     """Applied settings as the API answers them: with the display name of who applied each."""
     names = actor_names((r.applied_by for r in rows), db=db)
     return [

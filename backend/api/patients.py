@@ -10,7 +10,7 @@ from sqlalchemy.orm import Session
 from backend import patients
 from backend.api.deps import PageDep, PatientDep, SessionDep
 from backend.api.responses import errors, from_row
-from backend.db import Patient
+from backend.db import PatientRow
 from backend.errors import ErrorResponse
 from backend.schemas import Page, PatientCreate, PatientOut, PatientUpdate
 
@@ -30,7 +30,7 @@ CODE_TAKEN: dict[int | str, dict[str, Any]] = {
 }
 
 
-def _out(rows: list[Patient], *, db: Session) -> list[PatientOut]:
+def _out(rows: list[PatientRow], *, db: Session) -> list[PatientOut]:
     """The patients as answered, with their session and episode counts and tasks."""
     stats = patients.patient_stats([p.id for p in rows], db=db)
     return [from_row(PatientOut, p, **vars(stats[p.id])) for p in rows]

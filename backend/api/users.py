@@ -10,18 +10,18 @@ from backend.api.deps import IdPath, PageDep, PatientDep, SessionDep
 from backend.api.responses import errors
 from backend.auth import service
 from backend.auth.schemas import AccessList, AccessOut, UserCreate, UserOut, UserUpdate
-from backend.db import User
+from backend.db import UserRow
 from backend.errors import ApiError
 from backend.schemas import Page
 
 router = APIRouter(tags=["users"])
 
 
-def valid_user(user_id: IdPath, db: SessionDep) -> User:
+def valid_user(user_id: IdPath, db: SessionDep) -> UserRow:
     return service.get_user(user_id, db=db)
 
 
-UserDep = Annotated[User, Depends(valid_user)]
+UserDep = Annotated[UserRow, Depends(valid_user)]
 
 
 @router.get("/users", response_model=Page[UserOut], responses=errors(422))

@@ -15,7 +15,7 @@ from sqlalchemy.orm import Session
 
 from backend.auth.audit import AuditContext
 from backend.auth.principal import Principal
-from backend.db import Patient, PatientAccess
+from backend.db import PatientAccessRow, PatientRow
 
 PRINCIPAL_KEY = "principal"  # Session.info key: the request's principal
 VISIBLE_KEY = "visible_patients"  # Session.info key: read by patients.get_all_patients
@@ -28,7 +28,7 @@ def visible_patients(principal: Principal | None) -> Select | list[int] | None:
         return []  # fail closed: no principal, no patient
     if principal.sees_all_patients:
         return None
-    return select(PatientAccess.patient_id).where(PatientAccess.user_id == principal.id)
+    return select(PatientAccessRow.patient_id).where(PatientAccessRow.user_id == principal.id)
 
 
 def may_see(principal: Principal | None, patient_id: int, *, db: Session) -> bool:
@@ -36,7 +36,7 @@ def may_see(principal: Principal | None, patient_id: int, *, db: Session) -> boo
         return False
     if principal.sees_all_patients:
         return True
-    return db.get(PatientAccess, {"user_id": principal.id, "patient_id": patient_id}) is not None
+    return db.get(PatientAccessRow, {"user_id": principal.id, "patient_id": patient_id}) is not None
 
 
 def bind(db: Session, principal: Principal | None, audit: AuditContext | None) -> None:
@@ -49,7 +49,7 @@ def bind(db: Session, principal: Principal | None, audit: AuditContext | None) -
 def _after_flush(session: Session, _ctx: Any) -> None:
     if PRINCIPAL_KEY not in session.info:
         return
-    created = [obj for obj in session.new if isinstance(obj, Patient)]
+    created = [obj for obj in session.new if isinstance(obj, PatientRow)]
     if not created:
         return
     audit: AuditContext | None = session.info.get(AUDIT_KEY)
@@ -59,7 +59,7 @@ def _after_flush(session: Session, _ctx: Any) -> None:
     principal: Principal | None = session.info[PRINCIPAL_KEY]
     if principal is not None and principal.kind == "user" and not principal.sees_all_patients:
         session.connection().execute(
-            insert(PatientAccess),
+            insert(PatientAccessRow),
             [{"user_id": principal.id, "patient_id": p.id, "granted_by": None} for p in created],
         )
 

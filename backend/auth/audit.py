@@ -30,7 +30,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from backend import rows, writable
 from backend.auth.principal import Principal
-from backend.db import AuditEntry, Database
+from backend.db import AuditRow, Database
 from backend.errors import internal_error, request_id_var, send_error
 
 log = logging.getLogger("exotune.audit")
@@ -76,7 +76,7 @@ def outcome_of(status: int, ctx: AuditContext) -> str:
     return "success" if status < 400 else "failure"
 
 
-def entries(ctx: AuditContext, status: int, request_id: str) -> list[AuditEntry]:
+def entries(ctx: AuditContext, status: int, request_id: str) -> list[AuditRow]:
     base = {
         "request_id": request_id,
         "actor_type": ctx.actor_type,
@@ -91,7 +91,7 @@ def entries(ctx: AuditContext, status: int, request_id: str) -> list[AuditEntry]
         "client": ctx.client,
     }
     patients: list[tuple[int | None, str | None]] = [*ctx.patients.items()] or [(None, None)]
-    return [AuditEntry(**base, patient_id=pid, patient_code=code) for pid, code in patients]
+    return [AuditRow(**base, patient_id=pid, patient_code=code) for pid, code in patients]
 
 
 def _as_line(ctx: AuditContext, status: int, request_id: str) -> str:
@@ -177,7 +177,7 @@ class AuditMiddleware:
 
 def _refuse_changes(session: Session, _ctx: Any, _instances: Any) -> None:
     for obj in (*session.dirty, *session.deleted):
-        if isinstance(obj, AuditEntry):
+        if isinstance(obj, AuditRow):
             raise PermissionError("audit entries are append-only")
 
 
@@ -200,27 +200,27 @@ def get_all(
     until: dt.datetime | None = None,
     limit: int = 50,
     offset: int = 0,
-) -> tuple[list[AuditEntry], int]:
+) -> tuple[list[AuditRow], int]:
     """Entries matching every filter given, newest first. ``actor``: ``user:3``, ``key:2`` or a name."""
-    stmt = select(AuditEntry)
+    stmt = select(AuditRow)
     if patient_id is not None:
-        stmt = stmt.where(AuditEntry.patient_id == patient_id)
+        stmt = stmt.where(AuditRow.patient_id == patient_id)
     if patient_code is not None:
-        stmt = stmt.where(AuditEntry.patient_code == patient_code)
+        stmt = stmt.where(AuditRow.patient_code == patient_code)
     if actor:
         kind, _, ident = actor.partition(":")
         if kind in ("user", "key", "anonymous") and ident.isdigit():
-            stmt = stmt.where(AuditEntry.actor_type == kind, AuditEntry.actor_id == int(ident))
+            stmt = stmt.where(AuditRow.actor_type == kind, AuditRow.actor_id == int(ident))
         else:
-            stmt = stmt.where(AuditEntry.actor_name == actor)
+            stmt = stmt.where(AuditRow.actor_name == actor)
     if action:
-        stmt = stmt.where(AuditEntry.action == action)
+        stmt = stmt.where(AuditRow.action == action)
     if since is not None:
-        stmt = stmt.where(AuditEntry.at >= _utc(since))
+        stmt = stmt.where(AuditRow.at >= _utc(since))
     if until is not None:
-        stmt = stmt.where(AuditEntry.at < _utc(until))
+        stmt = stmt.where(AuditRow.at < _utc(until))
     return rows.page(
-        stmt, AuditEntry.at.desc(), AuditEntry.id.desc(), db=db, limit=limit, offset=offset
+        stmt, AuditRow.at.desc(), AuditRow.id.desc(), db=db, limit=limit, offset=offset
     )
 
 

@@ -17,7 +17,7 @@ from sqlalchemy import func, inspect, select
 from sqlalchemy.exc import IntegrityError
 
 from backend.auth import passwords, service
-from backend.db import Database, User
+from backend.db import Database, UserRow
 from backend.errors import ApiError
 from backend.settings import Settings
 
@@ -45,7 +45,7 @@ def ensure_admin(db: Database, settings: Settings, *, announce: bool = True) -> 
         log.warning("the database has no user table yet; run `exotune db upgrade`")
         return None
     with db.session() as s:
-        if s.scalar(select(func.count()).select_from(User).where(User.role == "admin")):
+        if s.scalar(select(func.count()).select_from(UserRow).where(UserRow.role == "admin")):
             return None
         generated = None
         password = settings.admin_password

@@ -28,7 +28,7 @@ from backend.auth.principal import (
     credentials,
 )
 from backend.auth.scopes import UNMAPPED, required_scope
-from backend.db import Episode, Job, Model, Patient, SessionRecord
+from backend.db import EpisodeRow, JobRow, ModelRow, PatientRow, SessionRow
 from backend.errors import ApiError, not_found
 from backend.schemas import MAX_ID
 
@@ -121,11 +121,11 @@ def admit(request: Request) -> Principal:
 #: The path ids that name one patient's object: its table and the column naming the patient.
 #: ``backend.api.deps.resolver`` resolves these; here they name the patient on an entry.
 PATH_OBJECTS: dict[str, tuple[type[Any], Any]] = {
-    "patient_id": (Patient, Patient.id),
-    "session_id": (SessionRecord, SessionRecord.patient_id),
-    "episode_id": (Episode, Episode.patient_id),
-    "job_id": (Job, Job.patient_id),
-    "model_id": (Model, Model.patient_id),
+    "patient_id": (PatientRow, PatientRow.id),
+    "session_id": (SessionRow, SessionRow.patient_id),
+    "episode_id": (EpisodeRow, EpisodeRow.patient_id),
+    "job_id": (JobRow, JobRow.patient_id),
+    "model_id": (ModelRow, ModelRow.patient_id),
 }
 
 
@@ -142,7 +142,9 @@ def _path_patient(request: Request, ctx: AuditContext) -> None:
             continue  # not a valid id: the route answers 422
         owner = select(patient_col).where(table.id == ident).scalar_subquery()
         with request.app.state.db.session() as s:
-            row = s.execute(select(Patient.id, Patient.code).where(Patient.id == owner)).first()
+            row = s.execute(
+                select(PatientRow.id, PatientRow.code).where(PatientRow.id == owner)
+            ).first()
         if row is not None:  # an object that does not exist is named by the path alone
             ctx.add_patient(row.id, row.code)
 
@@ -151,7 +153,7 @@ def authorize_patient(request: Request, patient_id: int, *, db) -> None:  # noqa
     """Record the patient on the audit entry; refuse one the caller may not see like a missing one."""
     principal: Principal | None = getattr(request.state, "principal", None)
     ctx: AuditContext | None = getattr(request.state, STATE_KEY, None)
-    patient = db.get(Patient, patient_id)
+    patient = db.get(PatientRow, patient_id)
     code = patient.code if patient is not None else None
     allowed = access.may_see(principal, patient_id, db=db)
     if ctx is not None:

@@ -11,7 +11,7 @@ from sqlalchemy.orm import Session
 
 from backend.auth import tokens
 from backend.auth.scopes import KEY_SCOPES, ROLE_SCOPES
-from backend.db import ApiKey, AuthSession, User, utcnow
+from backend.db import ApiKeyRow, AuthSessionRow, UserRow, utcnow
 from backend.settings import Settings
 
 COOKIE = "exotune_session"
@@ -57,11 +57,15 @@ def actor_names(actors: Iterable[str | None], *, db: Session) -> dict[str, str]:
     keys: dict[int, str] = {}
     if ids["user"]:
         users = dict(
-            db.execute(select(User.id, User.username).where(User.id.in_(ids["user"]))).all()
+            db.execute(
+                select(UserRow.id, UserRow.username).where(UserRow.id.in_(ids["user"]))
+            ).all()
         )
     if ids["key"]:
         keys = dict(
-            db.execute(select(ApiKey.id, ApiKey.name).where(ApiKey.id.in_(ids["key"]))).all()
+            db.execute(
+                select(ApiKeyRow.id, ApiKeyRow.name).where(ApiKeyRow.id.in_(ids["key"]))
+            ).all()
         )
     out = {}
     for uid in ids["user"]:
@@ -82,13 +86,13 @@ def as_utc(t: dt.datetime) -> dt.datetime:
     return t.replace(tzinfo=dt.UTC) if t.tzinfo is None else t
 
 
-def session_expiry(s: AuthSession, settings: Settings) -> dt.datetime:
+def session_expiry(s: AuthSessionRow, settings: Settings) -> dt.datetime:
     """When ``s`` ends if unused from now on: idle limit, capped by the absolute one."""
     idle = as_utc(s.last_seen_at) + dt.timedelta(minutes=settings.session_idle_minutes)
     return min(idle, as_utc(s.expires_at))
 
 
-def user_principal(user: User, s: AuthSession, token: str, via: str) -> Principal:
+def user_principal(user: UserRow, s: AuthSessionRow, token: str, via: str) -> Principal:
     return Principal(
         kind="user",
         id=user.id,
@@ -103,9 +107,9 @@ def user_principal(user: User, s: AuthSession, token: str, via: str) -> Principa
 
 def from_session_token(token: str, via: str, *, db: Session, settings: Settings) -> Principal:
     row = db.execute(
-        select(AuthSession, User)
-        .join(User, User.id == AuthSession.user_id)
-        .where(AuthSession.token_sha256 == tokens.digest(token))
+        select(AuthSessionRow, UserRow)
+        .join(UserRow, UserRow.id == AuthSessionRow.user_id)
+        .where(AuthSessionRow.token_sha256 == tokens.digest(token))
     ).first()
     if row is None:
         raise AuthFailure("the sign-in is not valid; sign in again")
@@ -125,7 +129,7 @@ def from_session_token(token: str, via: str, *, db: Session, settings: Settings)
 
 
 def from_api_key(secret: str, *, db: Session) -> Principal:
-    key = db.scalar(select(ApiKey).where(ApiKey.secret_sha256 == tokens.digest(secret)))
+    key = db.scalar(select(ApiKeyRow).where(ApiKeyRow.secret_sha256 == tokens.digest(secret)))
     if key is None or key.revoked_at is not None:
         raise AuthFailure("the API key is not valid or has been revoked")
     now = utcnow()

@@ -16,7 +16,15 @@ from sqlalchemy.orm import Session
 
 from backend.auth import passwords, tokens
 from backend.auth.scopes import invalid_key_scopes
-from backend.db import USER_ROLES, ApiKey, AuthSession, Patient, PatientAccess, User, utcnow
+from backend.db import (
+    USER_ROLES,
+    ApiKeyRow,
+    AuthSessionRow,
+    PatientAccessRow,
+    PatientRow,
+    UserRow,
+    utcnow,
+)
 from backend.errors import Conflict, Invalid, not_found
 from backend.settings import Settings
 
@@ -30,20 +38,20 @@ def normalize_username(name: str) -> str:
 # --- users ---------------------------------------------------------------------------------
 
 
-def get_user(user_id: int, *, db: Session) -> User:
-    u = db.get(User, user_id)
+def get_user(user_id: int, *, db: Session) -> UserRow:
+    u = db.get(UserRow, user_id)
     if u is None:
         raise not_found("user", user_id)
     return u
 
 
-def get_user_by_name(username: str, *, db: Session) -> User | None:
-    return db.scalar(select(User).where(User.username == normalize_username(username)))
+def get_user_by_name(username: str, *, db: Session) -> UserRow | None:
+    return db.scalar(select(UserRow).where(UserRow.username == normalize_username(username)))
 
 
-def get_all_users(*, db: Session, limit: int = 50, offset: int = 0) -> tuple[list[User], int]:
-    total = db.scalar(select(func.count()).select_from(User)) or 0
-    rows = db.scalars(select(User).order_by(User.username).limit(limit).offset(offset)).all()
+def get_all_users(*, db: Session, limit: int = 50, offset: int = 0) -> tuple[list[UserRow], int]:
+    total = db.scalar(select(func.count()).select_from(UserRow)) or 0
+    rows = db.scalars(select(UserRow).order_by(UserRow.username).limit(limit).offset(offset)).all()
     return list(rows), total
 
 
@@ -53,7 +61,7 @@ def _check_password(password: str) -> None:
         raise Invalid(why, column="password", code="weak_password")
 
 
-def create_user(username: str, password: str, role: str, *, db: Session) -> User:
+def create_user(username: str, password: str, role: str, *, db: Session) -> UserRow:
     """A new user; 409 when the name is taken, 422 for a bad name, role or password."""
     name = normalize_username(username)
     if not USERNAME.match(name):
@@ -66,7 +74,7 @@ def create_user(username: str, password: str, role: str, *, db: Session) -> User
     _check_password(password)
     if get_user_by_name(name, db=db) is not None:
         raise Conflict(f"a user named {name!r} already exists", column="username")
-    u = User(username=name, password_hash=passwords.hash_password(password), role=role)
+    u = UserRow(username=name, password_hash=passwords.hash_password(password), role=role)
     db.add(u)
     try:
         with db.begin_nested():
@@ -76,20 +84,20 @@ def create_user(username: str, password: str, role: str, *, db: Session) -> User
     return u
 
 
-def end_sessions(user: User, reason: str, *, db: Session, keep: int | None = None) -> int:
+def end_sessions(user: UserRow, reason: str, *, db: Session, keep: int | None = None) -> int:
     """End every open sign-in of ``user`` (but ``keep``); returns how many."""
     stmt = (
-        update(AuthSession)
-        .where(AuthSession.user_id == user.id, AuthSession.ended_at.is_(None))
+        update(AuthSessionRow)
+        .where(AuthSessionRow.user_id == user.id, AuthSessionRow.ended_at.is_(None))
         .values(ended_at=utcnow(), end_reason=reason)
     )
     if keep is not None:
-        stmt = stmt.where(AuthSession.id != keep)
+        stmt = stmt.where(AuthSessionRow.id != keep)
     return cast(CursorResult, db.execute(stmt)).rowcount or 0
 
 
 def set_password(
-    user: User, password: str, *, db: Session, keep_session: int | None = None
+    user: UserRow, password: str, *, db: Session, keep_session: int | None = None
 ) -> None:
     """Change the password and end the user's other sign-ins."""
     _check_password(password)
@@ -99,14 +107,14 @@ def set_password(
     db.flush()
 
 
-def set_disabled(user: User, disabled: bool, *, db: Session) -> None:
+def set_disabled(user: UserRow, disabled: bool, *, db: Session) -> None:
     user.disabled = disabled
     if disabled:
         end_sessions(user, "disabled", db=db)
     db.flush()
 
 
-def set_role(user: User, role: str, *, db: Session) -> None:
+def set_role(user: UserRow, role: str, *, db: Session) -> None:
     if role not in USER_ROLES:
         raise Invalid(f"role must be one of {', '.join(USER_ROLES)}", column="role")
     user.role = role
@@ -117,8 +125,8 @@ def active_admins(*, db: Session) -> int:
     return (
         db.scalar(
             select(func.count())
-            .select_from(User)
-            .where(User.role == "admin", User.disabled.is_(False))
+            .select_from(UserRow)
+            .where(UserRow.role == "admin", UserRow.disabled.is_(False))
         )
         or 0
     )
@@ -128,12 +136,12 @@ def active_admins(*, db: Session) -> int:
 
 
 def start_session(
-    user: User, *, db: Session, settings: Settings, client: str | None = None
-) -> tuple[str, AuthSession]:
+    user: UserRow, *, db: Session, settings: Settings, client: str | None = None
+) -> tuple[str, AuthSessionRow]:
     """A new sign-in for ``user``: (the secret, shown once; its row)."""
     token = tokens.new_secret(tokens.SESSION_PREFIX)
     now = utcnow()
-    s = AuthSession(
+    s = AuthSessionRow(
         user_id=user.id,
         token_sha256=tokens.digest(token),
         client=(client or None) and client[:64],
@@ -147,7 +155,7 @@ def start_session(
 
 
 def end_session(session_id: int, reason: str, *, db: Session) -> None:
-    s = db.get(AuthSession, session_id)
+    s = db.get(AuthSessionRow, session_id)
     if s is not None and s.ended_at is None:
         s.ended_at, s.end_reason = utcnow(), reason
         db.flush()
@@ -158,7 +166,7 @@ def end_session(session_id: int, reason: str, *, db: Session) -> None:
 
 def create_key(
     name: str, scopes: list[str], *, db: Session, created_by: int | None = None
-) -> tuple[str, ApiKey]:
+) -> tuple[str, ApiKeyRow]:
     """A new key: (its secret, shown once; its row, which keeps only the digest)."""
     bad = invalid_key_scopes(scopes)
     if bad:
@@ -169,7 +177,7 @@ def create_key(
     if not name:
         raise Invalid("name must not be blank", column="name")
     secret = tokens.new_secret(tokens.KEY_PREFIX)
-    key = ApiKey(
+    key = ApiKeyRow(
         name=name[:100],
         prefix=secret[: len(tokens.KEY_PREFIX) + 6],
         secret_sha256=tokens.digest(secret),
@@ -181,20 +189,20 @@ def create_key(
     return secret, key
 
 
-def get_key(key_id: int, *, db: Session) -> ApiKey:
-    k = db.get(ApiKey, key_id)
+def get_key(key_id: int, *, db: Session) -> ApiKeyRow:
+    k = db.get(ApiKeyRow, key_id)
     if k is None:
         raise not_found("API key", key_id)
     return k
 
 
-def get_all_keys(*, db: Session, limit: int = 50, offset: int = 0) -> tuple[list[ApiKey], int]:
-    total = db.scalar(select(func.count()).select_from(ApiKey)) or 0
-    rows = db.scalars(select(ApiKey).order_by(ApiKey.id).limit(limit).offset(offset)).all()
+def get_all_keys(*, db: Session, limit: int = 50, offset: int = 0) -> tuple[list[ApiKeyRow], int]:
+    total = db.scalar(select(func.count()).select_from(ApiKeyRow)) or 0
+    rows = db.scalars(select(ApiKeyRow).order_by(ApiKeyRow.id).limit(limit).offset(offset)).all()
     return list(rows), total
 
 
-def revoke_key(key: ApiKey, *, db: Session) -> None:
+def revoke_key(key: ApiKeyRow, *, db: Session) -> None:
     """Refused from the next request on; the row stays so the audit log can name it."""
     if key.revoked_at is None:
         key.revoked_at = utcnow()
@@ -204,19 +212,23 @@ def revoke_key(key: ApiKey, *, db: Session) -> None:
 # --- patient access ------------------------------------------------------------------------
 
 
-def grant(user: User, patient_id: int, *, db: Session, granted_by: int | None) -> bool:
+def grant(user: UserRow, patient_id: int, *, db: Session, granted_by: int | None) -> bool:
     """Give ``user`` access to the patient; False when it already had it.
 
     409 when the user already sees another patient with the same code: codes are
     unique among the patients one user sees (ADR 0004).
     """
-    if db.get(PatientAccess, {"user_id": user.id, "patient_id": patient_id}) is not None:
+    if db.get(PatientAccessRow, {"user_id": user.id, "patient_id": patient_id}) is not None:
         return False
-    code = db.scalar(select(Patient.code).where(Patient.id == patient_id))
+    code = db.scalar(select(PatientRow.code).where(PatientRow.id == patient_id))
     twin = db.scalar(
-        select(Patient.id)
-        .join(PatientAccess, PatientAccess.patient_id == Patient.id)
-        .where(PatientAccess.user_id == user.id, Patient.code == code, Patient.id != patient_id)
+        select(PatientRow.id)
+        .join(PatientAccessRow, PatientAccessRow.patient_id == PatientRow.id)
+        .where(
+            PatientAccessRow.user_id == user.id,
+            PatientRow.code == code,
+            PatientRow.id != patient_id,
+        )
         .limit(1)
     )
     if twin is not None:
@@ -225,13 +237,13 @@ def grant(user: User, patient_id: int, *, db: Session, granted_by: int | None) -
             "rename one of the two first",
             column="code",
         )
-    db.add(PatientAccess(user_id=user.id, patient_id=patient_id, granted_by=granted_by))
+    db.add(PatientAccessRow(user_id=user.id, patient_id=patient_id, granted_by=granted_by))
     db.flush()
     return True
 
 
-def revoke(user: User, patient_id: int, *, db: Session) -> bool:
-    row = db.get(PatientAccess, {"user_id": user.id, "patient_id": patient_id})
+def revoke(user: UserRow, patient_id: int, *, db: Session) -> bool:
+    row = db.get(PatientAccessRow, {"user_id": user.id, "patient_id": patient_id})
     if row is None:
         return False
     db.delete(row)
@@ -239,12 +251,12 @@ def revoke(user: User, patient_id: int, *, db: Session) -> bool:
     return True
 
 
-def patient_users(patient_id: int, *, db: Session) -> list[tuple[User, PatientAccess]]:
+def patient_users(patient_id: int, *, db: Session) -> list[tuple[UserRow, PatientAccessRow]]:
     return list(
         db.execute(
-            select(User, PatientAccess)
-            .join(PatientAccess, PatientAccess.user_id == User.id)
-            .where(PatientAccess.patient_id == patient_id)
-            .order_by(User.username)
+            select(UserRow, PatientAccessRow)
+            .join(PatientAccessRow, PatientAccessRow.user_id == UserRow.id)
+            .where(PatientAccessRow.patient_id == patient_id)
+            .order_by(UserRow.username)
         ).all()
     )  # type: ignore[arg-type]

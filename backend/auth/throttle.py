@@ -38,7 +38,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from backend.auth.principal import as_utc
-from backend.db import AuditEntry, utcnow
+from backend.db import AuditRow, utcnow
 
 ACTION = "login"
 WINDOW = dt.timedelta(hours=1)
@@ -55,12 +55,12 @@ def _wait(n: int, limit: int) -> float:
 def _failures(
     db: Session, since: dt.datetime, **where: str | None
 ) -> tuple[int, dt.datetime | None]:
-    conds = [AuditEntry.action == ACTION, AuditEntry.outcome == "failure", AuditEntry.at >= since]
+    conds = [AuditRow.action == ACTION, AuditRow.outcome == "failure", AuditRow.at >= since]
     conds += [
-        getattr(AuditEntry, k) == v if v is not None else getattr(AuditEntry, k).is_(None)
+        getattr(AuditRow, k) == v if v is not None else getattr(AuditRow, k).is_(None)
         for k, v in where.items()
     ]
-    n, last = db.execute(select(func.count(), func.max(AuditEntry.at)).where(*conds)).one()
+    n, last = db.execute(select(func.count(), func.max(AuditRow.at)).where(*conds)).one()
     return int(n or 0), (as_utc(last) if last is not None else None)
 
 
@@ -115,12 +115,12 @@ def retry_after(
     now = utcnow()
     since = now - WINDOW
     last_ok = db.scalar(
-        select(func.max(AuditEntry.at)).where(
-            AuditEntry.action == ACTION,
-            AuditEntry.outcome == "success",
-            AuditEntry.actor_name == username,
-            AuditEntry.client == client if client is not None else AuditEntry.client.is_(None),
-            AuditEntry.at >= since,
+        select(func.max(AuditRow.at)).where(
+            AuditRow.action == ACTION,
+            AuditRow.outcome == "success",
+            AuditRow.actor_name == username,
+            AuditRow.client == client if client is not None else AuditRow.client.is_(None),
+            AuditRow.at >= since,
         )
     )
     user_since = max(since, as_utc(last_ok)) if last_ok is not None else since

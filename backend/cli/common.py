@@ -9,9 +9,9 @@ from typing import TYPE_CHECKING, Any, TypeVar
 if TYPE_CHECKING:
     from sqlalchemy.orm import Session
 
-    from backend.db import Database, Patient
+    from backend.db import Database, PatientRow
     from backend.settings import Settings
-    from models.recommend import Recommendation
+    from models.recommendation import Recommendation
 
 T = TypeVar("T")
 
@@ -73,7 +73,7 @@ def refresh_outcomes(db: Database) -> int:
     return outcomes.refresh(db, progress=progress("recomputing episode outcomes"))
 
 
-def patient(code: str, *, db: Session) -> Patient:
+def patient(code: str, *, db: Session) -> PatientRow:
     from backend import patients
 
     p = patients.get_patient_by_code(code, db=db)

@@ -198,7 +198,7 @@ def _train_foreground(db, code: str, scope: str, overrides: dict[str, str]) -> l
 
 def _run_jobs(conf, db, ids: list[int], *, background: bool) -> list[dict[str, Any]]:  # noqa: ANN001
     """Run (or enqueue and follow) jobs, with one progress bar each, then read their models."""
-    from backend.db import JOB_FINAL, Job, Model
+    from backend.db import JOB_FINAL, JobRow, ModelRow
     from backend.training import registry
     from backend.training import service as jobs
     from backend.training.runner import run_job
@@ -209,18 +209,18 @@ def _run_jobs(conf, db, ids: list[int], *, background: bool) -> list[dict[str, A
     results = []
     for job_id in ids:
         with db.session() as s:
-            scope = s.get(Job, job_id).scope
+            scope = s.get(JobRow, job_id).scope
         bar = progress(f"training {scope} (job {job_id})")
         if not background:
             threading.Thread(target=run_job, args=(db, conf, job_id), daemon=True).start()
         while True:
             with db.session() as s:
-                job = s.get(Job, job_id)
+                job = s.get(JobRow, job_id)
                 total = job.max_steps or 1
                 final = job.status in JOB_FINAL
                 bar(total if final else min(job.steps_done, total - 1), total, job.status)
                 if final:
-                    model = s.query(Model).filter(Model.job_id == job_id).one_or_none()
+                    model = s.query(ModelRow).filter(ModelRow.job_id == job_id).one_or_none()
                     out: dict[str, Any] = {
                         "scope": job.scope,
                         "task": job.task,

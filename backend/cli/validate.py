@@ -8,7 +8,7 @@ import sys
 
 from backend.cli.common import CliError
 from backend.validate import MQF_SETTINGS
-from models.validation import REPORT_SEED
+from models.ground_truth import REPORT_SEED
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:

@@ -22,7 +22,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from backend import outcomes, sessions
-from backend.db import AppliedSetting, Episode, Model, Patient, SessionRecord
+from backend.db import AppliedSettingRow, EpisodeRow, ModelRow, PatientRow, SessionRow
 from backend.recommendations.assessment import (
     CONFIRM_EPISODES,
     PairScore,
@@ -224,13 +224,13 @@ def recommendation_body(a: TaskAssessment) -> dict[str, Any]:
 
 
 def stored_recommendation(
-    patient: Patient, task: str, *, db: Session, seed: int = 0
+    patient: PatientRow, task: str, *, db: Session, seed: int = 0
 ) -> dict[str, Any]:
     """What a model stores as what it recommended for ``task`` (the live body, now)."""
     return recommendation_body(assess_task(load_evidence(patient, task, db=db), seed=seed))
 
 
-def fqe_at(model: Model | None, task: str, pair: tuple[int, int]) -> dict[str, Any] | None:
+def fqe_at(model: ModelRow | None, task: str, pair: tuple[int, int]) -> dict[str, Any] | None:
     """FQE's value of ``pair`` and FQE's own best pair, from the model's stored pair values.
 
     ``model.evaluation["pair_values"][task]``: ``[{"biceps_threshold",
@@ -277,30 +277,30 @@ def fqe_at(model: Model | None, task: str, pair: tuple[int, int]) -> dict[str, A
     }
 
 
-def newest_model(patient: Patient, task: str, *, db: Session) -> Model | None:
+def newest_model(patient: PatientRow, task: str, *, db: Session) -> ModelRow | None:
     """The newest model of ``task``, else the newest combined model covering it."""
     models = db.scalars(
-        select(Model).where(Model.patient_id == patient.id).order_by(Model.id.desc())
+        select(ModelRow).where(ModelRow.patient_id == patient.id).order_by(ModelRow.id.desc())
     ).all()
     return next((m for m in models if m.task == task), None) or next(
         (m for m in models if m.task is None and task in (m.tasks or [])), None
     )
 
 
-def last_applied(patient: Patient, task: str, *, db: Session) -> AppliedSetting | None:
+def last_applied(patient: PatientRow, task: str, *, db: Session) -> AppliedSettingRow | None:
     return db.scalar(
-        select(AppliedSetting)
-        .where(AppliedSetting.patient_id == patient.id, AppliedSetting.task == task)
-        .order_by(AppliedSetting.created_at.desc(), AppliedSetting.id.desc())
+        select(AppliedSettingRow)
+        .where(AppliedSettingRow.patient_id == patient.id, AppliedSettingRow.task == task)
+        .order_by(AppliedSettingRow.created_at.desc(), AppliedSettingRow.id.desc())
         .limit(1)
     )
 
 
 def _data_changed_at(evidence: Evidence, *, db: Session) -> dt.datetime:
     uploaded = db.scalar(
-        select(func.max(SessionRecord.created_at))
-        .join(Episode, Episode.session_id == SessionRecord.id)
-        .where(Episode.patient_id == evidence.patient_id, Episode.task == evidence.task)
+        select(func.max(SessionRow.created_at))
+        .join(EpisodeRow, EpisodeRow.session_id == SessionRow.id)
+        .where(EpisodeRow.patient_id == evidence.patient_id, EpisodeRow.task == evidence.task)
     )
     if uploaded is not None and uploaded.tzinfo is None:
         uploaded = uploaded.replace(tzinfo=dt.UTC)
@@ -309,7 +309,7 @@ def _data_changed_at(evidence: Evidence, *, db: Session) -> dt.datetime:
 
 
 def recommendation(
-    patient: Patient, task: str, *, db: Session, seed: int = 0, evidence: Evidence | None = None
+    patient: PatientRow, task: str, *, db: Session, seed: int = 0, evidence: Evidence | None = None
 ) -> registry.ModelRecommendation:
     """``task``'s recommendation now: the assessment, the pair last applied, the newest
     model's evaluation, FQE values and staleness (``evidence``: already loaded)."""
@@ -337,7 +337,7 @@ def recommendation(
 
 
 def recommendations(
-    patient: Patient, *, db: Session, task: str | None = None
+    patient: PatientRow, *, db: Session, task: str | None = None
 ) -> list[registry.ModelRecommendation]:
     """Per task with usable episodes (or just ``task``): :func:`recommendation`."""
     tasks = [task] if task is not None else sessions.patient_tasks(patient, db=db)
@@ -350,7 +350,7 @@ def recommendations(
 
 
 def pair_scores(
-    patient: Patient, task: str, *, db: Session
+    patient: PatientRow, task: str, *, db: Session
 ) -> dict[tuple[float, float], dict[str, float]]:
     """Per recorded pair: the assessment's score with its interval (the heatmap's default
     layer and the report's evidence rows); empty for a task with no trainable episode."""
@@ -365,7 +365,7 @@ def recorded_scores(evidence: Evidence) -> dict[tuple[float, float], dict[str, f
     return {p: a.pairs[p].interval() for p in evidence.counts}
 
 
-def outcomes_with_scores(patient: Patient, task: str, *, db: Session) -> dict[str, Any]:
+def outcomes_with_scores(patient: PatientRow, task: str, *, db: Session) -> dict[str, Any]:
     """The outcomes answer (``backend.outcomes.outcomes_answer``) with each recorded pair's
     score from the task's assessment: what ``GET .../outcomes`` and ``exotune outcomes``
     answer."""

@@ -21,7 +21,7 @@ from typing import Any, Literal
 import numpy as np
 from sqlalchemy.orm import Session
 
-from backend.db import Patient
+from backend.db import PatientRow
 from backend.outcomes import StoredOutcome, episode_outcomes_of
 from backend.recommendations.objective import DEFAULT_BOUNDS, check_bounds, objective_of
 from models.objective import MIN_DELTA, Objective
@@ -80,7 +80,7 @@ class Evidence:
 
 
 def load_evidence(
-    patient: Patient,
+    patient: PatientRow,
     task: str,
     *,
     db: Session,

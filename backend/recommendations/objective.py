@@ -19,7 +19,7 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from backend.db import ObjectiveSetting, Patient
+from backend.db import ObjectiveRow, PatientRow
 from backend.errors import Conflict, Invalid
 from models.objective import Objective, ObjectiveError, presets
 from models.outcomes import metric_registry
@@ -29,16 +29,14 @@ from models.outcomes import metric_registry
 DEFAULT_BOUNDS = {"biceps": [10, 65], "triceps": [10, 65]}
 
 
-def stored_row(patient: Patient, task: str, *, db: Session) -> ObjectiveSetting | None:
+def stored_row(patient: PatientRow, task: str, *, db: Session) -> ObjectiveRow | None:
     """The stored objective of ``task``, if any."""
     return db.scalar(
-        select(ObjectiveSetting).where(
-            ObjectiveSetting.patient_id == patient.id, ObjectiveSetting.task == task
-        )
+        select(ObjectiveRow).where(ObjectiveRow.patient_id == patient.id, ObjectiveRow.task == task)
     )
 
 
-def objective_from_row(row: ObjectiveSetting) -> Objective:
+def objective_from_row(row: ObjectiveRow) -> Objective:
     """The objective a stored row makes; a :class:`Conflict` naming the setting when it
     makes none."""
     preset = None if row.preset == "custom" else row.preset
@@ -53,8 +51,8 @@ def objective_from_row(row: ObjectiveSetting) -> Objective:
 
 
 def objective_of(
-    patient: Patient, task: str, *, db: Session
-) -> tuple[Objective, dict[str, list[int]] | None, ObjectiveSetting | None]:
+    patient: PatientRow, task: str, *, db: Session
+) -> tuple[Objective, dict[str, list[int]] | None, ObjectiveRow | None]:
     """The patient's objective for ``task``, its stored bounds (None: the defaults) and the
     stored row (None: nothing stored)."""
     row = stored_row(patient, task, db=db)
@@ -98,7 +96,7 @@ def check_bounds(value: Any) -> dict[str, list[int]]:  # noqa: ANN401
 
 
 def set_objective(
-    patient: Patient,
+    patient: PatientRow,
     task: str,
     *,
     db: Session,
@@ -107,7 +105,7 @@ def set_objective(
     rating_weight: float | None = None,
     bounds: Mapping[str, Any] | None = None,
     updated_by: str | None = None,
-) -> ObjectiveSetting:
+) -> ObjectiveRow:
     """Store the objective of ``task`` (replacing any): an :class:`Invalid` naming the field,
     and nothing stored, for an unknown preset or metric, a weight out of range or bad
     bounds. Custom weights are stored normalised (they sum to 1)."""
@@ -118,7 +116,7 @@ def set_objective(
     checked = check_bounds(bounds) if bounds is not None else None
     row = stored_row(patient, task, db=db)
     if row is None:
-        row = ObjectiveSetting(patient_id=patient.id, task=task)
+        row = ObjectiveRow(patient_id=patient.id, task=task)
         db.add(row)
     row.preset = objective.preset
     row.weights = dict(objective.weights) if weights else None
@@ -139,7 +137,7 @@ def objective_summary(objective: Objective) -> dict[str, Any]:
     }
 
 
-def objective_answer(patient: Patient, task: str, *, db: Session) -> dict[str, Any]:
+def objective_answer(patient: PatientRow, task: str, *, db: Session) -> dict[str, Any]:
     """What ``GET .../objective`` answers: the stored objective or the default, the presets
     and the metrics they weigh."""
     objective, bounds, row = objective_of(patient, task, db=db)

@@ -29,7 +29,7 @@ from sqlalchemy.orm import Session
 
 from backend import __version__, analysis, outcomes, sessions
 from backend.auth.principal import actor_names
-from backend.db import AppliedSetting, Episode, Model, Patient, SessionRecord, utcnow
+from backend.db import AppliedSettingRow, EpisodeRow, ModelRow, PatientRow, SessionRow, utcnow
 from backend.errors import NotFound
 from backend.recommendations import answer
 from backend.schemas import Recommendation
@@ -113,7 +113,7 @@ class Trace:
 
 
 @dataclass(frozen=True)
-class SessionRow:
+class ReportSession:
     id: int
     date: dt.date
     dated: bool  # recorded_at given; else ``date`` is the upload date
@@ -172,7 +172,7 @@ class Comparison:
 @dataclass
 class TaskReport:
     task: str
-    sessions: list[SessionRow]
+    sessions: list[ReportSession]
     recommendation: dict[str, Any] | None
     flags: list[str]
     model: ModelInfo | None
@@ -220,7 +220,7 @@ def as_dict(obj: Any) -> dict[str, Any]:
     return dict(vars(obj))
 
 
-def recommendations(patient: Patient, *, db: Session) -> dict[str, dict[str, Any]]:
+def recommendations(patient: PatientRow, *, db: Session) -> dict[str, dict[str, Any]]:
     """Task -> the recommendation the API answers for it (``GET .../recommendations``)."""
     items = answer.recommendations(patient, db=db)
     return {(r := as_dict(Recommendation.model_validate(item)))["task"]: r for item in items}
@@ -332,11 +332,13 @@ def _name(actor: str | None, names: dict[str, str]) -> str:
     return "not recorded" if not actor else names.get(actor, actor)
 
 
-def _sessions(patient: Patient, task: str, model: Model | None, *, db: Session) -> list[SessionRow]:
+def _sessions(
+    patient: PatientRow, task: str, model: ModelRow | None, *, db: Session
+) -> list[ReportSession]:
     rows = db.execute(
-        select(Episode.id, Episode.session_id, SessionRecord.recorded_at, SessionRecord.created_at)
-        .join(SessionRecord, SessionRecord.id == Episode.session_id)
-        .where(Episode.patient_id == patient.id, Episode.task == task)
+        select(EpisodeRow.id, EpisodeRow.session_id, SessionRow.recorded_at, SessionRow.created_at)
+        .join(SessionRow, SessionRow.id == EpisodeRow.session_id)
+        .where(EpisodeRow.patient_id == patient.id, EpisodeRow.task == task)
     ).all()
     trained = (
         {e.get("episode_id") for e in model.dataset.get("episodes", [])}
@@ -350,7 +352,7 @@ def _sessions(patient: Patient, task: str, model: Model | None, *, db: Session) 
         if trained is not None and ep_id in trained:
             entry[3] = True
     out = [
-        SessionRow(
+        ReportSession(
             id=sid,
             date=recorded or created.date(),
             dated=recorded is not None,
@@ -362,7 +364,7 @@ def _sessions(patient: Patient, task: str, model: Model | None, *, db: Session) 
     return sorted(out, key=lambda s: (s.date, s.id))
 
 
-def _model_info(model: Model, stale: bool) -> ModelInfo:
+def _model_info(model: ModelRow, stale: bool) -> ModelInfo:
     training = (model.metrics or {}).get("training", {})
     return ModelInfo(
         id=model.id,
@@ -419,7 +421,7 @@ def traces_of(
     return out
 
 
-def resolve_tasks(patient: Patient, task: str | None, *, db: Session) -> list[str]:
+def resolve_tasks(patient: PatientRow, task: str | None, *, db: Session) -> list[str]:
     """The report's tasks: ``task`` (404 when the patient has none of it) or all of them."""
     tasks = sessions.patient_tasks(patient, db=db)
     if task is None:
@@ -428,7 +430,7 @@ def resolve_tasks(patient: Patient, task: str | None, *, db: Session) -> list[st
     return [task]
 
 
-def check_task(patient: Patient, task: str, tasks: Sequence[str], *, none: str = "") -> None:
+def check_task(patient: PatientRow, task: str, tasks: Sequence[str], *, none: str = "") -> None:
     """:class:`NotFound` (404) unless ``task`` is one of the patient's ``tasks``, naming them (``none``: said
     instead when there are none); the API's task parameter and the report's alike."""
     if task not in tasks:
@@ -440,7 +442,7 @@ def check_task(patient: Patient, task: str, tasks: Sequence[str], *, none: str =
 
 
 def collect(
-    patient: Patient,
+    patient: PatientRow,
     *,
     db: Session,
     task: str | None = None,
@@ -453,8 +455,8 @@ def collect(
     """
     tasks = resolve_tasks(patient, task, db=db)
     recs = recommendations(patient, db=db)
-    models: dict[int, tuple[Model, ModelInfo]] = {}
-    applied_by_task: dict[str, tuple[list[AppliedSetting], int]] = {
+    models: dict[int, tuple[ModelRow, ModelInfo]] = {}
+    applied_by_task: dict[str, tuple[list[AppliedSettingRow], int]] = {
         t: registry.get_all_applied(patient, db=db, task=t, limit=APPLIED_ROWS) for t in tasks
     }
     names = actor_names((a.applied_by for rows, _ in applied_by_task.values() for a in rows), db=db)
@@ -523,9 +525,9 @@ def collect(
             )
         )
     side = db.scalar(
-        select(SessionRecord.device_side)
-        .where(SessionRecord.patient_id == patient.id, SessionRecord.device_side.is_not(None))
-        .order_by(SessionRecord.created_at.desc(), SessionRecord.id.desc())
+        select(SessionRow.device_side)
+        .where(SessionRow.patient_id == patient.id, SessionRow.device_side.is_not(None))
+        .order_by(SessionRow.created_at.desc(), SessionRow.id.desc())
         .limit(1)
     )
     return Report(

@@ -15,12 +15,12 @@ from sqlalchemy.orm import Session, selectinload
 
 from backend.db import (
     SERIES_FIELDS,
-    Episode,
-    EpisodeOutcome,
-    EpisodeSeries,
-    Patient,
-    SessionFile,
-    SessionRecord,
+    EpisodeRow,
+    EpisodeSeriesRow,
+    OutcomeRow,
+    PatientRow,
+    SessionFileRow,
+    SessionRow,
     decode_array,
     decode_channels,
 )
@@ -30,11 +30,11 @@ from backend.schemas import SessionOut
 from models.episode import Episode as DataEpisode
 
 
-def get_session(session_id: int, *, db: Session) -> SessionRecord:
+def get_session(session_id: int, *, db: Session) -> SessionRow:
     s = db.scalar(
-        select(SessionRecord)
-        .options(selectinload(SessionRecord.episodes))
-        .where(SessionRecord.id == session_id)
+        select(SessionRow)
+        .options(selectinload(SessionRow.episodes))
+        .where(SessionRow.id == session_id)
     )
     if s is None:
         raise not_found("session", session_id)
@@ -43,43 +43,43 @@ def get_session(session_id: int, *, db: Session) -> SessionRecord:
 
 #: what names an episode in every answer: id, place in its session, task, pair and gains
 _EPISODE_KEY = (
-    Episode.id,
-    Episode.index,
-    Episode.task,
-    Episode.biceps_threshold,
-    Episode.triceps_threshold,
-    Episode.biceps_gain,
-    Episode.triceps_gain,
+    EpisodeRow.id,
+    EpisodeRow.index,
+    EpisodeRow.task,
+    EpisodeRow.biceps_threshold,
+    EpisodeRow.triceps_threshold,
+    EpisodeRow.biceps_gain,
+    EpisodeRow.triceps_gain,
 )
 
 
 #: the episode columns of a session's answer (``SessionOut.episodes``)
 _EPISODE_OUT = (
     *_EPISODE_KEY,
-    Episode.samples,
-    Episode.duration_s,
-    Episode.sample_rate_hz,
-    Episode.first_row,
+    EpisodeRow.samples,
+    EpisodeRow.duration_s,
+    EpisodeRow.sample_rate_hz,
+    EpisodeRow.first_row,
 )
 
 
 _OUTCOME_JSON = ("metrics", "flexion", "extension")
 
 
-def session_answer(s: SessionRecord, *, db: Session) -> SessionOut:
+def session_answer(s: SessionRow, *, db: Session) -> SessionOut:
     """The session's answer (``SessionOut``), its episodes and their outcomes read in one
     Core query: what ``SessionOut.model_validate(s)`` gives, without loading an ORM object
     per episode and per outcome (a 1,000-episode upload's answer took 0.2-1 s that way)."""
     stmt = (
         select(
             *_EPISODE_OUT,
-            cast(Episode.flags, Text),
-            EpisodeOutcome.outcomes_version,
-            *(cast(getattr(EpisodeOutcome, c), Text) for c in _OUTCOME_JSON),
+            cast(EpisodeRow.flags, Text),
+            OutcomeRow.outcomes_version,
+            *(cast(getattr(OutcomeRow, c), Text) for c in _OUTCOME_JSON),
         )
-        .outerjoin(EpisodeOutcome, EpisodeOutcome.episode_id == Episode.id)
-        .where(Episode.session_id == s.id)
-        .order_by(Episode.index)
+        .outerjoin(OutcomeRow, OutcomeRow.episode_id == EpisodeRow.id)
+        .where(EpisodeRow.session_id == s.id)
+        .order_by(EpisodeRow.index)
     )
     names = [c.key for c in _EPISODE_OUT]
     episodes = []
@@ -102,43 +102,43 @@ def session_answer(s: SessionRecord, *, db: Session) -> SessionOut:
 
 
 def get_all_sessions(
-    patient: Patient, *, db: Session, limit: int = 50, offset: int = 0
-) -> tuple[list[SessionRecord], int]:
+    patient: PatientRow, *, db: Session, limit: int = 50, offset: int = 0
+) -> tuple[list[SessionRow], int]:
     stmt = (
-        select(SessionRecord)
-        .where(SessionRecord.patient_id == patient.id)
-        .options(selectinload(SessionRecord.episodes))
+        select(SessionRow)
+        .where(SessionRow.patient_id == patient.id)
+        .options(selectinload(SessionRow.episodes))
     )
     return page(
         stmt,
-        SessionRecord.recorded_at.desc().nulls_last(),
-        SessionRecord.id.desc(),
+        SessionRow.recorded_at.desc().nulls_last(),
+        SessionRow.id.desc(),
         db=db,
         limit=limit,
         offset=offset,
     )
 
 
-def raw_file(s: SessionRecord, *, db: Session) -> bytes:
-    return get_or_404(SessionFile, s.id, "raw file of session", db=db).data
+def raw_file(s: SessionRow, *, db: Session) -> bytes:
+    return get_or_404(SessionFileRow, s.id, "raw file of session", db=db).data
 
 
-def get_episode(episode_id: int, *, db: Session) -> Episode:
+def get_episode(episode_id: int, *, db: Session) -> EpisodeRow:
     """The episode, or a 404."""
-    return get_or_404(Episode, episode_id, "episode", db=db)
+    return get_or_404(EpisodeRow, episode_id, "episode", db=db)
 
 
-def episode_arrays(episode: Episode, *, db: Session) -> dict:
-    return get_or_404(EpisodeSeries, episode.id, "samples of episode", db=db).arrays()
+def episode_arrays(episode: EpisodeRow, *, db: Session) -> dict:
+    return get_or_404(EpisodeSeriesRow, episode.id, "samples of episode", db=db).arrays()
 
 
-def patient_tasks(patient: Patient, *, db: Session) -> list[str]:
+def patient_tasks(patient: PatientRow, *, db: Session) -> list[str]:
     return list(
         db.scalars(
-            select(Episode.task)
-            .where(Episode.patient_id == patient.id)
+            select(EpisodeRow.task)
+            .where(EpisodeRow.patient_id == patient.id)
             .distinct()
-            .order_by(Episode.task)
+            .order_by(EpisodeRow.task)
         )
     )
 
@@ -157,32 +157,32 @@ _S = TypeVar("_S", bound=Select)
 
 def _where_episodes(
     stmt: _S,
-    patient: Patient,
+    patient: PatientRow,
     *,
     task: str | None,
     pairs: set[tuple[float, float]] | None,
     session_ids: Sequence[int] | None,
     since: dt.date | None,
 ) -> _S:
-    stmt = stmt.where(Episode.patient_id == patient.id)
+    stmt = stmt.where(EpisodeRow.patient_id == patient.id)
     if task is not None:
-        stmt = stmt.where(Episode.task == task)
+        stmt = stmt.where(EpisodeRow.task == task)
     if pairs is not None:
         stmt = stmt.where(
-            tuple_(Episode.biceps_threshold, Episode.triceps_threshold).in_(sorted(pairs))
+            tuple_(EpisodeRow.biceps_threshold, EpisodeRow.triceps_threshold).in_(sorted(pairs))
         )
     if session_ids is not None:
-        stmt = stmt.where(Episode.session_id.in_(session_ids))
+        stmt = stmt.where(EpisodeRow.session_id.in_(session_ids))
     if since is not None:
-        stmt = stmt.join(SessionRecord, SessionRecord.id == Episode.session_id).where(
-            (SessionRecord.recorded_at >= since)
-            | (SessionRecord.recorded_at.is_(None) & (SessionRecord.created_at >= since))
+        stmt = stmt.join(SessionRow, SessionRow.id == EpisodeRow.session_id).where(
+            (SessionRow.recorded_at >= since)
+            | (SessionRow.recorded_at.is_(None) & (SessionRow.created_at >= since))
         )
-    return stmt.order_by(Episode.session_id, Episode.index)
+    return stmt.order_by(EpisodeRow.session_id, EpisodeRow.index)
 
 
 def episode_keys(
-    patient: Patient,
+    patient: PatientRow,
     *,
     db: Session,
     task: str | None = None,
@@ -196,11 +196,11 @@ def episode_keys(
     never changed and ids are never reused, so the same keys mean the same data.
     """
     cols = (
-        Episode.id,
-        Episode.biceps_threshold,
-        Episode.triceps_threshold,
-        Episode.biceps_gain,
-        Episode.triceps_gain,
+        EpisodeRow.id,
+        EpisodeRow.biceps_threshold,
+        EpisodeRow.triceps_threshold,
+        EpisodeRow.biceps_gain,
+        EpisodeRow.triceps_gain,
     )
     stmt = _where_episodes(
         select(*cols), patient, task=task, pairs=pairs, session_ids=session_ids, since=since
@@ -209,7 +209,7 @@ def episode_keys(
 
 
 def load_episodes(
-    patient: Patient,
+    patient: PatientRow,
     *,
     db: Session,
     task: str | None = None,
@@ -220,14 +220,14 @@ def load_episodes(
     """A patient's episodes with their arrays, in one query (optionally one task / some pairs)."""
     cols = (
         *_EPISODE_KEY,
-        Episode.first_row,
-        Episode.flags,
-        *(getattr(EpisodeSeries, f) for f in SERIES_FIELDS),
-        EpisodeSeries.channels,
+        EpisodeRow.first_row,
+        EpisodeRow.flags,
+        *(getattr(EpisodeSeriesRow, f) for f in SERIES_FIELDS),
+        EpisodeSeriesRow.channels,
     )
     # Core rows, not ORM objects: this is the hot path of traces and training.
     stmt = _where_episodes(
-        select(*cols).join(EpisodeSeries, EpisodeSeries.episode_id == Episode.id),
+        select(*cols).join(EpisodeSeriesRow, EpisodeSeriesRow.episode_id == EpisodeRow.id),
         patient,
         task=task,
         pairs=pairs,

@@ -16,10 +16,10 @@ from sqlalchemy.orm import Session
 from backend import outcome_store
 from backend.db import (
     SERIES_FIELDS,
-    Episode,
-    EpisodeSeries,
-    Patient,
-    SessionRecord,
+    EpisodeRow,
+    EpisodeSeriesRow,
+    PatientRow,
+    SessionRow,
     encode_array,
     encode_channels,
     insert_session_file,
@@ -32,17 +32,17 @@ from backend.rows import is_foreign_key_violation
 
 
 def find_duplicate(
-    patient: Patient, sha256: str, *, db: Session, content_sha256: str | None = None
-) -> SessionRecord | None:
+    patient: PatientRow, sha256: str, *, db: Session, content_sha256: str | None = None
+) -> SessionRow | None:
     """The patient's session of the same file (``sha256``) or, when given, of the same
     recording (``content_sha256``: ``backend.ingest.recording``, ADR 0018)."""
-    same = SessionRecord.sha256 == sha256
+    same = SessionRow.sha256 == sha256
     if content_sha256 is not None:
-        same = same | (SessionRecord.content_sha256 == content_sha256)
+        same = same | (SessionRow.content_sha256 == content_sha256)
     return db.scalar(
-        select(SessionRecord)
-        .where(SessionRecord.patient_id == patient.id, same)
-        .order_by(SessionRecord.id)
+        select(SessionRow)
+        .where(SessionRow.patient_id == patient.id, same)
+        .order_by(SessionRow.id)
         .limit(1)
     )
 
@@ -52,7 +52,7 @@ _HELPERS = ThreadPoolExecutor(max_workers=2, thread_name_prefix="exotune-upload"
 
 
 def store_session(
-    patient: Patient,
+    patient: PatientRow,
     result: IngestResult,
     raw: bytes,
     *,
@@ -62,10 +62,10 @@ def store_session(
     device_side: str | None = None,
     file_name: str | None = None,
     notes: str | None = None,
-) -> SessionRecord:
+) -> SessionRow:
     """Store a validated upload: session, raw file, episodes, series and their outcomes
     (``backend.outcome_store``), all in the caller's transaction."""
-    s = SessionRecord(
+    s = SessionRow(
         patient_id=patient.id,
         task=task,
         recorded_at=recorded_at,
@@ -95,7 +95,7 @@ def store_session(
     # statement per row on SQLite); see docs/benchmarks.md, upload of a 1M-row file.
     conn = db.connection()
     conn.execute(
-        insert(Episode),
+        insert(EpisodeRow),
         [
             {
                 "session_id": s.id,
@@ -116,10 +116,10 @@ def store_session(
         ],
     )
     episode_ids = db.scalars(
-        select(Episode.id).where(Episode.session_id == s.id).order_by(Episode.index)
+        select(EpisodeRow.id).where(EpisodeRow.session_id == s.id).order_by(EpisodeRow.index)
     ).all()
     conn.execute(
-        insert(EpisodeSeries),
+        insert(EpisodeSeriesRow),
         [
             {
                 "episode_id": ep_id,
@@ -136,7 +136,7 @@ def store_session(
 
 
 def import_session(
-    patient: Patient,
+    patient: PatientRow,
     file_name: str | None,
     content: bytes,
     meta: UploadMeta,
@@ -146,7 +146,7 @@ def import_session(
     device_side: str | None = None,
     notes: str | None = None,
     sha256: str | None = None,
-) -> tuple[SessionRecord, bool]:
+) -> tuple[SessionRow, bool]:
     """The one upload use case: ``(session, duplicate)``.
 
     The file is hashed once (``sha256``: its hex digest, when the caller hashed it as
@@ -187,8 +187,8 @@ def import_session(
         return existing, True
 
 
-def delete_session(s: SessionRecord, *, db: Session) -> None:
+def delete_session(s: SessionRow, *, db: Session) -> None:
     # One statement: the database cascades to episodes, series and the raw file
     # (the ORM cascade would first load every series blob).
-    db.execute(delete(SessionRecord).where(SessionRecord.id == s.id))
+    db.execute(delete(SessionRow).where(SessionRow.id == s.id))
     db.expunge(s)

@@ -18,7 +18,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend import sessions
-from backend.db import Episode, Patient
+from backend.db import EpisodeRow, PatientRow
 from backend.errors import Invalid
 from models.data import (
     EmptyDatasetError,
@@ -48,7 +48,7 @@ def is_trainable(flags: Sequence[str] | None) -> bool:
     return not flags
 
 
-def plan(patient: Patient, scope: str, *, db: Session) -> list[ModelPlan]:
+def plan(patient: PatientRow, scope: str, *, db: Session) -> list[ModelPlan]:
     """The models to train for a requested scope (``all``, ``combined`` or a task); 422 if none."""
     try:
         return plan_models(sessions.patient_tasks(patient, db=db), scope)
@@ -65,7 +65,7 @@ def plan(patient: Patient, scope: str, *, db: Session) -> list[ModelPlan]:
 
 
 def training_set(
-    patient: Patient,
+    patient: PatientRow,
     task: str | None,
     *,
     db: Session,
@@ -99,8 +99,8 @@ def training_set(
 
 def fingerprint(patient_id: int, task: str | None, *, db: Session) -> str:
     """A hash of every trainable episode of the scope now: a model whose hash differs is stale."""
-    stmt = select(Episode.id, Episode.flags).where(Episode.patient_id == patient_id)
+    stmt = select(EpisodeRow.id, EpisodeRow.flags).where(EpisodeRow.patient_id == patient_id)
     if task is not None:
-        stmt = stmt.where(Episode.task == task)
+        stmt = stmt.where(EpisodeRow.task == task)
     ids = sorted(i for i, flags in db.execute(stmt) if is_trainable(flags))
     return hashlib.sha256(json.dumps(ids).encode()).hexdigest()

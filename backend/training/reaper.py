@@ -20,7 +20,7 @@ from typing import cast
 
 from sqlalchemy import CursorResult, or_, select, update
 
-from backend.db import Database, Job, utcnow
+from backend.db import Database, JobRow, utcnow
 from backend.settings import Settings
 
 log = logging.getLogger("exotune.jobs")
@@ -38,16 +38,18 @@ def reap_once(
     requeued, failed, sent = [], [], []
     with db.session() as s:
         lost = s.execute(
-            select(Job.id, Job.attempts).where(
-                Job.status == "running", Job.heartbeat_at < lost_before
+            select(JobRow.id, JobRow.attempts).where(
+                JobRow.status == "running", JobRow.heartbeat_at < lost_before
             )
         ).all()
         for job_id, attempts in lost:
             if attempts < MAX_ATTEMPTS:
                 res = s.execute(
-                    update(Job)
+                    update(JobRow)
                     .where(
-                        Job.id == job_id, Job.status == "running", Job.heartbeat_at < lost_before
+                        JobRow.id == job_id,
+                        JobRow.status == "running",
+                        JobRow.heartbeat_at < lost_before,
                     )
                     .values(
                         status="queued",
@@ -61,9 +63,11 @@ def reap_once(
                     requeued.append(job_id)
             else:
                 res = s.execute(
-                    update(Job)
+                    update(JobRow)
                     .where(
-                        Job.id == job_id, Job.status == "running", Job.heartbeat_at < lost_before
+                        JobRow.id == job_id,
+                        JobRow.status == "running",
+                        JobRow.heartbeat_at < lost_before,
                     )
                     .values(
                         status="failed",
@@ -76,10 +80,10 @@ def reap_once(
                     failed.append(job_id)
         stuck = list(
             s.scalars(
-                select(Job.id).where(
-                    Job.status == "queued",
-                    Job.cancel_requested.is_(False),
-                    or_(Job.enqueued_at.is_(None), Job.enqueued_at < resend_before),
+                select(JobRow.id).where(
+                    JobRow.status == "queued",
+                    JobRow.cancel_requested.is_(False),
+                    or_(JobRow.enqueued_at.is_(None), JobRow.enqueued_at < resend_before),
                 )
             )
         )
@@ -91,8 +95,8 @@ def reap_once(
             continue
         with db.session() as s:
             s.execute(
-                update(Job)
-                .where(Job.id == job_id, Job.status == "queued")
+                update(JobRow)
+                .where(JobRow.id == job_id, JobRow.status == "queued")
                 .values(enqueued_at=utcnow())
             )
         sent.append(job_id)

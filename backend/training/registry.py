@@ -15,23 +15,23 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend import rows
-from backend.db import AppliedSetting, Model, Patient
+from backend.db import AppliedSettingRow, ModelRow, PatientRow
 from backend.errors import Invalid
 from backend.training import dataset
 from models.recommendation import Recommendation  # torch-free: the web process reads these
 
 
-def get_model(model_id: int, *, db: Session) -> Model:
+def get_model(model_id: int, *, db: Session) -> ModelRow:
     """The model, or a 404."""
-    return rows.get_or_404(Model, model_id, "model", db=db)
+    return rows.get_or_404(ModelRow, model_id, "model", db=db)
 
 
 def get_all_models(
-    patient: Patient, *, db: Session, limit: int = 50, offset: int = 0
-) -> tuple[list[Model], int]:
+    patient: PatientRow, *, db: Session, limit: int = 50, offset: int = 0
+) -> tuple[list[ModelRow], int]:
     return rows.page(
-        select(Model).where(Model.patient_id == patient.id),
-        Model.id.desc(),
+        select(ModelRow).where(ModelRow.patient_id == patient.id),
+        ModelRow.id.desc(),
         db=db,
         limit=limit,
         offset=offset,
@@ -41,11 +41,13 @@ def get_all_models(
 def model_ids_of_jobs(job_ids: Sequence[int], *, db: Session) -> dict[int, int]:
     if not job_ids:
         return {}
-    rows = db.execute(select(Model.job_id, Model.id).where(Model.job_id.in_(job_ids))).all()
+    rows = db.execute(
+        select(ModelRow.job_id, ModelRow.id).where(ModelRow.job_id.in_(job_ids))
+    ).all()
     return {int(j): int(m) for j, m in rows if j is not None}
 
 
-def is_stale(model: Model, *, db: Session) -> bool:
+def is_stale(model: ModelRow, *, db: Session) -> bool:
     return model.dataset.get("patient_data_sha256") != dataset.fingerprint(
         model.patient_id, model.task, db=db
     )
@@ -66,7 +68,7 @@ class ModelRecommendation(Recommendation):
     stale: bool | None = None
 
 
-def recommendation_item(model: Model, task: str, *, stale: bool) -> ModelRecommendation | None:
+def recommendation_item(model: ModelRow, task: str, *, stale: bool) -> ModelRecommendation | None:
     """One task's recommendation from a model row (None when the model has none for it)."""
     rec = model.recommendation.get(task)
     if rec is None:
@@ -82,7 +84,7 @@ def recommendation_item(model: Model, task: str, *, stale: bool) -> ModelRecomme
 
 
 def record_applied(
-    patient: Patient,
+    patient: PatientRow,
     *,
     db: Session,
     task: str,
@@ -92,15 +94,15 @@ def record_applied(
     model_id: int | None = None,
     notes: str | None = None,
     applied_by: str | None = None,
-) -> AppliedSetting:
+) -> AppliedSettingRow:
     if model_id is not None:
         # one answer whether the model is missing or another patient's: no existence oracle
-        model = db.get(Model, model_id)
+        model = db.get(ModelRow, model_id)
         if model is None or model.patient_id != patient.id:
             raise Invalid(
                 f"model {model_id} is not a model of patient {patient.code}", column="model_id"
             )
-    row = AppliedSetting(
+    row = AppliedSettingRow(
         patient_id=patient.id,
         task=task,
         biceps_threshold=biceps_threshold,
@@ -116,15 +118,15 @@ def record_applied(
 
 
 def get_all_applied(
-    patient: Patient, *, db: Session, task: str | None = None, limit: int = 50, offset: int = 0
-) -> tuple[list[AppliedSetting], int]:
-    base = select(AppliedSetting).where(AppliedSetting.patient_id == patient.id)
+    patient: PatientRow, *, db: Session, task: str | None = None, limit: int = 50, offset: int = 0
+) -> tuple[list[AppliedSettingRow], int]:
+    base = select(AppliedSettingRow).where(AppliedSettingRow.patient_id == patient.id)
     if task is not None:
-        base = base.where(AppliedSetting.task == task)
+        base = base.where(AppliedSettingRow.task == task)
     return rows.page(
         base,
-        AppliedSetting.created_at.desc(),
-        AppliedSetting.id.desc(),
+        AppliedSettingRow.created_at.desc(),
+        AppliedSettingRow.id.desc(),
         db=db,
         limit=limit,
         offset=offset,

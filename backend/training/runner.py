@@ -25,7 +25,7 @@ from typing import Any, cast
 from sqlalchemy import CursorResult, func, select, update
 from sqlalchemy.orm import Session
 
-from backend.db import Database, Job, Model, Patient, utcnow
+from backend.db import Database, JobRow, ModelRow, PatientRow, utcnow
 from backend.settings import Settings
 from backend.training import dataset
 from backend.training.cancel import PATIENT_DELETED
@@ -69,8 +69,8 @@ class Heartbeat(threading.Thread):
             try:
                 with self.db.session() as s:
                     s.execute(
-                        update(Job)
-                        .where(Job.id == self.job_id, Job.status == "running")
+                        update(JobRow)
+                        .where(JobRow.id == self.job_id, JobRow.status == "running")
                         .values(heartbeat_at=utcnow())
                     )
             except Exception as exc:  # noqa: BLE001 - a missed beat is retried; the reaper is lenient (4x)
@@ -90,24 +90,24 @@ def fair_candidate(s: Session) -> int | None:
     """The queued job to run next: of the requester with fewest running jobs, then longest
     since one of theirs last started (never first), their oldest; None if nothing is queued."""
     queued = s.execute(
-        select(Job.id, Job.requested_by)
-        .where(Job.status == "queued", Job.cancel_requested.is_(False))
-        .order_by(Job.id)
+        select(JobRow.id, JobRow.requested_by)
+        .where(JobRow.status == "queued", JobRow.cancel_requested.is_(False))
+        .order_by(JobRow.id)
     ).all()
     if not queued:
         return None
     running = dict(
         s.execute(
-            select(Job.requested_by, func.count())
-            .where(Job.status == "running")
-            .group_by(Job.requested_by)
+            select(JobRow.requested_by, func.count())
+            .where(JobRow.status == "running")
+            .group_by(JobRow.requested_by)
         ).all()
     )
     last_start = dict(
         s.execute(
-            select(Job.requested_by, func.max(Job.started_at))
-            .where(Job.started_at.is_not(None))
-            .group_by(Job.requested_by)
+            select(JobRow.requested_by, func.max(JobRow.started_at))
+            .where(JobRow.started_at.is_not(None))
+            .group_by(JobRow.requested_by)
         ).all()
     )
     first: dict[str | None, int] = {}
@@ -143,14 +143,14 @@ def _claim(s: Session, job_id: int) -> bool:
     """The one conditional UPDATE: queued (and not cancelled) -> running."""
     now = utcnow()
     res = s.execute(
-        update(Job)
-        .where(Job.id == job_id, Job.status == "queued", Job.cancel_requested.is_(False))
+        update(JobRow)
+        .where(JobRow.id == job_id, JobRow.status == "queued", JobRow.cancel_requested.is_(False))
         .values(
             status="running",
             started_at=now,
             heartbeat_at=now,
             worker=worker_name(),
-            attempts=Job.attempts + 1,
+            attempts=JobRow.attempts + 1,
             progress=0.0,
             steps_done=0,
             error=None,
@@ -164,8 +164,8 @@ def _finish(
 ) -> None:
     with db.session() as s:
         s.execute(
-            update(Job)
-            .where(Job.id == job_id, Job.status == "running")
+            update(JobRow)
+            .where(JobRow.id == job_id, JobRow.status == "running")
             .values(status=status, error=error, finished_at=utcnow(), **values)
         )
 
@@ -218,8 +218,8 @@ def _train(db: Database, settings: Settings, job_id: int) -> str:
     from models.config import TORCH_THREADS_MAX
 
     with db.session() as s:
-        job = s.get(Job, job_id)
-        patient = s.get(Patient, job.patient_id) if job is not None else None
+        job = s.get(JobRow, job_id)
+        patient = s.get(PatientRow, job.patient_id) if job is not None else None
         if job is None or patient is None:
             raise _PatientGone
         # the worker's setting, within the training limit (models.config)
@@ -240,7 +240,7 @@ def _train(db: Database, settings: Settings, job_id: int) -> str:
         if now - last_check[0] >= REPORT_EVERY_S:
             last_check[0] = now
             with db.session() as s:
-                flag = s.scalar(select(Job.cancel_requested).where(Job.id == job_id))
+                flag = s.scalar(select(JobRow.cancel_requested).where(JobRow.id == job_id))
             gone[0] = flag is None
             cancelled[0] = bool(flag) or gone[0]
         return cancelled[0]
@@ -314,8 +314,8 @@ def _train(db: Database, settings: Settings, job_id: int) -> str:
     # is no longer running (reaped, cancelled, or gone with its patient) no model is added.
     with db.session() as s:
         res = s.execute(
-            update(Job)
-            .where(Job.id == job_id, Job.status == "running")
+            update(JobRow)
+            .where(JobRow.id == job_id, JobRow.status == "running")
             .values(
                 status="succeeded",
                 finished_at=utcnow(),
@@ -326,14 +326,14 @@ def _train(db: Database, settings: Settings, job_id: int) -> str:
         )
         if cast(CursorResult, res).rowcount != 1:
             s.rollback()
-            if s.get(Job, job_id) is None:
+            if s.get(JobRow, job_id) is None:
                 raise _PatientGone
             log.warning(
                 "job %s was no longer running when it finished; its model is discarded", job_id
             )
             return "discarded"
         s.add(
-            Model(
+            ModelRow(
                 patient_id=patient_id,
                 job_id=job_id,
                 scope=scope,
@@ -364,7 +364,7 @@ def _estimates(db: Database, patient_id: int, manifest: dict[str, Any]) -> dict[
     mqf = manifest.get("recommendations", {})
     out: dict[str, Any] = {}
     with db.session() as s:
-        patient = s.get(Patient, patient_id)
+        patient = s.get(PatientRow, patient_id)
         if patient is None:  # deleted since training began: the job went with it
             raise _PatientGone
         for task in manifest["tasks"]:
@@ -396,8 +396,8 @@ def _progress(
 ) -> None:
     with db.session() as s:
         s.execute(
-            update(Job)
-            .where(Job.id == job_id, Job.status == "running")
+            update(JobRow)
+            .where(JobRow.id == job_id, JobRow.status == "running")
             .values(
                 steps_done=step,
                 progress=min(step / max(max_steps, 1), 1.0),

@@ -21,7 +21,7 @@ from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from backend import rows
-from backend.db import JOB_FINAL, Episode, Job, Patient, utcnow
+from backend.db import JOB_FINAL, EpisodeRow, JobRow, PatientRow, utcnow
 from backend.errors import Busy, Conflict, Invalid
 from backend.settings import Settings
 from backend.training import dataset
@@ -38,17 +38,17 @@ RETRY_AFTER_S = 60
 # --- lookups -----------------------------------------------------------------------------------
 
 
-def get_job(job_id: int, *, db: Session) -> Job:
+def get_job(job_id: int, *, db: Session) -> JobRow:
     """The job, or a 404."""
-    return rows.get_or_404(Job, job_id, "job", db=db)
+    return rows.get_or_404(JobRow, job_id, "job", db=db)
 
 
 def get_all_jobs(
-    patient: Patient, *, db: Session, limit: int = 50, offset: int = 0
-) -> tuple[list[Job], int]:
+    patient: PatientRow, *, db: Session, limit: int = 50, offset: int = 0
+) -> tuple[list[JobRow], int]:
     return rows.page(
-        select(Job).where(Job.patient_id == patient.id),
-        Job.id.desc(),
+        select(JobRow).where(JobRow.patient_id == patient.id),
+        JobRow.id.desc(),
         db=db,
         limit=limit,
         offset=offset,
@@ -68,7 +68,7 @@ def parse_config(overrides: dict[str, Any]) -> MQFConfig:
 
 
 def create_jobs(
-    patient: Patient,
+    patient: PatientRow,
     scope: str,
     overrides: dict[str, Any],
     *,
@@ -77,7 +77,7 @@ def create_jobs(
     since: dt.date | None = None,
     requested_by: str | None = None,
     limit: int | None = None,
-) -> list[Job]:
+) -> list[JobRow]:
     """Validate everything a worker would trip over, then add queued job rows (caller commits).
 
     ``limit``: the most jobs ``requested_by`` may have queued or running, these included
@@ -88,7 +88,9 @@ def create_jobs(
     if limit is not None and requested_by is not None:
         check_job_limit(requested_by, len(plans), limit, db=db)
     if session_ids is not None:
-        owned = set(db.scalars(select(Episode.session_id).where(Episode.patient_id == patient.id)))
+        owned = set(
+            db.scalars(select(EpisodeRow.session_id).where(EpisodeRow.patient_id == patient.id))
+        )
         missing = sorted(set(session_ids) - owned)
         if missing:
             raise Invalid(
@@ -98,7 +100,7 @@ def create_jobs(
     for plan in plans:
         dataset.training_set(patient, plan.task, db=db, session_ids=session_ids, since=since)
         jobs.append(
-            Job(
+            JobRow(
                 patient_id=patient.id,
                 scope=plan.name,
                 task=plan.task,
@@ -121,8 +123,8 @@ def active_jobs(requested_by: str, *, db: Session) -> int:
     return int(
         db.scalar(
             select(func.count())
-            .select_from(Job)
-            .where(Job.requested_by == requested_by, Job.status.in_(("queued", "running")))
+            .select_from(JobRow)
+            .where(JobRow.requested_by == requested_by, JobRow.status.in_(("queued", "running")))
         )
         or 0
     )
@@ -159,13 +161,13 @@ def enqueue(settings: Settings, job_ids: Sequence[int], *, db_factory) -> None: 
             continue
         with db_factory() as s:
             s.execute(
-                update(Job)
-                .where(Job.id == job_id, Job.status == "queued")
+                update(JobRow)
+                .where(JobRow.id == job_id, JobRow.status == "queued")
                 .values(enqueued_at=utcnow())
             )
 
 
-def cancel_job(job: Job, *, db: Session) -> Job:
+def cancel_job(job: JobRow, *, db: Session) -> JobRow:
     """Cancel: a queued job ends at once; a running one stops at the trainer's next check."""
     if job.status in JOB_FINAL:
         raise Conflict(f"job {job.id} already {job.status}")

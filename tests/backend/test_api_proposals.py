@@ -63,7 +63,7 @@ def test_no_episodes_gives_a_space_filling_start_in_the_default_bounds(client, p
 def test_best_so_far_is_the_recommendation_and_the_answer_is_deterministic(
     client, patient, database
 ):
-    from backend.db import Patient
+    from backend.db import PatientRow
     from backend.recommendations.assessment import assess_task
     from backend.recommendations.evidence import load_evidence
 
@@ -81,7 +81,7 @@ def test_best_so_far_is_the_recommendation_and_the_answer_is_deterministic(
         assert inside(p, bounds)
         assert p["expected_improvement"] >= 0 and p["why"]
     with database.session() as s:
-        pat = s.get(Patient, patient["id"])
+        pat = s.get(PatientRow, patient["id"])
         a = assess_task(load_evidence(pat, TASK, db=s, bounds=bounds), seed=7)
     best = out["best_so_far"]
     assert (best["biceps_threshold"], best["triceps_threshold"]) == a.recommended.pair
@@ -157,7 +157,7 @@ def test_a_patient_the_caller_may_not_see_answers_like_a_missing_one(client, pat
 def test_scope_is_recommendations_read_and_the_request_is_audited(
     client, patient, key_client, database
 ):
-    from backend.db import AuditEntry
+    from backend.db import AuditRow
 
     reader = key_client(["recommendations:read"])
     r = ask(reader, patient["id"], count=2)
@@ -167,8 +167,8 @@ def test_scope_is_recommendations_read_and_the_request_is_audited(
     with database.session() as s:
         rows = list(
             s.scalars(
-                select(AuditEntry).where(
-                    AuditEntry.path == f"/api/v1/patients/{patient['id']}/proposals"
+                select(AuditRow).where(
+                    AuditRow.path == f"/api/v1/patients/{patient['id']}/proposals"
                 )
             )
         )

@@ -34,14 +34,14 @@ def run(capsys, *argv: str) -> tuple[int, str, str]:  # noqa: ANN001
 def _counts(settings) -> dict[str, int]:  # noqa: ANN001
     from sqlalchemy import func, select
 
-    from backend.db import Database, Episode, Patient, SessionRecord
+    from backend.db import Database, EpisodeRow, PatientRow, SessionRow
 
     db = Database(settings.database_url)
     try:
         with db.session() as s:
             return {
                 t.__tablename__ + "s": s.scalar(select(func.count()).select_from(t))
-                for t in (Patient, SessionRecord, Episode)
+                for t in (PatientRow, SessionRow, EpisodeRow)
             }
     finally:
         db.dispose()

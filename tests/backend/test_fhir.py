@@ -133,9 +133,9 @@ def test_the_resources_say_what_was_recommended_from_what(world: World, exported
     (prov,) = by_type(exported, "Provenance")
     assert prov["agent"][0]["who"]["display"] == f"exotune model {t.model_id}"
     with world.database.session() as s:
-        from backend.db import Model
+        from backend.db import ModelRow
 
-        sha = s.get(Model, t.model_id).dataset["sha256"]
+        sha = s.get(ModelRow, t.model_id).dataset["sha256"]
     assert prov["entity"][0]["what"]["identifier"]["value"] == sha
 
 

@@ -7,7 +7,7 @@ import pytest
 from sqlalchemy import inspect, text
 
 from backend import migrate
-from backend.db import Base, Database, Patient
+from backend.db import Base, Database, PatientRow
 from tests.conftest import table_counts
 
 FIRST = "0001"  # the revision that created patients, sessions and episodes
@@ -101,11 +101,11 @@ def _check_outcomes_filled(db: Database) -> None:
     """The outcomes migration computed every stored episode, as an upload would have."""
     from sqlalchemy import select
 
-    from backend.db import EpisodeOutcome
+    from backend.db import OutcomeRow
     from models.outcomes import OUTCOMES_VERSION, episode_outcomes
 
     with db.session() as s:
-        rows = {r.episode_id: r for r in s.scalars(select(EpisodeOutcome))}
+        rows = {r.episode_id: r for r in s.scalars(select(OutcomeRow))}
         assert sorted(rows) == [1, 2, 3]
         for i, e in enumerate(_episodes()):
             want = episode_outcomes(e.time_s, e.angle_deg, e.biceps_effort, e.triceps_effort)
@@ -145,7 +145,7 @@ def test_a_new_sqlite_file_gets_the_product_page_size_and_an_old_one_keeps_its_o
     for path, size in ((new, SQLITE_PAGE_SIZE), (old, 4096)):
         db = Database(f"sqlite:///{path}")
         with db.session() as s:
-            s.add(Patient(code=f"P-{path.stem}"))
+            s.add(PatientRow(code=f"P-{path.stem}"))
         with db.engine.connect() as conn:
             assert conn.execute(text("PRAGMA page_size")).scalar() == size, path.name
             assert conn.execute(text("PRAGMA journal_mode")).scalar() == "wal"
@@ -216,7 +216,7 @@ def test_0009_gives_stored_sessions_the_digest_an_upload_of_their_recording_has(
     import sqlalchemy as sa
 
     from backend import sessions
-    from backend.db import SessionRecord
+    from backend.db import SessionRow
     from backend.ingest import UploadMeta
     from backend.ingest.recording import recording_sha256
     from backend.ingest.writers import to_canonical_csv
@@ -254,9 +254,9 @@ def test_0009_gives_stored_sessions_the_digest_an_upload_of_their_recording_has(
     assert "session 2 repeats the recording of session 1 (patient 1)" in caplog.text
     before = table_counts(db)
     with db.session() as s:
-        digests = dict(s.execute(sa.select(SessionRecord.id, SessionRecord.content_sha256)).all())
+        digests = dict(s.execute(sa.select(SessionRow.id, SessionRow.content_sha256)).all())
         assert digests == {1: recording_sha256(_episodes()), 2: None}
-        patient = s.get(Patient, 1)
+        patient = s.get(PatientRow, 1)
         data = to_canonical_csv(_episodes())
         got, duplicate = sessions.import_session(
             patient, "again.csv", data, UploadMeta(task="vertical"), db=s

@@ -67,11 +67,11 @@ def test_every_answer_shows_one_number_per_pair(client, recorded, database) -> N
     assert rec["gap"]["ci_low"] <= rec["gap"]["mean"] <= rec["gap"]["ci_high"]
 
     # the report reads the same answers
-    from backend.db import Patient
+    from backend.db import PatientRow
     from backend.report.collect import collect
 
     with database.session() as s:
-        report = collect(s.get(Patient, pid), db=s)
+        report = collect(s.get(PatientRow, pid), db=s)
     (t,) = [t for t in report.tasks if t.task == TASK]
     assert t.recommendation["score"] == rec["score"]
     assert t.recommendation["confidence"] == rec["confidence"]

@@ -11,7 +11,7 @@ import pytest
 from sqlalchemy import select, update
 
 from backend import outcomes
-from backend.db import Episode, EpisodeOutcome, Patient
+from backend.db import EpisodeRow, OutcomeRow, PatientRow
 from backend.demo import write_format
 from models import outcomes as om
 from models.simulator import simulate_episodes
@@ -60,7 +60,7 @@ def test_upload_stores_each_episodes_outcomes_and_every_episode_answer_carries_t
     again = client.get(f"/api/v1/sessions/{uploaded['id']}").json()
     assert again["episodes"][0]["outcomes"] == episodes[0]["outcomes"]
     with database.session() as s:  # the per-movement table, columnar
-        row = s.get(EpisodeOutcome, episodes[0]["id"])
+        row = s.get(OutcomeRow, episodes[0]["id"])
         mv = row.movements
         assert set(mv) == set(om.MOVEMENT_COLUMNS)
         assert len(mv["start_s"]) == _own(client, episodes[0]["id"]).movement_count > 0
@@ -108,7 +108,7 @@ def test_each_pair_carries_its_score_under_the_patients_objective(
     """The score is the task's one assessment of the pair: the objective applied to each
     episode's stored metrics, the surface fitted to those scores, the pair's expected score
     with its 95% interval; storing another objective changes it, and the CSV has it."""
-    from backend.db import Patient
+    from backend.db import PatientRow
     from backend.recommendations.assessment import assess_task
     from backend.recommendations.evidence import load_evidence
     from models.objective import Objective
@@ -120,7 +120,9 @@ def test_each_pair_carries_its_score_under_the_patients_objective(
 
     def expected(objective, pair):
         with database.session() as s:
-            ev = load_evidence(s.get(Patient, patient["id"]), "vertical", db=s, objective=objective)
+            ev = load_evidence(
+                s.get(PatientRow, patient["id"]), "vertical", db=s, objective=objective
+            )
             want = assess_task(ev).score_at(pair).interval()
         mine = [
             e["outcomes"]["metrics"]
@@ -208,7 +210,7 @@ def test_ratings_of_episodes_and_pairs_are_stored_shown_and_kept_with_who(
     )
     assert pair["rating"] == {"mean": 3.0, "count": 2}
     with database.session() as s:
-        p = s.get(Patient, patient["id"])
+        p = s.get(PatientRow, patient["id"])
         stored = outcomes.episode_outcomes_of(p, "vertical", db=s, trainable_only=False)
     by_id = {o.episode_id: o for o in stored}
     assert by_id[ep["id"]].ratings == (4.0, 2.0)  # its own, then its pair's
@@ -286,20 +288,20 @@ def test_scopes_read_outcomes_and_ratings_with_sessions_read_rate_with_sessions_
 
 
 def test_outcome_reads_are_audited(client, patient, uploaded, database):
-    from backend.db import AuditEntry
+    from backend.db import AuditRow
 
     client.get(f"/api/v1/patients/{patient['id']}/outcomes?task=vertical")
     with database.session() as s:
-        entries = s.scalars(select(AuditEntry).where(AuditEntry.action == "get_outcomes")).all()
+        entries = s.scalars(select(AuditRow).where(AuditRow.action == "get_outcomes")).all()
     assert entries and entries[-1].patient_id == patient["id"] and entries[-1].status == 200
 
 
 def test_trainable_only_leaves_flagged_episodes_out(client, patient, uploaded, database):
     flagged = uploaded["episodes"][1]["id"]
     with database.session() as s:
-        s.execute(update(Episode).where(Episode.id == flagged).values(flags=["short"]))
+        s.execute(update(EpisodeRow).where(EpisodeRow.id == flagged).values(flags=["short"]))
     with database.session() as s:
-        p = s.get(Patient, patient["id"])
+        p = s.get(PatientRow, patient["id"])
         ids = [o.episode_id for o in outcomes.episode_outcomes_of(p, "vertical", db=s)]
         every = [
             o.episode_id
@@ -313,7 +315,7 @@ def test_summary_reads_the_stored_range_and_sparc(client, patient, uploaded, dat
     pair = [e["id"] for e in uploaded["episodes"] if e["triceps_threshold"] == 40.0]
     with database.session() as s:
         for i, ep_id in enumerate(pair):
-            row = s.get(EpisodeOutcome, ep_id)
+            row = s.get(OutcomeRow, ep_id)
             row.metrics = {**row.metrics, "range_deg": 100.0 + i, "sparc": -3.0}
     body = client.get(f"/api/v1/patients/{patient['id']}/summary?task=vertical").json()
     p = next(p for p in body["pairs"] if p["triceps_threshold"] == 40.0)
@@ -325,11 +327,11 @@ def test_a_new_outcomes_version_recomputes_in_batches(client, uploaded, database
     ids = [e["id"] for e in uploaded["episodes"]]
     with database.session() as s:
         s.execute(
-            update(EpisodeOutcome)
-            .where(EpisodeOutcome.episode_id.in_(ids[:4]))
+            update(OutcomeRow)
+            .where(OutcomeRow.episode_id.in_(ids[:4]))
             .values(outcomes_version=om.OUTCOMES_VERSION - 1, metrics={"rom_deg": -1.0})
         )
-        s.execute(EpisodeOutcome.__table__.delete().where(EpisodeOutcome.episode_id == ids[5]))
+        s.execute(OutcomeRow.__table__.delete().where(OutcomeRow.episode_id == ids[5]))
     with database.session() as s:
         assert outcomes.stale_episode_ids(db=s) == sorted([*ids[:4], ids[5]])
     seen = []
@@ -338,7 +340,7 @@ def test_a_new_outcomes_version_recomputes_in_batches(client, uploaded, database
     with database.session() as s:
         assert outcomes.stale_episode_ids(db=s) == []
         for ep_id in (ids[0], ids[5]):
-            row = s.get(EpisodeOutcome, ep_id)
+            row = s.get(OutcomeRow, ep_id)
             assert row.outcomes_version == om.OUTCOMES_VERSION
             assert row.metrics == pytest.approx(_own(client, ep_id).metrics)
     assert outcomes.refresh(database) == 0
@@ -387,8 +389,8 @@ def test_db_upgrade_recomputes_outdated_outcomes(uploaded, database, settings, m
     ids = [e["id"] for e in uploaded["episodes"]]
     with database.session() as s:
         s.execute(
-            update(EpisodeOutcome)
-            .where(EpisodeOutcome.episode_id.in_(ids[:2]))
+            update(OutcomeRow)
+            .where(OutcomeRow.episode_id.in_(ids[:2]))
             .values(outcomes_version=0, metrics={})
         )
     monkeypatch.setenv("EXOTUNE_DATA_DIR", str(settings.data_dir))
@@ -399,6 +401,6 @@ def test_db_upgrade_recomputes_outdated_outcomes(uploaded, database, settings, m
     finally:
         get_settings.cache_clear()
     with database.session() as s:
-        rows = [s.get(EpisodeOutcome, i) for i in ids[:2]]
+        rows = [s.get(OutcomeRow, i) for i in ids[:2]]
         assert all(r.outcomes_version == om.OUTCOMES_VERSION for r in rows)
         assert all(set(r.metrics) == set(om.METRIC_NAMES) for r in rows)

@@ -94,7 +94,7 @@ def test_the_service_normalises_whoever_calls_and_the_row_keeps_its_skeleton(dat
     from sqlalchemy import select
 
     from backend import patients
-    from backend.db import Patient
+    from backend.db import PatientRow
     from backend.errors import Conflict, domain_status
 
     with database.session() as s:
@@ -105,7 +105,7 @@ def test_the_service_normalises_whoever_calls_and_the_row_keeps_its_skeleton(dat
         assert domain_status(exc.value) == 409
         assert patients.get_patient_by_code(DECOMPOSED, db=s) is p
     with database.session() as s:
-        (row,) = s.scalars(select(Patient)).all()
+        (row,) = s.scalars(select(PatientRow)).all()
         row.code = CYRILLIC  # any assignment keeps the skeleton in step
         assert row.code_skeleton == labels.code_skeleton(LATIN)
 

@@ -53,8 +53,8 @@ def test_one_episode_per_pair_is_never_confident(client, patient):
 
 
 def test_repeated_clear_case_recommends_near_the_true_best(client, patient):
+    from models.ground_truth import TrueValues, regret
     from models.simulator import PatientProfile
-    from models.validation import TrueValues, regret
 
     grid = [(float(b), float(t)) for b in (20, 30, 40, 50) for t in (20, 30, 40, 50)]
     profile = PatientProfile(name="clear", description="strong, little noise", noise_abs=1.0)
@@ -166,7 +166,7 @@ def test_objective_round_trip_and_it_shapes_the_recommendation(client, patient, 
 
 
 def test_assessment_is_cached_by_evidence_and_objective(client, patient, database):
-    from backend.db import Patient
+    from backend.db import PatientRow
     from backend.errors import Invalid, NoData
     from backend.recommendations.assessment import assess_task
     from backend.recommendations.evidence import load_evidence
@@ -179,7 +179,7 @@ def test_assessment_is_cached_by_evidence_and_objective(client, patient, databas
         simulate_episodes("vertical", grid, episodes_per_pair=2, duration_s=12.0, seed=1),
     )
     with database.session() as s:
-        p = s.get(Patient, patient["id"])
+        p = s.get(PatientRow, patient["id"])
         first = assess_task(load_evidence(p, "vertical", db=s))
         again = assess_task(load_evidence(p, "vertical", db=s))
         assert again.raw is first.raw and again.surrogate is first.surrogate  # cached
@@ -214,7 +214,7 @@ def test_assessment_is_cached_by_evidence_and_objective(client, patient, databas
         "more.csv",
     )
     with database.session() as s:
-        again = assess_task(load_evidence(s.get(Patient, patient["id"]), "vertical", db=s))
+        again = assess_task(load_evidence(s.get(PatientRow, patient["id"]), "vertical", db=s))
         assert again is not first and again.evidence.n_episodes == 21
 
 
@@ -256,7 +256,7 @@ def test_a_stored_objective_that_cannot_be_used_is_a_409_naming_it_on_every_read
     must not turn the patient's pages into 500s: every reader says what to fix."""
     from sqlalchemy import update
 
-    from backend.db import ObjectiveSetting
+    from backend.db import ObjectiveRow
 
     grid = [(b, t) for b in (20.0, 35.0) for t in (20.0, 35.0)]
     _upload(client, patient["id"], simulate_episodes("vertical", grid, duration_s=12.0, seed=4))
@@ -265,9 +265,7 @@ def test_a_stored_objective_that_cannot_be_used_is_a_409_naming_it_on_every_read
         client.put(url, json={"task": "vertical", "weights": {"effort_mean": 1}}).status_code == 200
     )
     with database.session() as s:  # what an older version could store
-        s.execute(
-            update(ObjectiveSetting).values(weights={"effort_mean": 1e308, "range_deg": 1e308})
-        )
+        s.execute(update(ObjectiveRow).values(weights={"effort_mean": 1e308, "range_deg": 1e308}))
         s.commit()
     pid = patient["id"]
     for r in (

@@ -126,9 +126,9 @@ def test_pdf_has_one_page_per_task_with_the_recommendation_and_the_heatmap(
     assert "not recorded: nearest" in vertical  # the applied pair's trace is its nearest one's
     assert f"Model {t.model_id} (scope vertical" in vertical
     with world.database.session() as s:
-        from backend.db import Model
+        from backend.db import ModelRow
 
-        sha = s.get(Model, t.model_id).dataset["sha256"]
+        sha = s.get(ModelRow, t.model_id).dataset["sha256"]
     assert sha in vertical.replace("\n", "")
     assert "exotune 0.1.0" in vertical and "2026-03-01" in vertical
     # No direct identifiers: the report shows the code, never a file name or notes.
@@ -209,7 +209,7 @@ def test_a_patient_without_a_model_or_sessions_still_gets_a_report(
 def test_the_report_needs_recommendations_read_and_is_audited(world: World) -> None:
     from sqlalchemy import select
 
-    from backend.db import AuditEntry
+    from backend.db import AuditRow
 
     pid = world.trained.patient_id
     for path in (f"/api/v1/patients/{pid}/report", f"/api/v1/patients/{pid}/fhir"):
@@ -219,10 +219,10 @@ def test_the_report_needs_recommendations_read_and_is_audited(world: World) -> N
             assert "recommendations:read" in r.json()["errors"][0]["message"]
         with world.key_client(["recommendations:read"]) as c:
             with world.database.session() as s:
-                before = s.scalar(select(AuditEntry.id).order_by(AuditEntry.id.desc()).limit(1))
+                before = s.scalar(select(AuditRow.id).order_by(AuditRow.id.desc()).limit(1))
             assert c.get(path).status_code == 200
             with world.database.session() as s:
-                (e,) = s.scalars(select(AuditEntry).where(AuditEntry.id > before)).all()
+                (e,) = s.scalars(select(AuditRow).where(AuditRow.id > before)).all()
             action = "get_report" if path.endswith("report") else "get_fhir"
             assert (e.action, e.patient_id, e.patient_code, e.outcome, e.actor_type) == (
                 action,
@@ -252,7 +252,7 @@ def test_summary_csv_is_one_row_per_pair(world: World) -> None:
 def test_summary_csv_neutralises_a_formula_in_a_task_label(world: World) -> None:
     from sqlalchemy import update
 
-    from backend.db import Episode
+    from backend.db import EpisodeRow
 
     c = world.client
     pid = c.post("/api/v1/patients", json={"code": "P-CSV"}).json()["id"]
@@ -260,7 +260,9 @@ def test_summary_csv_neutralises_a_formula_in_a_task_label(world: World) -> None
     # Such a label is refused on the way in (backend.labels); one stored before that
     # rule still leaves the CSV neutralised.
     with world.database.session() as s:
-        s.execute(update(Episode).where(Episode.patient_id == pid).values(task="=HYPERLINK(1)"))
+        s.execute(
+            update(EpisodeRow).where(EpisodeRow.patient_id == pid).values(task="=HYPERLINK(1)")
+        )
     r = c.get(f"/api/v1/patients/{pid}/summary", params={"task": "=HYPERLINK(1)", "format": "csv"})
     assert r.status_code == 200, r.text
     rows = list(csv.reader(io.StringIO(r.text)))

@@ -79,7 +79,7 @@ def test_a_repeated_summary_is_answered_alike_and_refreshed_outcomes_are_seen(
     """The summary kept per data: new episodes, and stored outcome metrics that changed."""
     from sqlalchemy import update
 
-    from backend.db import EpisodeOutcome
+    from backend.db import OutcomeRow
 
     pid = patient["id"]
     _upload(client, pid, seed=4)
@@ -92,7 +92,7 @@ def test_a_repeated_summary_is_answered_alike_and_refreshed_outcomes_are_seen(
     first = summary()
     assert summary() == first
     with database.session() as s:  # as a refresh of the stored outcomes would
-        s.execute(update(EpisodeOutcome).values(metrics={"range_deg": 77.0, "sparc": -2.5}))
+        s.execute(update(OutcomeRow).values(metrics={"range_deg": 77.0, "sparc": -2.5}))
     changed = summary()
     assert {p["range_of_motion_deg"] for p in changed.values()} == {77.0}
     assert first[(20, 20)]["range_of_motion_deg"] != 77.0

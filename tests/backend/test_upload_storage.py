@@ -18,14 +18,14 @@ from sqlalchemy import delete, select
 from backend import migrate, outcome_store, outcomes, patients, sessions
 from backend.db import (
     Database,
-    EpisodeSeries,
-    Patient,
-    SessionFile,
-    SessionRecord,
+    EpisodeRow,
+    EpisodeSeriesRow,
+    PatientRow,
+    SessionFileRow,
+    SessionRow,
     decode_array,
     insert_session_file,
 )
-from backend.db import Episode as EpisodeRow
 from backend.ingest import IngestError, UploadMeta, ingest
 from backend.ingest.text import LineBounds, StreamBounds
 from backend.ingest.writers import to_canonical_csv
@@ -44,7 +44,7 @@ def _episodes(n_pairs: int = 3, per_pair: int = 4, seconds: float = 20.0) -> lis
 
 def _import(db: Database, data: bytes, code: str = "P1") -> int:
     with db.session() as s:
-        p = Patient(code=code)
+        p = PatientRow(code=code)
         s.add(p)
         s.flush()
         session, duplicate = sessions.import_session(
@@ -65,10 +65,10 @@ def test_raw_file_written_in_pieces_comes_back_exactly(database):
         random.Random(1).choices(b"0123456789,.\n", k=(1 << 20) * 2 + 12345)
     )
     with database.session() as s:
-        p = Patient(code="P1")
+        p = PatientRow(code="P1")
         s.add(p)
         s.flush()
-        rec = SessionRecord(
+        rec = SessionRow(
             patient_id=p.id, file_size=len(data), sha256="0" * 64, format="canonical", warnings=[]
         )
         s.add(rec)
@@ -76,20 +76,18 @@ def test_raw_file_written_in_pieces_comes_back_exactly(database):
         insert_session_file(s, rec.id, data)
         sid = rec.id
     with database.session() as s:
-        assert s.get(SessionFile, sid).data == data
+        assert s.get(SessionFileRow, sid).data == data
 
 
 def test_upload_keeps_the_bytes_the_series_and_the_outcomes(database, canonical):
     sid = _import(database, canonical)
     with database.session() as s:
-        assert s.get(SessionFile, sid).data == canonical
+        assert s.get(SessionFileRow, sid).data == canonical
         rec = sessions.get_session(sid, db=s)
         eps = sessions.load_episodes(rec.patient, db=s, session_ids=[sid])
         stored = {
             r.episode_id: r.metrics
-            for r in s.execute(
-                select(outcomes.EpisodeOutcome.episode_id, outcomes.EpisodeOutcome.metrics)
-            )
+            for r in s.execute(select(outcomes.OutcomeRow.episode_id, outcomes.OutcomeRow.metrics))
         }
     fresh = ingest(canonical, UploadMeta(task="vertical")).episodes
     assert [e.samples for e in eps] == [e.samples for e in fresh]
@@ -118,9 +116,7 @@ def test_session_answer_is_the_orm_answer(database, canonical):
     # an episode whose outcomes are not computed (yet) answers null, as before
     with database.session() as s:
         first = s.scalars(select(EpisodeRow.id).where(EpisodeRow.session_id == sid)).first()
-        s.execute(
-            delete(outcomes.EpisodeOutcome).where(outcomes.EpisodeOutcome.episode_id == first)
-        )
+        s.execute(delete(outcomes.OutcomeRow).where(outcomes.OutcomeRow.episode_id == first))
     assert _answer_equals_the_orm_answer(database, sid).episodes[0].outcomes is None
 
 
@@ -291,8 +287,8 @@ def test_upload_on_postgresql_keeps_the_bytes_and_series(pg_url, canonical):
         sid = _import(db, canonical)
         _answer_equals_the_orm_answer(db, sid)
         with db.session() as s:
-            assert s.get(SessionFile, sid).data == canonical
-            blobs = s.scalars(select(EpisodeSeries.angle_deg)).all()
+            assert s.get(SessionFileRow, sid).data == canonical
+            blobs = s.scalars(select(EpisodeSeriesRow.angle_deg)).all()
         fresh = ingest(canonical, UploadMeta(task="vertical")).episodes
         assert [decode_array(b).tolist() for b in blobs] == [e.angle_deg.tolist() for e in fresh]
     finally:
@@ -319,14 +315,14 @@ def test_the_database_keeps_each_recording_once_per_patient(database, canonical)
     result = ingest(canonical, UploadMeta(task="vertical"))
     again = dataclasses.replace(result, sha256="0" * 64)  # another file of that recording
     with database.session() as s:
-        p, q = Patient(code="P1"), Patient(code="P2")
+        p, q = PatientRow(code="P1"), PatientRow(code="P2")
         s.add_all([p, q])
         s.flush()
         sessions.store_session(p, result, canonical, db=s)
         with pytest.raises(IntegrityError), s.begin_nested():
             sessions.store_session(p, again, canonical, db=s)
         sessions.store_session(q, again, canonical, db=s)  # another patient's: stored
-        stored = s.scalars(select(SessionRecord.content_sha256)).all()
+        stored = s.scalars(select(SessionRow.content_sha256)).all()
     assert stored == [result.content_sha256] * 2
 
 
@@ -336,7 +332,7 @@ def test_a_stored_recording_digest_is_the_one_its_series_give_back(database, can
 
     sid = _import(database, canonical)
     with database.session() as s:
-        rec = s.get(SessionRecord, sid)
+        rec = s.get(SessionRow, sid)
         loaded = sessions.load_episodes(rec.patient, db=s, session_ids=[sid])
         assert rec.content_sha256 == recording_sha256(loaded)
 
@@ -364,12 +360,14 @@ def test_two_files_of_one_recording_uploaded_at_once_store_it_once(pg_url, canon
 
         def upload_second() -> None:
             with db.session() as s:
-                got, dup = sessions.import_session(s.get(Patient, pid), "b.csv", crlf, meta, db=s)
+                got, dup = sessions.import_session(
+                    s.get(PatientRow, pid), "b.csv", crlf, meta, db=s
+                )
                 second.update(id=got.id, duplicate=dup)
 
         with db.session() as s:
             first, dup = sessions.import_session(
-                s.get(Patient, pid), "a.csv", canonical, meta, db=s
+                s.get(PatientRow, pid), "a.csv", canonical, meta, db=s
             )
             assert not dup
             thread = threading.Thread(target=upload_second)

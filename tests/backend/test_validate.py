@@ -12,7 +12,7 @@ import math
 import pytest
 
 from backend import validate
-from models.validation import REPORT_SEED
+from models.ground_truth import REPORT_SEED
 
 pytestmark = pytest.mark.slow
 
@@ -127,9 +127,9 @@ def test_mqf_path_scores_the_models_the_training_jobs_make(tmp_path):
     from backend import patients
     from backend.training import dataset
     from models.config import MQFConfig
+    from models.ground_truth import TrueValues, value_regret
     from models.simulator import paper_grid, sample_population
     from models.train import fit
-    from models.validation import TrueValues, value_regret
 
     duration = 10.0
     result = validate.run(

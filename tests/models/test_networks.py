@@ -81,7 +81,7 @@ def test_forward_is_the_mixed_basis_q_and_greedy_its_per_agent_argmax():
 def test_qmix_grid_evaluation_matches_direct_mixing():
     """The chunked all-pairs QMIX evaluation equals mixing each (state, pair) directly."""
     from models.data import Scaling
-    from models.recommend import grid_values
+    from models.q_readout import grid_values
 
     cfg = MQFConfig.from_overrides({"mixer": "qmix", "replicates": 2, "hidden_width": 16})
     g = torch.Generator().manual_seed(0)

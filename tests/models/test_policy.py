@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from models.ground_truth import TRUTH_EPISODES, TrueValues, closed_loop_value
 from models.policy import (
     DEFAULT_DT_S,
     DEFAULT_MAX_STEP,
@@ -19,7 +20,6 @@ from models.policy import (
     hold_thresholds,
 )
 from models.simulator import PROFILES, sample_population, simulate_closed_loop, true_score
-from models.validation import TRUTH_EPISODES, TrueValues, closed_loop_value
 
 RANGE = {"biceps": [20.0, 50.0], "triceps": [25.0, 45.0]}
 TOL = 1e-9

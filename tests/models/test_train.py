@@ -15,7 +15,7 @@ import torch
 from models.artifact import MAGIC, ArtifactError
 from models.config import MQFConfig
 from models.mqf import converged
-from models.recommend import recommend_from_values, threshold_grid
+from models.q_readout import recommend_from_values, threshold_grid
 from models.train import TrainedModel, fit, iter_fit
 
 from .conftest import brute_force_best, synth_dataset

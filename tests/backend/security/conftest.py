@@ -27,12 +27,10 @@ def stored(client, patient) -> dict:
 def audit_rows(database, after_id: int = 0) -> list:  # noqa: ANN001
     from sqlalchemy import select
 
-    from backend.db import AuditEntry
+    from backend.db import AuditRow
 
     with database.session() as s:
-        return list(
-            s.scalars(select(AuditEntry).where(AuditEntry.id > after_id).order_by(AuditEntry.id))
-        )
+        return list(s.scalars(select(AuditRow).where(AuditRow.id > after_id).order_by(AuditRow.id)))
 
 
 def last_audit_id(database) -> int:  # noqa: ANN001

@@ -7,12 +7,12 @@ import datetime as dt
 
 import pytest
 
-from backend.db import AuditEntry
+from backend.db import AuditRow
 from tests.backend.security.conftest import audit_rows, last_audit_id, upload
 from tests.conftest import SAMPLES, TEST_ADMIN_PASSWORD
 
 
-def only(database, after: int) -> AuditEntry:  # noqa: ANN001
+def only(database, after: int) -> AuditRow:  # noqa: ANN001
     rows = audit_rows(database, after)
     assert len(rows) == 1, [(r.action, r.status) for r in rows]
     return rows[0]
@@ -223,9 +223,9 @@ def test_nothing_in_the_api_changes_or_deletes_entries(client, app, database):
     # and the ORM refuses to, should any code try
     assert audit_rows(database)
     with pytest.raises(PermissionError), database.session() as s:
-        e = s.get(AuditEntry, audit_rows(database)[0].id)
+        e = s.get(AuditRow, audit_rows(database)[0].id)
         e.outcome = "success"
         s.flush()
     with pytest.raises(PermissionError), database.session() as s:
-        s.delete(s.get(AuditEntry, audit_rows(database)[0].id))
+        s.delete(s.get(AuditRow, audit_rows(database)[0].id))
         s.flush()

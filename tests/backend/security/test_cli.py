@@ -65,7 +65,7 @@ def test_users_commands(cli_env, capsys, monkeypatch):
 
 
 def test_apikey_commands(cli_env, capsys):
-    from backend.db import ApiKey, Database
+    from backend.db import ApiKeyRow, Database
 
     rc, out, _ = run(
         capsys, "apikey", "create", "lab", "--scope", "patients:read", "--scope", "policy:read"
@@ -77,7 +77,7 @@ def test_apikey_commands(cli_env, capsys):
     assert "lab" in out and secret not in out and "active" in out
     db = Database(cli_env.database_url)
     with db.session() as s:
-        [key] = s.query(ApiKey).all()
+        [key] = s.query(ApiKeyRow).all()
         assert key.secret_sha256 == hashlib.sha256(secret.encode()).hexdigest()
         assert key.scopes == ["patients:read", "policy:read"]
     db.dispose()

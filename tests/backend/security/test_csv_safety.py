@@ -8,7 +8,7 @@ import io
 import pytest
 from sqlalchemy import update
 
-from backend.db import Episode
+from backend.db import EpisodeRow
 from tests.backend.security.conftest import upload
 from tests.conftest import SAMPLES, table_counts
 
@@ -68,7 +68,7 @@ def test_ordinary_labels_and_codes_are_accepted(client, patient):
 def test_a_stored_formula_label_is_neutralised_in_the_export(client, stored, database):
     # a label stored before labels were checked
     with database.session() as s:
-        s.execute(update(Episode).values(task="=cmd|' /C calc'!A0"))
+        s.execute(update(EpisodeRow).values(task="=cmd|' /C calc'!A0"))
     r = client.get(f"/api/v1/sessions/{stored['session']['id']}/export")
     assert r.status_code == 200
     rows = list(csv.DictReader(io.StringIO(r.text)))

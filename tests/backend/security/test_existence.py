@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from backend.db import Model
+from backend.db import ModelRow
 
 
 def _model_of(database, patient_id: int) -> int:  # noqa: ANN001
     """A model row of ``patient_id`` (its content does not matter to these checks)."""
     with database.session() as s:
-        m = Model(
+        m = ModelRow(
             patient_id=patient_id,
             scope="vertical",
             task="vertical",

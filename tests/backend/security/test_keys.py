@@ -7,7 +7,7 @@ import hashlib
 from sqlalchemy import select
 
 from backend.auth.scopes import KEY_SCOPES
-from backend.db import ApiKey
+from backend.db import ApiKeyRow
 
 
 def test_create_list_use_and_revoke_a_key(client, anon_client, database, stored):
@@ -20,7 +20,7 @@ def test_create_list_use_and_revoke_a_key(client, anon_client, database, stored)
     assert secret.startswith(created["prefix"]) and len(created["prefix"]) < 16
 
     with database.session() as s:
-        row = s.get(ApiKey, created["id"])
+        row = s.get(ApiKeyRow, created["id"])
         stored_values = [str(v) for v in vars(row).values()]
     assert row.secret_sha256 == hashlib.sha256(secret.encode()).hexdigest()
     assert secret not in stored_values and row.secret_sha256 != secret
@@ -57,10 +57,10 @@ def test_create_list_use_and_revoke_a_key(client, anon_client, database, stored)
 def test_a_key_marks_its_last_use(key_client, database):
     c = key_client(["patients:read"])
     with database.session() as s:
-        assert s.get(ApiKey, c.key_id).last_used_at is None
+        assert s.get(ApiKeyRow, c.key_id).last_used_at is None
     assert c.get("/api/v1/patients").status_code == 200
     with database.session() as s:
-        assert s.get(ApiKey, c.key_id).last_used_at is not None
+        assert s.get(ApiKeyRow, c.key_id).last_used_at is not None
 
 
 def test_keys_need_known_scopes_and_a_name(client):
@@ -96,4 +96,4 @@ def test_digests_are_not_reversible_lookups(database):
         a, ka = service.create_key("a", ["policy:read"], db=s)
         b, kb = service.create_key("b", ["policy:read"], db=s)
         assert a != b and ka.secret_sha256 != kb.secret_sha256
-        assert s.scalar(select(ApiKey).where(ApiKey.secret_sha256 == a)) is None
+        assert s.scalar(select(ApiKeyRow).where(ApiKeyRow.secret_sha256 == a)) is None

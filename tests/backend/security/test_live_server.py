@@ -16,7 +16,7 @@ import pytest
 from sqlalchemy import select
 
 from backend.auth import web
-from backend.db import AuditEntry
+from backend.db import AuditRow
 from tests.conftest import TEST_ADMIN_PASSWORD, session_headers
 
 
@@ -86,7 +86,7 @@ def test_wrong_passwords_from_one_address_do_not_lock_out_the_user_elsewhere(
         assert login(attacker, "wrong-password").status_code == 429
     assert wait > 60
     with database.session() as s:
-        rows = s.scalars(select(AuditEntry).where(AuditEntry.action == "login")).all()
+        rows = s.scalars(select(AuditRow).where(AuditRow.action == "login")).all()
         seen = {(e.client, e.outcome) for e in rows}
     assert seen == {("127.0.0.3", "failure"), ("127.0.0.3", "throttled"), ("127.0.0.2", "success")}
 
@@ -95,9 +95,9 @@ def _clients_recorded(database) -> list[str]:  # noqa: ANN001
     with database.session() as s:
         return list(
             s.scalars(
-                select(AuditEntry.client)
-                .where(AuditEntry.action == "list_patients")
-                .order_by(AuditEntry.id)
+                select(AuditRow.client)
+                .where(AuditRow.action == "list_patients")
+                .order_by(AuditRow.id)
             )
         )
 
@@ -187,7 +187,7 @@ def test_parallel_wrong_passwords_run_at_most_the_allowed_checks(
     assert len(checks) == throttle.USER_LIMIT, len(checks)
     assert sorted(statuses) == [401] * throttle.USER_LIMIT + [429] * (n - throttle.USER_LIMIT)
     with database.session() as s:
-        outcomes = list(s.scalars(select(AuditEntry.outcome).where(AuditEntry.action == "login")))
+        outcomes = list(s.scalars(select(AuditRow.outcome).where(AuditRow.action == "login")))
     assert sorted(outcomes) == sorted(
         ["failure"] * throttle.USER_LIMIT + ["throttled"] * (n - throttle.USER_LIMIT)
     )

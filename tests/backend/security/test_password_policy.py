@@ -57,10 +57,10 @@ def test_a_weak_bootstrap_password_is_refused(settings):
             bootstrap.ensure_admin(db, weak)
         from sqlalchemy import func, select
 
-        from backend.db import User
+        from backend.db import UserRow
 
         with db.session() as s:
-            assert s.scalar(select(func.count()).select_from(User)) == 0
+            assert s.scalar(select(func.count()).select_from(UserRow)) == 0
     finally:
         db.dispose()
 
@@ -104,7 +104,7 @@ def test_a_padded_bootstrap_password_is_refused(settings, monkeypatch, pw):
     from sqlalchemy import func, select
 
     from backend import migrate
-    from backend.db import Database, User
+    from backend.db import Database, UserRow
     from backend.settings import Settings
 
     settings.ensure_data_dir()
@@ -117,6 +117,6 @@ def test_a_padded_bootstrap_password_is_refused(settings, monkeypatch, pw):
         with pytest.raises(bootstrap.BootstrapError, match="EXOTUNE_ADMIN_PASSWORD.*begin or end"):
             bootstrap.ensure_admin(db, configured)
         with db.session() as s:
-            assert s.scalar(select(func.count()).select_from(User)) == 0
+            assert s.scalar(select(func.count()).select_from(UserRow)) == 0
     finally:
         db.dispose()

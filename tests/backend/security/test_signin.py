@@ -8,7 +8,7 @@ import hashlib
 import pytest
 from sqlalchemy import select, update
 
-from backend.db import AuthSession
+from backend.db import AuthSessionRow
 from tests.conftest import TEST_ADMIN_PASSWORD, TEST_USER_PASSWORD
 
 
@@ -32,7 +32,7 @@ def test_login_answers_the_token_and_sets_a_strict_httponly_cookie(anon_client, 
     assert dt.timedelta(minutes=19) < expires - dt.datetime.now(dt.UTC) <= dt.timedelta(minutes=20)
     # only the digest is stored
     with database.session() as s:
-        digests = set(s.scalars(select(AuthSession.token_sha256)))
+        digests = set(s.scalars(select(AuthSessionRow.token_sha256)))
     assert hashlib.sha256(body["access_token"].encode()).hexdigest() in digests
     assert body["access_token"] not in digests
 
@@ -127,7 +127,9 @@ def test_another_sign_ins_csrf_token_does_not_fit(anon_client, app):
 def _age(database, token: str, **fields) -> None:  # noqa: ANN001
     digest = hashlib.sha256(token.encode()).hexdigest()
     with database.session() as s:
-        s.execute(update(AuthSession).where(AuthSession.token_sha256 == digest).values(**fields))
+        s.execute(
+            update(AuthSessionRow).where(AuthSessionRow.token_sha256 == digest).values(**fields)
+        )
 
 
 def test_an_idle_sign_in_expires(anon_client, database):
@@ -140,7 +142,7 @@ def test_an_idle_sign_in_expires(anon_client, database):
     r = anon_client.get("/api/v1/auth/me", headers=h)
     assert r.status_code == 401 and "inactivity" in r.json()["errors"][0]["message"]
     with database.session() as s:
-        row = s.scalar(select(AuthSession).order_by(AuthSession.id.desc()))
+        row = s.scalar(select(AuthSessionRow).order_by(AuthSessionRow.id.desc()))
     assert row.ended_at is not None and row.end_reason == "expired"
     _age(database, token, last_seen_at=now)  # ended stays ended
     assert anon_client.get("/api/v1/auth/me", headers=h).status_code == 401
@@ -153,7 +155,7 @@ def test_use_keeps_a_sign_in_alive_until_the_absolute_limit(anon_client, databas
     _age(database, token, last_seen_at=now - dt.timedelta(minutes=5))
     assert anon_client.get("/api/v1/auth/me", headers=h).status_code == 200
     with database.session() as s:
-        seen = s.scalar(select(AuthSession.last_seen_at).order_by(AuthSession.id.desc()))
+        seen = s.scalar(select(AuthSessionRow.last_seen_at).order_by(AuthSessionRow.id.desc()))
     assert seen.replace(tzinfo=dt.UTC) > now - dt.timedelta(seconds=5)
     _age(database, token, expires_at=now - dt.timedelta(seconds=1))
     assert anon_client.get("/api/v1/auth/me", headers=h).status_code == 401

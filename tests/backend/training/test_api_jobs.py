@@ -227,20 +227,20 @@ def test_applied_settings_are_recorded_and_listed_newest_first(client, patient, 
 
 def test_applied_settings_name_who_applied_them(client, key_client, patient, database):
     """The answer keeps the actor id and carries its display name (the report's resolution)."""
-    from backend.db import User
+    from backend.db import UserRow
 
     pid = patient["id"]
     body = {"task": "vertical", "biceps_threshold": 35, "triceps_threshold": 30, "source": "manual"}
     by_user = client.post(f"/api/v1/patients/{pid}/applied", json=body).json()
     with database.session() as s:
-        admin_id = s.query(User.id).filter(User.username == "admin").scalar()
+        admin_id = s.query(UserRow.id).filter(UserRow.username == "admin").scalar()
     assert by_user["applied_by"] == f"user:{admin_id}" and by_user["applied_by_name"] == "admin"
     tool = key_client(["patients:write", "recommendations:read"])
     by_key = tool.post(f"/api/v1/patients/{pid}/applied", json=body).json()
     assert by_key["applied_by"] == f"key:{tool.key_id}"
     assert by_key["applied_by_name"] == "API key test tool"
     with database.session() as s:  # the name is looked up when answering, not stored
-        s.get(User, admin_id).username = "admin-renamed"
+        s.get(UserRow, admin_id).username = "admin-renamed"
     listed = tool.get(f"/api/v1/patients/{pid}/applied").json()["items"]
     assert [(a["applied_by"], a["applied_by_name"]) for a in listed] == [
         (f"key:{tool.key_id}", "API key test tool"),

@@ -13,7 +13,7 @@ import threading
 import pytest
 from sqlalchemy import func, select
 
-from backend.db import Database, Job, Model, Patient
+from backend.db import Database, JobRow, ModelRow, PatientRow
 from backend.training import runner
 from backend.training.runner import claim_next, run_job
 from models.config import WORK_MAX
@@ -133,7 +133,7 @@ def test_past_the_job_limit_a_requester_gets_429_and_others_do_not(
     assert table_counts(database) == before  # nothing queued
     # another requester is not held by this one's jobs
     with database.session() as s:
-        p = s.get(Patient, patient["id"])
+        p = s.get(PatientRow, patient["id"])
         assert len(service.create_jobs(p, "vertical", TINY, db=s, requested_by="key:9", limit=2))
     # a finished (here: cancelled) job frees its place
     first = client.get(f"/api/v1/patients/{patient['id']}/jobs").json()["items"][-1]
@@ -146,22 +146,22 @@ def test_past_the_job_limit_a_requester_gets_429_and_others_do_not(
 
 def _claims_in_round_robin(db: Database) -> None:
     with db.session() as s:
-        p = Patient(code="FAIR")
+        p = PatientRow(code="FAIR")
         s.add(p)
         s.flush()
         # A asks for three jobs, then B for one, then C's is cancelled before it runs
         for who in ("user:A", "user:A", "user:A", "user:B", "user:C"):
-            s.add(Job(patient_id=p.id, scope="vertical", task="vertical", requested_by=who))
+            s.add(JobRow(patient_id=p.id, scope="vertical", task="vertical", requested_by=who))
         s.flush()
-        ids = list(s.scalars(select(Job.id).order_by(Job.id)))
-        s.get(Job, ids[4]).cancel_requested = True
+        ids = list(s.scalars(select(JobRow.id).order_by(JobRow.id)))
+        s.get(JobRow, ids[4]).cancel_requested = True
     a1, a2, a3, b1, _c1 = ids
     # one worker: A's first, then B's (A has one running), then A's others
     order = [claim_next(db) for _ in range(4)]
     assert order == [a1, b1, a2, a3]
     assert claim_next(db) is None  # the cancelled job is never claimed
     with db.session() as s:
-        assert s.scalar(select(func.count()).where(Job.status == "running")) == 4
+        assert s.scalar(select(func.count()).where(JobRow.status == "running")) == 4
 
 
 def test_claims_are_round_robin_by_requester_on_sqlite(database):
@@ -181,17 +181,17 @@ def test_claims_are_round_robin_by_requester_on_postgres(pg_url):
 
 def test_a_requester_with_a_running_job_waits_for_one_without(database):
     with database.session() as s:
-        p = Patient(code="FAIR-2")
+        p = PatientRow(code="FAIR-2")
         s.add(p)
         s.flush()
         for who in ("user:A", "user:A", "user:B"):
-            s.add(Job(patient_id=p.id, scope="vertical", task="vertical", requested_by=who))
+            s.add(JobRow(patient_id=p.id, scope="vertical", task="vertical", requested_by=who))
     first = claim_next(database)  # A's first runs (on one worker)
     # two workers: the second takes B's, not A's second, although A asked first
     second = claim_next(database)
     with database.session() as s:
-        assert s.get(Job, first).requested_by == "user:A"
-        assert s.get(Job, second).requested_by == "user:B"
+        assert s.get(JobRow, first).requested_by == "user:A"
+        assert s.get(JobRow, second).requested_by == "user:B"
 
 
 # --- a deleted patient's running job -----------------------------------------------------------
@@ -220,8 +220,8 @@ def test_deleting_a_patient_cancels_its_running_job_without_a_model(
     assert f"job {job['id']} cancelled: patient deleted" in caplog.text
     assert "AssertionError" not in caplog.text and "failed" not in caplog.text
     with database.session() as s:
-        assert s.scalar(select(func.count()).select_from(Model)) == 0
-        assert s.scalar(select(func.count()).select_from(Job)) == 0
+        assert s.scalar(select(func.count()).select_from(ModelRow)) == 0
+        assert s.scalar(select(func.count()).select_from(JobRow)) == 0
     # the queued job's message finds nothing to run
     assert run_job(database, settings, queued["id"]) == "skipped"
     assert runner.run_next(database, settings, queued["id"]) == "skipped"
@@ -236,7 +236,7 @@ def test_a_job_whose_patient_went_between_claim_and_start_ends_cancelled(
     assert client.delete(f"/api/v1/patients/{patient['id']}").status_code == 204
     assert runner._run_claimed(database, settings, job["id"]) == "cancelled"
     with database.session() as s:
-        assert s.scalar(select(func.count()).select_from(Model)) == 0
+        assert s.scalar(select(func.count()).select_from(ModelRow)) == 0
 
 
 # --- training health -------------------------------------------------------------------------

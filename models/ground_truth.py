@@ -151,7 +151,7 @@ def closed_loop_value(
     ``true_score`` (``models.simulator``) of each closed-loop episode: the mean
     as ``TrueValues`` takes it, with the 95% t-interval half-width of
     ``models.stats.interval`` (None below two episodes).  Episodes, seed,
-    duration and clock default to those of ``models.validation.TrueValues``
+    duration and clock default to those of ``models.ground_truth.TrueValues``
     (20 episodes, ``TRUTH_SEED``, 40 s, 20 Hz) and use the same common random
     numbers: episode ``k`` here meets the user realisation of episode ``k`` of
     every static pair there, so a policy that always answers one pair has
