@@ -186,7 +186,8 @@ def summary(
 ) -> list[dict]:
     """Per pair: the mean over its episodes of each episode metric (``None`` where none computes).
 
-    ``outcomes``: stored outcome metrics by episode id (``backend.outcomes.metrics_by_episode``).
+    ``outcomes``: stored outcome metrics by episode id
+    (``backend.outcomes.queries.metrics_by_episode``).
     """
     outcomes = outcomes or {}
     out = []

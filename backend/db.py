@@ -178,7 +178,7 @@ class EpisodeRow(Base):
     series: Mapped[EpisodeSeriesRow] = relationship(
         cascade="all, delete-orphan", passive_deletes=True
     )
-    #: What the episode did (``backend/outcomes.py``); loaded with the episode for its answer.
+    #: What the episode did (``backend.outcomes``); loaded with the episode for its answer.
     outcome: Mapped[OutcomeRow | None] = relationship(
         cascade="all, delete-orphan", passive_deletes=True, lazy="selectin"
     )
@@ -213,7 +213,7 @@ class OutcomeRow(Base):
     the per-movement table, columnar (``{column: [value per movement]}``, ``None`` where
     a value cannot be computed), deferred so that reads of the metrics never load it.
     A row whose ``outcomes_version`` is older than ``models.outcomes.OUTCOMES_VERSION``
-    is recomputed by ``backend.outcomes.refresh`` (``exotune serve``, ``exotune db upgrade``).
+    is recomputed by ``backend.outcomes.service.refresh`` (``exotune serve``, ``exotune db upgrade``).
     """
 
     __tablename__ = "episode_outcome"

@@ -5,7 +5,7 @@
 (a) Upload cost. The canonical CSV of ``bench/bench_outcomes.py`` (simulated
 episodes of 1000 samples). Measured alternately in one run, ``--repeat`` times:
 ``pandas.read_csv`` of the bytes; and what the upload adds for outcomes,
-``backend.outcomes.store`` (``outcomes_many`` over every episode of the file, the
+``backend.outcomes.store.store`` (``outcomes_many`` over every episode of the file, the
 JSON rows with the columnar movement table, one INSERT into ``episode_outcome``
 on SQLite, rolled back). Also, for the choice of representation, the same
 movements inserted as one row per movement into a scratch table.
@@ -84,7 +84,8 @@ def _stored_db(tmp: Path, episodes: list):
 def upload_cost(rows: int, repeat: int, tmp: Path) -> dict:
     import sqlalchemy as sa
 
-    from backend import outcomes
+    from backend.outcomes import store
+    from models import outcomes as om
 
     data = canonical_bytes(rows)
     df = pd.read_csv(io.BytesIO(data))
@@ -97,21 +98,21 @@ def upload_cost(rows: int, repeat: int, tmp: Path) -> dict:
         sa.Column("episode_id", sa.Integer),
         *(
             sa.Column(c, sa.String if c in ("direction", "driving_muscle") else sa.Float)
-            for c in outcomes.om.MOVEMENT_COLUMNS
+            for c in om.MOVEMENT_COLUMNS
         ),
     )
     scratch.create(db.engine)
 
     def store_json() -> None:
         with db.sessionmaker() as s:
-            outcomes.store(ids, episodes, db=s)
+            store.store(ids, episodes, db=s)
             s.flush()
             s.rollback()
 
     def store_rows() -> None:
-        res = outcomes.compute(episodes)
+        res = store.compute(episodes)
         rows = []
-        for ep_id, table in zip(ids, outcomes.om.movement_tables(res), strict=True):
+        for ep_id, table in zip(ids, om.movement_tables(res), strict=True):
             n = len(table["start_s"])
             rows += [{"episode_id": ep_id, **{c: table[c][k] for c in table}} for k in range(n)]
         with db.engine.begin() as conn:
@@ -130,7 +131,7 @@ def upload_cost(rows: int, repeat: int, tmp: Path) -> dict:
         t = time.perf_counter()
         store_rows()
         as_rows.append(time.perf_counter() - t)
-    movements = sum(o.movement_count for o in outcomes.compute(episodes))
+    movements = sum(o.movement_count for o in store.compute(episodes))
     db.dispose()
     p, j, r = (statistics.median(x) for x in (parse, as_json, as_rows))
     return {

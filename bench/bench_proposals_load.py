@@ -205,7 +205,7 @@ def profile(data: Path, top: int) -> None:
 
     from backend import proposals
     from backend.cli.common import database
-    from backend.outcomes import episode_outcomes_of
+    from backend.outcomes.queries import episode_outcomes_of
     from backend.patients import get_all_patients
     from backend.recommendations import assessment, evidence
 

@@ -32,7 +32,7 @@ STAGES = (
     ("backend.api.upload", "read_multipart"),
     ("backend.sessions.service", "ingest"),
     ("backend.sessions.service", "insert_session_file"),
-    ("backend.outcomes", "serialised_rows"),
+    ("backend.outcomes.store", "serialised_rows"),
     ("backend.sessions.service", "store_session"),
     ("backend.sessions", "session_answer"),
 )

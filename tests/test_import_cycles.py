@@ -4,7 +4,10 @@ Every import counts, at module level or inside a function (an import hidden in a
 function to dodge a cycle is still a cycle); only ``if TYPE_CHECKING:`` blocks are
 left out (they never run).  An import of a package counts as an import of its
 ``__init__``; ``from pkg import name`` counts as importing ``pkg.name`` when that is a
-module, else ``pkg``.
+module, else ``pkg``.  Importing ``a.b.c`` runs ``a`` and ``a.b`` first, so it counts as
+importing those packages' ``__init__`` too (unless the importer is inside them: they
+are running already); a package that re-exported a module leading back to its importer
+would be a cycle (``backend.outcomes``, ADR 0022).
 """
 
 from __future__ import annotations
@@ -67,11 +70,17 @@ def import_graph(root: pathlib.Path, packages: tuple[str, ...]) -> dict[str, set
             for name in names or [None]:
                 sub = f"{target}.{name}" if name else None
                 dest = sub if sub in files else target
-                # importing a.b.c runs a and a.b first: the edge to the deepest module known
                 while dest and dest not in files:
                     dest = dest.rpartition(".")[0]
                 if dest and dest != module:
                     graph[module].add(dest)
+                # importing a.b.c runs a and a.b first: their __init__ too, unless the
+                # importer is inside them (they are running already)
+                parent = dest.rpartition(".")[0]
+                while parent:
+                    if parent in files and not (module + ".").startswith(parent + "."):
+                        graph[module].add(parent)
+                    parent = parent.rpartition(".")[0]
     return graph
 
 
@@ -132,6 +141,23 @@ def test_the_checker_finds_a_cycle_through_a_function_level_import(tmp_path):
     graph = import_graph(tmp_path, ("pkg",))
     assert graph["pkg.b"] == {"pkg.c"} and graph["pkg.d"] == set()  # TYPE_CHECKING left out
     assert find_cycle(graph) == ["pkg.a", "pkg.b", "pkg.c", "pkg.a"]
+
+
+def test_the_checker_counts_the_init_of_the_package_a_module_is_imported_from(tmp_path):
+    _write(
+        tmp_path,
+        {
+            "pkg/__init__.py": "",
+            "pkg/low/__init__.py": "from pkg.low.reads import r\n",
+            "pkg/low/store.py": "s = 1\n",
+            "pkg/low/reads.py": "from pkg import user\n",
+            "pkg/user.py": "from pkg.low import store\n",
+        },
+    )
+    graph = import_graph(tmp_path, ("pkg",))
+    assert graph["pkg.user"] == {"pkg.low.store", "pkg.low"}  # pkg/low/__init__ runs first
+    assert graph["pkg.low.reads"] == {"pkg.user"}  # pkg is running already: no edge to it
+    assert find_cycle(graph) == ["pkg.low", "pkg.low.reads", "pkg.user", "pkg.low"]
 
 
 def test_the_checker_passes_a_package_without_cycles(tmp_path):

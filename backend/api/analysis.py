@@ -9,12 +9,13 @@ from typing import Annotated, Literal
 import orjson
 from fastapi import APIRouter, Query, Response
 
-from backend import analysis, outcomes, sessions
+from backend import analysis, sessions
 from backend.api.deps import PatientDep, SessionDep
 from backend.api.responses import FastJSON, errors
 from backend.db import PatientRow
 from backend.errors import ApiError
 from backend.lru import LRU
+from backend.outcomes.queries import metrics_by_episode
 from backend.report import tables
 from backend.report.collect import check_task
 from backend.schemas import Summary, TaskList, Traces
@@ -141,7 +142,7 @@ def get_summary(
     """Per threshold pair: mean efforts, range of motion, moving share, smoothness, paper reward."""
     task = resolve_task(patient, task, db=db)
     keys = sessions.episode_keys(patient, db=db, task=task)
-    stored = outcomes.metrics_by_episode([k[0] for k in keys], db=db)
+    stored = metrics_by_episode([k[0] for k in keys], db=db)
     # The episodes' keys and their stored outcome metrics (which a refresh may change) say
     # what the summary is computed from.
     key = (c, tuple(keys), hashlib.sha256(orjson.dumps(stored, option=_SORTED)).digest())
@@ -153,7 +154,7 @@ def get_summary(
             _SUMMARIES.put(key, pairs)
         else:  # an upload came in between
             pairs = analysis.summary(
-                episodes, c, outcomes.metrics_by_episode([e.id for e in episodes], db=db)
+                episodes, c, metrics_by_episode([e.id for e in episodes], db=db)
             )
     if format == "csv":
         return tables.csv_response(tables.summary_csv(task, pairs), f"summary-{task}")

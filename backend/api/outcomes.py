@@ -6,10 +6,10 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Request, Response, status
 
-from backend import outcomes
 from backend.api.analysis import TaskQuery, resolve_task
 from backend.api.deps import EpisodeDep, PageDep, PatientDep, SessionDep
 from backend.api.responses import FastJSON, errors
+from backend.outcomes import queries, service
 from backend.recommendations import answer as recommendation_answer
 from backend.report import tables
 from backend.schemas import EpisodeRatingCreate, Outcomes, Page, PairRatingCreate, RatingOut
@@ -53,7 +53,7 @@ def get_outcomes(
     task = resolve_task(patient, task, db=db)
     answer = recommendation_answer.outcomes_with_scores(patient, task, db=db)
     if format == "csv":
-        return tables.csv_response(outcomes.outcomes_csv(answer), f"outcomes-{task}")
+        return tables.csv_response(queries.outcomes_csv(answer), f"outcomes-{task}")
     return FastJSON(answer)
 
 
@@ -62,7 +62,7 @@ def rate_episode(
     episode: EpisodeDep, body: EpisodeRatingCreate, request: Request, db: SessionDep
 ) -> RatingOut:
     """Rate one episode, 1 to 5: did it do what you wanted?"""
-    row = outcomes.rate_episode(episode, body.rating, body.note, db=db, **_rater(request))
+    row = service.rate_episode(episode, body.rating, body.note, db=db, **_rater(request))
     return RatingOut.model_validate(row)
 
 
@@ -72,7 +72,7 @@ def rate_pair(
 ) -> RatingOut:
     """Rate a recorded threshold pair of a task as a whole, 1 to 5."""
     task = resolve_task(patient, body.task.strip(), db=db)
-    row = outcomes.rate_pair(
+    row = service.rate_pair(
         patient,
         task,
         body.biceps_threshold,
@@ -92,7 +92,7 @@ def list_ratings(
     patient: PatientDep, db: SessionDep, page: PageDep, task: TaskQuery = None
 ) -> Page[RatingOut]:
     """A patient's ratings of episodes and pairs, newest first: who rated, when, and the note."""
-    rows, total = outcomes.list_ratings(
+    rows, total = queries.list_ratings(
         patient, db=db, task=task, limit=page.limit, offset=page.offset
     )
     return Page(items=[RatingOut.model_validate(r) for r in rows], total=total)

@@ -68,9 +68,9 @@ def database(*, background_checkpoints: bool = False) -> tuple[Settings, Databas
 
 def refresh_outcomes(db: Database) -> int:
     """Recompute outcomes stored by an older ``OUTCOMES_VERSION`` (or missing), in batches."""
-    from backend import outcomes
+    from backend.outcomes import service
 
-    return outcomes.refresh(db, progress=progress("recomputing episode outcomes"))
+    return service.refresh(db, progress=progress("recomputing episode outcomes"))
 
 
 def patient(code: str, *, db: Session) -> PatientRow:

@@ -21,8 +21,9 @@ import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from backend import outcomes, sessions
+from backend import sessions
 from backend.db import AppliedSettingRow, EpisodeRow, ModelRow, PatientRow, SessionRow
+from backend.outcomes.queries import outcomes_answer
 from backend.recommendations.assessment import (
     CONFIRM_EPISODES,
     PairScore,
@@ -366,11 +367,11 @@ def recorded_scores(evidence: Evidence) -> dict[tuple[float, float], dict[str, f
 
 
 def outcomes_with_scores(patient: PatientRow, task: str, *, db: Session) -> dict[str, Any]:
-    """The outcomes answer (``backend.outcomes.outcomes_answer``) with each recorded pair's
+    """The outcomes answer (``backend.outcomes.queries.outcomes_answer``) with each recorded pair's
     score from the task's assessment: what ``GET .../outcomes`` and ``exotune outcomes``
     answer."""
     evidence = load_evidence(patient, task, db=db)
-    return outcomes.outcomes_answer(
+    return outcomes_answer(
         patient,
         task,
         db=db,

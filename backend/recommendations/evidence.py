@@ -22,7 +22,7 @@ import numpy as np
 from sqlalchemy.orm import Session
 
 from backend.db import PatientRow
-from backend.outcomes import StoredOutcome, episode_outcomes_of
+from backend.outcomes.queries import StoredOutcome, episode_outcomes_of
 from backend.recommendations.objective import DEFAULT_BOUNDS, check_bounds, objective_of
 from models.objective import MIN_DELTA, Objective
 

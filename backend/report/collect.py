@@ -27,10 +27,11 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from backend import __version__, analysis, outcomes, sessions
+from backend import __version__, analysis, sessions
 from backend.auth.principal import actor_names
 from backend.db import AppliedSettingRow, EpisodeRow, ModelRow, PatientRow, SessionRow, utcnow
 from backend.errors import NotFound
+from backend.outcomes.queries import metrics_by_episode, set_scores
 from backend.recommendations import answer
 from backend.schemas import Recommendation
 from backend.training import registry
@@ -229,9 +230,7 @@ def recommendations(patient: PatientRow, *, db: Session) -> dict[str, dict[str, 
 def pair_metrics(episodes: Sequence[DataEpisode], *, db: Session) -> list[dict[str, Any]]:
     """The per-pair rows the summary answers (``GET .../summary``), for the task's episodes
     (range and SPARC read from the stored outcomes, as the summary does)."""
-    return analysis.summary(
-        episodes, outcomes=outcomes.metrics_by_episode([e.id for e in episodes], db=db)
-    )
+    return analysis.summary(episodes, outcomes=metrics_by_episode([e.id for e in episodes], db=db))
 
 
 def metric_definitions(rows: Sequence[dict[str, Any]]) -> list[MetricInfo]:
@@ -472,7 +471,7 @@ def collect(
             model = models[mid]
         episodes = sessions.load_episodes(patient, db=db, task=t)
         rows = pair_metrics(episodes, db=db)
-        outcomes.set_scores(rows, answer.pair_scores(patient, t, db=db))
+        set_scores(rows, answer.pair_scores(patient, t, db=db))
         pairs = evidence_of(rows)
         infos = metric_definitions(rows)
         by_pair = {p.pair: p for p in pairs}

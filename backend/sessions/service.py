@@ -13,7 +13,6 @@ from sqlalchemy import delete, insert, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from backend import outcome_store
 from backend.db import (
     SERIES_FIELDS,
     EpisodeRow,
@@ -28,6 +27,7 @@ from backend.errors import not_found
 from backend.ingest import UploadMeta, ingest
 from backend.ingest.recording import recording_sha256
 from backend.ingest.types import IngestResult
+from backend.outcomes import store as outcome_store
 from backend.rows import is_foreign_key_violation
 
 
@@ -64,7 +64,7 @@ def store_session(
     notes: str | None = None,
 ) -> SessionRow:
     """Store a validated upload: session, raw file, episodes, series and their outcomes
-    (``backend.outcome_store``), all in the caller's transaction."""
+    (``backend.outcomes.store``), all in the caller's transaction."""
     s = SessionRow(
         patient_id=patient.id,
         task=task,

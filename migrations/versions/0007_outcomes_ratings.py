@@ -79,10 +79,10 @@ def _fill() -> None:
     """Outcomes of every episode already stored, ``BATCH`` episodes per computation.
 
     The tables are named here (not imported from backend.db, which moves on); the
-    metrics come from ``backend.outcomes.outcome_rows``, the upload's own code, so a
+    metrics come from ``backend.outcomes.store.outcome_rows``, the upload's own code, so a
     migrated episode and an uploaded one hold the same numbers.
     """
-    from backend.outcomes import outcome_rows
+    from backend.outcomes.store import outcome_rows
     from models.episode import Episode
 
     conn = op.get_bind()

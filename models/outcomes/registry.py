@@ -1,7 +1,7 @@
 """The metric registry: every outcome metric's definition, its constants and the movement table's columns.
 
 Bump ``OUTCOMES_VERSION`` on any change of a definition or constant here: stored
-outcomes are recomputed (``backend.outcomes.refresh``).  The definitions are in the
+outcomes are recomputed (``backend.outcomes.service.refresh``).  The definitions are in the
 package doc (``models.outcomes``) and in ``docs/design/outcomes.md``.
 """
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from backend.outcomes import StoredOutcome
+from backend.outcomes.queries import StoredOutcome
 from backend.recommendations.answer import recommendation_body
 from backend.recommendations.assessment import assess_task
 from backend.recommendations.evidence import Evidence

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from backend.outcomes import StoredOutcome
+from backend.outcomes.queries import StoredOutcome
 from backend.recommendations.evidence import Evidence
 from models.objective import Objective
 

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from sqlalchemy import select, update
 
-from backend import outcomes
 from backend.db import EpisodeRow, OutcomeRow, PatientRow
 from backend.demo import write_format
+from backend.outcomes import queries, service, store
 from models import outcomes as om
 from models.simulator import simulate_episodes
 from tests.conftest import table_counts
@@ -211,7 +211,7 @@ def test_ratings_of_episodes_and_pairs_are_stored_shown_and_kept_with_who(
     assert pair["rating"] == {"mean": 3.0, "count": 2}
     with database.session() as s:
         p = s.get(PatientRow, patient["id"])
-        stored = outcomes.episode_outcomes_of(p, "vertical", db=s, trainable_only=False)
+        stored = queries.episode_outcomes_of(p, "vertical", db=s, trainable_only=False)
     by_id = {o.episode_id: o for o in stored}
     assert by_id[ep["id"]].ratings == (4.0, 2.0)  # its own, then its pair's
     other = next(
@@ -302,10 +302,10 @@ def test_trainable_only_leaves_flagged_episodes_out(client, patient, uploaded, d
         s.execute(update(EpisodeRow).where(EpisodeRow.id == flagged).values(flags=["short"]))
     with database.session() as s:
         p = s.get(PatientRow, patient["id"])
-        ids = [o.episode_id for o in outcomes.episode_outcomes_of(p, "vertical", db=s)]
+        ids = [o.episode_id for o in queries.episode_outcomes_of(p, "vertical", db=s)]
         every = [
             o.episode_id
-            for o in outcomes.episode_outcomes_of(p, "vertical", db=s, trainable_only=False)
+            for o in queries.episode_outcomes_of(p, "vertical", db=s, trainable_only=False)
         ]
     assert flagged not in ids and flagged in every and len(every) == 9
 
@@ -333,17 +333,17 @@ def test_a_new_outcomes_version_recomputes_in_batches(client, uploaded, database
         )
         s.execute(OutcomeRow.__table__.delete().where(OutcomeRow.episode_id == ids[5]))
     with database.session() as s:
-        assert outcomes.stale_episode_ids(db=s) == sorted([*ids[:4], ids[5]])
+        assert queries.stale_episode_ids(db=s) == sorted([*ids[:4], ids[5]])
     seen = []
-    n = outcomes.refresh(database, batch=2, progress=lambda d, t: seen.append((d, t)))
+    n = service.refresh(database, batch=2, progress=lambda d, t: seen.append((d, t)))
     assert n == 5 and seen == [(2, 5), (4, 5), (5, 5)]
     with database.session() as s:
-        assert outcomes.stale_episode_ids(db=s) == []
+        assert queries.stale_episode_ids(db=s) == []
         for ep_id in (ids[0], ids[5]):
             row = s.get(OutcomeRow, ep_id)
             assert row.outcomes_version == om.OUTCOMES_VERSION
             assert row.metrics == pytest.approx(_own(client, ep_id).metrics)
-    assert outcomes.refresh(database) == 0
+    assert service.refresh(database) == 0
 
 
 def test_fighting_channel_gives_fighting_share():
@@ -353,9 +353,9 @@ def test_fighting_channel_gives_fighting_share():
     fight = np.zeros(100)
     fight[:25] = 1.0
     e = DataEpisode("v", 20, 20, t, 40 + 20 * np.sin(t), np.full(100, 30.0), np.zeros(100))
-    assert outcomes.compute([e])[0].metrics["fighting_share"] is None
+    assert store.compute([e])[0].metrics["fighting_share"] is None
     e.channels["fighting"] = fight
-    assert outcomes.compute([e])[0].metrics["fighting_share"] == pytest.approx(0.25)
+    assert store.compute([e])[0].metrics["fighting_share"] == pytest.approx(0.25)
 
 
 def test_cli_outcomes_text_and_json(client, patient, uploaded, settings, monkeypatch, capsys):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from backend.outcomes import compute
+from backend.outcomes.store import compute
 from models.episode import Episode
 
 

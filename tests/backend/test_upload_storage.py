@@ -15,11 +15,12 @@ import orjson
 import pytest
 from sqlalchemy import delete, select
 
-from backend import migrate, outcome_store, outcomes, patients, sessions
+from backend import migrate, patients, sessions
 from backend.db import (
     Database,
     EpisodeRow,
     EpisodeSeriesRow,
+    OutcomeRow,
     PatientRow,
     SessionFileRow,
     SessionRow,
@@ -29,6 +30,7 @@ from backend.db import (
 from backend.ingest import IngestError, UploadMeta, ingest
 from backend.ingest.text import LineBounds, StreamBounds
 from backend.ingest.writers import to_canonical_csv
+from backend.outcomes import store as outcome_store
 from backend.schemas import SessionOut
 from models import outcomes as om
 from models.episode import Episode
@@ -87,7 +89,7 @@ def test_upload_keeps_the_bytes_the_series_and_the_outcomes(database, canonical)
         eps = sessions.load_episodes(rec.patient, db=s, session_ids=[sid])
         stored = {
             r.episode_id: r.metrics
-            for r in s.execute(select(outcomes.OutcomeRow.episode_id, outcomes.OutcomeRow.metrics))
+            for r in s.execute(select(OutcomeRow.episode_id, OutcomeRow.metrics))
         }
     fresh = ingest(canonical, UploadMeta(task="vertical")).episodes
     assert [e.samples for e in eps] == [e.samples for e in fresh]
@@ -116,7 +118,7 @@ def test_session_answer_is_the_orm_answer(database, canonical):
     # an episode whose outcomes are not computed (yet) answers null, as before
     with database.session() as s:
         first = s.scalars(select(EpisodeRow.id).where(EpisodeRow.session_id == sid)).first()
-        s.execute(delete(outcomes.OutcomeRow).where(outcomes.OutcomeRow.episode_id == first))
+        s.execute(delete(OutcomeRow).where(OutcomeRow.episode_id == first))
     assert _answer_equals_the_orm_answer(database, sid).episodes[0].outcomes is None
 
 
@@ -128,9 +130,9 @@ def _concat(eps: list[Episode]) -> tuple[np.ndarray, ...]:
 
 def test_outcomes_in_batches_equal_one_batch(monkeypatch):
     eps = _episodes(n_pairs=4, per_pair=5)
-    whole = outcomes.compute(eps)
+    whole = outcome_store.compute(eps)
     monkeypatch.setattr(outcome_store, "BATCH_SAMPLES", 1500)  # a few episodes a batch
-    parts = outcomes.compute(eps)
+    parts = outcome_store.compute(eps)
     assert len(parts) == len(whole)
     for a, b in zip(parts, whole, strict=True):
         assert (a.metrics, a.flexion, a.extension) == (b.metrics, b.flexion, b.extension)
@@ -140,7 +142,7 @@ def test_outcomes_in_batches_equal_one_batch(monkeypatch):
 
 
 def test_movement_arrays_serialise_as_the_tables_do():
-    res = outcomes.compute(_episodes())
+    res = outcome_store.compute(_episodes())
     assert any(np.isnan(o.movements["sparc"]).any() for o in res)  # nulls are covered
     got = [orjson.dumps(a, option=orjson.OPT_SERIALIZE_NUMPY) for a in om.movement_arrays(res)]
     assert got == [orjson.dumps(t) for t in om.movement_tables(res)]

@@ -2,10 +2,14 @@
 
 ``models.outcomes`` computes (``compute``: ``outcomes_many`` in batches); ``store``
 inserts the rows inside the caller's transaction (``sessions.import_session``'s, or
-``backend.outcomes.refresh``'s), the JSON columns serialised once with orjson.  The
-reading side, the refresh and the ratings are ``backend.outcomes`` (which re-exports
-these names); this module sits below ``backend.sessions`` so that the upload use
-case can store outcomes without an import cycle.
+``backend.outcomes.service.refresh``'s), the JSON columns serialised once with orjson.
+It imports no other ``backend`` package but ``db``: ``backend.sessions`` imports it, and
+``backend.outcomes.service`` imports ``backend.sessions`` (no cycle, ADR 0022).
+
+The per-movement table is stored as columnar JSON in the episode's row (one row per
+episode, ``{column: [value, ...]}``), not as one row per movement: a 1,000,000-sample
+upload has tens of thousands of movements, and nothing reads movements across
+episodes; see docs/benchmarks.md ("Outcomes at upload") for the measurement.
 """
 
 from __future__ import annotations

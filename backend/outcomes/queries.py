@@ -1,23 +1,13 @@
-"""Stored outcome metrics: computed once at upload, read by every view of what a pair did.
-
-``models.outcomes`` defines every metric (pure numpy); this module stores its result
-per episode (table ``episode_outcome``: metrics, flexion, extension, the per-movement
-table, ``outcomes_version``) inside the upload's transaction (``backend.outcome_store``,
-below ``backend.sessions``; its names are re-exported here), recomputes rows whose
-version is older (``refresh``: ``exotune serve`` and ``exotune db upgrade``), and
-answers per episode (``episode_outcomes_of``) and per pair (``pair_outcomes_of``),
-ratings included. Design: ``docs/design/outcomes.md`` ("Outcome metrics").
-
-The per-movement table is stored as columnar JSON in the episode's row (one row per
-episode, ``{column: [value, ...]}``), not as one row per movement: a 1,000,000-sample
-upload has tens of thousands of movements, and nothing reads movements across
-episodes; see docs/benchmarks.md ("Outcomes at upload") for the measurement.
+"""Outcomes read back: per episode (``episode_outcomes_of``, ratings included) and per pair
+(``pair_outcomes_of``, the outcomes answer and its CSV rows), the stored metrics by episode,
+the episodes whose outcomes are stale, and a patient's ratings. Every function takes the
+database session as the keyword-only ``db``.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,22 +15,11 @@ import orjson
 from sqlalchemy import Text, or_, select, type_coerce
 from sqlalchemy.orm import Session
 
-from backend import rows, sessions
-from backend.db import Database, EpisodeRow, OutcomeRow, PatientRow, RatingRow
-from backend.errors import Invalid, NotFound
-from backend.outcome_store import BATCH_SAMPLES as BATCH_SAMPLES
-from backend.outcome_store import FIGHTING as FIGHTING
-from backend.outcome_store import compute as compute
-from backend.outcome_store import outcome_rows as outcome_rows
-from backend.outcome_store import serialised_rows as serialised_rows
-from backend.outcome_store import store as store
+from backend import rows
+from backend.db import EpisodeRow, OutcomeRow, PatientRow, RatingRow
 from backend.report.tables import to_csv
 from backend.training.dataset import is_trainable
 from models import outcomes as om
-from models.episode import Episode as DataEpisode
-
-#: Episodes recomputed per transaction by ``refresh``.
-REFRESH_BATCH = 200
 
 
 @dataclass(frozen=True)
@@ -78,54 +57,6 @@ def stale_episode_ids(*, db: Session) -> list[int]:
         .order_by(EpisodeRow.id)
     )
     return list(db.scalars(stmt))
-
-
-def refresh(
-    database: Database,
-    *,
-    batch: int = REFRESH_BATCH,
-    progress: Callable[[int, int], None] | None = None,
-) -> int:
-    """Recompute stale outcomes, ``batch`` episodes per transaction; how many were recomputed.
-
-    Reads the episodes through ``sessions.load_episodes`` (the one loader, so annotation
-    channels come along), one session at a time within a batch.
-    """
-    with database.session() as s:
-        todo = stale_episode_ids(db=s)
-    done = 0
-    for lo in range(0, len(todo), batch):
-        ids = todo[lo : lo + batch]
-        with database.session() as s:
-            by_session: dict[tuple[int, int], set[int]] = {}
-            for ep_id, sid, pid in s.execute(
-                select(EpisodeRow.id, EpisodeRow.session_id, EpisodeRow.patient_id).where(
-                    EpisodeRow.id.in_(ids)
-                )
-            ):
-                by_session.setdefault((pid, sid), set()).add(ep_id)
-            episodes: list[DataEpisode] = []
-            for (pid, sid), wanted in by_session.items():
-                patient = s.get(PatientRow, pid)
-                if patient is None:
-                    continue
-                episodes.extend(
-                    e
-                    for e in sessions.load_episodes(patient, db=s, session_ids=[sid])
-                    if e.id in wanted
-                )
-            got = [int(e.id) for e in episodes]  # type: ignore[arg-type]
-            s.query(OutcomeRow).filter(OutcomeRow.episode_id.in_(got)).delete(
-                synchronize_session=False
-            )
-            store(got, episodes, db=s)
-        done += len(ids)
-        if progress is not None:
-            progress(done, len(todo))
-    return done
-
-
-# --- reading ---------------------------------------------------------------------------
 
 
 def _pair_key(task: str, th_b: float, th_t: float) -> tuple[str, float, float]:
@@ -307,94 +238,6 @@ def outcomes_csv(answer: dict[str, Any]) -> str:
         for p in answer["pairs"]
     ]
     return to_csv(rows, {"task": answer["task"]})
-
-
-# --- ratings -------------------------------------------------------------------------------
-
-
-def rate_episode(
-    episode: EpisodeRow,
-    rating: int,
-    note: str | None = None,
-    *,
-    db: Session,
-    rated_by: str | None = None,
-    rated_by_name: str | None = None,
-) -> RatingRow:
-    """Store a rating of one episode (its task and thresholds kept with it)."""
-    row = RatingRow(
-        patient_id=episode.patient_id,
-        episode_id=episode.id,
-        task=episode.task,
-        biceps_threshold=episode.biceps_threshold,
-        triceps_threshold=episode.triceps_threshold,
-        rating=_valid_rating(rating),
-        note=note,
-        rated_by=rated_by,
-        rated_by_name=rated_by_name,
-    )
-    db.add(row)
-    db.flush()
-    return row
-
-
-def rate_pair(
-    patient: PatientRow,
-    task: str,
-    biceps_threshold: float,
-    triceps_threshold: float,
-    rating: int,
-    note: str | None = None,
-    *,
-    db: Session,
-    rated_by: str | None = None,
-    rated_by_name: str | None = None,
-) -> RatingRow:
-    """Store a rating of a threshold pair as a whole; 404 unless the patient recorded it."""
-    recorded = db.scalar(
-        select(EpisodeRow.id)
-        .where(
-            EpisodeRow.patient_id == patient.id,
-            EpisodeRow.task == task,
-            EpisodeRow.biceps_threshold == float(biceps_threshold),
-            EpisodeRow.triceps_threshold == float(triceps_threshold),
-        )
-        .limit(1)
-    )
-    if recorded is None:
-        raise NotFound(
-            f"patient {patient.code} has no episodes of task {task!r} at thresholds "
-            f"{biceps_threshold:g}/{triceps_threshold:g}",
-            column="biceps_threshold",
-        )
-    row = RatingRow(
-        patient_id=patient.id,
-        episode_id=None,
-        task=task,
-        biceps_threshold=float(biceps_threshold),
-        triceps_threshold=float(triceps_threshold),
-        rating=_valid_rating(rating),
-        note=note,
-        rated_by=rated_by,
-        rated_by_name=rated_by_name,
-    )
-    db.add(row)
-    db.flush()
-    return row
-
-
-def _valid_rating(rating: Any) -> int:
-    """1 to 5, a whole number; a 422 naming ``rating`` otherwise (the schema checks it first)."""
-    ok = (
-        isinstance(rating, int | float)
-        and not isinstance(rating, bool)
-        and math.isfinite(rating)
-        and float(rating).is_integer()
-        and 1 <= rating <= 5
-    )
-    if not ok:
-        raise Invalid(f"rating must be a whole number 1 to 5, not {rating!r}", column="rating")
-    return int(rating)
 
 
 def list_ratings(
