@@ -51,8 +51,9 @@ def prepare(data_dir: Path) -> int:
     from backend.auth import service as auth
     from backend.db import Database
     from backend.demo import DEMO_CODE, seed_demo
+    from backend.recommendations import applied
     from backend.settings import Settings
-    from backend.training import registry, runner
+    from backend.training import runner
     from backend.training import service as jobs
 
     for key in [k for k in os.environ if k.startswith("EXOTUNE_")]:
@@ -76,7 +77,7 @@ def prepare(data_dir: Path) -> int:
     with db.session() as s:
         patient = patients.get_patient(pid, db=s)
         for task, pair in (("vertical", (30.0, 30.0)), ("horizontal", (42.0, 27.0))):
-            registry.record_applied(
+            applied.record_applied(
                 patient,
                 db=s,
                 task=task,

@@ -15,7 +15,7 @@ from backend.auth.principal import actor_names
 from backend.db import AppliedSettingRow, ModelRow
 from backend.errors import ApiError
 from backend.lru import LRU
-from backend.recommendations import answer
+from backend.recommendations import answer, applied
 from backend.report.tables import download, download_responses
 from backend.schemas import (
     AppliedCreate,
@@ -152,7 +152,7 @@ def record_applied(
 ) -> AppliedOut:
     """Record which pair the clinician set on the device, and where it came from."""
     principal = getattr(request.state, "principal", None)
-    row = registry.record_applied(
+    row = applied.record_applied(
         patient, db=db, **body.model_dump(), applied_by=getattr(principal, "actor", None)
     )
     return applied_out([row], db=db)[0]
@@ -179,7 +179,7 @@ def list_applied(
     task: Annotated[str | None, Query(max_length=64)] = None,
 ) -> Page[AppliedOut]:
     """What was set on the device, newest first."""
-    rows, total = registry.get_all_applied(
+    rows, total = applied.get_all_applied(
         patient, db=db, task=task, limit=page.limit, offset=page.offset
     )
     return Page(items=applied_out(rows, db=db), total=total)

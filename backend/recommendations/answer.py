@@ -22,8 +22,9 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from backend import sessions
-from backend.db import AppliedSettingRow, EpisodeRow, ModelRow, PatientRow, SessionRow
+from backend.db import EpisodeRow, ModelRow, PatientRow, SessionRow
 from backend.outcomes.queries import outcomes_answer
+from backend.recommendations.applied import last_applied
 from backend.recommendations.assessment import (
     CONFIRM_EPISODES,
     PairScore,
@@ -285,15 +286,6 @@ def newest_model(patient: PatientRow, task: str, *, db: Session) -> ModelRow | N
     ).all()
     return next((m for m in models if m.task == task), None) or next(
         (m for m in models if m.task is None and task in (m.tasks or [])), None
-    )
-
-
-def last_applied(patient: PatientRow, task: str, *, db: Session) -> AppliedSettingRow | None:
-    return db.scalar(
-        select(AppliedSettingRow)
-        .where(AppliedSettingRow.patient_id == patient.id, AppliedSettingRow.task == task)
-        .order_by(AppliedSettingRow.created_at.desc(), AppliedSettingRow.id.desc())
-        .limit(1)
     )
 
 

@@ -33,6 +33,7 @@ from backend.db import AppliedSettingRow, EpisodeRow, ModelRow, PatientRow, Sess
 from backend.errors import NotFound
 from backend.outcomes.queries import metrics_by_episode, set_scores
 from backend.recommendations import answer
+from backend.recommendations.applied import get_all_applied
 from backend.schemas import Recommendation
 from backend.training import registry
 from models.episode import Episode as DataEpisode
@@ -456,7 +457,7 @@ def collect(
     recs = recommendations(patient, db=db)
     models: dict[int, tuple[ModelRow, ModelInfo]] = {}
     applied_by_task: dict[str, tuple[list[AppliedSettingRow], int]] = {
-        t: registry.get_all_applied(patient, db=db, task=t, limit=APPLIED_ROWS) for t in tasks
+        t: get_all_applied(patient, db=db, task=t, limit=APPLIED_ROWS) for t in tasks
     }
     names = actor_names((a.applied_by for rows, _ in applied_by_task.values() for a in rows), db=db)
     out = []

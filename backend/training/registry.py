@@ -1,4 +1,4 @@
-"""The model registry, its recommendations and the applied settings (``db=`` keyword-only).
+"""The model registry and its recommendations (``db=`` keyword-only).
 
 A model row is written by the runner when its job succeeds; it is stale when
 the trainable episodes of its scope changed since (``dataset.fingerprint``).
@@ -15,8 +15,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend import rows
-from backend.db import AppliedSettingRow, ModelRow, PatientRow
-from backend.errors import Invalid
+from backend.db import ModelRow, PatientRow
 from backend.training import dataset
 from models.recommendation import Recommendation  # torch-free: the web process reads these
 
@@ -80,54 +79,4 @@ def recommendation_item(model: ModelRow, task: str, *, stale: bool) -> ModelReco
         model_scope=model.scope,
         created_at=model.created_at,
         stale=stale,
-    )
-
-
-def record_applied(
-    patient: PatientRow,
-    *,
-    db: Session,
-    task: str,
-    biceps_threshold: float,
-    triceps_threshold: float,
-    source: str,
-    model_id: int | None = None,
-    notes: str | None = None,
-    applied_by: str | None = None,
-) -> AppliedSettingRow:
-    if model_id is not None:
-        # one answer whether the model is missing or another patient's: no existence oracle
-        model = db.get(ModelRow, model_id)
-        if model is None or model.patient_id != patient.id:
-            raise Invalid(
-                f"model {model_id} is not a model of patient {patient.code}", column="model_id"
-            )
-    row = AppliedSettingRow(
-        patient_id=patient.id,
-        task=task,
-        biceps_threshold=biceps_threshold,
-        triceps_threshold=triceps_threshold,
-        source=source,
-        model_id=model_id,
-        notes=notes,
-        applied_by=applied_by,
-    )
-    db.add(row)
-    db.flush()
-    return row
-
-
-def get_all_applied(
-    patient: PatientRow, *, db: Session, task: str | None = None, limit: int = 50, offset: int = 0
-) -> tuple[list[AppliedSettingRow], int]:
-    base = select(AppliedSettingRow).where(AppliedSettingRow.patient_id == patient.id)
-    if task is not None:
-        base = base.where(AppliedSettingRow.task == task)
-    return rows.page(
-        base,
-        AppliedSettingRow.created_at.desc(),
-        AppliedSettingRow.id.desc(),
-        db=db,
-        limit=limit,
-        offset=offset,
     )
