@@ -26,7 +26,6 @@ from backend.api.responses import FastJSON, errors
 from backend.api.upload import read_multipart
 from backend.errors import ApiError
 from backend.ingest import UploadMeta
-from backend.ingest.writers import to_canonical_csv
 from backend.labels import check_task
 from backend.memory import release_free_memory
 from backend.report.tables import download, download_responses
@@ -194,8 +193,7 @@ def delete_session(session: SessionRecordDep, db: SessionDep) -> Response:
 )
 def export_session(session: SessionRecordDep, db: SessionDep) -> Response:
     """The session's episodes as a canonical CSV (no identifiers, no raw extras)."""
-    episodes = sessions.load_episodes(session.patient, db=db, session_ids=[session.id])
-    return download(to_canonical_csv(episodes), f"session-{session.id}", "csv", "text/csv")
+    return download(sessions.export_csv(session, db=db), f"session-{session.id}", "csv", "text/csv")
 
 
 @router.get(

@@ -1,7 +1,8 @@
 """Sessions: what was recorded, stored and read back.
 
 ``service``  the use cases: the upload (``import_session``, ``store_session``), deleting a session
-``queries``  the reads: sessions, episodes and their arrays, ``load_episodes``, ``episode_keys``
+``queries``  the reads: sessions, the export (canonical CSV), episodes and their arrays,
+             ``load_episodes``, ``episode_keys``
 """
 
 from backend.sessions.queries import (
@@ -9,6 +10,7 @@ from backend.sessions.queries import (
     episode_arrays,
     episode_key,
     episode_keys,
+    export_csv,
     get_all_sessions,
     get_episode,
     get_session,
@@ -25,6 +27,7 @@ __all__ = [
     "episode_arrays",
     "episode_key",
     "episode_keys",
+    "export_csv",
     "find_duplicate",
     "get_all_sessions",
     "get_episode",

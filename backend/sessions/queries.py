@@ -1,6 +1,7 @@
 """Sessions and episodes read back: a session and its answer, a patient's sessions, the raw file,
-an episode and its arrays, a patient's tasks, and the stored episodes as ``models.episode.Episode``
-(``load_episodes``) with the keys that name their data (``episode_keys``).
+the export (``export_csv``), an episode and its arrays, a patient's tasks, and the stored episodes
+as ``models.episode.Episode`` (``load_episodes``) with the keys that name their data
+(``episode_keys``).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from backend.db import (
     decode_channels,
 )
 from backend.errors import not_found
+from backend.ingest.writers import to_canonical_csv
 from backend.rows import get_or_404, page
 from backend.schemas import SessionOut
 from models.episode import Episode as DataEpisode
@@ -121,6 +123,12 @@ def get_all_sessions(
 
 def raw_file(s: SessionRow, *, db: Session) -> bytes:
     return get_or_404(SessionFileRow, s.id, "raw file of session", db=db).data
+
+
+def export_csv(s: SessionRow, *, db: Session) -> bytes:
+    """The session's episodes as exotune's canonical CSV (``backend.ingest.writers``): no
+    identifiers, no raw extras; it uploads again as the same episodes."""
+    return to_canonical_csv(load_episodes(s.patient, db=db, session_ids=[s.id]))
 
 
 def get_episode(episode_id: int, *, db: Session) -> EpisodeRow:
