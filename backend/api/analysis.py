@@ -12,12 +12,10 @@ from fastapi import APIRouter, Query, Response
 from backend import analysis, sessions
 from backend.api.deps import PatientDep, SessionDep
 from backend.api.responses import FastJSON, errors
-from backend.db import PatientRow
 from backend.errors import ApiError
 from backend.lru import LRU
 from backend.outcomes.queries import metrics_by_episode
 from backend.report import tables
-from backend.report.collect import check_task
 from backend.schemas import Summary, TaskList, Traces
 from models.rewards import DEFAULT_C
 
@@ -44,22 +42,6 @@ def parse_pairs(text: str | None) -> set[tuple[float, float]] | None:
             )
         out.add((float(m.group(1)), float(m.group(2))))
     return out
-
-
-def resolve_task(patient: PatientRow, task: str | None, *, db) -> str:  # noqa: ANN001
-    tasks = sessions.patient_tasks(patient, db=db)
-    if task is None:
-        if len(tasks) == 1:
-            return tasks[0]
-        raise ApiError(
-            422,
-            "missing_task",
-            "task is required: this patient has "
-            + (f"the tasks {', '.join(tasks)}" if tasks else "no sessions yet"),
-            column="task",
-        )
-    check_task(patient, task, tasks)
-    return task
 
 
 @router.get("/patients/{patient_id}/tasks", response_model=TaskList, responses=errors(404, 422))
@@ -101,7 +83,7 @@ def get_traces(
     ] = None,
 ) -> Response:
     """Mean and 95% t-interval of angle and efforts per step, per threshold pair of a task."""
-    task = resolve_task(patient, task, db=db)
+    task = sessions.resolve_task(patient, task, db=db)
     selected = parse_pairs(pairs)
     keys = sessions.episode_keys(patient, db=db, task=task, pairs=selected)
     key = (task, align, points, tuple(keys))  # the task: the answer names it
@@ -140,7 +122,7 @@ def get_summary(
     ] = "json",
 ) -> Response:
     """Per threshold pair: mean efforts, range of motion, moving share, smoothness, paper reward."""
-    task = resolve_task(patient, task, db=db)
+    task = sessions.resolve_task(patient, task, db=db)
     keys = sessions.episode_keys(patient, db=db, task=task)
     stored = metrics_by_episode([k[0] for k in keys], db=db)
     # The episodes' keys and their stored outcome metrics (which a refresh may change) say

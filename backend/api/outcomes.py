@@ -6,7 +6,8 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Request, Response, status
 
-from backend.api.analysis import TaskQuery, resolve_task
+from backend import sessions
+from backend.api.analysis import TaskQuery
 from backend.api.deps import EpisodeDep, PageDep, PatientDep, SessionDep
 from backend.api.responses import FastJSON, errors
 from backend.outcomes import queries, service
@@ -50,7 +51,7 @@ def get_outcomes(
     pair's score under the patient's objective for the task (mean and 95% t-interval of its
     trainable episodes' scores: what the recommendation ranks, before it smooths across
     pairs; null for a pair without trainable episodes)."""
-    task = resolve_task(patient, task, db=db)
+    task = sessions.resolve_task(patient, task, db=db)
     answer = recommendation_answer.outcomes_with_scores(patient, task, db=db)
     if format == "csv":
         return tables.csv_response(queries.outcomes_csv(answer), f"outcomes-{task}")
@@ -71,7 +72,7 @@ def rate_pair(
     patient: PatientDep, body: PairRatingCreate, request: Request, db: SessionDep
 ) -> RatingOut:
     """Rate a recorded threshold pair of a task as a whole, 1 to 5."""
-    task = resolve_task(patient, body.task.strip(), db=db)
+    task = sessions.resolve_task(patient, body.task.strip(), db=db)
     row = service.rate_pair(
         patient,
         task,

@@ -18,7 +18,7 @@ from sqlalchemy.exc import IntegrityError
 
 from backend.auth import passwords, service
 from backend.db import Database, UserRow
-from backend.errors import ApiError
+from backend.errors import Conflict
 from backend.settings import Settings
 
 log = logging.getLogger("exotune")
@@ -57,7 +57,7 @@ def ensure_admin(db: Database, settings: Settings, *, announce: bool = True) -> 
         try:
             service.create_user(ADMIN, password, "admin", db=s)
             s.flush()
-        except (ApiError, IntegrityError):  # another process made it first
+        except (Conflict, IntegrityError):  # another process made it first
             return None
     if generated is not None:
         settings.ensure_data_dir()

@@ -83,13 +83,12 @@ def patient(code: str, *, db: Session) -> PatientRow:
 
 
 def run(fn: Callable[[], T]) -> T:
-    """``fn()``, with a use case's refusal (a domain error, or an ApiError of code shared
-    with the routes) turned into a readable CLI failure."""
-    from backend.errors import ApiError, DomainError
+    """``fn()``, with a use case's refusal (a domain error) turned into a readable CLI failure."""
+    from backend.errors import DomainError
 
     try:
         return fn()
-    except (ApiError, DomainError) as exc:
+    except DomainError as exc:
         raise CliError("; ".join(p.message for p in exc.problems)) from exc
 
 

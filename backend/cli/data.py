@@ -189,14 +189,14 @@ def outcome_lines(answer: dict) -> list[str]:
 
 
 def cmd_outcomes(args: argparse.Namespace) -> None:
-    from backend.api.analysis import resolve_task
+    from backend import sessions
     from backend.cli.common import patient, run
     from backend.recommendations.answer import outcomes_with_scores
 
     _conf, db = database()
     with db.session() as s:
         p = patient(args.code, db=s)
-        task = run(lambda: resolve_task(p, args.task, db=s))
+        task = run(lambda: sessions.resolve_task(p, args.task, db=s))
         answer = outcomes_with_scores(p, task, db=s)
     if args.json:
         print(json.dumps(answer, indent=1))

@@ -30,7 +30,6 @@ from sqlalchemy.orm import Session
 from backend import __version__, analysis, sessions
 from backend.auth.principal import actor_names
 from backend.db import AppliedSettingRow, EpisodeRow, ModelRow, PatientRow, SessionRow, utcnow
-from backend.errors import NotFound
 from backend.outcomes.queries import metrics_by_episode, set_scores
 from backend.recommendations import answer
 from backend.recommendations.applied import get_all_applied
@@ -421,26 +420,6 @@ def traces_of(
     return out
 
 
-def resolve_tasks(patient: PatientRow, task: str | None, *, db: Session) -> list[str]:
-    """The report's tasks: ``task`` (404 when the patient has none of it) or all of them."""
-    tasks = sessions.patient_tasks(patient, db=db)
-    if task is None:
-        return tasks
-    check_task(patient, task, tasks, none="; the patient has no sessions yet")
-    return [task]
-
-
-def check_task(patient: PatientRow, task: str, tasks: Sequence[str], *, none: str = "") -> None:
-    """:class:`NotFound` (404) unless ``task`` is one of the patient's ``tasks``, naming them (``none``: said
-    instead when there are none); the API's task parameter and the report's alike."""
-    if task not in tasks:
-        raise NotFound(
-            f"patient {patient.code} has no episodes of task {task!r}"
-            + (f"; tasks: {', '.join(tasks)}" if tasks else none),
-            column="task",
-        )
-
-
 def collect(
     patient: PatientRow,
     *,
@@ -453,7 +432,7 @@ def collect(
 
     Traces: of the recommended and the current pair (``all_traces``: of every recorded pair).
     """
-    tasks = resolve_tasks(patient, task, db=db)
+    tasks = sessions.resolve_tasks(patient, task, db=db)
     recs = recommendations(patient, db=db)
     models: dict[int, tuple[ModelRow, ModelInfo]] = {}
     applied_by_task: dict[str, tuple[list[AppliedSettingRow], int]] = {

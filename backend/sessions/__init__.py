@@ -1,8 +1,8 @@
 """Sessions: what was recorded, stored and read back.
 
 ``service``  the use cases: the upload (``import_session``, ``store_session``), deleting a session
-``queries``  the reads: sessions, the export (canonical CSV), episodes and their arrays,
-             ``load_episodes``, ``episode_keys``
+``queries``  the reads: sessions, the export (canonical CSV), episodes and their arrays, a
+             patient's tasks (``resolve_task``), ``load_episodes``, ``episode_keys``
 """
 
 from backend.sessions.queries import (
@@ -17,6 +17,8 @@ from backend.sessions.queries import (
     load_episodes,
     patient_tasks,
     raw_file,
+    resolve_task,
+    resolve_tasks,
     session_answer,
 )
 from backend.sessions.service import delete_session, find_duplicate, import_session, store_session
@@ -36,6 +38,8 @@ __all__ = [
     "load_episodes",
     "patient_tasks",
     "raw_file",
+    "resolve_task",
+    "resolve_tasks",
     "session_answer",
     "store_session",
 ]

@@ -25,7 +25,7 @@ from backend.db import (
     decode_array,
     decode_channels,
 )
-from backend.errors import not_found
+from backend.errors import Invalid, NotFound, not_found
 from backend.ingest.writers import to_canonical_csv
 from backend.rows import get_or_404, page
 from backend.schemas import SessionOut
@@ -149,6 +149,47 @@ def patient_tasks(patient: PatientRow, *, db: Session) -> list[str]:
             .order_by(EpisodeRow.task)
         )
     )
+
+
+def resolve_task(patient: PatientRow, task: str | None, *, db: Session) -> str:
+    """The task a request is about: ``task``, which the patient must have recorded
+    (:class:`NotFound`, naming the patient's tasks), or when None the patient's only task
+    (:class:`Invalid` ``missing_task`` when the patient has several, or none)."""
+    tasks = patient_tasks(patient, db=db)
+    if task is None:
+        if len(tasks) == 1:
+            return tasks[0]
+        raise Invalid(
+            "task is required: this patient has "
+            + (f"the tasks {', '.join(tasks)}" if tasks else "no sessions yet"),
+            column="task",
+            code="missing_task",
+        )
+    _check_recorded(patient, task, tasks)
+    return task
+
+
+def resolve_tasks(patient: PatientRow, task: str | None, *, db: Session) -> list[str]:
+    """The tasks a report is about: ``task`` (:class:`NotFound` unless the patient has it),
+    or all of the patient's."""
+    tasks = patient_tasks(patient, db=db)
+    if task is None:
+        return tasks
+    _check_recorded(patient, task, tasks, none="; the patient has no sessions yet")
+    return [task]
+
+
+def _check_recorded(
+    patient: PatientRow, task: str, tasks: Sequence[str], *, none: str = ""
+) -> None:
+    """:class:`NotFound` unless ``task`` is one of the patient's ``tasks``, naming them
+    (``none``: said instead when there are none)."""
+    if task not in tasks:
+        raise NotFound(
+            f"patient {patient.code} has no episodes of task {task!r}"
+            + (f"; tasks: {', '.join(tasks)}" if tasks else none),
+            column="task",
+        )
 
 
 #: What identifies a stored episode's data: its id, pair and gains (:func:`episode_keys`).

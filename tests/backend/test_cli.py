@@ -156,6 +156,27 @@ def test_import_on_bad_rows_skip(cli_env, tmp_path, capsys):
     assert _counts(cli_env) == {"patients": 1, "sessions": 1, "episodes": 1}
 
 
+def test_outcomes_asks_for_the_task_when_the_patient_has_several(
+    cli_env, simulated, tmp_path, capsys
+):
+    rc, text, _ = run(
+        capsys,
+        *("simulate", "--out", str(tmp_path / "h"), "--task", "horizontal", "--episodes", "1"),
+        *("--duration", "3", "--seed", "4"),
+    )
+    assert rc == 0, text
+    for f in (
+        simulated / "typical-vertical-canonical.csv",
+        tmp_path / "h" / "typical-horizontal-canonical.csv",
+    ):
+        assert run(capsys, "import", "P-CLI", str(f))[0] == 0
+    rc, _, err = run(capsys, "outcomes", "P-CLI")
+    assert rc == 1
+    assert "task is required: this patient has the tasks horizontal, vertical" in err
+    rc, out, _ = run(capsys, "outcomes", "P-CLI", "--task", "horizontal")
+    assert rc == 0 and "horizontal" in out
+
+
 def test_train_in_the_foreground_then_saved_and_recommended(cli_env, simulated, capsys):
     assert run(capsys, "import", "P-CLI", str(simulated / "typical-vertical-canonical.csv"))[0] == 0
 

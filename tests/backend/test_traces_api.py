@@ -103,7 +103,7 @@ def test_a_repeated_summary_is_answered_alike_and_refreshed_outcomes_are_seen(
 def test_an_unknown_task_is_named_with_the_patients_tasks_in_the_api_and_the_report(
     client, patient
 ):
-    """One check (``report.collect.check_task``): the traces and the report say the same,
+    """One check (``sessions.resolve_task`` / ``resolve_tasks``): the traces and the report say the same,
     but for a patient without sessions, where the report says so."""
     pid = patient["id"]
 
@@ -122,3 +122,28 @@ def test_an_unknown_task_is_named_with_the_patients_tasks_in_the_api_and_the_rep
     said = "patient P-TEST has no episodes of task 'nope'; tasks: vertical"
     assert message("traces") == said
     assert message("report") == said
+
+
+def test_a_missing_task_is_asked_for_when_the_patient_has_several_or_none(client, patient):
+    """``sessions.resolve_task``: a domain error (no HTTP outside backend/api) that the API
+    answers 422 ``missing_task``, naming the patient's tasks."""
+    pid = patient["id"]
+
+    def error(path: str) -> dict:
+        r = client.get(f"/api/v1/patients/{pid}/{path}")
+        assert r.status_code == 422, r.text
+        (err,) = r.json()["errors"]
+        return err
+
+    assert error("traces") == {
+        "code": "missing_task",
+        "message": "task is required: this patient has no sessions yet",
+        "column": "task",
+    }
+    _upload(client, pid, seed=4)
+    assert client.get(f"/api/v1/patients/{pid}/outcomes").status_code == 200  # its one task
+    _upload(client, pid, seed=5, task="horizontal")
+    for path in ("traces", "summary", "outcomes"):
+        assert error(path)["message"] == (
+            "task is required: this patient has the tasks horizontal, vertical"
+        )

@@ -56,6 +56,19 @@ def test_the_admin_password_setting_is_used_and_not_written(settings, empty_db, 
         assert admin.password_hash.startswith("$argon2id$")
 
 
+def test_an_account_named_admin_made_first_is_left_as_it_is(settings, empty_db):
+    """The race ``ensure_admin`` allows for (another process created ``admin`` between its
+    count and its insert) answers as the name being taken does: nothing is created."""
+    from backend.auth import service
+
+    with empty_db.session() as db:
+        service.create_user("admin", "a-clinicians-password", "clinician", db=db)
+    s = settings.model_copy(update={"admin_password": "from-the-environment"})
+    assert bootstrap.ensure_admin(empty_db, s) is None
+    with empty_db.session() as db:
+        assert service.get_user_by_name("admin", db=db).role == "clinician"
+
+
 PROD = {
     "env": "production",
     "secret_key": "k" * 40,
