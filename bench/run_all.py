@@ -2,6 +2,23 @@
 
 The numbers recorded in docs/benchmarks.md come from these scripts; copy a
 run's tables there together with the command and the machine line.
+
+``SCRIPTS`` run with their defaults, each setting up what it measures itself (simulated
+files, a temporary database, a server on a loopback port).  Left out (``LEFT_OUT``, each
+with its reason; run them by hand):
+
+- ``bench_proposals_load.py``: uploads about 20,000 simulated episodes first (minutes of
+  setup before the first request), and is meant to compare two source trees;
+- ``bench_report_fonts.py``: a before/after comparison against one past revision's
+  report code (``--before``), read from the git history;
+- ``backend_refactor_check.py``, ``models_refactor_check.py``: before/after checks of a
+  refactor (the same answers, bit for bit), run in an old checkout and this one;
+- ``choose_objective.py``, ``validate_outcomes.py``, ``closed_loop_policy.py``: studies on
+  simulated populations (they choose or validate settings: tens of minutes), not timings;
+- ``plot_adaptive.py``: draws a figure from ``exotune validate --json`` output.
+
+``tests/test_bench_list.py`` keeps the two lists complete: every script under bench/ is
+in one of them.
 """
 
 from __future__ import annotations
@@ -13,21 +30,39 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 SCRIPTS = [
     "bench_ingest.py",
+    "bench_recording_digest.py",
+    "bench_outcomes.py",
+    "bench_outcomes_store.py",
     "bench_serve.py",
+    "bench_upload_stages.py",
+    "bench_limits.py",
+    "bench_json_memory.py",
+    "bench_patient_codes.py",
     "bench_mqf.py",
+    "bench_train_limits.py",
+    "bench_surrogate_fit.py",
+    "bench_proposals.py",
     "bench_dashboard.py",
     "bench_report.py",
 ]
+#: scripts under bench/ that ``make bench`` does not run, and why (the docstring, above)
+LEFT_OUT = {
+    "bench_proposals_load.py": "about 20,000 episodes uploaded first; compares two trees",
+    "bench_report_fonts.py": "a comparison against one past revision's report code",
+    "backend_refactor_check.py": "a before/after check of a refactor, in two checkouts",
+    "models_refactor_check.py": "a before/after check of a refactor, in two checkouts",
+    "choose_objective.py": "a study on a simulated population that chooses settings",
+    "validate_outcomes.py": "a study on a simulated population, not a timing",
+    "closed_loop_policy.py": "a study on a simulated population, not a timing",
+    "plot_adaptive.py": "draws a figure from exotune validate --json output",
+}
 
 
 def main() -> int:
     failed = []
     for name in SCRIPTS:
-        path = HERE / name
-        if not path.exists():
-            continue
         print(f"\n## {name}\n", flush=True)
-        if subprocess.call([sys.executable, str(path)], cwd=HERE.parent) != 0:
+        if subprocess.call([sys.executable, str(HERE / name)], cwd=HERE.parent) != 0:
             failed.append(name)
     if failed:
         print(f"failed: {', '.join(failed)}", file=sys.stderr)

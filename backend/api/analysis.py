@@ -11,7 +11,7 @@ from fastapi import APIRouter, Query, Response
 
 from backend import analysis, sessions
 from backend.api.deps import PatientDep, SessionDep
-from backend.api.responses import FastJSON, errors
+from backend.api.responses import FastJSON, csv_response, errors
 from backend.errors import ApiError
 from backend.lru import LRU
 from backend.outcomes.queries import metrics_by_episode
@@ -139,5 +139,5 @@ def get_summary(
                 episodes, c, metrics_by_episode([e.id for e in episodes], db=db)
             )
     if format == "csv":
-        return tables.csv_response(tables.summary_csv(task, pairs), f"summary-{task}")
+        return csv_response(tables.summary_csv(task, pairs), f"summary-{task}")
     return FastJSON({"task": task, "reward": {"name": "paper", "params": {"c": c}}, "pairs": pairs})

@@ -10,13 +10,12 @@ from fastapi import APIRouter, Query, Request, Response, status
 from sqlalchemy.orm import Session
 
 from backend.api.deps import ModelDep, PageDep, PatientDep, SessionDep
-from backend.api.responses import errors, from_row
+from backend.api.responses import download, download_responses, errors, from_row
 from backend.auth.principal import actor_names
 from backend.db import AppliedSettingRow, ModelRow
 from backend.errors import ApiError
 from backend.lru import LRU
 from backend.recommendations import answer, applied
-from backend.report.tables import download, download_responses
 from backend.schemas import (
     AppliedCreate,
     AppliedOut,

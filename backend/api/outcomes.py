@@ -9,10 +9,9 @@ from fastapi import APIRouter, Query, Request, Response, status
 from backend import sessions
 from backend.api.analysis import TaskQuery
 from backend.api.deps import EpisodeDep, PageDep, PatientDep, SessionDep
-from backend.api.responses import FastJSON, errors
+from backend.api.responses import FastJSON, csv_response, download_responses, errors
 from backend.outcomes import queries, service
 from backend.recommendations import answer as recommendation_answer
-from backend.report import tables
 from backend.schemas import EpisodeRatingCreate, Outcomes, Page, PairRatingCreate, RatingOut
 
 router = APIRouter(tags=["outcomes"])
@@ -38,7 +37,7 @@ def _rater(request: Request) -> dict[str, str | None]:
     "/patients/{patient_id}/outcomes",
     response_model=Outcomes,
     response_class=FastJSON,
-    responses=tables.download_responses("text/csv", "JSON, or CSV with format=csv"),
+    responses=download_responses("text/csv", "JSON, or CSV with format=csv"),
 )
 def get_outcomes(
     patient: PatientDep,
@@ -54,7 +53,7 @@ def get_outcomes(
     task = sessions.resolve_task(patient, task, db=db)
     answer = recommendation_answer.outcomes_with_scores(patient, task, db=db)
     if format == "csv":
-        return tables.csv_response(queries.outcomes_csv(answer), f"outcomes-{task}")
+        return csv_response(queries.outcomes_csv(answer), f"outcomes-{task}")
     return FastJSON(answer)
 
 

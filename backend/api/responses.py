@@ -1,5 +1,6 @@
 """Rows as answers, fast JSON for large numeric answers, the documented error responses,
-and the one ``Content-Disposition`` of every download."""
+and the one ``Content-Disposition`` of every download, the download answer every file
+route gives (``download``, ``download_responses``, ``csv_response``)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from typing import Any, TypeVar
 from urllib.parse import quote
 
 import orjson
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel
 
 from backend.errors import ErrorResponse
@@ -79,3 +80,24 @@ def content_disposition(stem: str, ext: str, *, inline: bool = False) -> str:
     utf8 = quote(f"{name}.{ext}", safe="!#$&+-.^_`|~")
     kind = "inline" if inline else "attachment"
     return f"{kind}; filename=\"{fallback}.{ext}\"; filename*=UTF-8''{utf8}"
+
+
+def download(
+    body: bytes | str, name: str, ext: str, media_type: str, *, sha256: str | None = None
+) -> Response:
+    """A download named ``name.ext`` (``content_disposition``: readable, with an ASCII
+    fallback); ``sha256``: the body's digest, sent as ``X-Content-SHA256``."""
+    headers = {"Content-Disposition": content_disposition(name, ext)}
+    if sha256 is not None:
+        headers["X-Content-SHA256"] = sha256
+    return Response(body, media_type=media_type, headers=headers)
+
+
+def download_responses(media_type: str, description: str) -> dict[int | str, dict[str, Any]]:
+    """A download route's documented answers: the file as ``media_type``, or 404/422."""
+    return {200: {"content": {media_type: {}}, "description": description}, **errors(404, 422)}
+
+
+def csv_response(text: str, name: str) -> Response:
+    """A CSV download named ``name``."""
+    return download(text, name, "csv", "text/csv; charset=utf-8")

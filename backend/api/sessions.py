@@ -22,13 +22,12 @@ from backend.api.deps import (
     SessionRecordDep,
     SettingsDep,
 )
-from backend.api.responses import FastJSON, errors
+from backend.api.responses import FastJSON, download, download_responses, errors
 from backend.api.upload import read_multipart
 from backend.errors import ApiError
 from backend.ingest import UploadMeta
 from backend.labels import check_task
 from backend.memory import release_free_memory
-from backend.report.tables import download, download_responses
 from backend.schemas import DuplicateUpload, Page, Samples, SessionOut
 
 router = APIRouter(tags=["sessions"])

@@ -1,5 +1,5 @@
-"""CSV exports of per-pair answers (the summary; later the outcomes), safe in spreadsheets,
-and the download answer every export route gives (``download``, ``download_responses``).
+"""CSV exports of per-pair answers (the summary, the outcomes), safe in spreadsheets; the
+routes send them as downloads (``backend.api.responses.download``).
 
 Nested fields are flattened with dots (``rom_deg.mean``, ``rom_deg.flexion.ci_low``), so
 a metric with an interval becomes three columns and the same function serves the
@@ -14,9 +14,6 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import Any
 
-from fastapi.responses import Response
-
-from backend.api.responses import content_disposition, errors
 from backend.csvsafe import cell
 
 
@@ -66,24 +63,3 @@ def to_csv(rows: Iterable[dict[str, Any]], lead: dict[str, Any] | None = None) -
 def summary_csv(task: str, pairs: Sequence[dict[str, Any]]) -> str:
     """The summary answer's pairs as CSV, one row per pair, the task in the first column."""
     return to_csv(pairs, {"task": task})
-
-
-def download(
-    body: bytes | str, name: str, ext: str, media_type: str, *, sha256: str | None = None
-) -> Response:
-    """A download named ``name.ext`` (``content_disposition``: readable, with an ASCII
-    fallback); ``sha256``: the body's digest, sent as ``X-Content-SHA256``."""
-    headers = {"Content-Disposition": content_disposition(name, ext)}
-    if sha256 is not None:
-        headers["X-Content-SHA256"] = sha256
-    return Response(body, media_type=media_type, headers=headers)
-
-
-def download_responses(media_type: str, description: str) -> dict[int | str, dict[str, Any]]:
-    """A download route's documented answers: the file as ``media_type``, or 404/422."""
-    return {200: {"content": {media_type: {}}, "description": description}, **errors(404, 422)}
-
-
-def csv_response(text: str, name: str) -> Response:
-    """A CSV download named ``name``."""
-    return download(text, name, "csv", "text/csv; charset=utf-8")

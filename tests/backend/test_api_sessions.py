@@ -407,7 +407,7 @@ def test_an_upload_without_a_file_or_not_multipart_is_422(client, patient, datab
 
 
 def test_a_sessions_downloads_are_named_typed_and_the_raw_one_carries_its_digest(client, patient):
-    """The export and the raw file (``report.tables.download``): name, type, digest header."""
+    """The export and the raw file (``api.responses.download``): name, type, digest header."""
     data = (SAMPLES / "canonical-example.csv").read_bytes()
     s = upload(client, patient["id"], "c.csv", data, task="vertical").json()
     raw = client.get(f"/api/v1/sessions/{s['id']}/raw")
