@@ -22,14 +22,18 @@ def api_key(base: str) -> str:
     """Sign in as the bootstrap admin and issue an API key with every clinic scope."""
     from backend.auth.scopes import KEY_SCOPES
 
+    # a sign-in hashes the password (argon2id): seconds on a loaded machine, past httpx's 5 s
     login = httpx.post(
-        f"{base}/api/v1/auth/login", json={"username": "admin", "password": ADMIN_PASSWORD}
+        f"{base}/api/v1/auth/login",
+        json={"username": "admin", "password": ADMIN_PASSWORD},
+        timeout=60,
     )
     login.raise_for_status()
     r = httpx.post(
         f"{base}/api/v1/api-keys",
         json={"name": "bench", "scopes": list(KEY_SCOPES)},
         headers={"Authorization": f"Bearer {login.json()['access_token']}"},
+        timeout=60,
     )
     r.raise_for_status()
     return r.json()["key"]
