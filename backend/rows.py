@@ -1,5 +1,5 @@
-"""Reading rows: one page of a query, a row by id or a 404 (``NotFound``), and what a foreign-key
-violation looks like. Every function takes the database session as the keyword-only ``db``.
+"""Reading rows: one page of a query (``patient_page``: of a patient's rows, newest first), a
+row by id or a 404 (``NotFound``), and what a foreign-key violation looks like. Every function takes the database session as the keyword-only ``db``.
 """
 
 from __future__ import annotations
@@ -20,6 +20,17 @@ def page(
     total = db.scalar(select(func.count()).select_from(stmt.order_by(None).subquery())) or 0
     rows = db.scalars(stmt.order_by(*order_by).limit(limit).offset(offset)).all()
     return list(rows), total
+
+
+def patient_page(
+    table: Any, patient_id: int, *, db: Session, task: str | None, limit: int, offset: int
+) -> tuple[list[Any], int]:
+    """One page of ``table``'s rows of a patient (of one ``task`` when given), newest first
+    (``created_at``, then ``id``): the ratings and the applied settings."""
+    stmt = select(table).where(table.patient_id == patient_id)
+    if task is not None:
+        stmt = stmt.where(table.task == task)
+    return page(stmt, table.created_at.desc(), table.id.desc(), db=db, limit=limit, offset=offset)
 
 
 T = TypeVar("T")

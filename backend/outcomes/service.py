@@ -79,20 +79,20 @@ def rate_episode(
     rated_by_name: str | None = None,
 ) -> RatingRow:
     """Store a rating of one episode (its task and thresholds kept with it)."""
-    row = RatingRow(
-        patient_id=episode.patient_id,
-        episode_id=episode.id,
-        task=episode.task,
-        biceps_threshold=episode.biceps_threshold,
-        triceps_threshold=episode.triceps_threshold,
-        rating=_valid_rating(rating),
-        note=note,
+    return _store_rating(
+        RatingRow(
+            patient_id=episode.patient_id,
+            episode_id=episode.id,
+            task=episode.task,
+            biceps_threshold=episode.biceps_threshold,
+            triceps_threshold=episode.triceps_threshold,
+        ),
+        rating,
+        note,
+        db=db,
         rated_by=rated_by,
         rated_by_name=rated_by_name,
     )
-    db.add(row)
-    db.flush()
-    return row
 
 
 def rate_pair(
@@ -124,17 +124,36 @@ def rate_pair(
             f"{biceps_threshold:g}/{triceps_threshold:g}",
             column="biceps_threshold",
         )
-    row = RatingRow(
-        patient_id=patient.id,
-        episode_id=None,
-        task=task,
-        biceps_threshold=float(biceps_threshold),
-        triceps_threshold=float(triceps_threshold),
-        rating=_valid_rating(rating),
-        note=note,
+    return _store_rating(
+        RatingRow(
+            patient_id=patient.id,
+            episode_id=None,
+            task=task,
+            biceps_threshold=float(biceps_threshold),
+            triceps_threshold=float(triceps_threshold),
+        ),
+        rating,
+        note,
+        db=db,
         rated_by=rated_by,
         rated_by_name=rated_by_name,
     )
+
+
+def _store_rating(
+    row: RatingRow,
+    rating: Any,
+    note: str | None,
+    *,
+    db: Session,
+    rated_by: str | None,
+    rated_by_name: str | None,
+) -> RatingRow:
+    """``row`` (what is rated) with the rating, checked, and who gave it: stored."""
+    row.rating = _valid_rating(rating)
+    row.note = note
+    row.rated_by = rated_by
+    row.rated_by_name = rated_by_name
     db.add(row)
     db.flush()
     return row
