@@ -31,13 +31,15 @@ from backend.limits import heavy
 from backend.lru import LRU
 from backend.recommendations.answer import confirmation, pair_words
 from backend.recommendations.assessment import PairScore, TaskAssessment, assess_task
-from backend.recommendations.evidence import BoundsSource, load_evidence
+from backend.recommendations.evidence import BoundsSource, Evidence, load_evidence
 from models.objective import MIN_DELTA
 
 if TYPE_CHECKING:  # models.proposals and models.surrogate import torch: loaded on first use
     from models.proposals import Proposal, Proposals
 
 _PROPOSED: LRU[Proposals] = LRU(32)
+#: pairs proposed when the caller names no count (the card's default too)
+DEFAULT_COUNT = 4
 
 
 @dataclass(frozen=True)
@@ -170,12 +172,57 @@ def _worded(result: Proposals, a: TaskAssessment) -> Proposals:
     )
 
 
+def proposals_on(
+    evidence: Evidence, *, count: int = DEFAULT_COUNT, seed: int = 0
+) -> tuple[Proposals, TaskAssessment | None]:
+    """The proposals and stop rule on ``evidence`` with the assessment they rest on (None
+    before any episode); kept per evidence fingerprint, count and seed.
+
+    :class:`~backend.errors.Invalid` naming ``count`` out of range, or ``bounds`` when no
+    recorded pair lies inside them. Not counted against a caller's share: the callers
+    (:func:`proposals_for`, ``backend.rounds``) hold it.
+    """
+    from models.proposals import propose
+    from models.surrogate import Bounds
+
+    bnd = Bounds.parse(evidence.bounds)
+    # A pure function of the evidence (the scored pairs carry the data, ratings and
+    # objective; the bounds), the count and the seed, as the assessment it rests on:
+    # kept for the next view of the same data (the task view asks on every visit).
+    key = evidence.fingerprint("proposals", count, seed)
+    result = _PROPOSED.get(key)
+    assessment = None
+    if evidence.n_episodes:
+        assessment = assess_task(evidence, seed=seed)  # cached with the result
+    if result is None:
+        surrogate = raw = None
+        if assessment is not None:
+            surrogate, raw = assessment.surrogate, assessment.require()
+        try:
+            result = propose(
+                evidence.pairs,
+                evidence.scores,
+                bnd,
+                count,
+                seed,
+                min_delta=MIN_DELTA,
+                surrogate=surrogate,
+                assessment=raw,
+            )
+        except ValueError as exc:  # count out of range (the schema checks it first)
+            raise Invalid(str(exc), column="count") from exc
+        if assessment is not None:
+            result = _worded(result, assessment)
+        _PROPOSED.put(key, result)
+    return result, assessment
+
+
 def proposals_for(
     patient: PatientRow,
     task: str,
     *,
     db: Session,
-    count: int = 4,
+    count: int = DEFAULT_COUNT,
     bounds: Any = None,
     seed: int = 0,
     principal: str | None = None,
@@ -186,42 +233,14 @@ def proposals_for(
     :class:`~backend.errors.Busy` when ``principal`` already has its share of proposals
     being computed.
     """
-    from models.proposals import propose
     from models.surrogate import Bounds
 
     # the caller's share is checked before anything is read: a refusal costs nothing, and
     # reading a large patient's evidence is itself work
     with heavy(principal, "proposals"):
         evidence = load_evidence(patient, task, db=db, bounds=bounds)
-        bnd = Bounds.parse(evidence.bounds)
-        # A pure function of the evidence (the scored pairs carry the data, ratings and
-        # objective; the bounds), the count and the seed, as the assessment it rests on:
-        # kept for the next view of the same data (the task view asks on every visit).
-        key = evidence.fingerprint("proposals", count, seed)
-        result = _PROPOSED.get(key)
-        assessment = None
-        if evidence.n_episodes:
-            assessment = assess_task(evidence, seed=seed)  # cached with the result
-        if result is None:
-            surrogate = raw = None
-            if assessment is not None:
-                surrogate, raw = assessment.surrogate, assessment.require()
-            try:
-                result = propose(
-                    evidence.pairs,
-                    evidence.scores,
-                    bnd,
-                    count,
-                    seed,
-                    min_delta=MIN_DELTA,
-                    surrogate=surrogate,
-                    assessment=raw,
-                )
-            except ValueError as exc:  # count out of range (the schema checks it first)
-                raise Invalid(str(exc), column="count") from exc
-            if assessment is not None:
-                result = _worded(result, assessment)
-            _PROPOSED.put(key, result)
+        result, assessment = proposals_on(evidence, count=count, seed=seed)
+    bnd = Bounds.parse(evidence.bounds)
     return TaskProposals(
         task=task,
         result=result,

@@ -638,6 +638,56 @@ class ProposalsOut(BaseModel):
     seed: int
 
 
+class RoundPair(BaseModel):
+    biceps_threshold: float
+    triceps_threshold: float
+    episodes: int = Field(description="episodes the round recorded at the pair")
+
+
+class RoundBest(BaseModel):
+    biceps_threshold: float
+    triceps_threshold: float
+    score: Interval
+    episodes: int = Field(description="episodes recorded at the pair by the end of the round")
+    confirmed: bool = Field(description="recorded at least twice: it could be set as it is")
+
+
+class FittingRound(BaseModel):
+    round: int = Field(description="1 for the first round")
+    started_at: dt.datetime = Field(description="the round's first upload")
+    ended_at: dt.datetime = Field(description="the round's last upload")
+    sessions: int
+    episodes: int = Field(description="usable episodes the round added")
+    episodes_total: int = Field(description="usable episodes of the task after the round")
+    pairs: list[RoundPair] = Field(description="the pairs the round recorded")
+    best_so_far: RoundBest | None = Field(
+        description="the pair recommended after the round (none when no recorded pair lies "
+        "inside today's bounds: stop_reason says so)"
+    )
+    stop: bool = Field(description="whether the stop rule fired after the round")
+    stop_reason: str
+    expected_regret: float | None = Field(
+        description="what more recording could still gain after the round (the stop rule's "
+        "quantity, as the proposals answer's expected_regret; it fires below 0.1)"
+    )
+    confidence: float | None = Field(
+        description="probability that the best so far is within delta of the best"
+    )
+
+
+class FittingRounds(BaseModel):
+    task: str
+    round_gap_s: float = Field(
+        description="the rule: a new round starts at an upload more than this many seconds "
+        "after the task's upload before it"
+    )
+    stop_regret: float = Field(description="the stop rule fires when expected_regret is below this")
+    rounds: list[FittingRound] = Field(
+        description="oldest first; each replays the proposals answer (4 pairs, seed 0) on the "
+        "episodes uploaded until the round's end, scored as now"
+    )
+
+
 # --- outcomes and ratings ------------------------------------------------------------------
 
 

@@ -46,6 +46,9 @@ class Settings(BaseSettings):
     queue: Annotated[str, Field(min_length=1, max_length=64)] = (
         "exotune"  # broker queue of training jobs
     )
+    # a fitting's round (backend.rounds, ADR 0023): a task's uploads at most this many
+    # seconds apart; recording one pair (two 40 s episodes) takes longer
+    round_gap_s: Annotated[float, Field(gt=0)] = 60
     cookie_secure: bool = False
     # Proxies whose X-Forwarded-For / -Proto are believed: comma-separated addresses or
     # networks, or "*". Empty (the default): the headers are ignored and the client

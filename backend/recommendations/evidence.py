@@ -65,6 +65,13 @@ class Evidence:
         them gets the evidence of its own request)."""
         return replace(self, outcomes=())
 
+    def upto(self, n: int) -> Evidence:
+        """The evidence as it stood after its first ``n`` episodes (upload order), scored as
+        now (today's objective, ratings and bounds): what ``backend.rounds`` replays."""
+        return replace(
+            self, outcomes=self.outcomes[:n], pairs=self.pairs[:n], scores=self.scores[:n]
+        )
+
     def at(self, pair: Pair) -> list[StoredOutcome]:
         """The episodes recorded at ``pair``."""
         return [o for o in self.outcomes if o.pair == (float(pair[0]), float(pair[1]))]

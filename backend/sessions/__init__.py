@@ -16,6 +16,7 @@ from backend.sessions.queries import (
     patient_tasks,
     raw_file,
     session_answer,
+    upload_times,
 )
 from backend.sessions.service import delete_session, find_duplicate, import_session, store_session
 
@@ -34,5 +35,6 @@ __all__ = [
     "patient_tasks",
     "raw_file",
     "session_answer",
+    "upload_times",
     "store_session",
 ]

@@ -143,6 +143,21 @@ def patient_tasks(patient: PatientRow, *, db: Session) -> list[str]:
     )
 
 
+def upload_times(
+    patient: PatientRow, session_ids: Sequence[int], *, db: Session
+) -> dict[int, dt.datetime]:
+    """When each of ``patient``'s sessions ``session_ids`` was uploaded (``created_at``, in
+    UTC), by id."""
+    if not session_ids:
+        return {}
+    rows = db.execute(
+        select(SessionRow.id, SessionRow.created_at).where(
+            SessionRow.patient_id == patient.id, SessionRow.id.in_(list(set(session_ids)))
+        )
+    )
+    return {int(i): (t if t.tzinfo is not None else t.replace(tzinfo=dt.UTC)) for i, t in rows}
+
+
 #: What identifies a stored episode's data: its id, pair and gains (:func:`episode_keys`).
 EpisodeKey = tuple[int, float, float, float | None, float | None]
 

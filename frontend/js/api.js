@@ -204,3 +204,5 @@ export const reportUrl = (id, format) =>
 export const policy = (modelId, states, task, limits = {}) => post(`/models/${modelId}/policy`, { states, task, ...limits });
 /** body: {task, count, bounds?, seed?}: the next pairs to record, the best so far, stop or not. */
 export const propose = (id, body) => post(`/patients/${id}/proposals`, body);
+/** The fitting's rounds for a task: pairs recorded per round, best so far and stop rule after each. */
+export const rounds = (id, task, opts) => get(`/patients/${id}/rounds`, { task }, opts);

@@ -278,6 +278,74 @@ export async function heatmap(el, pairs, opts) {
   el.dataset.better = better || "";
 }
 
+// --- a fitting's rounds ------------------------------------------------------------------------
+
+const ROUNDS_GEOMETRY = { l: 46, r: 14, t: 14, b: 38, height: 190 };
+
+/**
+ * What more recording could still gain after each round of a fitting (the stop rule's
+ * `expected_regret`, as a share of the difference between the best pair and a middling one),
+ * one point per round joined by a line, and the stop line at `stopAt`: SVG, drawn at once.
+ * Each point is a `circle[data-testid=round-point]` with data-round and data-value (the
+ * share); hovering it says the round, the share and the best pair after it. A round without
+ * the quantity (no pair inside the bounds) has no point.
+ */
+export function roundsPlot(el, rounds, { stopAt }) {
+  const g = ROUNDS_GEOMETRY;
+  const width = Math.max(280, el.clientWidth || 480), height = g.height;
+  const plotW = width - g.l - g.r, plotH = height - g.t - g.b;
+  const pts = rounds.filter((r) => Number.isFinite(r.expected_regret));
+  const yMax = Math.max(2 * stopAt, ...pts.map((r) => r.expected_regret)) * 1.08;
+  const n = Math.max(rounds.length, 1);
+  const x = (k) => g.l + (n === 1 ? plotW / 2 : ((k - 1) / (n - 1)) * plotW); // k: round, from 1
+  const y = (v) => g.t + plotH - (v / yMax) * plotH;
+  const pct = (v) => `${Math.round(v * 100)}%`;
+  const svg = svgEl("svg", { viewBox: `0 0 ${width} ${height}`, width: "100%", class: "rounds-svg", "font-size": 11,
+    "font-family": FONT.family, role: "img", "aria-label": "What more recording could still gain, after each round" });
+  const axes = svgEl("g", { fill: FONT.color });
+  for (const v of niceTicks(0, yMax * 100, 4, 0)) {
+    axes.append(svgEl("line", { x1: g.l, x2: g.l + plotW, y1: y(v / 100).toFixed(1), y2: y(v / 100).toFixed(1), stroke: "#e9ecef" }));
+    axes.append(svgEl("text", { x: g.l - 6, y: (y(v / 100) + 4).toFixed(1), "text-anchor": "end" }, `${v}%`));
+  }
+  const step = Math.max(1, Math.ceil(n / Math.max(1, Math.floor(plotW / 34)))); // round labels that fit
+  for (const r of rounds) {
+    if ((r.round - 1) % step === 0 || r.round === n) {
+      axes.append(svgEl("text", { x: x(r.round).toFixed(1), y: g.t + plotH + 16, "text-anchor": "middle" }, r.round));
+    }
+  }
+  axes.append(svgEl("text", { x: g.l + plotW / 2, y: height - 4, "text-anchor": "middle", "font-size": 12 }, "Round"));
+  svg.append(axes);
+  const ys = y(stopAt).toFixed(1);
+  svg.append(svgEl("line", { x1: g.l, x2: g.l + plotW, y1: ys, y2: ys, stroke: COLORS.other, "stroke-width": 1.5,
+    "stroke-dasharray": "5 4", "data-testid": "rounds-stop-line" }));
+  svg.append(svgEl("text", { x: g.l + plotW - 2, y: (Number(ys) - 5).toFixed(1), "text-anchor": "end", fill: "#00704f" },
+    `stop below ${pct(stopAt)}`));
+  if (pts.length > 1) {
+    svg.append(svgEl("polyline", { points: pts.map((r) => `${x(r.round).toFixed(1)},${y(r.expected_regret).toFixed(1)}`).join(" "),
+      fill: "none", stroke: COLORS.biceps, "stroke-width": 2 }));
+  }
+  for (const r of pts) {
+    svg.append(svgEl("circle", { cx: x(r.round).toFixed(1), cy: y(r.expected_regret).toFixed(1), r: 5,
+      fill: r.stop ? COLORS.other : COLORS.biceps, stroke: "#ffffff", "stroke-width": 1.5,
+      "data-testid": "round-point", "data-round": r.round, "data-value": r.expected_regret }));
+  }
+  const tip = chartTip("rounds-tip");
+  el.replaceChildren(svg, tip);
+  svg.addEventListener("pointermove", (ev) => {
+    const c = ev.target instanceof SVGCircleElement ? ev.target : null;
+    if (!c) { tip.hidden = true; return; }
+    const r = rounds.find((q) => String(q.round) === c.dataset.round);
+    const best = r.best_so_far;
+    setTip(tip, [`Round ${r.round}: could still gain ${pct(r.expected_regret)}`,
+      best ? `best so far biceps ${best.biceps_threshold} / triceps ${best.triceps_threshold}` : "no best pair inside the bounds",
+      r.stop ? "the stop rule fired" : "keep recording"]);
+    const box = el.getBoundingClientRect();
+    tip.style.left = `${Math.max(0, Math.min(ev.clientX - box.left + 12, box.width - tip.offsetWidth - 4))}px`;
+    tip.style.top = `${Math.max(0, ev.clientY - box.top - tip.offsetHeight - 8)}px`;
+  });
+  svg.addEventListener("pointerleave", () => { tip.hidden = true; });
+}
+
 // --- traces with 95% bands, one panel per pair (the paper's Figures 6 and 7) ------------------
 //
 // Drawn with Plotly (the partial bundle, loaded on the view's first Plotly chart): one subplot
