@@ -63,6 +63,26 @@ def truth_summary(episodes: Sequence[SimulatedEpisode]) -> list[dict[str, Any]]:
     return out
 
 
+def pair_files(
+    episodes: Sequence[SimulatedEpisode],
+    pairs: Sequence[tuple[float, float]],
+    *,
+    task: str,
+    fmt: str,
+    prefix: str,
+    seed: int = 0,
+) -> list[tuple[str, bytes, int]]:
+    """One file per pair of ``task``'s ``episodes``, what a fitting round records (``exotune
+    simulate --pairs``): ``[(file name, bytes, episodes)]``, named ``<prefix>-<task>-B-T-<fmt>``."""
+    ext = "log" if fmt == "raw" else "csv"
+    out = []
+    for b, t in pairs:
+        group = [e for e in episodes if e.task == task and e.pair == (float(b), float(t))]
+        name = f"{prefix}-{task}-{b:g}-{t:g}-{fmt}.{ext}"
+        out.append((name, write_format(group, fmt, seed=seed), len(group)))
+    return out
+
+
 def demo_files(
     *,
     profile: str = "typical",

@@ -28,7 +28,7 @@ def cmd_demo(args: argparse.Namespace) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> None:
-    from backend.demo import FORMATS, truth_summary, write_format
+    from backend.demo import FORMATS, pair_files, truth_summary, write_format
     from models.simulator import PROFILES, paper_grid, simulate_episodes
 
     if args.profile not in PROFILES:
@@ -54,20 +54,18 @@ def cmd_simulate(args: argparse.Namespace) -> None:
     for fmt in formats:
         ext = "log" if fmt == "raw" else "csv"
         for task in tasks:
-            eps = [e for e in episodes if e.task == task]
-            # chosen pairs: one file per pair, as a fitting round records them
-            groups = (
-                [
-                    (f"-{b:g}-{t:g}", [e for e in eps if e.pair == (float(b), float(t))])
-                    for b, t in chosen
-                ]
-                if chosen
-                else [("", eps)]
-            )
-            for suffix, group in groups:
-                path = out / f"{args.profile}-{task}{suffix}-{fmt}.{ext}"
-                path.write_bytes(write_format(group, fmt, seed=args.seed))
-                print(f"{path}  ({len(group)} episodes)")
+            if chosen:  # one file per pair, as a fitting round records them
+                files = pair_files(
+                    episodes, chosen, task=task, fmt=fmt, prefix=args.profile, seed=args.seed
+                )
+            else:
+                eps = [e for e in episodes if e.task == task]
+                name = f"{args.profile}-{task}-{fmt}.{ext}"
+                files = [(name, write_format(eps, fmt, seed=args.seed), len(eps))]
+            for name, data, n in files:
+                path = out / name
+                path.write_bytes(data)
+                print(f"{path}  ({n} episodes)")
     (out / f"{args.profile}-truth.json").write_text(json.dumps(truth_summary(episodes), indent=1))
     print(f"{out / f'{args.profile}-truth.json'}  (ground truth, not for upload)")
 

@@ -9,6 +9,7 @@ import { renderSignIn } from "./views/signin.js";
 import { renderPatients } from "./views/patients.js";
 import { renderPatient } from "./views/patient.js";
 import { renderTask } from "./views/task.js";
+import { renderFitting } from "./views/fitting.js";
 import { renderModels } from "./views/models.js";
 import { renderRecommendations } from "./views/recommendations.js";
 import { renderPolicy } from "./views/policy.js";
@@ -18,6 +19,7 @@ const VIEWS = {
   patients: renderPatients,
   patient: renderPatient,
   task: renderTask,
+  fitting: renderFitting,
   models: renderModels,
   recommendations: renderRecommendations,
   policy: renderPolicy,

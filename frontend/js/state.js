@@ -1,5 +1,6 @@
 // Page state: the signed-in user, the route (hash), and what a view leaves behind.
 // Routes: #/signin, #/patients, #/patients/1, #/patients/1/task/vertical?pairs=20-25&align=step,
+// #/patients/1/fitting/vertical,
 // #/patients/1/models, #/patients/1/recommendations, #/patients/1/policy?model=3&episode=12
 
 const RETURN_KEY = "exotune.returnTo";
@@ -15,6 +16,7 @@ const PATTERNS = [
   ["patients", /^\/(?:patients)?$/],
   ["patient", /^\/patients\/(\d+)$/],
   ["task", /^\/patients\/(\d+)\/task\/([^/]+)$/],
+  ["fitting", /^\/patients\/(\d+)\/fitting\/([^/]+)$/],
   ["models", /^\/patients\/(\d+)\/models$/],
   ["recommendations", /^\/patients\/(\d+)\/recommendations$/],
   ["policy", /^\/patients\/(\d+)\/policy$/],

@@ -39,6 +39,7 @@ CHROMIUM_ARGS = [
     "--disable-component-update",
     "--disable-gpu",
 ]
+ROUND_GAP_S = 3.0  # EXOTUNE_ROUND_GAP_S of the test server (backend.rounds)
 BROWSER_4XX_LINE = re.compile(
     r"Failed to load resource: the server responded with a status of (4\d\d)"
 )
@@ -78,6 +79,9 @@ def server(tmp_path_factory) -> Iterator[Server]:
             "EXOTUNE_DATA_DIR": str(data_dir),
             "EXOTUNE_ADMIN_PASSWORD": password,
             "EXOTUNE_ENV": "development",
+            # a fitting's rounds: uploads this far apart (the tests wait as long between
+            # rounds, for the recording the simulator stands in for)
+            "EXOTUNE_ROUND_GAP_S": str(ROUND_GAP_S),
         }
     )
     log = tmp / "server.log"

@@ -33,8 +33,11 @@ async function copyText(text, fallbackBox) {
 /**
  * The card for `task` of `patient`. `recommendation`: a promise of the trained model's
  * recommendation item for the task (or null), to mark it when it is older than the data.
+ * `upload`: the element to upload the recorded files with on the same page (the fitting
+ * view's drop zone), else the card links to the task's fitting view. The card asks again on
+ * an `exotune:refresh` event, and sends `exotune:answer` (detail: the answer) once drawn.
  */
-export function nextCard(patient, task, { recommendation = Promise.resolve(null) } = {}) {
+export function nextCard(patient, task, { recommendation = Promise.resolve(null), upload = null } = {}) {
   const body = h("div", { class: "next-body", "aria-live": "polite" });
   const count = h("select", { name: "count", "aria-label": "How many pairs to propose" },
     [1, 2, 3, 4, 5, 6, 8, 10].map((n) => h("option", { value: n, selected: n === DEFAULT_COUNT }, String(n))));
@@ -59,6 +62,7 @@ export function nextCard(patient, task, { recommendation = Promise.resolve(null)
     draw(answer);
     card.dataset.state = answer.stop ? "stop" : "propose";
     card.dataset.episodes = String(answer.episodes_recorded);
+    card.dispatchEvent(new CustomEvent("exotune:answer", { detail: answer }));
     recommendation.then((rec) => {
       if (rec?.stale) body.prepend(h("p", { class: "banner status-stale", "data-testid": "rec-stale" },
         `The newest trained model (model ${rec.model_id}) is older than the data: train again to update its evaluation.`));
@@ -94,8 +98,12 @@ export function nextCard(patient, task, { recommendation = Promise.resolve(null)
         a.proposals.map((p) => h("li", { class: "next-item", dataset: { b: p.biceps_threshold, t: p.triceps_threshold } },
           h("strong", {}, pairText(p.biceps_threshold, p.triceps_threshold)),
           h("span", { class: "muted small" }, ` ${p.why}`)))),
-      h("div", { class: "actions" }, copy,
-        h("a", { class: "btn", href: `#/patients/${patient.id}` }, "Upload the recorded sessions")),
+      h("div", { class: "actions" }, copy, upload
+        ? h("button", { type: "button", class: "btn", onclick: () => {
+          upload.scrollIntoView({ block: "start" });
+          upload.querySelector("input[type=file]")?.focus();
+        } }, "Upload the recorded sessions below")
+        : h("a", { class: "btn", href: `#/patients/${patient.id}/fitting/${encodeURIComponent(task)}` }, "Upload the recorded sessions")),
       fallback,
       h("p", { class: "hint" },
         `Thresholds allowed: biceps ${a.bounds.biceps[0]}–${a.bounds.biceps[1]}, triceps ${a.bounds.triceps[0]}–${a.bounds.triceps[1]}` +
@@ -109,6 +117,7 @@ export function nextCard(patient, task, { recommendation = Promise.resolve(null)
 
   refresh.addEventListener("click", () => load().catch((err) => showError("The proposals could not be worked out", err)));
   count.addEventListener("change", () => load().catch((err) => showError("The proposals could not be worked out", err)));
+  card.addEventListener("exotune:refresh", () => load().catch((err) => showError("The proposals could not be worked out", err)));
   load().catch((err) => showError("The proposals could not be worked out", err));
   return card;
 }
@@ -129,7 +138,7 @@ export function startFittingCard(patient) {
       input.reportValidity();
       return;
     }
-    navigate(`/patients/${patient.id}/task/${encodeURIComponent(task)}`);
+    navigate(`/patients/${patient.id}/fitting/${encodeURIComponent(task)}`);
   });
   input.addEventListener("input", () => input.setCustomValidity(""));
   return h("section", { class: "card", "aria-labelledby": "fit-h" },

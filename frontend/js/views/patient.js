@@ -70,9 +70,16 @@ async function sniffThresholds(file) {
   }
 }
 
-function uploadPanel(patient, onUploaded) {
+/**
+ * The upload card: files dropped or chosen, each uploaded with its progress and result (the
+ * API's problems named under the file). `onUploaded()` runs when a batch stored a file.
+ * Options: `task`, a fixed task (the fitting view: no task field, every file lands on it), and
+ * `auto`, upload as soon as files are added (a file without threshold columns waits for its
+ * pair and the Upload button).
+ */
+export function uploadPanel(patient, onUploaded, { task: fixedTask = null, auto = false } = {}) {
   const input = h("input", { type: "file", multiple: true, accept: ".csv,.txt,.log,text/csv,text/plain", id: newId("files"), class: "file-input" });
-  const task = h("input", { name: "task", list: "task-options", maxlength: 64, autocomplete: "off", value: patient.tasks?.length === 1 ? patient.tasks[0] : "" });
+  const task = h("input", { name: "task", list: "task-options", maxlength: 64, autocomplete: "off", value: fixedTask ?? (patient.tasks?.length === 1 ? patient.tasks[0] : "") });
   const options = h("datalist", { id: "task-options" }, (patient.tasks || []).map((t) => h("option", { value: t })));
   const recorded = h("input", { type: "date", name: "recorded_at" });
   const side = h("select", { name: "device_side" },
@@ -83,7 +90,8 @@ function uploadPanel(patient, onUploaded) {
   const drop = h("div", { class: "dropzone", "data-testid": "dropzone" },
     h("p", {}, h("strong", {}, "Drop session files here"), " or ",
       h("label", { for: input.id, class: "btn btn-small" }, "choose files"), input),
-    h("p", { class: "hint" }, "CSV files: canonical, research model-data logs or raw stream logs. Several at once."));
+    h("p", { class: "hint" }, "CSV files: canonical, research model-data logs or raw stream logs. Several at once.",
+      fixedTask ? ` They are stored as task ${fixedTask} of ${patient.code}${auto ? ", as soon as they are dropped" : ""}.` : ""));
   let pending = []; // {file, row, b, t, state}
 
   const updateButton = () => {
@@ -96,8 +104,9 @@ function uploadPanel(patient, onUploaded) {
   const taskHint = h("span", { "data-testid": "task-hint" });
   task.addEventListener("input", () => { taskHint.textContent = ""; });
   const addFiles = async (files) => {
+    const checked = [], added = [];
     for (const file of files) {
-      const suggested = taskFromFileName(file.name);
+      const suggested = fixedTask ? null : taskFromFileName(file.name);
       if (suggested && !task.value.trim()) {
         task.value = suggested;
         taskHint.textContent = ` Filled in from the file name ${file.name}: check it before uploading.`;
@@ -120,8 +129,9 @@ function uploadPanel(patient, onUploaded) {
         updateButton();
       });
       pending.push(item);
+      added.push(item);
       list.append(row);
-      sniffThresholds(file).then((found) => {
+      checked.push(sniffThresholds(file).then((found) => {
         if (found === "yes") sniff.textContent = "thresholds are in the file; leave empty";
         else if (found === "no") {
           sniff.textContent = "this file has no threshold columns: give the pair it was recorded with";
@@ -129,9 +139,14 @@ function uploadPanel(patient, onUploaded) {
           b.required = true;
           t.required = true;
         } else sniff.textContent = "only needed when the file has no thresholds";
-      });
+      }));
     }
     updateButton();
+    if (!auto) return;
+    await Promise.all(checked);
+    // only the files just added: one that failed stays for its pair or a fix, sent by the button
+    const ready = added.filter((p) => p.state === "ready" && !(p.b.required || p.t.required));
+    if (ready.length) await uploadAll(ready);
   };
 
   input.addEventListener("change", () => {
@@ -150,7 +165,7 @@ function uploadPanel(patient, onUploaded) {
     if (e.dataTransfer?.files?.length) addFiles([...e.dataTransfer.files]);
   });
   clear.addEventListener("click", () => {
-    pending = pending.filter((p) => p.state === "uploading");
+    pending = pending.filter((p) => p.state === "uploading" || p.state === "queued");
     replace(list, pending.map((p) => p.row));
     updateButton();
   });
@@ -212,11 +227,11 @@ function uploadPanel(patient, onUploaded) {
   };
 
   const form = h("form", { class: "card upload", "aria-labelledby": "up-h", novalidate: true },
-    h("h2", { id: "up-h" }, "Upload sessions"),
+    h("h2", { id: "up-h" }, fixedTask ? `Upload this round's files: ${fixedTask}` : "Upload sessions"),
     drop,
     h("div", { class: "field-row" },
-      field("Task", task, h("span", {}, "Needed unless the file has a task column, e.g. vertical.", taskHint)),
-      options,
+      fixedTask ? null : field("Task", task, h("span", {}, "Needed unless the file has a task column, e.g. vertical.", taskHint)),
+      fixedTask ? null : options,
       field("Recorded on", recorded),
       field("Device side", side)),
     list,
@@ -230,6 +245,11 @@ function uploadPanel(patient, onUploaded) {
       missing[0].b.focus();
       return;
     }
+    await uploadAll(queue);
+  });
+  /** Upload `queue` (ready items), two at a time; then the batch's outcome in a message. */
+  async function uploadAll(queue) {
+    for (const item of queue) item.state = "queued"; // not sent twice by a second drop
     start.disabled = true;
     let ok = 0;
     const work = [...queue];
@@ -245,7 +265,7 @@ function uploadPanel(patient, onUploaded) {
     const failed = queue.length - ok;
     if (failed) toast(`${plural(failed, "file")} not stored: see the problems listed under ${failed === 1 ? "it" : "them"}.`, { kind: "error", timeout: 8000 });
     else toast(`${plural(ok, "file")} uploaded.`, { kind: "success" });
-  });
+  }
   return form;
 }
 

@@ -34,6 +34,9 @@ export async function patientShell(main, route, active) {
         p.tasks?.length ? ` · tasks: ${p.tasks.join(", ")}` : ""));
     const tabs = [
       ["sessions", `#/patients/${id}`, "Sessions"],
+      // each task's fitting (and one being started, with no data yet), then its evidence
+      ...[...new Set([...(p.tasks || []), ...(active.startsWith("fitting:") ? [active.slice(8)] : [])])]
+        .map((t) => [`fitting:${t}`, `#/patients/${id}/fitting/${encodeURIComponent(t)}`, `Fitting: ${t}`]),
       ...(p.tasks || []).map((t) => [`task:${t}`, `#/patients/${id}/task/${encodeURIComponent(t)}`, `Evidence: ${t}`]),
       ["models", `#/patients/${id}/models`, "Training & models"],
       ["recommendations", `#/patients/${id}/recommendations`, "Recommendations"],
