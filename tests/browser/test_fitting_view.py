@@ -141,7 +141,9 @@ def test_a_fitting_from_zero_to_you_can_stop(page, server):
         items = p.query_selector_all("[data-testid=rounds-list] > li")
         assert [int(li.get_attribute("data-round")) for li in items] == list(range(rnd + 1, 0, -1))
         newest = items[0].query_selector("[data-testid=round-pairs]").text_content()
-        assert newest == "Recorded: " + ", ".join(f"{b}/{t}" for b, t in pairs), newest
+        assert newest.startswith("Recorded: "), newest
+        shown = {tuple(int(x) for x in q.split("/")) for q in re.findall(r"\d+/\d+", newest)}
+        assert shown == set(pairs), newest  # in upload order: two files go at once
         assert len(p.query_selector_all("[data-testid=round-point]")) == rnd + 1
         if rnd == 0:
             # reachable from the patient page as "Fitting: <task>"

@@ -43,12 +43,15 @@ def test_fitting_round_by_round_ends_with_a_recommendation(page, server):
     p.wait_for_selector("[data-testid=patient-code]")
     patient_id = int(p.url.rsplit("/", 1)[1])
 
-    # no data yet: "Start fitting a task" asks for the label and opens its card (the task
-    # view's evidence has no summary yet: a 404 it shows as "no episodes")
+    # no data yet: "Start fitting a task" asks for the label and opens its fitting view; its
+    # evidence, one click away, has no summary yet: a 404 it shows as "no episodes"
     w.expect(404, f"/api/v1/patients/{patient_id}/summary")
     w.expect(404, f"/api/v1/patients/{patient_id}/outcomes")
     p.fill("[data-testid=start-fitting] input[name=fit-task]", TASK)
     p.click("[data-testid=start-fitting] button[type=submit]")
+    card_ready(p)
+    assert p.url.endswith(f"#/patients/{patient_id}/fitting/{TASK}")
+    p.click("[data-testid=evidence-link]")
     card = card_ready(p)
     assert p.url.endswith(f"#/patients/{patient_id}/task/{TASK}")
     assert card.get_attribute("data-episodes") == "0"
@@ -80,8 +83,9 @@ def test_fitting_round_by_round_ends_with_a_recommendation(page, server):
         eps = simulate_episodes(
             TASK, answer_pairs, episodes_per_pair=PER_PAIR, duration_s=20.0, seed=100 + rnd
         )
+        # the card's link opens the task's fitting view, whose drop zone stores on the task
         p.click("[data-testid=next-card] >> text=Upload the recorded sessions")
-        p.wait_for_selector("[data-testid=dropzone]")
+        p.wait_for_selector("[data-testid=fitting-upload] [data-testid=dropzone]")
         p.set_input_files(
             "input[type=file]",
             files=[
@@ -92,8 +96,6 @@ def test_fitting_round_by_round_ends_with_a_recommendation(page, server):
                 }
             ],
         )
-        p.fill("input[name=task]", TASK)
-        p.click("form.upload button[type=submit]")
         ok = p.wait_for_selector(f'.upload-item.is-ok[data-file="round-{rnd + 1}.csv"]')
         assert f"{len(eps)} new episodes" in ok.text_content()
         recorded += len(eps)
