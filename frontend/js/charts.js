@@ -318,7 +318,8 @@ export function roundsPlot(el, rounds, { stopAt }) {
   const ys = y(stopAt).toFixed(1);
   svg.append(svgEl("line", { x1: g.l, x2: g.l + plotW, y1: ys, y2: ys, stroke: COLORS.other, "stroke-width": 1.5,
     "stroke-dasharray": "5 4", "data-testid": "rounds-stop-line" }));
-  svg.append(svgEl("text", { x: g.l + plotW - 2, y: (Number(ys) - 5).toFixed(1), "text-anchor": "end", fill: "#00704f" },
+  // the label at the left end, where the line (the first rounds) is usually well above it
+  svg.append(svgEl("text", { x: g.l + 4, y: (Number(ys) + 14).toFixed(1), "text-anchor": "start", fill: "#00704f" },
     `stop below ${pct(stopAt)}`));
   if (pts.length > 1) {
     svg.append(svgEl("polyline", { points: pts.map((r) => `${x(r.round).toFixed(1)},${y(r.expected_regret).toFixed(1)}`).join(" "),

@@ -2,7 +2,8 @@
 drop zone that stores the files on this task, and the rounds so far (GET .../rounds).
 
 The simulator stands in for the patient: the files of a round are what ``exotune simulate
---pairs B-T,... --episodes 2`` writes (``backend.demo.pair_files``, one file per pair).
+--pairs B-T,... --episodes 2`` writes (``backend.demo.pair_files``, one file per pair;
+``bench.fitting_screenshots.round_files``, which makes the docs' screenshots the same way).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import time
 import pytest
 
 from backend.demo import pair_files
+from bench.fitting_screenshots import PROFILE, drop_files, proposed, round_files
 from models.simulator import simulate_episodes
 from tests.browser.conftest import ROUND_GAP_S, sign_in
 from tests.browser.data import bad_csv
@@ -21,19 +23,10 @@ pytestmark = pytest.mark.browser
 
 TASK = "vertical"
 SLOW = 120_000  # ms: proposals and the rounds fit a surface each on a shared machine
-PROFILE = "typical"
-SEED = 200  # round k is simulated with seed SEED + k
 MAX_ROUNDS = 8
 STOP_RE = re.compile(
     r"You can stop recording: set biceps (\d+) / triceps (\d+) \((\d+) episodes recorded there\)"
 )
-
-
-def proposed(p) -> list[tuple[int, int]]:
-    return [
-        (int(li.get_attribute("data-b")), int(li.get_attribute("data-t")))
-        for li in p.query_selector_all("[data-testid=proposed-pairs] li")
-    ]
 
 
 def card_with(p, episodes: int):
@@ -50,34 +43,8 @@ def rounds_shown(p, n: int):
     )
 
 
-def round_files(pairs, rnd: int) -> list[dict]:
-    eps = simulate_episodes(
-        TASK, pairs, profile=PROFILE, episodes_per_pair=2, duration_s=20.0, seed=SEED + rnd
-    )
-    return [
-        {"name": name, "mimeType": "text/csv", "buffer": data}
-        for name, data, _ in pair_files(
-            eps, pairs, task=TASK, fmt="canonical", prefix=f"round{rnd + 1}"
-        )
-    ]
-
-
 def drop(p, files: list[dict]) -> None:
-    """Drop ``files`` on the fitting view's drop zone, as a file manager does."""
-    dt = p.evaluate_handle(
-        """(files) => {
-            const dt = new DataTransfer();
-            for (const f of files) dt.items.add(new File([f.text], f.name, { type: f.mimeType }));
-            return dt;
-        }""",
-        [
-            {"name": f["name"], "mimeType": f["mimeType"], "text": f["buffer"].decode()}
-            for f in files
-        ],
-    )
-    p.dispatch_event(
-        "[data-testid=fitting-upload] [data-testid=dropzone]", "drop", {"dataTransfer": dt}
-    )
+    drop_files(p, files, "[data-testid=fitting-upload] [data-testid=dropzone]")
 
 
 def test_a_fitting_from_zero_to_you_can_stop(page, server):

@@ -97,6 +97,7 @@ export function uploadPanel(patient, onUploaded, { task: fixedTask = null, auto 
   const updateButton = () => {
     const waiting = pending.filter((p) => p.state === "ready").length;
     start.disabled = waiting === 0;
+    start.hidden = auto && waiting === 0; // uploading on drop: the button is for a file held back
     start.textContent = waiting ? `Upload ${plural(waiting, "file")}` : "Upload";
     clear.hidden = !pending.length;
   };
@@ -104,6 +105,10 @@ export function uploadPanel(patient, onUploaded, { task: fixedTask = null, auto 
   const taskHint = h("span", { "data-testid": "task-hint" });
   task.addEventListener("input", () => { taskHint.textContent = ""; });
   const addFiles = async (files) => {
+    if (auto) { // a new batch: the list shows its files (and any earlier one still to fix)
+      for (const p of pending.filter((q) => q.state === "done")) p.row.remove();
+      pending = pending.filter((q) => q.state !== "done");
+    }
     const checked = [], added = [];
     for (const file of files) {
       const suggested = fixedTask ? null : taskFromFileName(file.name);
