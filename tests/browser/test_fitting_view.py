@@ -47,19 +47,24 @@ def drop(p, files: list[dict]) -> None:
     drop_files(p, files, "[data-testid=fitting-upload] [data-testid=dropzone]")
 
 
+def new_patient(w, server, code: str) -> int:
+    """Sign in, create a patient on the patient list; its id (its page is open)."""
+    sign_in(w, server)
+    w.page.wait_for_selector("[data-testid=patients-table]")
+    w.page.fill("input[name=code]", code)
+    w.page.click("text=Create patient")
+    w.page.wait_for_selector("[data-testid=patient-code]")
+    return int(w.page.url.rsplit("/", 1)[1])
+
+
 def test_a_fitting_from_zero_to_you_can_stop(page, server):
     """A fresh patient fitted round by round in its fitting view until the card says "You
     can stop recording". With the typical profile and seeds 200, 201, ... the stop fires
     after the fifth round (2 episodes of 20 s per proposed pair, 4 pairs a round; the
     stopping cost falls to about 6%, the stop line being 10%); the loop gives up after
     ``MAX_ROUNDS`` rounds, naming the last stop message."""
-    w, p = page, page.page
-    sign_in(w, server)
-    p.wait_for_selector("[data-testid=patients-table]")
-    p.fill("input[name=code]", "P-FIT-01")
-    p.click("text=Create patient")
-    p.wait_for_selector("[data-testid=patient-code]")
-    patient_id = int(p.url.rsplit("/", 1)[1])
+    p = page.page
+    patient_id = new_patient(page, server, "P-FIT-01")
 
     # "Start fitting a task" opens the task's fitting view: the card, the drop zone, no rounds
     p.fill("[data-testid=start-fitting] input[name=fit-task]", TASK)
@@ -84,7 +89,7 @@ def test_a_fitting_from_zero_to_you_can_stop(page, server):
         time.sleep(max(0.0, ROUND_GAP_S + 0.5 - (time.monotonic() - last_upload)))
         if rnd == 0:
             # the keyboard way (the file input), with a file that is not a session among them
-            w.expect(422, f"/api/v1/patients/{patient_id}/sessions")
+            page.expect(422, f"/api/v1/patients/{patient_id}/sessions")
             p.set_input_files(
                 "[data-testid=fitting-upload] input[type=file]",
                 files=[*files, {"name": "notes.csv", "mimeType": "text/csv", "buffer": bad_csv()}],
@@ -151,17 +156,12 @@ def test_a_fitting_from_zero_to_you_can_stop(page, server):
     p.wait_for_selector('[data-testid=heatmap-plot][data-state="drawn"]', timeout=SLOW)
 
 
-def test_an_unrecorded_best_is_to_confirm_and_never_a_stop(page, server, browser):
+def test_an_unrecorded_best_is_to_confirm_and_never_a_stop(page, server):
     """One episode per pair on a 3 x 3 grid: whatever the surface's best pair is, it has
     fewer than 2 episodes, so the card says "to confirm" with the pair and never "You can
     stop"; the round says so too. At phone width (390 px) nothing overflows the page."""
-    w, p = page, page.page
-    sign_in(w, server)
-    p.wait_for_selector("[data-testid=patients-table]")
-    p.fill("input[name=code]", "P-FIT-02")
-    p.click("text=Create patient")
-    p.wait_for_selector("[data-testid=patient-code]")
-    patient_id = int(p.url.rsplit("/", 1)[1])
+    p = page.page
+    patient_id = new_patient(page, server, "P-FIT-02")
     p.goto(f"{server.base}/#/patients/{patient_id}/fitting/{TASK}")
     card_with(p, 0)
     grid = [(b, t) for b in (20, 35, 50) for t in (15, 30, 45)]

@@ -85,7 +85,7 @@ export function uploadPanel(patient, onUploaded, { task: fixedTask = null, auto 
   const side = h("select", { name: "device_side" },
     h("option", { value: "" }, "not given"), h("option", { value: "right" }, "right"), h("option", { value: "left" }, "left"));
   const list = h("ul", { class: "upload-list", "aria-live": "polite", "data-testid": "upload-list" });
-  const start = h("button", { type: "submit", class: "btn btn-primary", disabled: true }, "Upload");
+  const start = h("button", { type: "submit", class: "btn btn-primary", disabled: true, hidden: auto }, "Upload");
   const clear = h("button", { type: "button", class: "btn", hidden: true }, "Clear list");
   const drop = h("div", { class: "dropzone", "data-testid": "dropzone" },
     h("p", {}, h("strong", {}, "Drop session files here"), " or ",
