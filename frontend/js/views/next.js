@@ -122,7 +122,7 @@ export function nextCard(patient, task, { recommendation = Promise.resolve(null)
   return card;
 }
 
-/** "Start fitting a task" on the patient page: asks for the task label, opens its card. */
+/** "Start fitting a task" on the patient page: asks for the task label, opens its fitting view. */
 export function startFittingCard(patient) {
   const input = h("input", { name: "fit-task", list: newId("fit-tasks"), maxlength: 64, autocomplete: "off", required: true, placeholder: "e.g. vertical" });
   const options = h("datalist", { id: input.getAttribute("list") },
