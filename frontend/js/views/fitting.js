@@ -66,7 +66,7 @@ function roundsCard(patient, task) {
       return;
     }
     replace(status, h("p", { class: "hint" },
-      `A round is the files of ${task} uploaded together (less than ${plural(Math.round(answer.round_gap_s), "second")} apart). ` +
+      `A round is the files of ${task} uploaded together (at most ${plural(Math.round(answer.round_gap_s), "second")} apart). ` +
       "The line shows what more recording could still gain after each round, as a share of the difference between the best pair and a middling one: " +
       `the card says "You can stop" once it is below ${pct(answer.stop_regret)} on a pair recorded at least twice (or once the best pair is 90% sure).`));
     charts.roundsPlot(plot, rounds, { stopAt: answer.stop_regret });
