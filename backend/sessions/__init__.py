@@ -20,6 +20,7 @@ from backend.sessions.queries import (
     resolve_task,
     resolve_tasks,
     session_answer,
+    upload_times,
 )
 from backend.sessions.service import delete_session, find_duplicate, import_session, store_session
 
@@ -41,5 +42,6 @@ __all__ = [
     "resolve_task",
     "resolve_tasks",
     "session_answer",
+    "upload_times",
     "store_session",
 ]
