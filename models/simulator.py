@@ -194,6 +194,8 @@ class PatientProfile:
     gravity_load:      biceps postural activity at 90 deg in the vertical task
     carry_triceps:     triceps stabilising activity in the horizontal task
     tempo:             movement duration factor (>1 = slower than a healthy pace)
+    tone_rise_per_min: biceps tone added per minute of the episode (spasticity rising
+                       within a session; 0 = steady tone)
     biceps_gain, triceps_gain: device gains (0.2..20) set for this user
     """
 
@@ -225,6 +227,7 @@ class PatientProfile:
     tempo: float = 1.2
     biceps_gain: float = 1.0
     triceps_gain: float = 1.0
+    tone_rise_per_min: float = 0.0
 
     def __post_init__(self) -> None:
         for g in (self.biceps_gain, self.triceps_gain):
@@ -282,6 +285,17 @@ PROFILES: dict[str, PatientProfile] = {
             fatigue_rate=0.04,
             fatigue_recovery_s=120.0,
             fatigue_max=0.7,
+        ),
+        PatientProfile(
+            name="rising-spasticity",
+            description=(
+                "Flexor tone that starts low and rises through the session (about 45 units a "
+                "minute): early on low thresholds move the arm freely, later the biceps "
+                "tone crosses a low biceps threshold while the user means to hold still."
+            ),
+            tone_biceps=2.0,
+            tone_rise_per_min=45.0,
+            burst_rate_per_min=0.0,
         ),
         PatientProfile(
             name="healthy-control",
@@ -628,6 +642,7 @@ def _muscles(
         ext_speed = np.zeros(angle.shape[0])
     u_b = (
         body.tone_b
+        + _rising_tone(i, ins, p)
         + body.grav * np.sin(np.deg2rad(angle[:, i]))
         + ins.burst_b[:, i]
         + p.stretch_reflex * ext_speed
@@ -636,6 +651,13 @@ def _muscles(
     )
     u_t = body.tone_t + body.carry + ins.burst_t[:, i] + a_t + cc * a_b
     return a_b, a_t, u_b, u_t
+
+
+def _rising_tone(i: int, ins: _Inputs, p: PatientProfile) -> np.ndarray | float:
+    """Biceps tone added by spasticity that rises within a session (``tone_rise_per_min``)."""
+    if p.tone_rise_per_min == 0.0:
+        return 0.0
+    return p.tone_rise_per_min * (ins.time[:, i] - ins.time[:, 0]) / 60.0
 
 
 def _sensor(

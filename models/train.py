@@ -73,6 +73,7 @@ from models.data import (
 from models.episode import Episode
 from models.evaluation import bellman_check, offline_evaluation
 from models.fqe import FittedQEvaluation
+from models.guard import decide, not_valued
 from models.mqf import (
     MQFLearner,
     iter_train,
@@ -81,6 +82,7 @@ from models.mqf import (
     torch_runtime,
 )
 from models.networks import MQFNet
+from models.ope import OPEError, phase_table
 from models.q_readout import (
     Recommendation,
     grid_values,
@@ -89,6 +91,7 @@ from models.q_readout import (
     recommend_from_values,
     threshold_grid,
 )
+from models.rewards import RewardSpec
 
 FORMAT = "exotune-mqf"
 FORMAT_VERSION = 1
@@ -435,6 +438,8 @@ class TrainingRun:
             net = self.learner.eval_net()  # the weights whose recommendation was watched
             recs, pair_values = self._recommendations(net)
             evaluation = self._evaluation(net, pair_values)
+        if self.fqe is not None:
+            self._dynamic(recs)
         manifest = self._manifest(metrics, recs, evaluation)
         self._model = TrainedModel(c, self.scaling, net, plain(manifest))
         return self._model
@@ -458,6 +463,18 @@ class TrainingRun:
                 pair_values[t], c, task_eps, self.fqe.replicate_best(t)
             )
         return recs, pair_values
+
+    def _dynamic(self, recs: dict[str, dict[str, Any]]) -> None:
+        """Each task's guard decision (``models.guard.decide``): whether changing thresholds
+        during the task beats holding its recommended pair, stored as ``dynamic``."""
+        spec = RewardSpec.make("clinical")  # the guard values on the clinical reward
+        for t, rec in recs.items():
+            held = (float(rec["biceps_threshold"]), float(rec["triceps_threshold"]))
+            task_eps = [e for e in self.episodes if str(e.task) == t]
+            try:
+                rec["dynamic"] = decide(phase_table(task_eps, spec), held)
+            except OPEError as exc:
+                rec["dynamic"] = not_valued(held, str(exc))
 
     def _evaluation(
         self, net: MQFNet, pair_values: dict[str, list[dict[str, Any]]]

@@ -1,0 +1,221 @@
+"""The guard: offer a threshold policy that changes during the task only where it beats holding one pair.
+
+Per patient and task (ADR 0027, ``docs/design/mqf.md``, "The guard"):
+
+* **Candidates** (in support by construction): schedules that start at one recorded
+  pair and, from a switch time, move to another in the device's steps (``models.policy``:
+  one change per 2 s, at most 5 units per threshold), where one end is the held pair
+  (the recommendation the clinician starts from) and every pair on the way was recorded.
+  The switch times are ``SWITCH_TIMES_S``.
+* **Selection, pessimistic**: each recorded pair's episodes are split in two halves
+  (alternately, in their order).  The candidate with the highest *lower* 95% bound of its
+  gain over the held pair on the first half is chosen (``models.ope.estimate``); its gain
+  is then valued on the second half only, so the interval the guard reads is not the one
+  the choice maximised (no winner's curse).
+* **Decision**: offered only when that interval's lower end is above zero; otherwise the
+  answer is to hold the pair.
+
+``decide`` is pure (numpy, no torch): the training run calls it for each task and stores
+its answer in the model's manifest (``recommendations[task]["dynamic"]``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from models.ope import Estimate, OPEError, Pair, PhaseTable, estimate, schedule_pairs
+
+#: Times (s from the start of the task) at which a schedule may start to move.
+SWITCH_TIMES_S = (10.0, 20.0, 30.0)
+#: Fewest episodes of a pair in each half for the pair to be used (two for a variance).
+MIN_EPISODES_PER_HALF = 2
+METHOD = (
+    "time-stitched off-policy value (2 s bins) of in-support schedules; chosen by the "
+    "lower 95% bound on half of each pair's episodes, valued on the other half"
+)
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Hold ``start``, then from ``switch_s`` move to ``end`` in the device's steps."""
+
+    start: Pair
+    end: Pair
+    switch_s: float
+
+    def pairs(self, table: PhaseTable) -> list[Pair]:
+        return schedule_pairs(self.start, self.end, self.switch_s, table.bins, table.bin_s)
+
+    def as_dict(self) -> list[dict[str, Any]]:
+        return [
+            {"from_s": 0.0, "pair": list(self.start)},
+            {"from_s": self.switch_s, "pair": list(self.end)},
+        ]
+
+
+def halves(table: PhaseTable) -> tuple[np.ndarray, np.ndarray]:
+    """Row indices of the two halves: each pair's episodes alternately, in their order."""
+    first: list[int] = []
+    second: list[int] = []
+    for p in table.recorded():
+        rows = table.rows(p).tolist()
+        first += rows[0::2]
+        second += rows[1::2]
+    return np.array(sorted(first), dtype=np.int64), np.array(sorted(second), dtype=np.int64)
+
+
+def candidates(table: PhaseTable, held: Pair) -> list[Schedule]:
+    """Schedules from or to ``held`` whose every held pair has enough episodes in ``table``."""
+    counts = {p: len(table.rows(p)) for p in table.recorded()}
+    usable = {p for p, n in counts.items() if n >= MIN_EPISODES_PER_HALF}
+    out = []
+    for other in sorted(usable - {held}):
+        for start, end in ((held, other), (other, held)):
+            for switch in SWITCH_TIMES_S:
+                if switch >= table.bins * table.bin_s:
+                    continue
+                s = Schedule(start, end, switch)
+                if set(s.pairs(table)) <= usable:
+                    out.append(s)
+    return out
+
+
+def _pair_words(p: Sequence[float]) -> str:
+    return f"biceps {p[0]:g} / triceps {p[1]:g}"
+
+
+def _result(
+    held: Pair,
+    *,
+    offered: bool,
+    gain: Estimate | None,
+    reason: str,
+    schedule: Schedule | None,
+    episode: int | str | None,
+    episode_is: str | None,
+) -> dict[str, Any]:
+    return {
+        "offered": offered,
+        "gain": None
+        if gain is None
+        else {"mean": gain.mean, "ci_low": gain.ci_low, "ci_high": gain.ci_high},
+        "reason": reason,
+        "held_pair": [held[0], held[1]],
+        "n_effective": None if gain is None else gain.n_effective,
+        "episode_most_different": episode,
+        "episode_most_different_is": episode_is,
+        "schedule": None if schedule is None else schedule.as_dict(),
+        "method": METHOD,
+    }
+
+
+def _most_different(table: PhaseTable, schedule: Schedule, held: Pair) -> tuple[Any, str]:
+    """The recorded episode at the schedule's pair furthest from the held pair (its stored id
+    when the episodes have ids, else its position in the table's episodes)."""
+    far = max(set(schedule.pairs(table)), key=lambda p: abs(p[0] - held[0]) + abs(p[1] - held[1]))
+    row = int(table.rows(far)[0])
+    ident = table.ids[row]
+    return (ident, "id") if ident is not None else (row, "position")
+
+
+def not_valued(held_pair: Sequence[float], why: str) -> dict[str, Any]:
+    """The ``dynamic`` entry when the recordings cannot be valued at all (``why``: the
+    estimator's error)."""
+    held = (float(held_pair[0]), float(held_pair[1]))
+    reason = (
+        f"Holding {_pair_words(held)}: changing thresholds during the task could not be "
+        f"valued on these recordings ({why})."
+    )
+    return _result(
+        held, offered=False, gain=None, reason=reason, schedule=None, episode=None,
+        episode_is=None,
+    )  # fmt: skip
+
+
+def decide(table: PhaseTable, held_pair: Sequence[float]) -> dict[str, Any]:
+    """Whether to offer changing thresholds during the task instead of holding ``held_pair``.
+
+    Returns the manifest's ``dynamic`` entry: ``offered``, ``gain`` (mean, ci_low,
+    ci_high: the chosen schedule's gain over the held pair in mean clinical reward per
+    transition, valued on the half it was not chosen on; None when nothing could be
+    valued), ``reason`` (one sentence), ``held_pair``, ``n_effective``,
+    ``episode_most_different`` (+ ``_is``: ``id`` or ``position``), ``schedule``
+    (``[{from_s, pair}, ...]`` or None) and ``method``.
+    """
+    held = (float(held_pair[0]), float(held_pair[1]))
+    hold_words = _pair_words(held)
+    first, second = halves(table)
+    select, value = table.subset(first), table.subset(second)
+    too_few = (
+        f"Holding {hold_words}: too few episodes were recorded to value changing thresholds "
+        f"during the task (at least {2 * MIN_EPISODES_PER_HALF} per pair are needed)."
+    )
+    if len(value.rows(held)) < MIN_EPISODES_PER_HALF or len(select.rows(held)) < (
+        MIN_EPISODES_PER_HALF
+    ):
+        return _result(
+            held, offered=False, gain=None, reason=too_few, schedule=None, episode=None,
+            episode_is=None,
+        )  # fmt: skip
+    best: tuple[float, Schedule] | None = None
+    for s in candidates(value, held):
+        if not set(s.pairs(select)) <= {
+            p for p in select.recorded() if len(select.rows(p)) >= MIN_EPISODES_PER_HALF
+        }:
+            continue
+        low = estimate(select, s.pairs(select), held).ci_low
+        if best is None or low > best[0]:
+            best = (low, s)
+    if best is None:
+        return _result(
+            held, offered=False, gain=None, reason=too_few, schedule=None, episode=None,
+            episode_is=None,
+        )  # fmt: skip
+    schedule = best[1]
+    try:
+        gain = estimate(value, schedule.pairs(value), held)
+    except OPEError:
+        return _result(
+            held, offered=False, gain=None, reason=too_few, schedule=None, episode=None,
+            episode_is=None,
+        )  # fmt: skip
+    episode, episode_is = _most_different(table, schedule, held)
+    change = (
+        f"starting at {_pair_words(schedule.start)} and moving to {_pair_words(schedule.end)} "
+        f"from {schedule.switch_s:g} s"
+    )
+    numbers = (
+        f"(gain {gain.mean:+.3f}, 95% interval {gain.ci_low:+.3f} to {gain.ci_high:+.3f}, "
+        f"from {gain.n_effective:.0f} effective episodes)"
+    )
+    if gain.ci_low > 0.0:
+        reason = (
+            f"Changing thresholds during the task does better than holding {hold_words}: "
+            f"{change} {numbers}."
+        )
+        offered = True
+    else:
+        reason = (
+            f"Holding {hold_words} is as good as or better than changing thresholds during "
+            f"the task: the best change found, {change}, is not surely better {numbers}."
+        )
+        offered = False
+    return _result(
+        held, offered=offered, gain=gain, reason=reason, schedule=schedule, episode=episode,
+        episode_is=episode_is,
+    )  # fmt: skip
+
+
+__all__ = [
+    "METHOD",
+    "SWITCH_TIMES_S",
+    "Schedule",
+    "candidates",
+    "decide",
+    "halves",
+    "not_valued",
+]
