@@ -42,7 +42,13 @@ from models.policy import (
     Range,
     finite_number,
 )
-from models.simulator import PatientProfile, simulate_closed_loop, simulate_episodes, true_score
+from models.simulator import (
+    PatientProfile,
+    SimulatedEpisode,
+    simulate_closed_loop,
+    simulate_episodes,
+    true_score,
+)
 from models.stats import interval
 
 TRUTH_EPISODES = 20
@@ -102,6 +108,27 @@ class TrueValues:
             duration_s=self.duration_s,
             **limits,
         )
+
+
+def true_sample_scores(ep: SimulatedEpisode) -> np.ndarray:
+    """``true_score`` spread over the episode's samples: their mean is ``true_score(ep)``.
+
+    Sample ``i`` carries ``1 - |angle - target| / 20 - (E_b + E_t) / 100`` and its share
+    of the unintended motion (the move from ``i`` to ``i + 1`` while the user meant to
+    hold still, per minute of the episode, / 86), so a time bin's mean is that bin's
+    part of the score (the oracle of ``bench/bench_guard.py`` stitches bins with it).
+    """
+    t = ep.truth
+    n = len(ep.time_s)
+    minutes = float(t["duration_min"])
+    moved = np.zeros(n)
+    moved[:-1] = np.abs(np.diff(ep.angle_deg)) * t["hold_mask"][:-1]
+    return (
+        1.0
+        - np.abs(ep.angle_deg - t["target_angle_deg"]) / 20.0
+        - (ep.biceps_effort + ep.triceps_effort) / 100.0
+        - moved * n / minutes / 86.0
+    )
 
 
 def value_regret(truth: TrueValues, grid: Sequence[Pair], value: float) -> float:

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from models.ope import Estimate, OPEError, Pair, PhaseTable, estimate, schedule_pairs
+from models.policy import DEFAULT_DT_S, PolicyFn
 
 #: Times (s from the start of the task) at which a schedule may start to move.
 SWITCH_TIMES_S = (10.0, 20.0, 30.0)
@@ -49,6 +50,21 @@ class Schedule:
 
     def pairs(self, table: PhaseTable) -> list[Pair]:
         return schedule_pairs(self.start, self.end, self.switch_s, table.bins, table.bin_s)
+
+    def policy(self, dt_s: float = DEFAULT_DT_S) -> PolicyFn:
+        """The schedule as a closed-loop policy (``models.simulator.simulate_closed_loop``
+        asks once per sample, ``dt_s`` apart): its raw answer by elapsed time; the device's
+        hold makes the steps."""
+        calls = [0]
+        start, end = np.array(self.start), np.array(self.end)
+
+        def answer(states: np.ndarray) -> np.ndarray:
+            t = calls[0] * dt_s
+            calls[0] += 1
+            pair = start if t < self.switch_s - 1e-9 else end
+            return np.repeat(pair[None], np.asarray(states).shape[0], axis=0)
+
+        return answer
 
     def as_dict(self) -> list[dict[str, Any]]:
         return [

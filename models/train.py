@@ -172,6 +172,56 @@ def check_evaluation(evaluation: dict[str, Any], step: int) -> None:
         )
 
 
+#: Fewest recorded pairs of a task for the check against the recordings (a rank needs some).
+DATA_CHECK_MIN_PAIRS = 5
+#: Lowest rank correlation, across a task's recorded pairs, between the evaluator's values
+#: and the recordings' own mean rewards (ADR 0027: healthy runs measured 0.6 and above).
+DATA_MIN_RANK = 0.0
+
+
+def rank_correlation(a: np.ndarray, b: np.ndarray) -> float | None:
+    """Spearman's correlation of two equal-length series (None when one is constant)."""
+    ra = np.argsort(np.argsort(a)).astype(np.float64)
+    rb = np.argsort(np.argsort(b)).astype(np.float64)
+    if ra.std() == 0 or rb.std() == 0:
+        return None
+    return float(np.corrcoef(ra, rb)[0, 1])
+
+
+def check_against_data(
+    pair_values: dict[str, list[dict[str, Any]]],
+    observed: dict[str, dict[tuple[float, float], float]],
+    step: int,
+) -> dict[str, float | None]:
+    """The evaluator must order each task's recorded pairs at least as the recordings do:
+    its values' rank correlation with the pairs' observed mean rewards must not fall below
+    ``DATA_MIN_RANK`` (an evaluation worse than the data's own averages is not a model).
+    Returns the correlation per task (None: too few pairs to check)."""
+    out: dict[str, float | None] = {}
+    for task, vals in pair_values.items():
+        if len(vals) < DATA_CHECK_MIN_PAIRS:
+            out[task] = None
+            continue
+        est = np.array([v["mean"] for v in vals])
+        obs = np.array(
+            [observed[task][(v["biceps_threshold"], v["triceps_threshold"])] for v in vals]
+        )
+        rho = rank_correlation(est, obs)
+        out[task] = rho
+        if rho is not None and rho < DATA_MIN_RANK:
+            raise TrainingUnhealthy(
+                f"training failed its check against the recordings: the values it gives the "
+                f"{len(vals)} recorded pairs of {task!r} order them against what the recordings "
+                f"themselves show (rank correlation {rho:.2f} with each pair's observed mean "
+                f"reward, below {DATA_MIN_RANK:g}), so its evaluation is worse than the data's own "
+                f"averages and no model is stored; train again with more steps or the shipped "
+                f"settings",
+                step,
+                {},
+            )
+    return out
+
+
 def library_versions() -> dict[str, str]:
     import safetensors
 
@@ -464,6 +514,18 @@ class TrainingRun:
             )
         return recs, pair_values
 
+    def _observed(self) -> dict[str, dict[tuple[float, float], float]]:
+        """Per task and recorded pair, the mean team reward of its episodes' transitions."""
+        team = self.ts.rewards.sum(-1).astype(np.float64)
+        sums: dict[str, dict[tuple[float, float], list[float]]] = {}
+        for pos in np.unique(self.ts.episode_index):
+            ep = self.ts.episodes[int(pos)]
+            r = team[self.ts.episode_index == pos]
+            acc = sums.setdefault(str(ep.task), {}).setdefault(ep.pair, [0.0, 0.0])
+            acc[0] += float(r.sum())
+            acc[1] += len(r)
+        return {t: {p: a[0] / a[1] for p, a in d.items()} for t, d in sums.items()}
+
     def _dynamic(self, recs: dict[str, dict[str, Any]]) -> None:
         """Each task's guard decision (``models.guard.decide``): whether changing thresholds
         during the task beats holding its recommended pair, stored as ``dynamic``."""
@@ -494,6 +556,9 @@ class TrainingRun:
             evaluation["pair_values"] = pair_values
         check_evaluation(evaluation, int(self.learner.step))
         if self.fqe is not None:
+            evaluation["data_rank_correlation"] = check_against_data(
+                pair_values, self._observed(), int(self.learner.step)
+            )
             evaluation["fqe"] = self.fqe.summary()
         return evaluation
 
@@ -586,6 +651,7 @@ __all__ = [
     "TrainedModel",
     "TrainingRun",
     "TrainingUnhealthy",
+    "check_against_data",
     "fit",
     "iter_fit",
     "library_versions",

@@ -1,0 +1,145 @@
+"""The off-policy value of schedules (models.ope), the guard (models.guard) and its check
+against the simulator's truth (models.guard_check)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from models.ground_truth import true_sample_scores
+from models.guard import Schedule, candidates, decide, halves
+from models.ope import OPEError, PhaseTable, estimate, phase_table, schedule_pairs
+from models.rewards import RewardSpec
+from models.simulator import simulate_closed_loop, simulate_episodes, true_score
+from models.stats import t975
+
+CLINICAL = RewardSpec.make("clinical")
+#: a 3 x 3 block of the paper grid around the pairs the two patients below need
+BLOCK = [(b, t) for b in (20.0, 25.0, 30.0) for t in (20.0, 25.0, 30.0)]
+
+
+def _table(values: list[list[float]], pairs: list[tuple[float, float]]) -> PhaseTable:
+    return PhaseTable(2.0, np.array(values, dtype=float), tuple(pairs), tuple([None] * len(pairs)))
+
+
+def test_a_fixed_pair_is_valued_by_its_episodes_mean_with_the_t_interval():
+    tab = _table(
+        [[1.0, 3.0], [2.0, 4.0], [0.0, 0.0], [5.0, 5.0]], [(20, 20), (20, 20), (25, 25), (25, 25)]
+    )
+    e = estimate(tab, [(20.0, 20.0)] * 2)
+    y = np.array([2.0, 3.0])  # each episode's mean over the bins
+    assert e.mean == pytest.approx(2.5)
+    half = t975(1) * y.std(ddof=1) / math.sqrt(2)
+    assert (e.ci_low, e.ci_high) == pytest.approx((2.5 - half, 2.5 + half))
+    assert e.n_effective == pytest.approx(2.0)
+
+
+def test_a_schedule_stitches_bins_and_its_gain_cancels_shared_episodes():
+    tab = _table(
+        [[1.0, 3.0], [2.0, 4.0], [0.0, 6.0], [0.0, 8.0]], [(20, 20), (20, 20), (25, 25), (25, 25)]
+    )
+    seq = [(20.0, 20.0), (25.0, 25.0)]  # the first bin at (20, 20), the second at (25, 25)
+    e = estimate(tab, seq)
+    assert e.mean == pytest.approx((1.5 + 7.0) / 2)
+    assert e.n_effective == pytest.approx(4.0)  # half the bins each from two episodes
+    g = estimate(tab, seq, held=(20.0, 20.0))
+    # gain: second bin of (25, 25) minus second bin of (20, 20), over two bins
+    assert g.mean == pytest.approx((7.0 - 3.5) / 2)
+    assert estimate(tab, [(20.0, 20.0)] * 2, held=(20.0, 20.0)).as_dict()["ci_low"] == 0.0
+    with pytest.raises(OPEError, match="biceps 30 / triceps 30 has 0 episode"):
+        estimate(tab, [(30.0, 30.0)] * 2)
+
+
+def test_a_schedule_holds_the_devices_dwell_and_step_and_the_closed_loop_follows_it():
+    seq = schedule_pairs((20.0, 30.0), (30.0, 20.0), 10.0, bins=10)
+    assert seq[:5] == [(20.0, 30.0)] * 5
+    assert seq[5:] == [(25.0, 25.0), (30.0, 20.0), (30.0, 20.0), (30.0, 20.0), (30.0, 20.0)]
+    s = Schedule((20.0, 30.0), (30.0, 20.0), 10.0)
+    (ep,) = simulate_closed_loop(
+        "vertical", s.policy(), profile="typical", episodes=1, duration_s=20.0
+    )
+    held = ep.truth["thresholds_held"]
+    k = np.floor((ep.time_s - ep.time_s[0]) / 2.0).astype(int)
+    for b in range(10):
+        assert {tuple(p) for p in held[k == b]} == {seq[b]}
+
+
+def test_true_sample_scores_average_to_the_true_score():
+    for ep in simulate_episodes(
+        "horizontal", [(25.0, 30.0)], profile="spastic", episodes_per_pair=2
+    ):
+        assert true_sample_scores(ep).mean() == pytest.approx(true_score(ep), abs=1e-12)
+
+
+def test_halves_split_every_pair_and_candidates_stay_in_support():
+    eps = simulate_episodes("vertical", BLOCK[:4], episodes_per_pair=4, duration_s=16.0)
+    tab = phase_table(eps, CLINICAL)
+    first, second = halves(tab)
+    assert sorted(first.tolist() + second.tolist()) == list(range(len(eps)))
+    for p in tab.recorded():
+        assert len(np.intersect1d(tab.rows(p), first)) == 2
+    recorded = set(tab.recorded())
+    cands = candidates(tab, (20.0, 20.0))
+    assert cands and all(set(c.pairs(tab)) <= recorded for c in cands)
+    assert all((20.0, 20.0) in (c.start, c.end) for c in cands)
+
+
+def _decision(profile: str, task: str, held: tuple[float, float] | None = None, seed: int = 1):
+    """The guard on 10 episodes of each BLOCK pair, holding ``held`` (None: the pair of
+    highest mean clinical score)."""
+    eps = simulate_episodes(task, BLOCK, profile=profile, episodes_per_pair=10, seed=seed)
+    tab = phase_table(eps, CLINICAL)
+    if held is None:
+        fixed = {p: estimate(tab, [p] * tab.bins).mean for p in tab.recorded()}
+        held = max(fixed, key=lambda p: fixed[p])
+    return held, decide(tab, held)
+
+
+def test_the_guard_offers_a_change_to_a_patient_whose_tone_rises_during_the_task():
+    # rising-spasticity, horizontal, holding (20, 30), the pair best early in the task: later
+    # the rising biceps tone makes a lower triceps threshold better (two recordings)
+    for seed in (1, 3):
+        held, d = _decision("rising-spasticity", "horizontal", (20.0, 30.0), seed)
+        assert d["offered"] is True, d["reason"]
+        assert d["schedule"][1]["pair"][1] < 30.0
+    assert d["gain"]["ci_low"] > 0 and d["gain"]["mean"] > d["gain"]["ci_low"]
+    assert d["reason"].startswith("Changing thresholds during the task does better than holding")
+    assert d["held_pair"] == list(held) and d["n_effective"] >= 5
+    assert d["schedule"][0]["pair"] != d["schedule"][1]["pair"]
+    assert (
+        isinstance(d["episode_most_different"], int)
+        and d["episode_most_different_is"] == "position"
+    )
+
+
+def test_the_guard_holds_the_pair_for_a_steady_patient():
+    held, d = _decision("healthy-control", "vertical")
+    assert d["offered"] is False
+    assert d["reason"].startswith(
+        f"Holding biceps {held[0]:g} / triceps {held[1]:g} is as good as or better than "
+        "changing thresholds during the task"
+    )
+    assert d["gain"] is not None and d["gain"]["ci_low"] <= 0
+
+
+def test_the_guard_says_when_too_few_episodes_were_recorded():
+    eps = simulate_episodes("vertical", BLOCK[:3], episodes_per_pair=2, duration_s=12.0)
+    d = decide(phase_table(eps, CLINICAL), (20.0, 20.0))
+    assert d["offered"] is False and d["gain"] is None
+    assert "too few episodes were recorded" in d["reason"]
+
+
+@pytest.mark.slow
+def test_the_intervals_cover_the_true_value_on_a_small_population():
+    from models.guard_check import check_case, summarise
+    from models.simulator import sample_population
+
+    cases = [check_case(p, "vertical", noise_seed=5) for p in sample_population(2, 404)] + [
+        check_case("rising-spasticity", "horizontal", noise_seed=5)
+    ]
+    s = summarise(cases)
+    assert s["coverage"] >= 0.8
+    assert s["rank_clinical_mean"] >= 0.6
+    assert s["guarded_minus_held_worst"] <= 0.05
