@@ -27,7 +27,11 @@ from models.simulator import PatientProfile, sample_population
 def _row(c: CaseCheck) -> str:
     d = c.decision
     gain = d["gain"]
-    g = "-" if gain is None else f"{gain['mean']:+.3f} [{gain['ci_low']:+.3f}, {gain['ci_high']:+.3f}]"
+    g = (
+        "-"
+        if gain is None
+        else f"{gain['mean']:+.3f} [{gain['ci_low']:+.3f}, {gain['ci_high']:+.3f}]"
+    )
     unguarded = "-" if c.regret_unguarded is None else f"{c.regret_unguarded:.3f}"
     return (
         f"{c.profile:18s} {c.task:10s} seed {c.noise_seed}: held {c.regret_held:.3f} guarded "
@@ -44,6 +48,8 @@ def main() -> None:
     ap.add_argument("--profiles", default=None, help="named profiles, comma-separated")
     ap.add_argument("--noise-seeds", default="1,2")
     ap.add_argument("--tasks", default="vertical,horizontal")
+    ap.add_argument("--select", default="lcb", choices=("lcb", "mean"))
+    ap.add_argument("--no-split", action="store_true", help="choose and value on every episode")
     ap.add_argument("--json", default=None, help="write every case and the summary here")
     args = ap.parse_args()
     profiles: list[PatientProfile | str] = []
@@ -58,7 +64,9 @@ def main() -> None:
     for prof in profiles:
         for task in args.tasks.split(","):
             for seed in (int(s) for s in args.noise_seeds.split(",")):
-                c = check_case(prof, task, noise_seed=seed)
+                c = check_case(
+                    prof, task, noise_seed=seed, select=args.select, split=not args.no_split
+                )
                 cases.append(c)
                 print(_row(c), flush=True)
     summary = summarise(cases)

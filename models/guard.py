@@ -152,7 +152,9 @@ def not_valued(held_pair: Sequence[float], why: str) -> dict[str, Any]:
     )  # fmt: skip
 
 
-def decide(table: PhaseTable, held_pair: Sequence[float]) -> dict[str, Any]:
+def decide(
+    table: PhaseTable, held_pair: Sequence[float], *, select: str = "lcb", split: bool = True
+) -> dict[str, Any]:
     """Whether to offer changing thresholds during the task instead of holding ``held_pair``.
 
     Returns the manifest's ``dynamic`` entry: ``offered``, ``gain`` (mean, ci_low,
@@ -161,16 +163,26 @@ def decide(table: PhaseTable, held_pair: Sequence[float]) -> dict[str, Any]:
     valued), ``reason`` (one sentence), ``held_pair``, ``n_effective``,
     ``episode_most_different`` (+ ``_is``: ``id`` or ``position``), ``schedule``
     (``[{from_s, pair}, ...]`` or None) and ``method``.
+
+    ``select`` (``lcb`` shipped, or ``mean``) and ``split`` (True shipped: choose on one
+    half, value on the other; False: both on every episode) exist to measure the choice
+    (ADR 0027).
     """
     held = (float(held_pair[0]), float(held_pair[1]))
     hold_words = _pair_words(held)
-    first, second = halves(table)
-    select, value = table.subset(first), table.subset(second)
+    if select not in ("lcb", "mean"):
+        raise ValueError(f"select must be 'lcb' or 'mean', got {select!r}")
+    by_lcb = select == "lcb"
+    if split:
+        first, second = halves(table)
+        chooser, value = table.subset(first), table.subset(second)
+    else:
+        chooser = value = table
     too_few = (
         f"Holding {hold_words}: too few episodes were recorded to value changing thresholds "
         f"during the task (at least {2 * MIN_EPISODES_PER_HALF} per pair are needed)."
     )
-    if len(value.rows(held)) < MIN_EPISODES_PER_HALF or len(select.rows(held)) < (
+    if len(value.rows(held)) < MIN_EPISODES_PER_HALF or len(chooser.rows(held)) < (
         MIN_EPISODES_PER_HALF
     ):
         return _result(
@@ -179,11 +191,12 @@ def decide(table: PhaseTable, held_pair: Sequence[float]) -> dict[str, Any]:
         )  # fmt: skip
     best: tuple[float, Schedule] | None = None
     for s in candidates(value, held):
-        if not set(s.pairs(select)) <= {
-            p for p in select.recorded() if len(select.rows(p)) >= MIN_EPISODES_PER_HALF
+        if not set(s.pairs(chooser)) <= {
+            p for p in chooser.recorded() if len(chooser.rows(p)) >= MIN_EPISODES_PER_HALF
         }:
             continue
-        low = estimate(select, s.pairs(select), held).ci_low
+        e = estimate(chooser, s.pairs(chooser), held)
+        low = e.ci_low if by_lcb else e.mean
         if best is None or low > best[0]:
             best = (low, s)
     if best is None:

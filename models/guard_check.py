@@ -157,6 +157,8 @@ def check_case(
     *,
     noise_seed: int,
     episodes_per_pair: int = 10,
+    select: str = "lcb",
+    split: bool = True,
 ) -> CaseCheck:
     """One patient and task (module doc); the recording uses ``noise_seed``."""
     from models.simulator import _profile
@@ -170,7 +172,7 @@ def check_case(
     table = phase_table(eps, spec, BIN_S)
     fixed = {p: estimate(table, [p] * table.bins) for p in grid}
     held = max(grid, key=lambda p: fixed[p].mean)
-    decision = decide(table, held)
+    decision = decide(table, held, select=select, split=split)
     truth = _Truth(prof, task, spec, table.bins)
     held_true = truth.fixed(held)[0]
     schedule = None

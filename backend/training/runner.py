@@ -304,6 +304,7 @@ def _train(db: Database, settings: Settings, job_id: int) -> str:
     blob = model.to_bytes()
     manifest = model.manifest
     recommendation = _estimates(db, patient_id, manifest)
+    _guard(recommendation, episodes)
     dataset_info = {**manifest["dataset"], "patient_data_sha256": data_hash}
     metrics = {
         "latest": _scalars(latest),
@@ -332,24 +333,30 @@ def _train(db: Database, settings: Settings, job_id: int) -> str:
                 "job %s was no longer running when it finished; its model is discarded", job_id
             )
             return "discarded"
-        s.add(
-            ModelRow(
-                patient_id=patient_id,
-                job_id=job_id,
-                scope=scope,
-                task=task,
-                tasks=manifest["tasks"],
-                config=manifest["config"],
-                reward=manifest["reward"],
-                dataset=dataset_info,
-                metrics=manifest.get("metrics", {}) | {"training": manifest.get("training", {})},
-                evaluation=manifest.get("evaluation", {}),
-                recommendation=recommendation,
-                versions=manifest.get("versions", {}),
-                artifact=blob,
-                artifact_sha256=hashlib.sha256(blob).hexdigest(),
-            )
+        row = ModelRow(
+            patient_id=patient_id,
+            job_id=job_id,
+            scope=scope,
+            task=task,
+            tasks=manifest["tasks"],
+            config=manifest["config"],
+            reward=manifest["reward"],
+            dataset=dataset_info,
+            metrics=manifest.get("metrics", {}) | {"training": manifest.get("training", {})},
+            evaluation=manifest.get("evaluation", {}),
+            recommendation=recommendation,
+            versions=manifest.get("versions", {}),
+            artifact=blob,
+            artifact_sha256=hashlib.sha256(blob).hexdigest(),
         )
+        s.add(row)
+        s.flush()  # the row's id, for the guard's answers
+        row.recommendation = {
+            t: {**r, "dynamic": {**r["dynamic"], "model_id": row.id}}
+            if isinstance(r, dict) and isinstance(r.get("dynamic"), dict)
+            else r
+            for t, r in recommendation.items()
+        }
     log.info("job %s succeeded at step %s", job_id, step)
     return "succeeded"
 
@@ -378,6 +385,32 @@ def _estimates(db: Database, patient_id: int, manifest: dict[str, Any]) -> dict[
             if task in mqf:
                 out[task]["mqf"] = mqf[task]
     return out
+
+
+def _guard(recommendation: dict[str, Any], episodes: list[Any]) -> None:
+    """Each task's guard decision against the pair the card shows (``models.guard.decide``):
+    ``recommendation[task]["dynamic"]`` (``model_id`` is added once the row has its id).
+
+    The held pair is the recommendation's when it was recorded, else the nearest recorded
+    pair (``held_pair`` says which was valued)."""
+    from models.guard import decide, not_valued
+    from models.ope import OPEError, phase_table
+    from models.rewards import RewardSpec
+
+    spec = RewardSpec.make("clinical")
+    for task, rec in recommendation.items():
+        if not isinstance(rec, dict) or "biceps_threshold" not in rec:
+            continue
+        eps = [e for e in episodes if str(e.task) == task]
+        pair = (float(rec["biceps_threshold"]), float(rec["triceps_threshold"]))
+        try:
+            table = phase_table(eps, spec)
+            near = min(
+                table.recorded(), key=lambda p: (p[0] - pair[0]) ** 2 + (p[1] - pair[1]) ** 2
+            )
+            rec["dynamic"] = decide(table, near)
+        except OPEError as exc:
+            rec["dynamic"] = not_valued(pair, str(exc))
 
 
 def _scalars(metrics: dict[str, Any]) -> dict[str, Any]:

@@ -84,6 +84,13 @@ def test_a_finished_job_its_model_and_recommendation(client, patient, trained):
         rec["triceps_threshold"],
     )
     assert {"biceps_threshold", "triceps_threshold", "confidence"} <= set(stored["mqf"])
+    # the guard's answer against the pair the card shows (models.guard.decide), with the model
+    dyn = stored["dynamic"]
+    assert dyn["model_id"] == model["id"] and dyn["offered"] is False and dyn["gain"] is None
+    assert tuple(dyn["held_pair"]) == tuple(sup["nearest_recorded"])
+    assert "too few episodes were recorded" in dyn["reason"]  # 3 a pair, 4 are needed
+    assert {"n_effective", "episode_most_different", "schedule", "method"} <= set(dyn)
+    assert stored["mqf"]["dynamic"]["offered"] is False  # the model's own, against its pair
     assert client.get(
         f"/api/v1/patients/{patient['id']}/recommendations", params={"task": "nope"}
     ).json() == {"items": []}
