@@ -30,7 +30,12 @@ on the patient's uploaded episodes, with small training settings
 * the clinical model's dynamic policy held with the device limits
   (``models.policy`` defaults) and run in closed loop on the simulated patient
   (``TrueValues.closed_loop``), its true value put on the pairs' regret scale by
-  ``models.ground_truth.value_regret`` (negative: it beats the best static pair).
+  ``models.ground_truth.value_regret`` (negative: it beats the best static pair);
+* the guard's answer stored with the model (``models.guard.decide`` against the
+  surface's pair): the guarded choice (its schedule in closed loop when offered, else
+  the pair) and the schedule unguarded, whether the decision was right, and on a
+  recording of the same patient (``models.guard_check.check_case``) the oracle's
+  headroom and the off-policy intervals' coverage and rank correlation.
 
 Populations: the objective's defaults were chosen on ``TRAINING_SEED`` and
 confirmed on ``HELDOUT_SEED`` (``bench/choose_objective.py``); the figures this
@@ -91,6 +96,8 @@ SURROGATE = "clinical objective (surrogate)"
 MQF_FQE = "clinical objective (MQF's FQE pair)"
 PAPER = "paper reward (legacy MQF pair)"
 CLOSED_LOOP = "closed-loop policy (clinical MQF, held)"
+GUARDED = "guarded choice (schedule when offered, else the pair)"
+UNGUARDED = "guard's schedule, unguarded"
 
 Progress = Callable[[str], None]
 
@@ -157,6 +164,8 @@ class Pipeline:
         self.db = Database(url)
         # what a worker would run jobs with, on this database (torch threads: the job's config)
         self.settings = Settings(env="test", data_dir=root, database_url=url)
+        #: the stored recommendation of the last model ``train`` made (per task)
+        self.last_recommendation: dict[str, Any] = {}
 
     def close(self) -> None:
         self.db.dispose()
@@ -231,7 +240,8 @@ class Pipeline:
                     f"training job {job_id} ({task}, {dict(overrides)}) {status}: "
                     f"{row.error if row else 'no job row'}"
                 )
-            blob = s.scalars(select(ModelRow.artifact).where(ModelRow.job_id == job_id)).one()
+            row = s.scalars(select(ModelRow).where(ModelRow.job_id == job_id)).one()
+            blob, self.last_recommendation = row.artifact, dict(row.recommendation or {})
         return TrainedModel.from_bytes(blob), seconds
 
     def propose(self, patient_id: int, task: str, count: int, seed: int) -> Any:
@@ -307,7 +317,10 @@ def run_grid_case(
     res.within_delta = res.regrets[SURROGATE] <= 0.05 + 1e-12
     res.flags = list(a.flags)
     if mqf is not None:
-        score_mqf(pipe, pid, profile, task, truth, grid, res, mqf)
+        score_mqf(
+            pipe, pid, profile, task, truth, grid, res, mqf,
+            noise=recording_seed(seed, noise_seed, index),
+        )  # fmt: skip
     res.seconds = time.perf_counter() - t0
     return res
 
@@ -333,6 +346,8 @@ def score_mqf(
     grid: Sequence[tuple[float, float]],
     res: CaseResult,
     settings: Mapping[str, Any],
+    *,
+    noise: int = 0,
 ) -> None:
     """Train the clinical and the paper-reward model on the patient's episodes and add
     their pairs' regrets and the closed-loop policy's to ``res``."""
@@ -360,6 +375,42 @@ def score_mqf(
         raise RuntimeError(f"closed loop of {profile.name} {task}: no episode scored")
     res.regrets[CLOSED_LOOP] = value_regret(truth, grid, value["mean"])
     res.mqf["closed_loop"] = {"value": value, "seconds": round(time.perf_counter() - t0, 1)}
+    score_guard(pipe.last_recommendation.get(task, {}), profile, task, truth, grid, res, noise)
+
+
+def score_guard(
+    stored: Mapping[str, Any],
+    profile: PatientProfile,
+    task: str,
+    truth: TrueValues,
+    grid: Sequence[tuple[float, float]],
+    res: CaseResult,
+    noise: int,
+) -> None:
+    """The guard's answer stored with the model (``recommendation[task]["dynamic"]``, against
+    the surface's pair) scored by the truth, and the off-policy intervals' coverage, rank
+    correlation and the oracle's headroom on a recording of the same patient
+    (``models.guard_check``)."""
+    from models.guard_check import check_case, score_decision
+
+    t0 = time.perf_counter()
+    dyn = stored.get("dynamic")
+    if not isinstance(dyn, dict):
+        raise RuntimeError(f"{profile.name} {task}: the model stored no guard decision")
+    scored = score_decision(truth, list(grid), dyn, res.regrets[SURROGATE])
+    res.regrets[GUARDED] = scored["regret_guarded"]
+    if scored["regret_unguarded"] is not None:
+        res.regrets[UNGUARDED] = scored["regret_unguarded"]
+    check = check_case(profile, task, noise_seed=noise)
+    res.mqf["guard"] = scored | {
+        "reason": dyn["reason"],
+        "headroom": check.headroom,
+        "covered": check.covered,
+        "valued": check.valued,
+        "rank_clinical": check.rank_clinical,
+        "rank_score": check.rank_score,
+        "seconds": round(time.perf_counter() - t0, 1),
+    }
 
 
 def run_adaptive_case(
@@ -495,7 +546,33 @@ def summarise(cases: Sequence[CaseResult]) -> dict[str, Any]:
     jobs: dict[str, list[dict[str, Any]]] = {}
     for c in cases:
         for kind, info in c.mqf.items():
-            jobs.setdefault(kind, []).append(info)
+            if kind != "guard":
+                jobs.setdefault(kind, []).append(info)
+    guard = [c.mqf["guard"] for c in cases if "guard" in c.mqf]
+    if guard:
+        offered = [g for g in guard if g["offered"]]
+        rich = [
+            (c.regrets[GUARDED], c.mqf["guard"]["headroom"])
+            for c in cases
+            if "guard" in c.mqf and c.mqf["guard"]["headroom"] >= 0.3
+        ]
+        out["guard"] = {
+            "cases": len(guard),
+            "offered": len(offered),
+            "offered_truly_better": sum(bool(g["truly_better"]) for g in offered),
+            "right": sum(bool(g["right"]) for g in guard),
+            "guarded_minus_held_worst": max(
+                c.regrets[GUARDED] - c.regrets[SURROGATE] for c in cases if GUARDED in c.regrets
+            ),
+            "headroom_mean": float(np.mean([g["headroom"] for g in guard])),
+            "cases_headroom_ge_0.3": len(rich),
+            "recovered_share_headroom_ge_0.3": (
+                float(np.mean([-r / h for r, h in rich])) if rich else None
+            ),
+            "coverage": sum(g["covered"] for g in guard) / max(1, sum(g["valued"] for g in guard)),
+            "rank_clinical_mean": float(np.nanmean([g["rank_clinical"] for g in guard])),
+            "rank_score_mean": float(np.nanmean([g["rank_score"] for g in guard])),
+        }
     if jobs:
         out["mqf_jobs"] = {
             kind: {
@@ -674,6 +751,16 @@ def render(result: dict[str, Any]) -> str:
                 else f"{TRUTH_EPISODES}-episode closed loop, "
             )
             lines.append(f"  {kind}: {what}{j['mean_seconds']:.1f} s on average")
+    g = result["summary"].get("guard")
+    if g:
+        lines.append(
+            f"guard: offered in {g['offered']} of {g['cases']} cases (truly better in "
+            f"{g['offered_truly_better']}), right in {g['right']}; guarded minus held at worst "
+            f"{g['guarded_minus_held_worst']:+.3f}; oracle headroom {g['headroom_mean']:.3f} on "
+            f"average ({g['cases_headroom_ge_0.3']} cases >= 0.3); intervals cover the true "
+            f"value in {g['coverage']:.0%}, rank correlation {g['rank_clinical_mean']:.2f} "
+            f"(clinical) / {g['rank_score_mean']:.2f} (true score)"
+        )
     cal = result["summary"].get("calibration")
     if cal:
         s = cal["share_within_delta"]

@@ -151,6 +151,48 @@ def _oracle(truth: _Truth) -> tuple[float, dict[str, Any]]:
     }
 
 
+def schedule_of(decision: dict[str, Any]) -> Schedule | None:
+    """The schedule a ``decide`` answer names (None when it names none)."""
+    sched = decision.get("schedule")
+    if not sched:
+        return None
+    a, b = sched
+    return Schedule(
+        (float(a["pair"][0]), float(a["pair"][1])),
+        (float(b["pair"][0]), float(b["pair"][1])),
+        float(b["from_s"]),
+    )
+
+
+def score_decision(
+    truth: TrueValues, grid: list[Pair], decision: dict[str, Any], regret_held: float
+) -> dict[str, Any]:
+    """A ``decide`` answer scored by the truth: regrets of the guarded choice (the schedule
+    when offered, else the held pair, whose regret is ``regret_held``) and of the schedule
+    unguarded, and whether the decision was right (``check_case``'s rule)."""
+    from models.ground_truth import value_regret
+
+    schedule = schedule_of(decision)
+    if schedule is None:
+        return {
+            "offered": False, "regret_guarded": regret_held, "regret_unguarded": None,
+            "right": True, "truly_better": None,
+        }  # fmt: skip
+    value = truth.closed_loop(schedule.policy())["mean"]
+    assert value is not None
+    r = value_regret(truth, grid, value)
+    offered = bool(decision["offered"])
+    better = r < regret_held
+    right = better if offered else r >= regret_held - RIGHT_TOLERANCE
+    return {
+        "offered": offered,
+        "regret_guarded": r if offered else regret_held,
+        "regret_unguarded": r,
+        "right": right,
+        "truly_better": better,
+    }
+
+
 def check_case(
     profile: PatientProfile | str,
     task: str,
@@ -175,10 +217,7 @@ def check_case(
     decision = decide(table, held, select=select, split=split)
     truth = _Truth(prof, task, spec, table.bins)
     held_true = truth.fixed(held)[0]
-    schedule = None
-    if decision["schedule"] is not None:
-        a, b = decision["schedule"]
-        schedule = Schedule(tuple(a["pair"]), tuple(b["pair"]), float(b["from_s"]))  # type: ignore[arg-type]
+    schedule = schedule_of(decision)
     sched_true = truth.schedule(schedule)[0] if schedule is not None else None
     guarded = sched_true if decision["offered"] and sched_true is not None else held_true
     true_gain = None if sched_true is None else sched_true - held_true
@@ -189,6 +228,8 @@ def check_case(
     else:  # right unless the schedule was better by more than the targets' tolerance
         right = regret_sched is None or regret_sched >= regret_held - RIGHT_TOLERANCE
     oracle_value, oracle = _oracle(truth)
+    if sched_true is not None and sched_true > oracle_value:  # the guard's schedule did better
+        oracle_value, oracle["schedule"] = sched_true, schedule.as_dict() if schedule else None
     # intervals: every fixed pair, the guard's schedule and a few others, on the whole recording
     policies: list[tuple[list[Pair], tuple[float, float]]] = [
         ([p] * table.bins, truth.fixed(p)) for p in grid
@@ -265,4 +306,4 @@ def summarise(cases: list[CaseCheck]) -> dict[str, Any]:
     }
 
 
-__all__ = ["CaseCheck", "check_case", "summarise"]
+__all__ = ["CaseCheck", "check_case", "schedule_of", "score_decision", "summarise"]

@@ -174,6 +174,9 @@ def check_evaluation(evaluation: dict[str, Any], step: int) -> None:
 
 #: Fewest recorded pairs of a task for the check against the recordings (a rank needs some).
 DATA_CHECK_MIN_PAIRS = 5
+#: Fewest episodes a pair (the median over pairs) for the check: one episode's mean reward
+#: is too noisy a yardstick to fail a run on.
+DATA_CHECK_MIN_EPISODES = 2
 #: Lowest rank correlation, across a task's recorded pairs, between the evaluator's values
 #: and the recordings' own mean rewards (ADR 0027: healthy runs measured 0.6 and above).
 DATA_MIN_RANK = 0.0
@@ -196,10 +199,11 @@ def check_against_data(
     """The evaluator must order each task's recorded pairs at least as the recordings do:
     its values' rank correlation with the pairs' observed mean rewards must not fall below
     ``DATA_MIN_RANK`` (an evaluation worse than the data's own averages is not a model).
-    Returns the correlation per task (None: too few pairs to check)."""
+    Returns the correlation per task (None: too few pairs, or episodes a pair, to check)."""
     out: dict[str, float | None] = {}
     for task, vals in pair_values.items():
-        if len(vals) < DATA_CHECK_MIN_PAIRS:
+        per_pair = np.median([v["episodes"] for v in vals]) if vals else 0
+        if len(vals) < DATA_CHECK_MIN_PAIRS or per_pair < DATA_CHECK_MIN_EPISODES:
             out[task] = None
             continue
         est = np.array([v["mean"] for v in vals])

@@ -149,6 +149,7 @@ def test_mqf_path_scores_the_models_the_training_jobs_make(tmp_path):
         validate.MQF_FQE,
         validate.PAPER,
         validate.CLOSED_LOOP,
+        validate.GUARDED,  # one episode a pair: the guard holds the pair, no schedule to score
         *validate.RULES,
     }
     assert all(v["n"] == 1 and math.isfinite(v["mean"]) for v in methods.values())
@@ -157,7 +158,12 @@ def test_mqf_path_scores_the_models_the_training_jobs_make(tmp_path):
     assert case["mqf"]["clinical"]["reward"] == "clinical"
     assert case["mqf"]["paper"]["reward"] == "paper"
     assert case["mqf"]["paper"]["estimator"] == "legacy"
+    guard = case["mqf"]["guard"]
+    assert guard["offered"] is False and "too few episodes were recorded" in guard["reason"]
+    assert case["regrets"][validate.GUARDED] == case["regrets"][validate.SURROGATE]
+    assert 0 < guard["covered"] <= guard["valued"] and guard["headroom"] >= 0
     text = validate.render(result)
+    assert "guard: offered in 0 of 1 cases" in text
     assert validate.CLOSED_LOOP in text and "max_steps=200" in text and "reward=paper" in text
 
     # The same data trained directly (models.train.fit, no job): the same pairs, so the

@@ -424,3 +424,45 @@ def test_a_non_finite_loss_or_evaluation_is_unhealthy():
         check_evaluation(
             {"td_error": float("inf"), "pair_values": {"v": [{"mean": float("nan")}]}}, 5
         )
+
+
+def test_a_run_whose_values_order_the_pairs_against_the_recordings_fails_with_the_reason(
+    small_episodes,
+):
+    from models.train import DATA_MIN_RANK, TrainingUnhealthy
+
+    # an evaluator that has not learned (lr 1e-6, 50 steps): its values of the 9 recorded
+    # pairs are its initial weights' (seeds 1 and 3 order them against the data)
+    for seed in (1, 3):
+        run = iter_fit(
+            small_episodes, tiny(max_steps=50, min_steps=50, lr=1e-6, seed=seed), task="vertical"
+        )
+        for _ in run:
+            pass
+        with pytest.raises(TrainingUnhealthy) as e:
+            run.finish()
+        msg = str(e.value)
+        assert msg.startswith("training failed its check against the recordings: the values")
+        assert "9 recorded pairs of 'vertical'" in msg and f"below {DATA_MIN_RANK:g}" in msg
+    # trained as shipped (lr 1e-3), the same data and seeds pass, and the figure is stored
+    for seed in (1, 3):
+        m = fit(small_episodes, tiny(seed=seed), task="vertical")
+        assert m.manifest["evaluation"]["data_rank_correlation"]["vertical"] > DATA_MIN_RANK
+
+
+def test_the_check_against_the_recordings_needs_two_episodes_a_pair():
+    from models.train import TrainingUnhealthy, check_against_data
+
+    vals = [
+        {"biceps_threshold": float(b), "triceps_threshold": 20.0, "mean": -b, "episodes": n}
+        for b in range(20, 50, 5)
+        for n in (1,)
+    ]
+    observed = {"t": {(v["biceps_threshold"], 20.0): v["biceps_threshold"] for v in vals}}
+    assert check_against_data({"t": vals}, observed, 10) == {"t": None}
+    twice = [{**v, "episodes": 2} for v in vals]
+    with pytest.raises(TrainingUnhealthy, match=r"rank correlation -1.00"):
+        check_against_data({"t": twice}, observed, 10)
+    assert check_against_data({"t": [{**v, "mean": -v["mean"]} for v in twice]}, observed, 10) == {
+        "t": 1.0
+    }
