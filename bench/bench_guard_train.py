@@ -1,6 +1,6 @@
 """Training a task's model and valuing it (the guard) on one core, and the check against the data.
 
-For the demo patient's 490 episodes (``backend.demo``: profile ``typical``, the paper grid,
+For the demo patient's 490 episodes a task (``backend.demo``: profile ``typical``, the paper grid,
 10 episodes a pair, 40 s, seed 7) and, with ``--population``, a few simulated patients of
 the training population recorded the same way: train each task's model with the shipped
 settings on one torch thread (run it under ``taskset -c 0``), time the training and the
