@@ -240,8 +240,8 @@ class Pipeline:
                     f"training job {job_id} ({task}, {dict(overrides)}) {status}: "
                     f"{row.error if row else 'no job row'}"
                 )
-            row = s.scalars(select(ModelRow).where(ModelRow.job_id == job_id)).one()
-            blob, self.last_recommendation = row.artifact, dict(row.recommendation or {})
+            model = s.scalars(select(ModelRow).where(ModelRow.job_id == job_id)).one()
+            blob, self.last_recommendation = model.artifact, dict(model.recommendation or {})
         return TrainedModel.from_bytes(blob), seconds
 
     def propose(self, patient_id: int, task: str, count: int, seed: int) -> Any:
