@@ -41,6 +41,7 @@ from models.simulator import (
     simulate_episodes,
     true_score,
 )
+from models.stats import rank_correlation
 
 Pair = tuple[float, float]
 #: Extra schedules (besides the guard's) whose intervals the coverage counts, per case.
@@ -76,12 +77,9 @@ class CaseCheck:
         return {k: v for k, v in self.__dict__.items()}
 
 
-def _spearman(a: np.ndarray, b: np.ndarray) -> float:
-    ra = np.argsort(np.argsort(a)).astype(float)
-    rb = np.argsort(np.argsort(b)).astype(float)
-    if ra.std() == 0 or rb.std() == 0:
-        return float("nan")
-    return float(np.corrcoef(ra, rb)[0, 1])
+def _rank(a: np.ndarray, b: np.ndarray) -> float:
+    r = rank_correlation(a, b)
+    return float("nan") if r is None else r
 
 
 def _true_table(eps: list[SimulatedEpisode], bins: int, bin_s: float) -> PhaseTable:
@@ -266,8 +264,8 @@ def check_case(
         right=right,
         covered=covered,
         valued=len(est),
-        rank_clinical=_spearman(means, true_clin),
-        rank_score=_spearman(means, true_sc),
+        rank_clinical=_rank(means, true_clin),
+        rank_score=_rank(means, true_sc),
         oracle=oracle,
     )
 

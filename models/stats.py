@@ -157,3 +157,13 @@ def interval(
     lower, upper = support_arrays([support])
     low, high = within_support(np.array([mean]), np.array([half]), lower, upper)
     return {"mean": mean, "ci_low": float(low[0]), "ci_high": float(high[0])}
+
+
+def rank_correlation(a: np.ndarray, b: np.ndarray) -> float | None:
+    """Spearman's correlation of two equal-length series (ranks by order, ties by position;
+    None when one of them is constant)."""
+    ra = np.argsort(np.argsort(np.asarray(a))).astype(np.float64)
+    rb = np.argsort(np.argsort(np.asarray(b))).astype(np.float64)
+    if ra.std() == 0 or rb.std() == 0:
+        return None
+    return float(np.corrcoef(ra, rb)[0, 1])

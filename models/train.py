@@ -92,6 +92,7 @@ from models.q_readout import (
     threshold_grid,
 )
 from models.rewards import RewardSpec
+from models.stats import rank_correlation
 
 FORMAT = "exotune-mqf"
 FORMAT_VERSION = 1
@@ -180,15 +181,6 @@ DATA_CHECK_MIN_EPISODES = 2
 #: Lowest rank correlation, across a task's recorded pairs, between the evaluator's values
 #: and the recordings' own mean rewards (ADR 0027: healthy runs measured 0.6 and above).
 DATA_MIN_RANK = 0.0
-
-
-def rank_correlation(a: np.ndarray, b: np.ndarray) -> float | None:
-    """Spearman's correlation of two equal-length series (None when one is constant)."""
-    ra = np.argsort(np.argsort(a)).astype(np.float64)
-    rb = np.argsort(np.argsort(b)).astype(np.float64)
-    if ra.std() == 0 or rb.std() == 0:
-        return None
-    return float(np.corrcoef(ra, rb)[0, 1])
 
 
 def check_against_data(
