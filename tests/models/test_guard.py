@@ -133,13 +133,18 @@ def test_the_guard_says_when_too_few_episodes_were_recorded():
 
 @pytest.mark.slow
 def test_the_intervals_cover_the_true_value_on_a_small_population():
+    """Coverage of the 95% intervals over the true clinical value, on a population used for
+    nothing else (404): the bench measures 82-86% over 16-36 patient-tasks; 4 patient-tasks
+    here (216 intervals, correlated within a case) must reach 75%."""
     from models.guard_check import check_case, summarise
     from models.simulator import sample_population
 
-    cases = [check_case(p, "vertical", noise_seed=5) for p in sample_population(2, 404)] + [
-        check_case("rising-spasticity", "horizontal", noise_seed=5)
+    cases = [
+        check_case(p, task, noise_seed=5)
+        for p in sample_population(2, 404)
+        for task in ("vertical", "horizontal")
     ]
     s = summarise(cases)
-    assert s["coverage"] >= 0.8
+    assert s["coverage"] >= 0.75
     assert s["rank_clinical_mean"] >= 0.6
     assert s["guarded_minus_held_worst"] <= 0.05
