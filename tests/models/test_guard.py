@@ -148,3 +148,36 @@ def test_the_intervals_cover_the_true_value_on_a_small_population():
     assert s["coverage"] >= 0.75
     assert s["rank_clinical_mean"] >= 0.6
     assert s["guarded_minus_held_worst"] <= 0.05
+
+
+def test_a_decision_is_scored_by_the_closed_loop_truth():
+    from models.ground_truth import TrueValues, regret, value_regret
+    from models.guard_check import RIGHT_TOLERANCE, schedule_of, score_decision
+    from models.simulator import PROFILES
+
+    truth = TrueValues(PROFILES["typical"], "vertical", duration_s=16.0)
+    grid = BLOCK
+    held = (20.0, 20.0)
+    decision = {
+        "offered": True,
+        "schedule": Schedule(held, (30.0, 30.0), 10.0).as_dict(),
+    }
+    s = schedule_of(decision)
+    assert s == Schedule(held, (30.0, 30.0), 10.0)
+    r_held = regret(truth, grid, held)
+    out = score_decision(truth, grid, decision, r_held)
+    value = truth.closed_loop(s.policy())["mean"]
+    assert out["regret_unguarded"] == value_regret(truth, grid, value)
+    assert out["regret_guarded"] == out["regret_unguarded"]  # offered: the schedule is taken
+    assert out["right"] == out["truly_better"] == (out["regret_unguarded"] < r_held)
+    held_out = score_decision(truth, grid, {**decision, "offered": False}, r_held)
+    assert held_out["regret_guarded"] == r_held
+    assert held_out["right"] == (out["regret_unguarded"] >= r_held - RIGHT_TOLERANCE)
+    none = score_decision(truth, grid, {"offered": False, "schedule": None}, r_held)
+    assert none == {
+        "offered": False,
+        "regret_guarded": r_held,
+        "regret_unguarded": None,
+        "right": True,
+        "truly_better": None,
+    }
