@@ -113,6 +113,7 @@ def _result(
     schedule: Schedule | None,
     episode: int | str | None,
     episode_is: str | None,
+    method: str = METHOD,
 ) -> dict[str, Any]:
     return {
         "offered": offered,
@@ -125,7 +126,7 @@ def _result(
         "episode_most_different": episode,
         "episode_most_different_is": episode_is,
         "schedule": None if schedule is None else schedule.as_dict(),
-        "method": METHOD,
+        "method": method,
     }
 
 
@@ -233,9 +234,17 @@ def decide(
             f"the task: the best change found, {change}, is not surely better {numbers}."
         )
         offered = False
+    method = METHOD
+    if (select, split) != ("lcb", True):  # a measuring variant (ADR 0027) says what it did
+        method = (
+            "time-stitched off-policy value (2 s bins) of in-support schedules; chosen by the "
+            + ("lower 95% bound" if by_lcb else "mean")
+            + (" on half of each pair's episodes, valued on the other half" if split else
+               " and valued on every episode")
+        )  # fmt: skip
     return _result(
         held, offered=offered, gain=gain, reason=reason, schedule=schedule, episode=episode,
-        episode_is=episode_is,
+        episode_is=episode_is, method=method,
     )  # fmt: skip
 
 
