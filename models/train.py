@@ -73,6 +73,7 @@ from models.data import (
 from models.episode import Episode
 from models.evaluation import bellman_check, offline_evaluation
 from models.fqe import FittedQEvaluation
+from models.guard import decide, not_valued
 from models.mqf import (
     MQFLearner,
     iter_train,
@@ -81,6 +82,7 @@ from models.mqf import (
     torch_runtime,
 )
 from models.networks import MQFNet
+from models.ope import OPEError, phase_table
 from models.q_readout import (
     Recommendation,
     grid_values,
@@ -89,6 +91,8 @@ from models.q_readout import (
     recommend_from_values,
     threshold_grid,
 )
+from models.rewards import RewardSpec
+from models.stats import rank_correlation
 
 FORMAT = "exotune-mqf"
 FORMAT_VERSION = 1
@@ -167,6 +171,51 @@ def check_evaluation(evaluation: dict[str, Any], step: int) -> None:
             step,
             {},
         )
+
+
+#: Fewest recorded pairs of a task for the check against the recordings (a rank needs some).
+DATA_CHECK_MIN_PAIRS = 5
+#: Fewest episodes a pair (the median over pairs) for the check: one episode's mean reward
+#: is too noisy a yardstick to fail a run on.
+DATA_CHECK_MIN_EPISODES = 2
+#: Lowest rank correlation, across a task's recorded pairs, between the evaluator's values
+#: and the recordings' own mean rewards (ADR 0027: healthy runs measured 0.6 and above).
+DATA_MIN_RANK = 0.0
+
+
+def check_against_data(
+    pair_values: dict[str, list[dict[str, Any]]],
+    observed: dict[str, dict[tuple[float, float], float]],
+    step: int,
+) -> dict[str, float | None]:
+    """The evaluator must order each task's recorded pairs at least as the recordings do:
+    its values' rank correlation with the pairs' observed mean rewards must not fall below
+    ``DATA_MIN_RANK`` (an evaluation worse than the data's own averages is not a model).
+    Returns the correlation per task (None: too few pairs, or episodes a pair, to check)."""
+    out: dict[str, float | None] = {}
+    for task, vals in pair_values.items():
+        per_pair = np.median([v["episodes"] for v in vals]) if vals else 0
+        if len(vals) < DATA_CHECK_MIN_PAIRS or per_pair < DATA_CHECK_MIN_EPISODES:
+            out[task] = None
+            continue
+        est = np.array([v["mean"] for v in vals])
+        obs = np.array(
+            [observed[task][(v["biceps_threshold"], v["triceps_threshold"])] for v in vals]
+        )
+        rho = rank_correlation(est, obs)
+        out[task] = rho
+        if rho is not None and rho < DATA_MIN_RANK:
+            raise TrainingUnhealthy(
+                f"training failed its check against the recordings: the values it gives the "
+                f"{len(vals)} recorded pairs of {task!r} order them against what the recordings "
+                f"themselves show (rank correlation {rho:.2f} with each pair's observed mean "
+                f"reward, below {DATA_MIN_RANK:g}), so its evaluation is worse than the data's own "
+                f"averages and no model is stored; train again with more steps or the shipped "
+                f"settings",
+                step,
+                {},
+            )
+    return out
 
 
 def library_versions() -> dict[str, str]:
@@ -435,6 +484,8 @@ class TrainingRun:
             net = self.learner.eval_net()  # the weights whose recommendation was watched
             recs, pair_values = self._recommendations(net)
             evaluation = self._evaluation(net, pair_values)
+        if self.fqe is not None:
+            self._dynamic(recs)
         manifest = self._manifest(metrics, recs, evaluation)
         self._model = TrainedModel(c, self.scaling, net, plain(manifest))
         return self._model
@@ -459,6 +510,30 @@ class TrainingRun:
             )
         return recs, pair_values
 
+    def _observed(self) -> dict[str, dict[tuple[float, float], float]]:
+        """Per task and recorded pair, the mean team reward of its episodes' transitions."""
+        team = self.ts.rewards.sum(-1).astype(np.float64)
+        sums: dict[str, dict[tuple[float, float], list[float]]] = {}
+        for pos in np.unique(self.ts.episode_index):
+            ep = self.ts.episodes[int(pos)]
+            r = team[self.ts.episode_index == pos]
+            acc = sums.setdefault(str(ep.task), {}).setdefault(ep.pair, [0.0, 0.0])
+            acc[0] += float(r.sum())
+            acc[1] += len(r)
+        return {t: {p: a[0] / a[1] for p, a in d.items()} for t, d in sums.items()}
+
+    def _dynamic(self, recs: dict[str, dict[str, Any]]) -> None:
+        """Each task's guard decision (``models.guard.decide``): whether changing thresholds
+        during the task beats holding its recommended pair, stored as ``dynamic``."""
+        spec = RewardSpec.make("clinical")  # the guard values on the clinical reward
+        for t, rec in recs.items():
+            held = (float(rec["biceps_threshold"]), float(rec["triceps_threshold"]))
+            task_eps = [e for e in self.episodes if str(e.task) == t]
+            try:
+                rec["dynamic"] = decide(phase_table(task_eps, spec), held)
+            except OPEError as exc:
+                rec["dynamic"] = not_valued(held, str(exc))
+
     def _evaluation(
         self, net: MQFNet, pair_values: dict[str, list[dict[str, Any]]]
     ) -> dict[str, Any]:
@@ -477,6 +552,9 @@ class TrainingRun:
             evaluation["pair_values"] = pair_values
         check_evaluation(evaluation, int(self.learner.step))
         if self.fqe is not None:
+            evaluation["data_rank_correlation"] = check_against_data(
+                pair_values, self._observed(), int(self.learner.step)
+            )
             evaluation["fqe"] = self.fqe.summary()
         return evaluation
 
@@ -569,6 +647,7 @@ __all__ = [
     "TrainedModel",
     "TrainingRun",
     "TrainingUnhealthy",
+    "check_against_data",
     "fit",
     "iter_fit",
     "library_versions",
