@@ -82,6 +82,10 @@ class PatientRow(Base):
     # UTS #39 skeleton of the code (backend.labels.code_skeleton), set with the code
     code_skeleton: Mapped[str] = mapped_column(Text, index=True)
     notes: Mapped[str | None] = mapped_column(Text)
+    # the patient's MyoPro (ADR 0024): the arm it is fitted to and its serial number, as the
+    # clinician enters them (a session's ``device_side`` is what its recording said)
+    device_side: Mapped[str | None] = mapped_column(String(8))
+    device_serial: Mapped[str | None] = mapped_column(String(40))
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     updated_at: Mapped[dt.datetime] = mapped_column(
         DateTime(timezone=True), default=utcnow, onupdate=utcnow

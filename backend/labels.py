@@ -21,6 +21,7 @@ Used by the API schemas (``backend.schemas``), the upload form, the file parser
 
 from __future__ import annotations
 
+import re
 import unicodedata
 from functools import cache
 from typing import Any
@@ -29,6 +30,11 @@ from backend.csvsafe import FORMULA_START
 
 #: The longest patient code in characters, after normalisation (the column's length).
 MAX_CODE = 64
+#: The longest device serial number (the column's length).
+MAX_SERIAL = 40
+#: A device serial number as printed on the device: ASCII letters and digits, with spaces,
+#: dots, slashes and hyphens between them (the API schema states the same pattern).
+SERIAL_PATTERN = r"^[A-Za-z0-9](?:[A-Za-z0-9 ./-]*[A-Za-z0-9])?$"
 
 
 def _unprintable(value: str) -> str | None:
@@ -108,6 +114,28 @@ def check_code(code: str) -> str:
     if why:
         raise ValueError(why)
     return code
+
+
+def check_serial(serial: str) -> str:
+    """``serial`` as it is, or ValueError saying why it is not a device serial number."""
+    if not serial.strip():
+        raise ValueError("the device serial number must not be blank (send null to clear it)")
+    if len(serial) > MAX_SERIAL:
+        raise ValueError(
+            f"a device serial number has at most {MAX_SERIAL} characters; this one {len(serial)}"
+        )
+    if not re.fullmatch(SERIAL_PATTERN, serial):
+        bad = next((ch for ch in serial if not re.fullmatch(r"[A-Za-z0-9 ./-]", ch)), None)
+        raise ValueError(
+            "a device serial number is letters A-Z and digits, with spaces, dots, slashes or "
+            "hyphens between them"
+            + (
+                f"; this one contains {char_name(bad)}"
+                if bad
+                else "; it must begin and end with a letter or digit"
+            )
+        )
+    return serial
 
 
 def check_task(task: str) -> str:

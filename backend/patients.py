@@ -116,14 +116,21 @@ def update_patient(
     db: Session,
     code: str | None = None,
     notes: str | None = None,
+    device_side: str | None = None,
+    device_serial: str | None = None,
     fields: set[str],
 ) -> PatientRow:
+    """Change the ``fields`` given (a field given as None is cleared, except the code)."""
     if "code" in fields and code is not None and normal_code(code) != p.code:
         code = normal_code(code)
         _refuse_taken_code(code, db=db, renaming=p.id)
         p.code = code
     if "notes" in fields:
         p.notes = notes
+    if "device_side" in fields:
+        p.device_side = device_side
+    if "device_serial" in fields:
+        p.device_serial = device_serial
     db.flush()
     return p
 

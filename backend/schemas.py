@@ -8,7 +8,7 @@ from typing import Annotated, Any, Generic, Literal, TypeVar
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 from backend.ingest.types import Problem
-from backend.labels import check_code, check_task
+from backend.labels import MAX_SERIAL, SERIAL_PATTERN, check_code, check_serial, check_task
 from models.config import config_schema
 from models.objective import WEIGHT_MAX
 from models.policy import DEFAULT_DT_S, DEFAULT_MAX_STEP, DEFAULT_MIN_DWELL_S
@@ -30,6 +30,22 @@ PatientCode = Annotated[
     ),
     AfterValidator(check_code),
 ]
+#: A device serial number as printed on the device (``backend.labels.check_serial``).
+DeviceSerial = Annotated[
+    str,
+    Field(
+        min_length=1,
+        max_length=MAX_SERIAL,
+        json_schema_extra={"pattern": SERIAL_PATTERN},
+        description=(
+            "Serial number of the patient's MyoPro, as printed on it: ASCII letters and digits, "
+            "with spaces, dots, slashes or hyphens between them"
+        ),
+    ),
+    AfterValidator(check_serial),
+]
+#: The arm the patient's MyoPro is fitted to.
+DeviceSide = Literal["left", "right"]
 #: A task label: printable, stripped, not beginning with a formula character.
 TaskLabel = Annotated[str, Field(min_length=1, max_length=64), AfterValidator(check_task)]
 
@@ -62,6 +78,12 @@ class PatientUpdate(BaseModel):
 
     code: PatientCode | None = None
     notes: str | None = Field(None, max_length=10_000)
+    device_side: DeviceSide | None = Field(
+        None, description="the arm the patient's MyoPro is fitted to; null clears it"
+    )
+    device_serial: DeviceSerial | None = Field(
+        None, description="the MyoPro's serial number; null clears it"
+    )
 
 
 class PatientOut(BaseModel):
@@ -70,6 +92,8 @@ class PatientOut(BaseModel):
     id: int
     code: str
     notes: str | None
+    device_side: DeviceSide | None = None
+    device_serial: str | None = None
     created_at: dt.datetime
     updated_at: dt.datetime
     sessions: int = 0

@@ -69,9 +69,17 @@ def get_patient(patient: PatientDep, db: SessionDep) -> PatientOut:
     "/{patient_id}", response_model=PatientOut, responses={**errors(404, 422), **CODE_TAKEN}
 )
 def update_patient(patient: PatientDep, body: PatientUpdate, db: SessionDep) -> PatientOut:
-    """Change a patient's code (NFC; not to a look-alike of another's) or notes."""
+    """Change a patient's code (NFC; not to a look-alike of another's), notes or device (the
+    arm its MyoPro is fitted to and its serial number). Only the fields sent change; null
+    clears notes, side or serial."""
     patients.update_patient(
-        patient, db=db, code=body.code, notes=body.notes, fields=body.model_fields_set
+        patient,
+        db=db,
+        code=body.code,
+        notes=body.notes,
+        device_side=body.device_side,
+        device_serial=body.device_serial,
+        fields=body.model_fields_set,
     )
     return _out([patient], db=db)[0]
 

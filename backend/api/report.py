@@ -21,6 +21,12 @@ router = APIRouter(tags=["recommendations"])
 FHIR_JSON = "application/fhir+json"
 
 
+def _actor(request: Request) -> str | None:
+    """The caller (``user:3``, ``key:2``), set by the guard: the report names who made it."""
+    principal = getattr(request.state, "principal", None)
+    return None if principal is None else principal.actor
+
+
 @router.get(
     "/patients/{patient_id}/report",
     response_class=Response,
@@ -46,7 +52,7 @@ def get_report(
     """The fitting report: recommendation, changes against the applied pair, evidence, history."""
     from backend.report import html, pdf  # ReportLab on first use, not at start
 
-    report = collect.collect(patient, db=db, task=task)
+    report = collect.collect(patient, db=db, task=task, actor=_actor(request))
     if format == "html":
         query = {"format": "pdf", **({"task": task} if task else {})}
         page = html.render(
@@ -101,12 +107,14 @@ def get_report_font(
     },
 )
 def get_fhir(
+    request: Request,
     patient: PatientDep,
     db: SessionDep,
     traces: Annotated[
         bool, Query(description="add the mean angle trace of every pair (valueSampledData)")
     ] = False,
 ) -> FastJSON:
-    """The patient as a FHIR R4B Bundle: Patient, Device, DeviceRequests, Observations, Provenance."""
-    report = collect.collect(patient, db=db, all_traces=traces)
+    """The patient as a FHIR R4B Bundle: Patient, Device (with its serial number), the
+    signed-in clinician as Practitioner, DeviceRequests, Observations, Provenance."""
+    report = collect.collect(patient, db=db, all_traces=traces, actor=_actor(request))
     return FastJSON(fhir.bundle(report, traces=traces), media_type=FHIR_JSON)

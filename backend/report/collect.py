@@ -112,6 +112,10 @@ class Trace:
         return (self.biceps, self.triceps) != self.wanted
 
 
+#: A (biceps, triceps) gain pair as the files recorded it (None: the file had no gain column).
+Gains = tuple[float | None, float | None]
+
+
 @dataclass(frozen=True)
 class ReportSession:
     id: int
@@ -119,6 +123,9 @@ class ReportSession:
     dated: bool  # recorded_at given; else ``date`` is the upload date
     episodes: int  # episodes of the task in the session
     in_model: bool | None  # the model trained on some of them; None: no model
+    gains: tuple[Gains, ...] = ()  # the distinct gains of those episodes, in order
+    side: str | None = None  # the device side the recording gave
+    notes: str | None = None  # what the clinician typed with the upload
 
 
 @dataclass(frozen=True)
@@ -186,6 +193,14 @@ class TaskReport:
     recommended_evidence: PairEvidence | None  # the pair's own, or its nearest recorded one's
     current_evidence: PairEvidence | None
     traces: list[Trace] = field(default_factory=list)
+    #: the distinct gains recorded at the recommended pair (empty: never recorded there)
+    recommended_gains: tuple[Gains, ...] = ()
+
+    @property
+    def confirmation(self) -> dict[str, Any] | None:
+        """The recommendation's confirmation (``backend.recommendations.answer.confirmation``)."""
+        r = self.recommendation
+        return None if r is None else r.get("confirmation")
 
     @property
     def recommended_pair(self) -> tuple[float, float] | None:
@@ -197,13 +212,24 @@ class TaskReport:
         return None if self.current is None else (self.current.biceps, self.current.triceps)
 
 
+@dataclass(frozen=True)
+class Author:
+    """Who made the report: the signed-in user (``clinician``) or an API key."""
+
+    name: str  # as the account shows it (a user's name, "API key <name>")
+    clinician: bool  # a signed-in user, not a tool
+
+
 @dataclass
 class Report:
     patient_code: str
     generated_at: dt.datetime
     version: str
-    device_side: str | None
+    device_side: str | None  # the patient's device, else the newest recording's side
     tasks: list[TaskReport]
+    device_side_recorded: bool = False  # the side is the recordings', not entered on the patient
+    device_serial: str | None = None
+    author: Author | None = None
 
 
 # --- the sources (change these when the numbers move) --------------------------------------------
@@ -336,9 +362,19 @@ def _sessions(
     patient: PatientRow, task: str, model: ModelRow | None, *, db: Session
 ) -> list[ReportSession]:
     rows = db.execute(
-        select(EpisodeRow.id, EpisodeRow.session_id, SessionRow.recorded_at, SessionRow.created_at)
+        select(
+            EpisodeRow.id,
+            EpisodeRow.session_id,
+            EpisodeRow.biceps_gain,
+            EpisodeRow.triceps_gain,
+            SessionRow.recorded_at,
+            SessionRow.created_at,
+            SessionRow.device_side,
+            SessionRow.notes,
+        )
         .join(SessionRow, SessionRow.id == EpisodeRow.session_id)
         .where(EpisodeRow.patient_id == patient.id, EpisodeRow.task == task)
+        .order_by(EpisodeRow.session_id, EpisodeRow.index)
     ).all()
     trained = (
         {e.get("episode_id") for e in model.dataset.get("episodes", [])}
@@ -346,9 +382,10 @@ def _sessions(
         else None
     )
     by_session: dict[int, list[Any]] = {}
-    for ep_id, sid, recorded, created in rows:
-        entry = by_session.setdefault(sid, [recorded, created, 0, False])
+    for ep_id, sid, b_gain, t_gain, recorded, created, side, notes in rows:
+        entry = by_session.setdefault(sid, [recorded, created, 0, False, {}, side, notes])
         entry[2] += 1
+        entry[4][(b_gain, t_gain)] = None  # a dict keeps the first-seen order
         if trained is not None and ep_id in trained:
             entry[3] = True
     out = [
@@ -358,8 +395,11 @@ def _sessions(
             dated=recorded is not None,
             episodes=n,
             in_model=None if trained is None else hit,
+            gains=tuple(gains),
+            side=side,
+            notes=notes.strip() if notes and notes.strip() else None,
         )
-        for sid, (recorded, created, n, hit) in by_session.items()
+        for sid, (recorded, created, n, hit, gains, side, notes) in by_session.items()
     ]
     return sorted(out, key=lambda s: (s.date, s.id))
 
@@ -441,6 +481,23 @@ def check_task(patient: PatientRow, task: str, tasks: Sequence[str], *, none: st
         )
 
 
+def gains_at(
+    episodes: Sequence[DataEpisode], pair: tuple[float, float] | None
+) -> tuple[Gains, ...]:
+    """The distinct (biceps, triceps) gains of the episodes recorded at ``pair``, in order."""
+    found = {(e.biceps_gain, e.triceps_gain): None for e in episodes if e.pair == pair}
+    return tuple(found)
+
+
+def author_of(actor: str | None, *, db: Session) -> Author | None:
+    """``user:3`` / ``key:2`` (``Principal.actor``) as the report's author, named as the
+    account shows it (``actor_names``)."""
+    if not actor:
+        return None
+    name = actor_names([actor], db=db).get(actor, actor)
+    return Author(name=name, clinician=actor.startswith("user:"))
+
+
 def collect(
     patient: PatientRow,
     *,
@@ -448,8 +505,10 @@ def collect(
     task: str | None = None,
     all_traces: bool = False,
     now: dt.datetime | None = None,
+    actor: str | None = None,
 ) -> Report:
-    """The report of ``patient``: one ``TaskReport`` per task (or only ``task``).
+    """The report of ``patient``: one ``TaskReport`` per task (or only ``task``), made by
+    ``actor`` (``Principal.actor`` of the caller: the clinician signed in).
 
     Traces: of the recommended and the current pair (``all_traces``: of every recorded pair).
     """
@@ -522,9 +581,10 @@ def collect(
                 recommended_evidence=rec_ev,
                 current_evidence=cur_ev,
                 traces=traces_of(episodes, wanted),
+                recommended_gains=gains_at(episodes, rec_pair),
             )
         )
-    side = db.scalar(
+    side = patient.device_side or db.scalar(
         select(SessionRow.device_side)
         .where(SessionRow.patient_id == patient.id, SessionRow.device_side.is_not(None))
         .order_by(SessionRow.created_at.desc(), SessionRow.id.desc())
@@ -536,4 +596,7 @@ def collect(
         version=__version__,
         device_side=side,
         tasks=out,
+        device_side_recorded=patient.device_side is None and side is not None,
+        device_serial=patient.device_serial,
+        author=author_of(actor, db=db),
     )

@@ -6,9 +6,11 @@ import datetime as dt
 
 from backend.report.collect import (
     Comparison,
+    Gains,
     MetricInfo,
     PairEvidence,
     Report,
+    ReportSession,
     TaskReport,
     Value,
 )
@@ -18,6 +20,12 @@ from backend.report.fonts import isolate
 TITLE = "Fitting report: MyoPro 2 EMG thresholds"
 #: Sessions listed per task; the rest are counted (one page per task).
 SESSION_ROWS = 10
+#: Session notes shown per task, and the characters of each (the rest is in exotune).
+NOTE_ROWS = 4
+NOTE_CHARS = 240
+HOME_TITLE = "Settings to set at home"
+#: The last lines of the report: the clinician signs and dates the paper copy.
+SIGNATURE_LABELS = ("Signature", "Date")
 
 
 def plural(n: int, word: str) -> str:
@@ -127,13 +135,19 @@ def evidence_note(ev: PairEvidence | None, pair: tuple[float, float] | None, rol
     )
 
 
+def _column(role: str, pair: tuple[float, float] | None, ev: PairEvidence | None) -> str:
+    """A column named by its pair, and by the pair measured when that one was never recorded."""
+    if pair is None or ev is None:
+        return role
+    head = f"{role} {fmt_pair(pair)}"
+    return head if ev.pair == pair else f"{head} (measured at {fmt_pair(ev.pair)})"
+
+
 def comparison_header(t: TaskReport) -> list[str]:
-    cur = t.current_evidence
-    rec = t.recommended_evidence
     return [
         "Metric (per pair, mean over its episodes)",
-        f"Last applied {fmt_pair(cur.pair)}" if cur else "Last applied",
-        f"Recommended {fmt_pair(rec.pair)}" if rec else "Recommended",
+        _column("Last applied", t.current_pair, t.current_evidence),
+        _column("Recommended", t.recommended_pair, t.recommended_evidence),
         "Change",
     ]
 
@@ -160,13 +174,28 @@ def comparison_notes(t: TaskReport) -> list[str]:
     return [n for n in notes if n]
 
 
+SESSION_HEADER = ["Session", "Recorded", "Episodes", "Gains (biceps/triceps)", "Trained on"]
+
+
+def fmt_gains(gains: Gains) -> str:
+    """``1.5/2``; a gain the file did not give is "n/a"; both missing: "not recorded"."""
+    if gains == (None, None):
+        return "not recorded"
+    return "/".join("n/a" if g is None else f"{g:g}" for g in gains)
+
+
+def session_gains(s: ReportSession) -> str:
+    return "; ".join(fmt_gains(g) for g in s.gains) or "not recorded"
+
+
 def session_rows(t: TaskReport) -> tuple[list[list[str]], str]:
-    """Rows (session, date, episodes, trained on) and a line about the rows left out."""
+    """Rows (``SESSION_HEADER``) and a line about the rows left out."""
     rows = [
         [
             f"#{s.id}",
             fmt_date(s.date) + ("" if s.dated else " (uploaded)"),
             str(s.episodes),
+            session_gains(s),
             "" if s.in_model is None else ("yes" if s.in_model else "no"),
         ]
         for s in t.sessions
@@ -189,6 +218,107 @@ def sessions_summary(t: TaskReport) -> str:
         f"{plural(len(t.sessions), 'session')}, {plural(n, 'episode')}, "
         f"{plural(len(t.pairs), 'threshold pair')}, {span}."
     )
+
+
+def note_lines(t: TaskReport) -> list[str]:
+    """The notes typed with the task's sessions, newest first, each shortened to ``NOTE_CHARS``."""
+    noted = [s for s in reversed(t.sessions) if s.notes]
+    lines = []
+    for s in noted[:NOTE_ROWS]:
+        text = " ".join((s.notes or "").split())
+        if len(text) > NOTE_CHARS:
+            text = text[: NOTE_CHARS - 1].rstrip() + "… (the whole note is in exotune)"
+        lines.append(f"Session #{s.id}, {fmt_date(s.date)}: {isolate(text)}")
+    if len(noted) > NOTE_ROWS:
+        lines.append(f"and notes of {plural(len(noted) - NOTE_ROWS, 'earlier session')}")
+    return lines
+
+
+def _sentence(message: str) -> str:
+    return message[:1].upper() + message[1:] + ("" if message.endswith(".") else ".")
+
+
+def home_lines(t: TaskReport) -> tuple[str, list[str]]:
+    """The box "Settings to set at home": the pair in large type, then one sentence a line
+    (its confirmation in the recommendation's own words, the gains recorded with it)."""
+    r = t.recommendation
+    if r is None:
+        return "Nothing to set yet", ["exotune has no recommendation for this task yet."]
+    pair = t.recommended_pair
+    assert pair is not None
+    head = f"Biceps threshold {pair[0]:g} · triceps threshold {pair[1]:g}"
+    lines = []
+    conf = t.confirmation
+    if conf is not None:
+        lines.append(_sentence(str(conf["message"])))
+        best = conf.get("best_recorded")
+        if conf["status"] != "confirmed" and best:
+            lines.append(
+                "Until then, the best recorded pair is biceps "
+                f"{best['biceps_threshold']:g} / triceps {best['triceps_threshold']:g} "
+                f"({plural(best['episodes'], 'episode')})."
+            )
+    if len(t.recommended_gains) == 1:
+        lines.append(
+            f"Gains recorded at this pair (biceps/triceps): {fmt_gains(t.recommended_gains[0])}."
+        )
+    elif t.recommended_gains:
+        lines.append(
+            "Gains recorded at this pair (biceps/triceps) differ between episodes: "
+            + "; ".join(fmt_gains(g) for g in t.recommended_gains)
+            + "."
+        )
+    return head, lines
+
+
+def device_line(report: Report) -> str:
+    """The patient's MyoPro: the arm it is fitted to and its serial number."""
+    side = report.device_side
+    arm = (
+        "arm not recorded"
+        if side is None
+        else f"fitted to the {side} arm"
+        + (
+            " (as the recordings say; not entered on the patient page)"
+            if report.device_side_recorded
+            else ""
+        )
+    )
+    serial = (
+        f"serial number {isolate(report.device_serial)}"
+        if report.device_serial
+        else "serial number not recorded"
+    )
+    return f"Device: MyoPro 2, {arm}, {serial}."
+
+
+def side_note(report: Report, t: TaskReport) -> str:
+    """Sessions recorded on the other side than the one entered for the patient's device."""
+    if report.device_side is None or report.device_side_recorded:
+        return ""
+    other = [s for s in t.sessions if s.side and s.side != report.device_side]
+    if not other:
+        return ""
+    ids = ", ".join(f"#{s.id}" for s in other)
+    return (
+        f"{'Session' if len(other) == 1 else 'Sessions'} {ids} of this task "
+        f"{'was' if len(other) == 1 else 'were'} recorded on the {other[0].side} side, "
+        f"not the {report.device_side} arm the device is fitted to."
+    )
+
+
+def author_line(report: Report) -> str:
+    a = report.author
+    if a is None:
+        return "Prepared by: not recorded."
+    if a.clinician:
+        return f"Prepared by {isolate(a.name)} (signed in to exotune)."
+    return f"Prepared through {isolate(a.name)}, not by a signed-in clinician."
+
+
+def signature_clinician(report: Report) -> str:
+    a = report.author
+    return f"Clinician: {isolate(a.name)}" if a is not None and a.clinician else "Clinician:"
 
 
 def applied_rows(t: TaskReport) -> tuple[list[list[str]], str]:

@@ -1,14 +1,17 @@
 """The patient's record as a FHIR R4B ``Bundle`` of type ``collection`` (plain JSON).
 
 Resources: the ``Patient`` (its only identifier the pseudonymous code), the
-``Device`` (MyoPro 2, with the side when a session gave it), a software ``Device``
-per model and one for exotune's recommender, a ``DeviceRequest`` per task for the
-recommended thresholds whenever there is a recommendation (with its expected score,
-95% interval and confidence, read from the task's one assessment as the card does), an
+``Device`` (MyoPro 2, with the side and its ``serialNumber`` when the patient's device
+has them), a software ``Device`` per model and one for exotune's recommender, the
+signed-in clinician who exported it as a ``Practitioner`` (named as the account is,
+the ``performer`` of each request: who sets the thresholds), a ``DeviceRequest`` per
+task for the recommended thresholds whenever there is a recommendation (with its
+expected score, 95% interval, confidence and confirmation, read from the task's one
+assessment as the card does), an
 ``Observation`` per recorded pair with its metrics as components (and, on request,
 one per pair with the mean angle trace as ``valueSampledData``), and a
-``Provenance`` per model naming it and its dataset fingerprint. Nothing typed by a
-person (notes, file names) is exported. Codes of our own are in the systems below
+``Provenance`` per model naming it and its dataset fingerprint. Nothing typed about
+the patient (notes, file names) is exported; the device's serial number is. Codes of our own are in the systems below
 (README, "FHIR export"). The tests validate the bundle with ``fhir.resources.R4B``.
 """
 
@@ -28,6 +31,8 @@ PATIENT_SYSTEM = "urn:exotune:patient-code"
 PARAMETER_SYSTEM = "urn:exotune:fhir:myopro-parameter"
 METRIC_SYSTEM = "urn:exotune:fhir:pair-metric"
 MODEL_SYSTEM = "urn:exotune:model-id"
+USER_SYSTEM = "urn:exotune:user-name"
+CONFIRMATION_SYSTEM = "urn:exotune:fhir:confirmation"
 ARTIFACT_SYSTEM = "urn:exotune:model-artifact-sha256"
 DATASET_SYSTEM = "urn:exotune:dataset-sha256"
 UCUM = "http://unitsofmeasure.org"
@@ -43,6 +48,7 @@ PARAMETERS = {
     "confidence": CONFIDENCE_DEFINITION,
     "expected-score": "Expected score of holding the pair for a session (higher is better)",
     "expected-score-range": "95% interval of the expected score",
+    "confirmation": "Whether the pair can be set as it is, or must be recorded first",
 }
 _NS = uuid.UUID("5d3f0a4e-8a8f-4c55-9d1e-6f1f3c2b7a10")
 
@@ -256,6 +262,8 @@ def bundle(report: Report, *, traces: bool = False) -> dict[str, Any]:
         "type": {"text": "Myoelectric powered elbow orthosis"},
         "patient": _ref(patient),
     }
+    if report.device_serial:
+        myopro["serialNumber"] = report.device_serial
     if report.device_side in SIDES:
         code, display = SIDES[report.device_side]
         myopro["property"] = [
@@ -271,6 +279,7 @@ def bundle(report: Report, *, traces: bool = False) -> dict[str, Any]:
         ]
     device = b.add("device", myopro)
     recommender = None  # exotune's software Device, added with the first recommendation
+    clinician = None  # the signed-in user's Practitioner, added with the first request
     models: dict[int, tuple[str, list[str], ModelInfo]] = {}
     for t in report.tasks:
         if t.model is not None and t.model.id not in models:
@@ -327,8 +336,31 @@ def bundle(report: Report, *, traces: bool = False) -> dict[str, Any]:
                     },
                 }
             )
+        conf = t.confirmation
+        if conf is not None:
+            params.append(
+                {
+                    "code": _param("confirmation"),
+                    "valueCodeableConcept": {
+                        "coding": [
+                            {"system": CONFIRMATION_SYSTEM, "code": conf["status"]},
+                        ],
+                        "text": conf["message"],
+                    },
+                }
+            )
         if recommender is None:
             recommender = b.add("recommender", _recommender_device(report.version))
+        if clinician is None and report.author is not None and report.author.clinician:
+            clinician = b.add(
+                "practitioner",
+                {
+                    "resourceType": "Practitioner",
+                    "identifier": [{"system": USER_SYSTEM, "value": report.author.name}],
+                    "active": True,
+                    "name": [{"text": report.author.name}],
+                },
+            )
         score = r.get("score")
         if score and score.get("mean") is not None:
             params.append(
@@ -354,6 +386,8 @@ def bundle(report: Report, *, traces: bool = False) -> dict[str, Any]:
             "authoredOn": _when(r.get("created_at") or report.generated_at),
             "parameter": params,
         }
+        if clinician is not None:
+            request["performer"] = _ref(clinician)
         ev = t.recommended_evidence
         if ev is not None and ev.pair in obs:
             request["supportingInfo"] = [_ref(obs[ev.pair])]

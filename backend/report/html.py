@@ -31,6 +31,12 @@ h2 { font-size: 14px; margin: 1rem 0 .3rem; }
 .rec { background: var(--accent); padding: .5rem .8rem; border-radius: 4px; }
 .rec .head { font-size: 17px; font-weight: 700; margin: 0 0 .2rem; }
 .rec p { margin: .1rem 0; }
+.home { border: 2px solid var(--ink); padding: .4rem .8rem; margin-top: .5rem; border-radius: 4px; }
+.home h2 { margin: 0 0 .1rem; }
+.home .head { font-size: 17px; font-weight: 700; margin: 0 0 .2rem; }
+.home p { margin: .1rem 0; }
+.signature { display: grid; grid-template-columns: 3fr 4fr 2fr; gap: 1.5rem; margin-top: 2rem; }
+.signature span { display: block; border-bottom: 1px solid var(--ink); min-height: 1.6em; }
 table { border-collapse: collapse; width: 100%; font-size: 12px; }
 th { text-align: left; border-bottom: 1px solid var(--muted); padding: 2px 4px; }
 td { border-bottom: 1px solid var(--line); padding: 2px 4px; vertical-align: top; }
@@ -50,7 +56,9 @@ td { border-bottom: 1px solid var(--line); padding: 2px 4px; vertical-align: top
   p { margin: .15rem 0; }
   .sub { margin-bottom: .3rem; }
   .rec { padding: .3rem .5rem; -webkit-print-color-adjust: exact; print-color-adjust: exact; }
-  .rec .head { font-size: 12.5px; }
+  .rec .head, .home .head { font-size: 12.5px; }
+  .home { padding: .3rem .5rem; }
+  .signature { margin-top: 1.2rem; }
   table { font-size: 8.5px; }
   th, td { padding: 1px 3px; }
   .small { font-size: 8px; }
@@ -73,14 +81,39 @@ def _table(header: list[str], rows: list[list[str]], testid: str) -> str:
     )
 
 
-def _task(report: Report, t: TaskReport, n: int) -> str:
+def _byline(report: Report) -> str:
+    return (
+        f'<p class="sub" data-testid="byline">{_e(content.author_line(report))} '
+        f"{_e(content.device_line(report))}</p>"
+    )
+
+
+def _signature(report: Report) -> str:
+    sign, date = content.SIGNATURE_LABELS
+    return (
+        '<div class="signature" data-testid="signature">'
+        f"<div>{_e(content.signature_clinician(report))}</div>"
+        f'<div>{_e(sign)}: <span aria-label="{_e(sign)}"></span></div>'
+        f'<div>{_e(date)}: <span aria-label="{_e(date)}"></span></div></div>'
+    )
+
+
+def _task(report: Report, t: TaskReport, n: int, last: bool) -> str:
+    """Task ``t``'s page (the ``last`` one ends on the signature, so it prints with it)."""
+    head, home = content.home_lines(t)
     parts = [
         f'<section class="page" data-task="{_e(t.task)}" aria-labelledby="t{n}-h">',
         f'<h1 id="t{n}-h">{_e(content.TITLE)}</h1>',
         f'<p class="sub">{_e(content.subtitle(report, t))}</p>',
+        _byline(report),
         '<div class="rec" data-testid="recommendation">',
         f'<p class="head">{_e(content.headline(t))}</p>',
         *(f"<p>{_e(line)}</p>" for line in content.recommendation_lines(t)),
+        "</div>",
+        f'<div class="home" data-testid="home" aria-labelledby="t{n}-home">',
+        f'<h2 id="t{n}-home">{_e(content.HOME_TITLE)}</h2>',
+        f'<p class="head">{_e(head)}</p>',
+        *(f"<p>{_e(line)}</p>" for line in home),
         "</div>",
         "<h2>What changes for the patient</h2>",
         f"<p>{_e(content.current_line(t))}</p>",
@@ -106,10 +139,12 @@ def _task(report: Report, t: TaskReport, n: int) -> str:
     parts += [
         "<h2>Sessions included</h2>",
         f'<p class="small">{_e(content.sessions_summary(t))}</p>',
-        _table(["Session", "Recorded", "Episodes", "Trained on"], sessions, "sessions"),
+        _table(content.SESSION_HEADER, sessions, "sessions"),
     ]
     if more:
         parts.append(f'<p class="small">{_e(more)}</p>')
+    if side := content.side_note(report, t):
+        parts.append(f'<p class="small">{_e(side)}</p>')
     parts.append("</div><div><h2>Settings applied</h2>")
     if applied:
         parts.append(_table(["When", "Pair", "Source", "By"], applied, "applied"))
@@ -118,11 +153,19 @@ def _task(report: Report, t: TaskReport, n: int) -> str:
     else:
         parts.append('<p class="small">None recorded yet.</p>')
     parts.append("</div></div>")
+    notes = content.note_lines(t)
+    if notes:
+        parts += [
+            '<h2>Session notes</h2><div data-testid="session-notes">',
+            *(f'<p class="small">{_e(x)}</p>' for x in notes),
+            "</div>",
+        ]
     parts += [
-        "<h2>Method</h2>",
+        "<h2>How this was chosen</h2>",
         f'<p class="small">{_e(content.method_text(t))}</p>',
         "<h2>Provenance</h2>",
         *(f'<p class="small mono">{_e(line)}</p>' for line in content.provenance_lines(report, t)),
+        _signature(report) if last else "",
         "</section>",
     ]
     return "\n".join(parts)
@@ -139,16 +182,18 @@ def render(
     the report's fonts are served (``@font-face``: every script shows without local fonts)."""
     faces = fonts.font_faces(font_url) if font_url else ""
     if report.tasks:
-        pages = "\n".join(_task(report, t, i) for i, t in enumerate(report.tasks, 1))
+        last = len(report.tasks)
+        pages = "\n".join(_task(report, t, i, i == last) for i, t in enumerate(report.tasks, 1))
     else:
         pages = (
             '<section class="page"><h1>' + _e(content.TITLE) + "</h1>"
             f'<p class="sub">Patient {_e(fonts.isolate(report.patient_code))} · '
             f"{_e(content.fmt_date(report.generated_at))}</p>"
-            '<div class="rec" data-testid="recommendation"><p class="head">No sessions yet</p>'
+            + _byline(report)
+            + '<div class="rec" data-testid="recommendation"><p class="head">No sessions yet</p>'
             "<p>This patient has no recorded sessions, so there is no evidence and no "
             "recommendation yet.</p></div>"
-            f'<p class="small">exotune {_e(report.version)}</p></section>'
+            f'<p class="small">exotune {_e(report.version)}</p>' + _signature(report) + "</section>"
         )
     return f"""<!doctype html>
 <html lang="en">

@@ -95,10 +95,49 @@ def _table(
     return t
 
 
+def _home_box(t: TaskReport, width: float) -> Table:
+    """The box "Settings to set at home": framed, the pair in large type."""
+    head, lines = content.home_lines(t)
+    rows = [[_p(content.HOME_TITLE, "h2")], [_p(head, "head")]] + [[_p(x)] for x in lines]
+    box = Table(rows, colWidths=[width], hAlign="LEFT")
+    box.setStyle(
+        _style(
+            [
+                ("BOX", (0, 0), (-1, -1), 1.2, INK),
+                ("LEFTPADDING", (0, 0), (-1, -1), 6),
+                ("TOPPADDING", (0, 0), (-1, -1), 1),
+                ("BOTTOMPADDING", (0, 0), (-1, -1), 1.5),
+                ("BOTTOMPADDING", (0, -1), (-1, -1), 5),
+            ]
+        )
+    )
+    return box
+
+
+def _signature(report: Report, width: float) -> Table:
+    """The signature and date line the paper copy is signed on."""
+    sign, date = content.SIGNATURE_LABELS
+    row = [_p(content.signature_clinician(report)), _p(f"{sign}:"), "", _p(f"{date}:"), ""]
+    line = Table([row], colWidths=[width * w for w in (0.3, 0.11, 0.33, 0.07, 0.19)], hAlign="LEFT")
+    line.setStyle(
+        _style(
+            [
+                ("VALIGN", (0, 0), (-1, -1), "BOTTOM"),
+                ("TOPPADDING", (0, 0), (-1, -1), 14),
+                ("LINEBELOW", (2, 0), (2, 0), 0.6, INK),
+                ("LINEBELOW", (4, 0), (4, 0), 0.6, INK),
+                ("LEFTPADDING", (0, 0), (-1, -1), 0),
+            ]
+        )
+    )
+    return line
+
+
 def _task_page(report: Report, t: TaskReport, width: float) -> list[Flowable]:
     out: list[Flowable] = [
         _p(content.TITLE, "title"),
         _p(content.subtitle(report, t), "sub"),
+        _p(content.author_line(report) + " " + content.device_line(report), "sub"),
         Spacer(1, 4),
     ]
     box = [[_p(content.headline(t), "head")]] + [
@@ -117,7 +156,13 @@ def _task_page(report: Report, t: TaskReport, width: float) -> list[Flowable]:
             ]
         )
     )
-    out += [rec, _p("What changes for the patient", "h2"), _p(content.current_line(t))]
+    out += [
+        rec,
+        Spacer(1, 3),
+        _home_box(t, width),
+        _p("What changes for the patient", "h2"),
+        _p(content.current_line(t)),
+    ]
     if t.comparison and (t.recommended_evidence or t.current_evidence):
         out.append(Spacer(1, 2))
         out.append(
@@ -139,15 +184,12 @@ def _task_page(report: Report, t: TaskReport, width: float) -> list[Flowable]:
     left: list[Flowable] = [
         _p("Sessions included", "h2"),
         _p(content.sessions_summary(t), "small"),
-        _table(
-            ["Session", "Recorded", "Episodes", "Trained on"],
-            sessions,
-            half,
-            (0.18, 0.42, 0.18, 0.22),
-        ),
+        _table(content.SESSION_HEADER, sessions, half, (0.14, 0.3, 0.15, 0.24, 0.17)),
     ]
     if more:
         left.append(_p(more, "small"))
+    if side := content.side_note(report, t):
+        left.append(_p(side, "small"))
     applied, earlier = content.applied_rows(t)
     right: list[Flowable] = [_p("Settings applied", "h2")]
     if applied:
@@ -158,9 +200,12 @@ def _task_page(report: Report, t: TaskReport, width: float) -> list[Flowable]:
             right.append(_p(earlier, "small"))
     else:
         right.append(_p("None recorded yet.", "small"))
+    out.append(_two_columns(left, right, half))
+    notes = content.note_lines(t)
+    if notes:
+        out += [_p("Session notes", "h2"), *(_p(n, "small") for n in notes)]
     out += [
-        _two_columns(left, right, half),
-        _p("Method", "h2"),
+        _p("How this was chosen", "h2"),
         _p(content.method_text(t), "small"),
         _p("Provenance", "h2"),
     ]
@@ -175,6 +220,7 @@ def _empty_page(report: Report) -> list[Flowable]:
             f"Patient {fonts.isolate(report.patient_code)} · {content.fmt_date(report.generated_at)}",
             "sub",
         ),
+        _p(content.author_line(report) + " " + content.device_line(report), "sub"),
         Spacer(1, 8),
         _p("No sessions yet", "head"),
         _p(
@@ -207,6 +253,7 @@ def render(report: Report) -> bytes:
     width, height = doc.width, doc.height
     story: list[Flowable] = []
     pages = [_task_page(report, t, width) for t in report.tasks] or [_empty_page(report)]
+    pages[-1].append(_signature(report, width))  # the report ends on the signature
     for i, flowables in enumerate(pages):
         if i:
             story.append(PageBreak())

@@ -123,6 +123,8 @@ export const getFormats = () => get("/formats");
 export const listPatients = ({ q, limit = 50, offset = 0 } = {}) => get("/patients", { q, limit, offset });
 export const createPatient = (code, notes) => post("/patients", { code, notes: notes || null });
 export const getPatient = (id) => get(`/patients/${id}`);
+/** Change the fields of `body` only (code, notes, device_side, device_serial; null clears). */
+export const updatePatient = (id, body) => request("PATCH", `/patients/${id}`, { json: body });
 export const deletePatient = (id) => del(`/patients/${id}`);
 export const listTasks = (id) => get(`/patients/${id}/tasks`);
 export const listSessions = (id, { limit = 200, offset = 0 } = {}) =>
@@ -201,6 +203,8 @@ export const markApplied = (id, body) => post(`/patients/${id}/applied`, body);
 /** The fitting report's address (a page of its own, opened by a link): PDF, or ``format=html``. */
 export const reportUrl = (id, format) =>
   `${BASE}/patients/${encodeURIComponent(id)}/report${format ? `?format=${encodeURIComponent(format)}` : ""}`;
+/** The patient as a FHIR R4B Bundle (JSON), downloaded by a link. */
+export const fhirUrl = (id) => `${BASE}/patients/${encodeURIComponent(id)}/fhir`;
 export const policy = (modelId, states, task, limits = {}) => post(`/models/${modelId}/policy`, { states, task, ...limits });
 /** body: {task, count, bounds?, seed?}: the next pairs to record, the best so far, stop or not. */
 export const propose = (id, body) => post(`/patients/${id}/proposals`, body);

@@ -264,3 +264,42 @@ def test_0009_gives_stored_sessions_the_digest_an_upload_of_their_recording_has(
         assert duplicate and got.id == 1
     assert table_counts(db) == before
     db.dispose()
+
+
+def _device_up_down(url: str) -> None:
+    """Migration 0011 adds the patient's device (side, serial), empty for a stored patient;
+    its downgrade drops both and keeps every row, and the upgrade runs again."""
+    import sqlalchemy as sa
+
+    migrate.upgrade(url, FIRST)
+    db = Database(url)
+    _populate(db)
+    migrate.upgrade(url, "0010")
+    migrate.upgrade(url, "0011")
+    patient = sa.table(
+        "patient", sa.column("id"), sa.column("device_side"), sa.column("device_serial")
+    )
+    with db.engine.begin() as conn:
+        assert conn.execute(sa.select(patient.c.device_side, patient.c.device_serial)).all() == [
+            (None, None)
+        ]
+        conn.execute(patient.update().values(device_side="left", device_serial="MP2-0042"))
+    before = table_counts(db)
+    migrate.downgrade(url, "0010")
+    cols = {c["name"] for c in inspect(db.engine).get_columns("patient")}
+    assert not cols & {"device_side", "device_serial"} and {"code", "code_skeleton"} <= cols
+    assert table_counts(db) == before
+    migrate.upgrade(url)
+    with db.session() as s:
+        p = s.get(PatientRow, 1)
+        assert (p.code, p.device_side, p.device_serial) == ("MIG-1", None, None)
+    db.dispose()
+
+
+def test_0011_patient_device_up_down_sqlite(tmp_path):
+    _device_up_down(f"sqlite:///{tmp_path / 'x.db'}")
+
+
+@pytest.mark.postgres
+def test_0011_patient_device_up_down_postgres(pg_url):
+    _device_up_down(pg_url)

@@ -4,7 +4,7 @@
 import * as api from "../api.js";
 import { fmtBytes, fmtDate, h, newId, pairKey, plural, replace } from "../dom.js";
 import { viewSignal } from "../state.js";
-import { confirmDialog, empty, errorItems, field, loadInto, showError, toast } from "../ui.js";
+import { confirmDialog, empty, errorItems, field, loadInto, setBusy, showError, toast } from "../ui.js";
 import { startFittingCard } from "./next.js";
 import { patientShell } from "./shell.js";
 
@@ -39,7 +39,7 @@ export async function renderPatient(main, route) {
   const reloadSessions = () => loadSessions(tableBox, patient, route.query.session, async () => {
     await refresh();
   });
-  replace(content, reportBar(patient), startFittingCard(patient), uploadPanel(patient, async () => {
+  replace(content, reportBar(patient), deviceCard(patient, refresh), startFittingCard(patient), uploadPanel(patient, async () => {
     await reloadSessions();
     await refresh();
   }), tableBox);
@@ -50,7 +50,46 @@ export async function renderPatient(main, route) {
 function reportBar(patient) {
   return h("div", { class: "actions report-bar" },
     h("a", { href: api.reportUrl(patient.id, "html"), class: "btn btn-primary", target: "_blank", rel: "noopener", "data-testid": "report-link" }, "Report"),
-    h("a", { href: api.reportUrl(patient.id), class: "btn btn-quiet", target: "_blank", rel: "noopener", "data-testid": "report-pdf-link" }, "PDF"));
+    h("a", { href: api.reportUrl(patient.id), class: "btn btn-quiet", target: "_blank", rel: "noopener", "data-testid": "report-pdf-link" }, "PDF"),
+    h("a", { href: api.fhirUrl(patient.id), class: "btn btn-quiet", download: `exotune-fhir-${patient.code}.json`, "data-testid": "fhir-link",
+      title: "The patient's record as a FHIR R4B Bundle (JSON), for the clinic's record system" }, "Export FHIR"));
+}
+
+// The patient's MyoPro: the arm it is fitted to and its serial number (shown in the report).
+function deviceCard(patient, refresh) {
+  const side = h("select", { name: "device_side" },
+    h("option", { value: "" }, "not recorded"), h("option", { value: "right" }, "right"), h("option", { value: "left" }, "left"));
+  side.value = patient.device_side || "";
+  // the server checks the serial (its rule is in the API schema) and says what is wrong
+  const serial = h("input", { name: "device_serial", maxlength: 40, autocomplete: "off", value: patient.device_serial || "" });
+  const save = h("button", { type: "submit", class: "btn" }, "Save device");
+  const problems = h("div", { "data-testid": "device-errors" });
+  const form = h("form", { class: "card device", "aria-labelledby": "dev-h", "data-testid": "device-form", novalidate: true },
+    h("h2", { id: "dev-h" }, "Device"),
+    h("div", { class: "field-row" },
+      field("Fitted to the", side, "arm"),
+      field("Serial number", serial, "As printed on the MyoPro; in the fitting report and the FHIR export.")),
+    problems,
+    h("div", { class: "actions" }, save));
+  form.addEventListener("submit", async (e) => {
+    e.preventDefault();
+    replace(problems);
+    setBusy(save, true, "Saving…");
+    try {
+      const p = await api.updatePatient(patient.id, { device_side: side.value || null, device_serial: serial.value.trim() || null });
+      Object.assign(patient, p);
+      serial.value = p.device_serial || "";
+      toast("Device saved.", { kind: "success" });
+      await refresh();
+    } catch (err) {
+      if (err.status === 401) return;
+      replace(problems, h("div", { class: "banner banner-error", role: "alert" },
+        h("p", { class: "banner-title" }, "Not saved:"), h("ul", { class: "error-list" }, errorItems(err.errors))));
+    } finally {
+      setBusy(save, false);
+    }
+  });
+  return form;
 }
 
 // --- upload --------------------------------------------------------------------------------
@@ -77,6 +116,7 @@ function uploadPanel(patient, onUploaded) {
   const recorded = h("input", { type: "date", name: "recorded_at" });
   const side = h("select", { name: "device_side" },
     h("option", { value: "" }, "not given"), h("option", { value: "right" }, "right"), h("option", { value: "left" }, "left"));
+  const notes = h("textarea", { name: "notes", rows: 2, maxlength: 10000 });
   const list = h("ul", { class: "upload-list", "aria-live": "polite", "data-testid": "upload-list" });
   const start = h("button", { type: "submit", class: "btn btn-primary", disabled: true }, "Upload");
   const clear = h("button", { type: "button", class: "btn", hidden: true }, "Clear list");
@@ -166,6 +206,7 @@ function uploadPanel(patient, onUploaded) {
       triceps_threshold: item.t.value,
       recorded_at: recorded.value,
       device_side: side.value,
+      notes: notes.value.trim(),
     };
     try {
       const { status, body } = await api.uploadSession(patient.id, item.file, fields, (f) => {
@@ -219,6 +260,7 @@ function uploadPanel(patient, onUploaded) {
       options,
       field("Recorded on", recorded),
       field("Device side", side)),
+    field("Notes (optional)", notes, "With every file of this upload; shown in the fitting report. No names or other identifying details."),
     list,
     h("div", { class: "actions" }, clear, start));
   form.addEventListener("submit", async (e) => {
@@ -304,6 +346,7 @@ async function loadSessions(box, patient, highlight, onChanged) {
       h("td", { class: "num" }, String(s.episodes.length), flagged ? h("span", { class: "muted small" }, ` (${flagged} flagged)`) : null),
       h("td", {}, pairsSummary(s.episodes)),
       h("td", {}, warn),
+      h("td", { class: "notes-cell", "data-testid": "session-notes" }, s.notes || ""),
       h("td", { class: "file-cell" }, h("span", { class: "file-name" }, s.file_name || "–"),
         h("span", { class: "muted small" }, ` ${s.format}, ${fmtBytes(s.file_size)}`)),
       h("td", { class: "actions-cell" },
@@ -314,7 +357,7 @@ async function loadSessions(box, patient, highlight, onChanged) {
     h("h2", { id: "sess-h" }, "Sessions ", h("span", { class: "muted small" }, `(${page.total})`)),
     h("div", { class: "table-wrap" },
       h("table", { class: "table", "data-testid": "sessions-table" },
-        h("thead", {}, h("tr", {}, ["Recorded", "Task", "Episodes", "Threshold pairs", "Warnings", "File", ""].map((c) =>
+        h("thead", {}, h("tr", {}, ["Recorded", "Task", "Episodes", "Threshold pairs", "Warnings", "Notes", "File", ""].map((c) =>
           h("th", { scope: "col", class: c === "Episodes" ? "num" : null }, c)))),
         h("tbody", {}, rows))),
     page.total > page.items.length ? h("p", { class: "muted small" }, `The newest ${page.items.length} of ${page.total} sessions are shown.`) : null);
