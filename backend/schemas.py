@@ -34,9 +34,8 @@ PatientCode = Annotated[
 DeviceSerial = Annotated[
     str,
     Field(
-        min_length=1,
-        max_length=MAX_SERIAL,
-        json_schema_extra={"pattern": SERIAL_PATTERN},
+        # stated here, checked by check_serial (its messages say what is wrong)
+        json_schema_extra={"minLength": 1, "maxLength": MAX_SERIAL, "pattern": SERIAL_PATTERN},
         description=(
             "Serial number of the patient's MyoPro, as printed on it: ASCII letters and digits, "
             "with spaces, dots, slashes or hyphens between them"

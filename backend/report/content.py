@@ -81,7 +81,9 @@ def recommendation_lines(t: TaskReport) -> list[str]:
     conf = r.get("confidence")
     if conf is not None:
         definition = (r.get("definitions") or {}).get("confidence")
-        lines.append(f"Confidence {conf:.0%}" + (f": {definition}." if definition else "."))
+        lines.append(
+            f"Confidence {conf:.0%}" + (f": {definition.rstrip('.')}." if definition else ".")
+        )
     support = r.get("support") or {}
     if support.get("never_recorded"):
         near = support.get("nearest_recorded")
@@ -174,7 +176,7 @@ def comparison_notes(t: TaskReport) -> list[str]:
     return [n for n in notes if n]
 
 
-SESSION_HEADER = ["Session", "Recorded", "Episodes", "Gains (biceps/triceps)", "Trained on"]
+SESSION_HEADER = ["Session", "Recorded", "Episodes", "Gains (B/T)", "Trained on"]
 
 
 def fmt_gains(gains: Gains) -> str:
@@ -258,13 +260,16 @@ def home_lines(t: TaskReport) -> tuple[str, list[str]]:
                 f"{best['biceps_threshold']:g} / triceps {best['triceps_threshold']:g} "
                 f"({plural(best['episodes'], 'episode')})."
             )
-    if len(t.recommended_gains) == 1:
+    if len(t.recommended_gains) == 1 and t.recommended_gains[0] != (None, None):
+        b, tr = t.recommended_gains[0]
         lines.append(
-            f"Gains recorded at this pair (biceps/triceps): {fmt_gains(t.recommended_gains[0])}."
+            "Gains as recorded at this pair: "
+            f"biceps {'not recorded' if b is None else f'{b:g}'}, "
+            f"triceps {'not recorded' if tr is None else f'{tr:g}'}."
         )
     elif t.recommended_gains:
         lines.append(
-            "Gains recorded at this pair (biceps/triceps) differ between episodes: "
+            "Gains recorded at this pair (biceps/triceps): "
             + "; ".join(fmt_gains(g) for g in t.recommended_gains)
             + "."
         )
@@ -380,6 +385,5 @@ def provenance_lines(report: Report, t: TaskReport) -> list[str]:
 
 
 def subtitle(report: Report, t: TaskReport) -> str:
-    side = f" · device side {report.device_side}" if report.device_side else ""
     code, task = isolate(report.patient_code), isolate(t.task)
-    return f"Patient {code} · task {task}{side} · {fmt_date(report.generated_at)}"
+    return f"Patient {code} · task {task} · {fmt_date(report.generated_at)}"

@@ -1,0 +1,281 @@
+"""The report for the record (issue 24): the patient's device over REST, and the report and
+FHIR export carrying the clinician, the device, the gains, the session notes, the settings
+to set at home with their confirmation, and a signature line."""
+
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+from tests.backend.report_fixtures import (
+    APPLIED_NOTES,
+    FILE_NAME,
+    PATIENT_NOTES,
+    SESSION_NOTES,
+    World,
+    upload,
+    world_fixture,
+)
+from tests.backend.test_fhir import by_type, validate
+from tests.backend.test_report import page_png, pdf_pages
+
+world = pytest.fixture(scope="module")(world_fixture)
+SERIAL = "MP2-0042/B"
+
+
+@pytest.fixture
+def poppler() -> None:
+    from tests.conftest import missing_service
+
+    missing = [t for t in ("pdftoppm", "pdftotext", "pdfinfo") if not shutil.which(t)]
+    if missing:
+        missing_service(f"poppler-utils ({', '.join(missing)})")
+
+
+needs_poppler = pytest.mark.usefixtures("poppler")
+
+
+def flat(text: str) -> str:
+    """pdftotext's lines joined: a sentence the layout wrapped reads as one again."""
+    return " ".join(text.split())
+
+
+@pytest.fixture(scope="module")
+def fitted(world: World) -> World:
+    """The world's patient with its device entered."""
+    r = world.client.patch(
+        f"/api/v1/patients/{world.trained.patient_id}",
+        json={"device_side": "left", "device_serial": SERIAL},
+    )
+    assert r.status_code == 200, r.text
+    return world
+
+
+def recommendation(world: World, pid: int, task: str) -> dict:
+    (rec,) = world.client.get(
+        f"/api/v1/patients/{pid}/recommendations", params={"task": task}
+    ).json()["items"]
+    return rec
+
+
+# --- the device over REST -----------------------------------------------------------------------
+
+
+def test_the_device_is_entered_cleared_and_refused_by_field(world: World) -> None:
+    c = world.client
+    pid = c.post("/api/v1/patients", json={"code": "P-DEVICE"}).json()["id"]
+    got = c.get(f"/api/v1/patients/{pid}").json()
+    assert (got["device_side"], got["device_serial"]) == (None, None)
+    r = c.patch(f"/api/v1/patients/{pid}", json={"device_side": "right", "device_serial": SERIAL})
+    assert r.status_code == 200, r.text
+    assert (r.json()["device_side"], r.json()["device_serial"]) == ("right", SERIAL)
+    # only the fields sent change
+    r = c.patch(f"/api/v1/patients/{pid}", json={"notes": "n"})
+    assert (r.json()["device_side"], r.json()["device_serial"]) == ("right", SERIAL)
+    for serial, words in (
+        ("", "must not be blank"),
+        ("   ", "must not be blank"),
+        ("X" * 41, "at most 40 characters; this one 41"),
+        ("MP2\n0042", "contains U+000A"),
+        ("MP2_0042", "contains U+005F LOW LINE"),
+        ("-MP2", "begin and end with a letter or digit"),
+        ("MP2 ", "begin and end with a letter or digit"),
+    ):
+        # a valid side beside a bad serial: refused whole, nothing written
+        r = c.patch(
+            f"/api/v1/patients/{pid}", json={"device_side": "left", "device_serial": serial}
+        )
+        assert r.status_code == 422, serial
+        (err,) = r.json()["errors"]
+        assert err["column"] == "device_serial" and words in err["message"], (serial, err)
+    r = c.patch(f"/api/v1/patients/{pid}", json={"device_side": "middle", "device_serial": 7})
+    assert r.status_code == 422
+    assert {e["column"] for e in r.json()["errors"]} == {"device_side", "device_serial"}
+    got = c.get(f"/api/v1/patients/{pid}").json()
+    assert (got["device_side"], got["device_serial"]) == ("right", SERIAL)
+    r = c.patch(f"/api/v1/patients/{pid}", json={"device_side": None, "device_serial": None})
+    assert (r.json()["device_side"], r.json()["device_serial"]) == (None, None)
+
+
+def test_the_schema_states_the_device_rules(world: World) -> None:
+    from backend.labels import SERIAL_PATTERN
+
+    schemas = world.client.get("/api/v1/openapi.json").json()["components"]["schemas"]
+    props = schemas["PatientUpdate"]["properties"]
+    (serial,) = [s for s in props["device_serial"]["anyOf"] if s.get("type") == "string"]
+    assert (serial["minLength"], serial["maxLength"], serial["pattern"]) == (1, 40, SERIAL_PATTERN)
+    (side,) = [s for s in props["device_side"]["anyOf"] if s.get("type") == "string"]
+    assert side["enum"] == ["left", "right"]
+    assert "device_serial" in schemas["PatientOut"]["properties"]
+
+
+# --- the report ---------------------------------------------------------------------------------
+
+
+@needs_poppler
+def test_the_pdf_carries_the_record_and_ends_on_the_signature(
+    fitted: World, tmp_path: Path
+) -> None:
+    t = fitted.trained
+    r = fitted.client.get(f"/api/v1/patients/{t.patient_id}/report")
+    assert r.status_code == 200, r.text
+    horizontal, vertical = (flat(p) for p in pdf_pages(r.content, tmp_path))
+    for page in (horizontal, vertical):
+        assert "Prepared by admin (signed in to exotune)." in page
+        assert f"Device: MyoPro 2, fitted to the left arm, serial number {SERIAL}." in page
+        assert "Settings to set at home" in page
+        assert "Gains (B/T)" in page
+    # the gains the files recorded, per session and at the recommended pair
+    with fitted.database.session() as s:
+        from sqlalchemy import select
+
+        from backend.db import EpisodeRow
+
+        gains = set(
+            s.execute(
+                select(EpisodeRow.biceps_gain, EpisodeRow.triceps_gain).where(
+                    EpisodeRow.patient_id == t.patient_id, EpisodeRow.task == "vertical"
+                )
+            ).all()
+        )
+    assert len(gains) == 1 and None not in next(iter(gains))
+    (bg, tg) = next(iter(gains))
+    assert f"Gains as recorded at this pair: biceps {bg:g}, triceps {tg:g}." in vertical
+    # the settings at home: the pair and its confirmation, in the recommendation's own words
+    rec = recommendation(fitted, t.patient_id, "vertical")
+    conf = rec["confirmation"]
+    assert conf["status"] == "confirmed" and conf["episodes"] >= conf["needed"]
+    head = f"Biceps threshold {rec['biceps_threshold']:g} · triceps threshold {rec['triceps_threshold']:g}"
+    assert head in vertical
+    message = conf["message"][0].upper() + conf["message"][1:] + "."
+    assert (
+        message.startswith("Set biceps") and f"recorded in {conf['episodes']} episodes" in message
+    )
+    assert message in vertical and "Until then" not in vertical
+    # the session notes (typed for the record); never the file name or the patient's notes
+    assert "Session notes" in vertical and SESSION_NOTES in vertical
+    assert "Session notes" not in horizontal  # that session was uploaded without notes
+    for secret in (FILE_NAME, PATIENT_NOTES, APPLIED_NOTES):
+        assert secret not in vertical + horizontal
+    # the words a clinician reads, the method's names kept to "How this was chosen"
+    chosen = vertical.index("How this was chosen")
+    for jargon in ("surrogate", "qLogNEI", "p_within_delta", "Gaussian process"):
+        assert jargon not in vertical[:chosen], jargon
+    # the signature and date line ends the report: on its last page only, after the rest
+    assert "Signature:" not in horizontal
+    assert vertical.index("Clinician: admin Signature: Date:") > vertical.index("Provenance")
+
+    # drawn: the last page has the signature's two rules and the home box's frame (long dark
+    # horizontal lines) that the first page has fewer of
+    def long_lines(page: int) -> int:
+        import numpy as np
+
+        px = np.asarray(page_png(r.content, tmp_path, page).convert("L"), dtype=int)
+        dark = px < 90
+        return int(sum(1 for row in dark if row.sum() > 0.08 * px.shape[1]))
+
+    assert long_lines(2) > long_lines(1) > 0
+
+
+@needs_poppler
+def test_an_unconfirmed_pair_says_to_record_it_first(world: World, tmp_path: Path) -> None:
+    """Every pair recorded once: the recommended pair has 1 episode of the 2 needed."""
+    from models.simulator import simulate_episodes
+
+    c = world.client
+    pid = c.post("/api/v1/patients", json={"code": "P-ONCE"}).json()["id"]
+    from backend.ingest.writers import to_canonical_csv
+    from tests.backend.report_fixtures import GRID
+
+    eps = simulate_episodes(["vertical"], GRID, episodes_per_pair=1, duration_s=8.0, seed=7)
+    r = c.post(
+        f"/api/v1/patients/{pid}/sessions",
+        files={"file": ("once.csv", to_canonical_csv(eps), "text/csv")},
+        data={"task": "vertical", "device_side": "right"},
+    )
+    assert r.status_code == 201, r.text
+    rec = recommendation(world, pid, "vertical")
+    conf = rec["confirmation"]
+    assert conf["status"] == "to_confirm" and conf["episodes"] == 1
+    r = c.get(f"/api/v1/patients/{pid}/report")
+    (page,) = (flat(p) for p in pdf_pages(r.content, tmp_path))
+    message = conf["message"][0].upper() + conf["message"][1:] + "."
+    assert message.startswith("To confirm: record biceps") and "once more" in message
+    assert message in page
+    best = conf["best_recorded"]
+    if best is not None:
+        assert (
+            f"Until then, the best recorded pair is biceps {best['biceps_threshold']:g} / "
+            f"triceps {best['triceps_threshold']:g} ({best['episodes']} episode"
+        ) in page
+    # the side from the recording, said to be so; no serial yet
+    assert (
+        "Device: MyoPro 2, fitted to the right arm (as the recordings say; not entered on the "
+        "patient page), serial number not recorded." in page
+    )
+    assert "Session notes" not in page and "Clinician: admin Signature: Date:" in page
+    # the same words on the HTML page
+    html = c.get(f"/api/v1/patients/{pid}/report?format=html").text
+    assert message.replace("/", "/") in html and 'data-testid="signature"' in html
+    assert html.count('data-testid="home"') == 1
+
+
+def test_the_html_page_carries_the_same_record(fitted: World) -> None:
+    from html import escape
+
+    t = fitted.trained
+    body = fitted.client.get(f"/api/v1/patients/{t.patient_id}/report?format=html").text
+    assert body.count('data-testid="home"') == 2 and body.count('data-testid="signature"') == 1
+    assert body.rindex('data-testid="signature"') > body.rindex('<section class="page"')
+    assert escape(f"serial number {SERIAL}.") in body
+    assert "Prepared by admin (signed in to exotune)." in body
+    assert escape(SESSION_NOTES) in body and escape(PATIENT_NOTES) not in body
+    assert FILE_NAME not in body
+
+
+def test_a_tool_is_not_named_as_the_clinician(fitted: World) -> None:
+    pid = fitted.trained.patient_id
+    with fitted.key_client(["recommendations:read"]) as c:
+        body = c.get(f"/api/v1/patients/{pid}/report?format=html").text
+        bundle = c.get(f"/api/v1/patients/{pid}/fhir").json()
+    assert "Prepared through API key report test tool, not by a signed-in clinician." in body
+    assert "Clinician:</div>" in body  # the line is left for the clinician who signs
+    assert by_type(bundle, "Practitioner") == []
+    assert all("performer" not in r for r in by_type(bundle, "DeviceRequest"))
+
+
+# --- FHIR -----------------------------------------------------------------------------------------
+
+
+def test_fhir_carries_the_serial_the_clinician_and_the_confirmation(fitted: World) -> None:
+    t = fitted.trained
+    r = fitted.client.get(f"/api/v1/patients/{t.patient_id}/fhir")
+    assert r.status_code == 200, r.text
+    bundle = r.json()
+    validate(bundle)
+    (myopro,) = [d for d in by_type(bundle, "Device") if d["deviceName"][0]["name"] == "MyoPro 2"]
+    assert myopro["serialNumber"] == SERIAL
+    (who,) = by_type(bundle, "Practitioner")
+    assert who["name"] == [{"text": "admin"}]
+    assert who["identifier"] == [{"system": "urn:exotune:user-name", "value": "admin"}]
+    url = next(
+        e["fullUrl"]
+        for e in bundle["entry"]
+        if e["resource"] is not None and e["resource"]["resourceType"] == "Practitioner"
+    )
+    requests = by_type(bundle, "DeviceRequest")
+    assert len(requests) == 2 and all(q["performer"] == {"reference": url} for q in requests)
+    for q in requests:
+        task = next(
+            p["valueCodeableConcept"]["text"]
+            for p in q["parameter"]
+            if p["code"]["coding"][0]["code"] == "task"
+        )
+        conf = recommendation(fitted, t.patient_id, task)["confirmation"]
+        (param,) = [p for p in q["parameter"] if p["code"]["coding"][0]["code"] == "confirmation"]
+        assert param["valueCodeableConcept"]["coding"][0]["code"] == conf["status"]
+        assert param["valueCodeableConcept"]["text"] == conf["message"]
+    assert not re.search(r"Jane|Doe", r.text)
