@@ -59,7 +59,14 @@ def test_bundle_validates_against_r4b(exported: dict) -> None:
     assert exported["resourceType"] == "Bundle" and exported["type"] == "collection"
     validate(exported)
     kinds = sorted({e["resource"]["resourceType"] for e in exported["entry"]})
-    assert kinds == ["Device", "DeviceRequest", "Observation", "Patient", "Provenance"]
+    assert kinds == [
+        "Device",
+        "DeviceRequest",
+        "Observation",
+        "Patient",
+        "Practitioner",
+        "Provenance",
+    ]
     urls = [e["fullUrl"] for e in exported["entry"]]
     assert len(set(urls)) == len(urls) and all(u.startswith("urn:uuid:") for u in urls)
     # Every reference points at an entry of the bundle.
@@ -112,6 +119,7 @@ def test_the_resources_say_what_was_recommended_from_what(world: World, exported
         "confidence": rec["confidence"],
         "expected-score": rec["score"]["mean"],
         "expected-score-range": None,
+        "confirmation": rec["confirmation"]["message"],
     }
     (rng,) = [p["valueRange"] for p in request["parameter"] if "valueRange" in p]
     assert rng["low"]["value"] == rec["score"]["ci_low"]

@@ -131,10 +131,12 @@ def test_pdf_has_one_page_per_task_with_the_recommendation_and_the_heatmap(
         sha = s.get(ModelRow, t.model_id).dataset["sha256"]
     assert sha in vertical.replace("\n", "")
     assert "exotune 0.1.0" in vertical and "2026-03-01" in vertical
-    # No direct identifiers: the report shows the code, never a file name or notes.
+    # No direct identifiers: the report shows the code, never a file name or the patient's
+    # notes; of what was typed only the session notes, under their heading (ADR 0024).
     text = "".join(pages)
-    for secret in (FILE_NAME, "jane", "Jane", PATIENT_NOTES, SESSION_NOTES, APPLIED_NOTES):
+    for secret in (FILE_NAME, "jane-doe", PATIENT_NOTES, APPLIED_NOTES):
         assert secret not in text
+    assert text.count("Jane") == 1 and SESSION_NOTES in " ".join(vertical.split())
     # The heatmap is drawn on each page: its lowest and highest cells are viridis' two ends.
     for page in (1, 2):
         img = page_png(r.content, tmp_path, page)
@@ -171,7 +173,7 @@ def test_html_report_is_the_same_page_under_the_csp(world: World) -> None:
     assert "@media print" in body and "break-after: page" in body
     assert 'href="?format=pdf&amp;task=vertical"' in body
     assert "by admin (manual)" in body or ">admin<" in body
-    for secret in (FILE_NAME, PATIENT_NOTES, SESSION_NOTES, APPLIED_NOTES):
+    for secret in (FILE_NAME, PATIENT_NOTES, APPLIED_NOTES):
         assert secret not in body
 
 

@@ -180,47 +180,60 @@ def test_the_pdf_carries_the_record_and_ends_on_the_signature(
     assert long_lines(2) > long_lines(1) > 0
 
 
+#: Every other pair of the 3 x 3 grid recorded twice: with this simulated patient (seed 2) the
+#: fitted surface's best is a pair between them that was never recorded.
+CHECKER = [(20, 20), (20, 40), (30, 30), (40, 20), (40, 40)]
+
+
 @needs_poppler
 def test_an_unconfirmed_pair_says_to_record_it_first(world: World, tmp_path: Path) -> None:
-    """Every pair recorded once: the recommended pair has 1 episode of the 2 needed."""
+    from backend.ingest.writers import to_canonical_csv
     from models.simulator import simulate_episodes
 
     c = world.client
-    pid = c.post("/api/v1/patients", json={"code": "P-ONCE"}).json()["id"]
-    from backend.ingest.writers import to_canonical_csv
-    from tests.backend.report_fixtures import GRID
-
-    eps = simulate_episodes(["vertical"], GRID, episodes_per_pair=1, duration_s=8.0, seed=7)
+    pid = c.post("/api/v1/patients", json={"code": "P-UNRECORDED"}).json()["id"]
+    eps = simulate_episodes(["vertical"], CHECKER, episodes_per_pair=2, duration_s=8.0, seed=2)
     r = c.post(
         f"/api/v1/patients/{pid}/sessions",
-        files={"file": ("once.csv", to_canonical_csv(eps), "text/csv")},
+        files={"file": ("checker.csv", to_canonical_csv(eps), "text/csv")},
         data={"task": "vertical", "device_side": "right"},
     )
     assert r.status_code == 201, r.text
     rec = recommendation(world, pid, "vertical")
     conf = rec["confirmation"]
-    assert conf["status"] == "to_confirm" and conf["episodes"] == 1
+    assert (conf["status"], conf["episodes"]) == ("to_confirm", 0), (
+        "the premise: this design's best estimate is a pair never recorded"
+    )
     r = c.get(f"/api/v1/patients/{pid}/report")
     (page,) = (flat(p) for p in pdf_pages(r.content, tmp_path))
     message = conf["message"][0].upper() + conf["message"][1:] + "."
-    assert message.startswith("To confirm: record biceps") and "once more" in message
-    assert message in page
+    pair = f"biceps {rec['biceps_threshold']:g} / triceps {rec['triceps_threshold']:g}"
+    assert message.startswith(f"To confirm: record {pair} twice (never recorded yet)")
+    assert message in page and "Set biceps" not in page
     best = conf["best_recorded"]
-    if best is not None:
-        assert (
-            f"Until then, the best recorded pair is biceps {best['biceps_threshold']:g} / "
-            f"triceps {best['triceps_threshold']:g} ({best['episodes']} episode"
-        ) in page
+    assert (best["biceps_threshold"], best["triceps_threshold"]) in CHECKER
+    until = (
+        f"Until then, the best recorded pair is biceps {best['biceps_threshold']:g} / "
+        f"triceps {best['triceps_threshold']:g} ({best['episodes']} episodes)."
+    )
+    assert until in page
+    # no gains line: nothing was recorded at the pair
+    assert "Gains as recorded at this pair" not in page
     # the side from the recording, said to be so; no serial yet
     assert (
         "Device: MyoPro 2, fitted to the right arm (as the recordings say; not entered on the "
         "patient page), serial number not recorded." in page
     )
     assert "Session notes" not in page and "Clinician: admin Signature: Date:" in page
-    # the same words on the HTML page
+    # the same words on the HTML page, in its one box
+    from html import escape
+
     html = c.get(f"/api/v1/patients/{pid}/report?format=html").text
-    assert message.replace("/", "/") in html and 'data-testid="signature"' in html
-    assert html.count('data-testid="home"') == 1
+    assert html.count('data-testid="home"') == 1 and 'data-testid="signature"' in html
+    home = html[
+        html.index('data-testid="home"') : html.index("</div>", html.index('data-testid="home"'))
+    ]
+    assert escape(message) in home and escape(until) in home
 
 
 def test_the_html_page_carries_the_same_record(fitted: World) -> None:

@@ -21,6 +21,9 @@ from tests.backend.report_fixtures import upload
 CODE = "患者-测试-001"
 CYRILLIC = "подъём руки"
 ARABIC = "رفع الذراع"
+#: session notes (in the report since ADR 0024) in a CJK and a right-to-left script
+NOTE_CJK = "疲れていた"
+NOTE_ARABIC = "المريض متعب"
 #: pdftotext marks a right-to-left run with embedding controls
 _BIDI_CONTROLS = dict.fromkeys(map(ord, "\u202a\u202b\u202c\u202d\u202e\u200e\u200f"))
 
@@ -40,8 +43,8 @@ def scripts_patient(client) -> int:
     r = client.post("/api/v1/patients", json={"code": CODE})
     assert r.status_code == 201, r.text
     pid = r.json()["id"]
-    upload(client, pid, CYRILLIC, 1, "cyrillic.csv")
-    upload(client, pid, ARABIC, 2, "arabic.csv")
+    upload(client, pid, CYRILLIC, 1, "cyrillic.csv", notes=NOTE_CJK)
+    upload(client, pid, ARABIC, 2, "arabic.csv", notes=NOTE_ARABIC)
     return pid
 
 
@@ -76,6 +79,7 @@ def test_the_pdf_prints_every_script_with_embedded_fonts(client, scripts_patient
     assert f"Patient {CODE}" in text
     assert CYRILLIC in text
     assert ARABIC in text  # joined and reordered for display, read back in logical order
+    assert NOTE_CJK in text and NOTE_ARABIC in text
     assert "■" not in text and "\ufffd" not in text
     fonts = _fonts(pdf)
     assert {f["name"].split("+")[-1] for f in fonts} >= {"DejaVuSans", "DroidSansFallback"}
@@ -85,7 +89,7 @@ def test_the_pdf_prints_every_script_with_embedded_fonts(client, scripts_patient
 def test_every_character_of_the_report_has_a_glyph() -> None:
     from backend.report import fonts
 
-    assert fonts.missing(CODE + CYRILLIC + ARABIC + "P-Α Ωμέγα · ± ≤ ≥ – — → ✓ °") == []
+    assert fonts.missing(CODE + CYRILLIC + ARABIC + "P-Α Ωμέγα · ± ≤ ≥ – — → ✓ ° …") == []
     pieces = fonts.runs(CODE)
     assert pieces == [
         (fonts.CJK, "患者"),
