@@ -67,7 +67,7 @@ function deviceCard(patient, refresh) {
   const form = h("form", { class: "card device", "aria-labelledby": "dev-h", "data-testid": "device-form", novalidate: true },
     h("h2", { id: "dev-h" }, "Device"),
     h("div", { class: "field-row" },
-      field("Fitted to the", side, "arm"),
+      field("Arm it is fitted to", side),
       field("Serial number", serial, "As printed on the MyoPro; in the fitting report and the FHIR export.")),
     problems,
     h("div", { class: "actions" }, save));
