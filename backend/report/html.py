@@ -36,7 +36,8 @@ h2 { font-size: 14px; margin: 1rem 0 .3rem; }
 .home .head { font-size: 17px; font-weight: 700; margin: 0 0 .2rem; }
 .home p { margin: .1rem 0; }
 .signature { display: grid; grid-template-columns: 3fr 4fr 2fr; gap: 1.5rem; margin-top: 2rem; }
-.signature span { display: block; border-bottom: 1px solid var(--ink); min-height: 1.6em; }
+.signature > div { display: flex; gap: .4rem; align-items: flex-end; }
+.signature span { flex: 1; border-bottom: 1px solid var(--ink); min-height: 1.6em; }
 table { border-collapse: collapse; width: 100%; font-size: 12px; }
 th { text-align: left; border-bottom: 1px solid var(--muted); padding: 2px 4px; }
 td { border-bottom: 1px solid var(--line); padding: 2px 4px; vertical-align: top; }
