@@ -43,7 +43,7 @@ DeviceSerial = Annotated[
     ),
     AfterValidator(check_serial),
 ]
-#: The arm the patient's MyoPro is fitted to.
+#: The arm the patient's MyoPro is fitted to (a session's: the side its recording gave).
 DeviceSide = Literal["left", "right"]
 #: A task label: printable, stripped, not beginning with a formula character.
 TaskLabel = Annotated[str, Field(min_length=1, max_length=64), AfterValidator(check_task)]
@@ -138,7 +138,7 @@ class SessionOut(BaseModel):
     patient_id: int
     task: str | None
     recorded_at: dt.date | None
-    device_side: Literal["left", "right"] | None
+    device_side: DeviceSide | None
     file_name: str | None
     file_size: int
     sha256: str

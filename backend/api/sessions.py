@@ -30,7 +30,7 @@ from backend.ingest.writers import to_canonical_csv
 from backend.labels import check_task
 from backend.memory import release_free_memory
 from backend.report.tables import download, download_responses
-from backend.schemas import DuplicateUpload, Page, Samples, SessionOut
+from backend.schemas import DeviceSide, DuplicateUpload, Page, Samples, SessionOut
 
 router = APIRouter(tags=["sessions"])
 
@@ -63,7 +63,7 @@ class UploadForm(BaseModel):
         description="device units 0-100; required when the file has no threshold columns",
     )
     recorded_at: dt.date | None = None
-    device_side: Literal["left", "right"] | None = None
+    device_side: DeviceSide | None = None
     notes: str | None = Field(None, max_length=10_000)
     on_bad_rows: Literal["strict", "skip"] = Field(
         "strict",

@@ -248,9 +248,11 @@ def home_lines(t: TaskReport) -> tuple[str, list[str]]:
         return "Nothing to set yet", ["exotune has no recommendation for this task yet."]
     pair = t.recommended_pair
     assert pair is not None
-    head = f"Biceps threshold {pair[0]:g} · triceps threshold {pair[1]:g}"
-    lines = []
     conf = t.confirmation
+    head = f"Biceps threshold {pair[0]:g} · triceps threshold {pair[1]:g}"
+    if conf is not None and conf["status"] != "confirmed":
+        head = "To confirm first: " + head[0].lower() + head[1:]
+    lines = []
     if conf is not None:
         lines.append(_sentence(str(conf["message"])))
         best = conf.get("best_recorded")

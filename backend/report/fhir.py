@@ -11,8 +11,9 @@ assessment as the card does), an
 ``Observation`` per recorded pair with its metrics as components (and, on request,
 one per pair with the mean angle trace as ``valueSampledData``), and a
 ``Provenance`` per model naming it and its dataset fingerprint. Nothing typed about
-the patient (notes, file names) is exported; the device's serial number is. Codes of our own are in the systems below
-(README, "FHIR export"). The tests validate the bundle with ``fhir.resources.R4B``.
+the patient (notes, file names) is exported; the device's serial number is. Codes of
+our own are in the systems below (README, "FHIR export"). The tests validate the
+bundle with ``fhir.resources.R4B``.
 """
 
 from __future__ import annotations

@@ -16,7 +16,6 @@ from tests.backend.report_fixtures import (
     PATIENT_NOTES,
     SESSION_NOTES,
     World,
-    upload,
     world_fixture,
 )
 from tests.backend.test_fhir import by_type, validate
@@ -154,7 +153,9 @@ def test_the_pdf_carries_the_record_and_ends_on_the_signature(
     assert (
         message.startswith("Set biceps") and f"recorded in {conf['episodes']} episodes" in message
     )
-    assert message in vertical and "Until then" not in vertical
+    assert (
+        message in vertical and "Until then" not in vertical and "To confirm first" not in vertical
+    )
     # the session notes (typed for the record); never the file name or the patient's notes
     assert "Session notes" in vertical and SESSION_NOTES in vertical
     assert "Session notes" not in horizontal  # that session was uploaded without notes
@@ -209,6 +210,11 @@ def test_an_unconfirmed_pair_says_to_record_it_first(world: World, tmp_path: Pat
     message = conf["message"][0].upper() + conf["message"][1:] + "."
     pair = f"biceps {rec['biceps_threshold']:g} / triceps {rec['triceps_threshold']:g}"
     assert message.startswith(f"To confirm: record {pair} twice (never recorded yet)")
+    head = (
+        f"To confirm first: biceps threshold {rec['biceps_threshold']:g} · triceps threshold "
+        f"{rec['triceps_threshold']:g}"
+    )
+    assert head in page
     assert message in page and "Set biceps" not in page
     best = conf["best_recorded"]
     assert (best["biceps_threshold"], best["triceps_threshold"]) in CHECKER
