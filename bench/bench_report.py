@@ -89,6 +89,17 @@ def prepare(data_dir: Path) -> int:
     return pid
 
 
+def answers(pid: int) -> dict[str, str]:
+    """The answers timed: name -> path."""
+    return {
+        "report PDF (2 tasks, 2 pages)": f"/api/v1/patients/{pid}/report",
+        "report PDF (1 task)": f"/api/v1/patients/{pid}/report?task=vertical",
+        "report HTML (2 tasks)": f"/api/v1/patients/{pid}/report?format=html",
+        "FHIR bundle": f"/api/v1/patients/{pid}/fhir",
+        "FHIR bundle with traces": f"/api/v1/patients/{pid}/fhir?traces=true",
+    }
+
+
 def timed(client: httpx.Client, path: str) -> tuple[float, int, int]:
     t0 = time.perf_counter()
     r = client.get(path)
@@ -106,13 +117,7 @@ def main() -> int:
         t0 = time.perf_counter()
         pid = prepare(data_dir)
         prep_s = time.perf_counter() - t0
-        cases = {
-            "report PDF (2 tasks, 2 pages)": f"/api/v1/patients/{pid}/report",
-            "report PDF (1 task)": f"/api/v1/patients/{pid}/report?task=vertical",
-            "report HTML (2 tasks)": f"/api/v1/patients/{pid}/report?format=html",
-            "FHIR bundle": f"/api/v1/patients/{pid}/fhir",
-            "FHIR bundle with traces": f"/api/v1/patients/{pid}/fhir?traces=true",
-        }
+        cases = answers(pid)
         results = {}
         with (
             server(data_dir=data_dir) as (base, _proc),

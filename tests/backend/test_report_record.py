@@ -5,7 +5,6 @@ to set at home with their confirmation, and a signature line."""
 from __future__ import annotations
 
 import re
-import shutil
 from pathlib import Path
 
 import pytest
@@ -19,22 +18,10 @@ from tests.backend.report_fixtures import (
     world_fixture,
 )
 from tests.backend.test_fhir import by_type, validate
-from tests.backend.test_report import page_png, pdf_pages
+from tests.backend.test_report import needs_poppler, page_png, pdf_pages, poppler  # noqa: F401
 
 world = pytest.fixture(scope="module")(world_fixture)
 SERIAL = "MP2-0042/B"
-
-
-@pytest.fixture
-def poppler() -> None:
-    from tests.conftest import missing_service
-
-    missing = [t for t in ("pdftoppm", "pdftotext", "pdfinfo") if not shutil.which(t)]
-    if missing:
-        missing_service(f"poppler-utils ({', '.join(missing)})")
-
-
-needs_poppler = pytest.mark.usefixtures("poppler")
 
 
 def flat(text: str) -> str:
