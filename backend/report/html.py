@@ -59,13 +59,14 @@ td { border-bottom: 1px solid var(--line); padding: 2px 4px; vertical-align: top
   .rec { padding: .3rem .5rem; -webkit-print-color-adjust: exact; print-color-adjust: exact; }
   .rec .head, .home .head { font-size: 12.5px; }
   .home { padding: .3rem .5rem; }
-  .signature { margin-top: 1.2rem; }
+  .signature { margin-top: .9rem; }
   table { font-size: 8.5px; }
   th, td { padding: 1px 3px; }
   .small { font-size: 8px; }
   .two { gap: .6rem; }
   .fig { break-inside: avoid; }
-  .fig svg { max-height: 75mm; }
+  .fig svg { max-height: 62mm; }
+  p.small { margin: 0; }
 }
 """
 
@@ -153,14 +154,14 @@ def _task(report: Report, t: TaskReport, n: int, last: bool) -> str:
             parts.append(f'<p class="small">{_e(earlier)}</p>')
     else:
         parts.append('<p class="small">None recorded yet.</p>')
-    parts.append("</div></div>")
     notes = content.note_lines(t)
-    if notes:
+    if notes:  # beside the sessions, under the settings (the shorter column)
         parts += [
             '<h2>Session notes</h2><div data-testid="session-notes">',
             *(f'<p class="small">{_e(x)}</p>' for x in notes),
             "</div>",
         ]
+    parts.append("</div></div>")
     parts += [
         "<h2>How this was chosen</h2>",
         f'<p class="small">{_e(content.method_text(t))}</p>',

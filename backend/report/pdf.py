@@ -200,10 +200,10 @@ def _task_page(report: Report, t: TaskReport, width: float) -> list[Flowable]:
             right.append(_p(earlier, "small"))
     else:
         right.append(_p("None recorded yet.", "small"))
-    out.append(_two_columns(left, right, half))
     notes = content.note_lines(t)
-    if notes:
-        out += [_p("Session notes", "h2"), *(_p(n, "small") for n in notes)]
+    if notes:  # beside the sessions, under the settings (the shorter column)
+        right += [_p("Session notes", "h2"), *(_p(n, "small") for n in notes)]
+    out.append(_two_columns(left, right, half))
     out += [
         _p("How this was chosen", "h2"),
         _p(content.method_text(t), "small"),
