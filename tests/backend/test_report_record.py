@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from tests.backend.report_fixtures import (
+    APPLIED,
     APPLIED_NOTES,
     FILE_NAME,
     PATIENT_NOTES,
@@ -143,6 +144,12 @@ def test_the_pdf_carries_the_record_and_ends_on_the_signature(
     assert (
         message in vertical and "Until then" not in vertical and "To confirm first" not in vertical
     )
+    # a column is headed by its own pair, and by the pair measured when it was never recorded
+    # (the page's header cells: the PDF's wrap within their cells)
+    near = rec["current"]["measured_at"]
+    header = f"Last applied {APPLIED[0]:g}/{APPLIED[1]:g} (measured at {near[0]:g}/{near[1]:g})"
+    html = fitted.client.get(f"/api/v1/patients/{t.patient_id}/report?format=html").text
+    assert f'<th scope="col">{header}</th>' in html
     # the session notes (typed for the record); never the file name or the patient's notes
     assert "Session notes" in vertical and SESSION_NOTES in vertical
     assert "Session notes" not in horizontal  # that session was uploaded without notes
@@ -203,6 +210,15 @@ def test_an_unconfirmed_pair_says_to_record_it_first(world: World, tmp_path: Pat
     )
     assert head in page
     assert message in page and "Set biceps" not in page
+    # the metrics column of the recommended pair says which recorded pair it shows (the
+    # page's header cells: the PDF's wrap within their cells)
+    near = rec["support"]["nearest_recorded"]
+    header = (
+        f"Recommended {rec['biceps_threshold']:g}/{rec['triceps_threshold']:g} (measured at "
+        f"{near[0]:g}/{near[1]:g})"
+    )
+    html = c.get(f"/api/v1/patients/{pid}/report?format=html").text
+    assert f'<th scope="col">{header}</th>' in html
     best = conf["best_recorded"]
     assert (best["biceps_threshold"], best["triceps_threshold"]) in CHECKER
     until = (
@@ -227,6 +243,26 @@ def test_an_unconfirmed_pair_says_to_record_it_first(world: World, tmp_path: Pat
         html.index('data-testid="home"') : html.index("</div>", html.index('data-testid="home"'))
     ]
     assert escape(message) in home and escape(until) in home
+
+
+def test_a_session_on_the_other_side_and_a_long_note_are_said_so(world: World) -> None:
+    from backend.report.content import NOTE_CHARS
+    from tests.backend.report_fixtures import upload
+
+    c = world.client
+    pid = c.post("/api/v1/patients", json={"code": "P-SIDES"}).json()["id"]
+    long_note = "Brace slipped twice; refitted the forearm cuff. " * 12 + "THE END"
+    session = upload(c, pid, "vertical", 4, "s.csv", device_side="right", notes=long_note)
+    assert c.patch(f"/api/v1/patients/{pid}", json={"device_side": "left"}).status_code == 200
+    body = c.get(f"/api/v1/patients/{pid}/report?format=html").text
+    assert "fitted to the left arm, serial number not recorded." in body
+    assert (
+        f"Session #{session['id']} of this task was recorded on the right side, not the left "
+        "arm the device is fitted to."
+    ) in body
+    (line,) = re.findall(rf"Session #{session['id']}, [0-9-]+: ([^<]*)</p>", body)
+    assert line.endswith("… (the whole note is in exotune)") and "THE END" not in line
+    assert NOTE_CHARS - 2 <= len(line) - len(" (the whole note is in exotune)") <= NOTE_CHARS
 
 
 def test_the_html_page_carries_the_same_record(fitted: World) -> None:
