@@ -62,3 +62,33 @@ def test_the_device_is_saved_and_the_fhir_button_downloads_the_bundle(page, serv
         e["resource"] for e in bundle["entry"] if e["resource"]["resourceType"] == "Practitioner"
     ]
     assert who["name"] == [{"text": "admin"}]
+
+
+def test_notes_typed_with_an_upload_are_on_the_sessions_page_and_in_the_report(page, server):
+    from tests.browser.data import good_csv
+
+    sign_in(page, server, then="#/patients")
+    p = page.page
+    token = p.evaluate("() => sessionStorage.getItem('exotune.csrf')")
+    r = p.request.post(
+        f"{server.base}/api/v1/patients",
+        data={"code": "P-NOTES-01"},
+        headers={"X-CSRF-Token": token},
+    )
+    assert r.status == 201, r.text()
+    pid = r.json()["id"]
+    p.goto(f"{server.base}/#/patients/{pid}")
+    p.wait_for_selector("form.upload")
+    p.set_input_files(
+        "input[type=file]",
+        files=[{"name": "notes.csv", "mimeType": "text/csv", "buffer": good_csv(episodes=1)}],
+    )
+    p.fill("form.upload input[name=task]", "vertical")
+    p.fill("form.upload textarea[name=notes]", "Cuff refitted before the second run")
+    p.click("form.upload button[type=submit]")
+    p.wait_for_selector(".upload-item.is-ok")
+    cell = p.locator("[data-testid=sessions-table] [data-testid=session-notes]")
+    cell.first.wait_for()
+    assert cell.count() == 1 and cell.first.inner_text() == "Cuff refitted before the second run"
+    html = p.request.get(f"{server.base}/api/v1/patients/{pid}/report?format=html", timeout=90_000)
+    assert "Cuff refitted before the second run" in html.text()
