@@ -28,7 +28,7 @@ from backend.errors import ApiError
 from backend.ingest import UploadMeta
 from backend.labels import check_task
 from backend.memory import release_free_memory
-from backend.schemas import DuplicateUpload, Page, Samples, SessionOut
+from backend.schemas import DeviceSide, DuplicateUpload, Page, Samples, SessionOut
 
 router = APIRouter(tags=["sessions"])
 
@@ -61,7 +61,7 @@ class UploadForm(BaseModel):
         description="device units 0-100; required when the file has no threshold columns",
     )
     recorded_at: dt.date | None = None
-    device_side: Literal["left", "right"] | None = None
+    device_side: DeviceSide | None = None
     notes: str | None = Field(None, max_length=10_000)
     on_bad_rows: Literal["strict", "skip"] = Field(
         "strict",
