@@ -52,6 +52,8 @@ def fmt_change(c: Comparison) -> str:
     if d is None:
         return ""
     s = f"{d * c.info.scale:+.{c.info.digits}f}"
+    if float(s) == 0:  # too small to show at the metric's digits: no sign, no verdict
+        return "no change"
     better = c.better
     return s + ("" if better is None else " (better)" if better else " (worse)")
 
@@ -102,7 +104,7 @@ def recommendation_lines(t: TaskReport) -> list[str]:
             f"Recorded at this pair: {plural(support.get('episodes_there', 0), 'episode')}."
         )
     if t.flags:
-        lines.append("Flags: " + "; ".join(t.flags) + ".")
+        lines.append("To keep in mind: " + "; ".join(t.flags) + ".")
     if r.get("stale"):
         lines.append(
             "The patient's data changed after this model was trained: train again before relying on it."
