@@ -98,15 +98,16 @@ def server(
         cmd = [sys.executable, "-m", module, "serve", "--port", str(port)] + (
             ["--demo"] if demo else []
         )
-        proc = subprocess.Popen(
-            cmd, cwd=root, env=full_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
-        )
+        # the server's log goes to a file: a pipe nobody reads blocks a chatty server once full
+        log = open(Path(tmp) / "server.log", "w+b")  # noqa: SIM115 (closed in finally)
+        proc = subprocess.Popen(cmd, cwd=root, env=full_env, stdout=subprocess.DEVNULL, stderr=log)
         base = f"http://127.0.0.1:{port}"
         try:
             deadline = time.monotonic() + 300
             while time.monotonic() < deadline:
                 if proc.poll() is not None:
-                    raise RuntimeError(f"server exited: {proc.stderr.read().decode()[-2000:]}")
+                    log.seek(0)
+                    raise RuntimeError(f"server exited: {log.read().decode()[-2000:]}")
                 try:
                     if httpx.get(f"{base}/api/v1/health", timeout=1).status_code == 200:
                         break
@@ -121,3 +122,4 @@ def server(
                 proc.wait(10)
             except subprocess.TimeoutExpired:
                 proc.kill()
+            log.close()
