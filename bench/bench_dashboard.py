@@ -8,8 +8,11 @@ to ``/#/patients/1/task/vertical?pairs=...``, two milestones (docs/adr/0021):
 - heatmap and card visible: the heatmap drawn (SVG, ``data-state="drawn"``) and the
   recommendation's line (``task-recommendation``) filled;
 - traces interactive: the selected pairs' traces drawn by Plotly (``data-state="drawn"``
-  on a ``.js-plotly-plot``) with its mode bar's image download present. On the code
-  before 2026-12-24 (SVG traces, no Plotly: docs/adr/0014) the traces' ``data-state``
+  on a ``.js-plotly-plot``) with its mode bar's image download present: all of them, or
+  for more than three rows of panels the first figure's (the rows at the top; the rest are
+  figures drawn as they come near the view, docs/adr/0029: after the milestones of a cold
+  load each is scrolled to in turn and the time to draw them all is reported too). On the
+  code before 2026-12-24 (SVG traces, no Plotly: docs/adr/0014) the traces' ``data-state``
   alone, so that the same bench measures before and after;
 
 in these cases:
@@ -141,14 +144,30 @@ PLOTLY_FETCHES_JS = """() => performance.getEntriesByType('resource')
   .map(r => r.name).filter(n => n.toLowerCase().includes('plotly'))"""
 
 
-# Per signal, bands then means: how many pairs have a drawn trace (a finite point). Plotly's
+# Per signal, bands then means: how many pairs have a drawn trace (a finite point), and how
+# many pairs the traces' first figure holds (all of them before docs/adr/0029). Plotly's
 # figure data (``el.data``, its ``meta``), or on the code before the SVG paths.
 DRAWN_JS = """() => { const el = document.querySelector('[data-testid=traces-plot]');
-  return [true, false].flatMap(band => ['angle', 'biceps', 'triceps'].map(signal => el.data
+  const n = el.exotuneFirst ? el.exotuneFirst.length : Number(el.dataset.pairs);
+  return [n, ...[true, false].flatMap(band => ['angle', 'biceps', 'triceps'].map(signal => el.data
     ? el.data.filter(t => t.meta && t.meta.signal === signal && t.meta.band === band
         && t.y.some(v => typeof v === 'number' && isFinite(v))).length
     : [...el.querySelectorAll(`path[data-signal=${signal}][data-band=${band}]`)]
-        .filter(e => /^M-?[0-9]/.test(e.getAttribute('d') || '')).length)); }"""
+        .filter(e => /^M-?[0-9]/.test(e.getAttribute('d') || '')).length))]; }"""
+# The figures after the first (docs/adr/0029), each scrolled into view in turn: seconds from
+# the scroll until it is drawn, summed; 0 when there are none.
+REST_JS = """async () => { const figs = [...document.querySelectorAll('[data-testid=traces-more-plot]')];
+  let total = 0;
+  for (const f of figs) {
+    const t0 = performance.now();
+    f.scrollIntoView();
+    while (f.dataset.state !== 'drawn') {
+      if (f.dataset.state === 'error') throw new Error('a figure could not be drawn');
+      await new Promise(r => setTimeout(r, 20));
+    }
+    total += performance.now() - t0;
+  }
+  return [figs.length, total / 1000]; }"""
 DOWNLOAD = '.modebar-btn[data-title="Download plot as a PNG"]'
 # Run in every page before its scripts: when each milestone's element first appears (ms from
 # navigation), seen by a MutationObserver as the DOM changes, so that a main thread busy with
@@ -172,14 +191,21 @@ MILESTONES_JS = """(() => {
 
 
 def load(
-    page, base: str, pairs: list[str], timeline: list | None = None, js: list | None = None
+    page,
+    base: str,
+    pairs: list[str],
+    timeline: list | None = None,
+    js: list | None = None,
+    rest: list | None = None,
 ) -> tuple[float, float, int]:
     """Navigate and wait for the two milestones; (heatmap and card s, traces s, bytes received),
     seconds from navigation as the page saw them (``MILESTONES_JS``).
 
     ``timeline``: gets the page's milestones (ms from navigation: requests, answers,
     Plotly ready, summary handled, heatmap, card and traces drawn). ``js``: gets the
-    decoded bytes of the JavaScript files the page loaded.
+    decoded bytes of the JavaScript files the page loaded. ``rest``: gets the seconds the
+    figures after the first took to draw, each scrolled to in turn (``REST_JS``), when there
+    are any.
     """
     received = [0]
     cdp = page.context.new_cdp_session(page)
@@ -201,12 +227,18 @@ def load(
     seen = page.evaluate("window.__exotuneSeen")
     first = max(seen["heatmap"], seen["card"]) / 1000
     dt = (max(seen["traces"], seen["modebar"]) if plotly else seen["traces"]) / 1000
-    drawn = page.evaluate(DRAWN_JS)
-    assert drawn == [len(pairs)] * 6, drawn  # a band and a mean drawn per signal and pair
+    first_n, *drawn = page.evaluate(DRAWN_JS)
+    # a band and a mean drawn per signal and pair of the first figure (all pairs, or the rows
+    # at the top of many: docs/adr/0029)
+    assert 0 < first_n <= len(pairs) and drawn == [first_n] * 6, (first_n, drawn)
     if timeline is not None:
         timeline.append(page.evaluate(TIMELINE_JS))
     if js is not None:
         js.append(page.evaluate(JS_BYTES_JS))
+    if rest is not None:
+        n_more, seconds = page.evaluate(REST_JS)
+        if n_more:
+            rest.append(seconds)
     cdp.detach()
     return first, dt, received[0]
 
@@ -267,12 +299,12 @@ def main() -> None:
             n = 0
             for label, pairs in (("4 pairs", FOUR), ("49 pairs", ALL)):
                 cold, cold_first, cold_bytes, warm, warm_first = [], [], [], [], []
-                cold_tl, warm_tl, cold_js = [], [], []
+                cold_tl, warm_tl, cold_js, cold_rest = [], [], [], []
                 for _ in range(args.repeat):
                     n += 1
                     c = context(n)
                     page = c.pages[0] if c.pages else c.new_page()
-                    first, dt, nbytes = load(page, base, pairs, cold_tl, cold_js)
+                    first, dt, nbytes = load(page, base, pairs, cold_tl, cold_js, cold_rest)
                     cold_first.append(first)
                     cold.append(dt)
                     cold_bytes.append(nbytes)
@@ -297,6 +329,7 @@ def main() -> None:
                     "js_bytes_median": statistics.median(cold_js),
                     "target_first_s": TARGETS[label][0],
                     "target_s": TARGETS[label][1],
+                    "cold_rest_s": cold_rest,
                     "cold_timeline_ms": cold_tl,
                     "warm_timeline_ms": warm_tl,
                 }
@@ -352,6 +385,14 @@ def main() -> None:
             f"| {mark(r['js_bytes_median'] / 1e6, JS_TARGET / 1e6, f'{label} JavaScript')} "
             f"| {JS_TARGET / 1e6} |"
         )
+    for label, r in results["runs"].items():
+        if r["cold_rest_s"]:
+            print(
+                f"\n{label}, cold: the figures after the first, each scrolled into view in turn, "
+                f"drawn in {statistics.median(r['cold_rest_s']):.2f} s in all (median; "
+                + ", ".join(f"{v:.2f}" for v in r["cold_rest_s"])
+                + ")"
+            )
     print("\nPlotly fetched by pages without charts (fresh profile, until the network is idle):\n")
     print("| page | Plotly fetched |")
     print("| --- | --- |")

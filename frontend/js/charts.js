@@ -72,6 +72,7 @@ function rgba(hex, alpha) {
 /** Empty a plot element: a Plotly graph is purged (its listeners and state), an SVG one cleared. */
 export function purge(el) {
   if (!el) return;
+  dropMore(el);
   if (window.Plotly && el._fullLayout) window.Plotly.purge(el);
   legendBound.delete(el);
   el.replaceChildren();
@@ -291,7 +292,8 @@ export async function heatmap(el, pairs, opts) {
 // an interval from two episodes fills the panel and would mislead. SVG until 2026-12-24; Plotly
 // again for zoom, pan and download (docs/adr/0021, which supersedes 0014's traces decision).
 
-const TRACE_GEOMETRY = { l: 52, r: 12, t: 34, b: 44, titlePx: 22, gapPx: 26, gapXPx: 18 };
+// (tMore: the top margin of a figure after the first, which has no legend)
+const TRACE_GEOMETRY = { l: 52, r: 12, t: 34, tMore: 8, b: 44, titlePx: 22, gapPx: 26, gapXPx: 18 };
 const FEW_EPISODES = 3; // fewer: the pair is marked, its band grey
 const FEW_BAND = "rgba(140,149,159,0.18)";
 const BAND_KEY = "bands";
@@ -340,9 +342,34 @@ function shownWith(meta, hidden) {
   return !hidden.has(meta.signal) && !(meta.band && hidden.has(BAND_KEY));
 }
 
+// Rows of panels per figure. A selection of more rows is drawn as further figures below the
+// first, each when it comes within a screen of the viewport: Plotly's work is per subplot, so
+// the panels in view are ready after a few of them, not after all 49 (docs/adr/0029).
+export const FIGURE_ROWS = 3;
+// The figures after the first, per plot element: {box, figures: [{el, offset, pairs, drawn}], observer}.
+const moreFigures = new WeakMap();
+
+/** Remove the figures drawn after `el`'s (purged), and stop watching their placeholders. */
+function dropMore(el) {
+  const more = moreFigures.get(el);
+  if (!more) return;
+  more.observer?.disconnect();
+  for (const f of more.figures) if (window.Plotly && f.el._fullLayout) window.Plotly.purge(f.el);
+  more.box.remove();
+  moreFigures.delete(el);
+}
+
+/** Every figure of `el`'s traces, drawn or not: [{el, offset, pairs, draw()}]. */
+function figuresOf(el) {
+  return [{ el, offset: 0, pairs: el.exotuneFirst || [] }, ...(moreFigures.get(el)?.figures || [])];
+}
+
 /**
  * Draw the traces answer: angle, biceps and triceps mean with 95% band, one subplot per pair.
- * opts: {align: "step" | "normalized", task (for the image download's file name)}.
+ * opts: {align: "step" | "normalized", task (for the image download's file name)}. The first
+ * FIGURE_ROWS rows of panels are `el`'s figure (with the legend); further rows follow in
+ * figures of as many rows each, in a box after `el` (`data-testid=traces-more`), drawn as they
+ * come near the viewport (`data-state` "waiting", then "drawn"). The legend acts on all of them.
  */
 export async function traces(el, answer, { align, task = "" }) {
   const pairs = answer.pairs;
@@ -350,15 +377,15 @@ export async function traces(el, answer, { align, task = "" }) {
   if (!pairs.length) { purge(el); return; }
   const Plotly = await loadPlotly();
   const width = Math.max(240, el.clientWidth || 900);
-  const { cols, rows } = traceGrid(pairs.length, width);
+  const { cols } = traceGrid(pairs.length, width);
   const plotW = width - g.l - g.r;
   const panelW = plotW / cols, innerW = panelW - g.gapXPx;
   const panelH = Math.max(150, Math.min(300, panelW * 0.62));
   const rowPx = panelH + g.titlePx + g.gapPx;
-  const plotH = rows * rowPx - g.gapPx;
-  // Shared starting ranges: every step recorded, and the means and the physical range (angle
-  // 0-135 deg, efforts 0-100); a band wider than that (few episodes) is cut at the panel's edge
-  // rather than squashing every mean line. Each panel then zooms on its own.
+  // Shared starting ranges, over every figure: every step recorded, and the means and the
+  // physical range (angle 0-135 deg, efforts 0-100); a band wider than that (few episodes) is
+  // cut at the panel's edge rather than squashing every mean line. Each panel then zooms on
+  // its own.
   let xMax = align === "normalized" ? 100 : 1, lo = 0, hi = 100;
   for (const p of pairs) {
     if (p.step.length) xMax = Math.max(xMax, p.step[p.step.length - 1]);
@@ -370,12 +397,84 @@ export async function traces(el, answer, { align, task = "" }) {
       }
     }
   }
-  const yLo = Math.min(-5, lo - 5), yHi = Math.max(hi + 10, 140);
   // (whole steps in step mode: a tick between two steps would be labelled with a rounded one)
   const nice = niceStep(xMax, Math.max(2, Math.floor(innerW / 70)));
-  const xStep = align === "normalized" || Number.isInteger(nice) ? nice : nice < 1 ? 1 : 2;
+  const shape = {
+    align, task, cols, plotW, panelW, innerW, panelH, rowPx, xMax,
+    yLo: Math.min(-5, lo - 5), yHi: Math.max(hi + 10, 140),
+    xStep: align === "normalized" || Number.isInteger(nice) ? nice : nice < 1 ? 1 : 2,
+  };
   const hidden = hiddenLayers.get(el) || new Set();
   hiddenLayers.set(el, hidden);
+
+  const per = cols * FIGURE_ROWS;
+  dropMore(el);
+  el.exotuneFirst = pairs.slice(0, per);
+  el.exotunePairs = pairs;
+  const names = pairs.map((p) => `${p.biceps_threshold}/${p.triceps_threshold}`).join(", ");
+  el.setAttribute("role", "img");
+  el.tabIndex = 0;
+  el.setAttribute("aria-label", `Angle and effort traces, mean and 95% confidence interval per step, of the pairs ${names}. `
+    + "Arrow keys read out the values step by step; up and down change the pair.");
+  await drawFigure(Plotly, el, el.exotuneFirst, shape, hidden, true);
+  if (!legendBound.has(el)) bindLegend(el, Plotly);
+  if (!keysBound.has(el)) bindKeys(el, Plotly);
+  if (pairs.length <= per) return;
+
+  // The rows after the first figure's: a placeholder of each figure's height, drawn near the viewport.
+  const box = document.createElement("div");
+  box.className = "traces-more";
+  box.dataset.testid = "traces-more";
+  const more = { box, figures: [], observer: null };
+  for (let offset = per; offset < pairs.length; offset += per) {
+    const part = pairs.slice(offset, offset + per);
+    const fig = document.createElement("div");
+    fig.className = "plot plot-traces-more";
+    fig.dataset.testid = "traces-more-plot";
+    fig.dataset.state = "waiting";
+    fig.dataset.pairs = String(part.length);
+    fig.style.minHeight = `${figureHeight(part.length, shape, false)}px`;
+    const f = { el: fig, offset, pairs: part, drawing: null };
+    f.draw = () => {
+      f.drawing ||= drawFigure(Plotly, fig, part, shape, hidden, false).then(() => {
+        fig.dataset.state = "drawn";
+        performance.mark("exotune:traces-more-drawn");
+      });
+      return f.drawing;
+    };
+    more.figures.push(f);
+    box.append(fig);
+  }
+  el.after(box);
+  moreFigures.set(el, more);
+  // One figure at a time, in order down the page, as each comes within a screen of the view.
+  let queue = Promise.resolve();
+  more.observer = new IntersectionObserver((entries) => {
+    for (const e of entries) {
+      if (!e.isIntersecting) continue;
+      more.observer.unobserve(e.target);
+      const f = more.figures.find((x) => x.el === e.target);
+      queue = queue.then(() => (moreFigures.get(el) === more ? f.draw() : null)).catch(() => {
+        f.el.dataset.state = "error";
+      });
+    }
+  }, { rootMargin: "100% 0px" });
+  for (const f of more.figures) more.observer.observe(f.el);
+}
+
+function figureHeight(n, shape, first) {
+  const g = TRACE_GEOMETRY;
+  const rows = Math.ceil(n / shape.cols);
+  return (first ? g.t : g.tMore) + rows * shape.rowPx - g.gapPx + g.b;
+}
+
+/** One figure of the traces: `pairs` as subplots, in `shape`'s grid; the legend on the first. */
+async function drawFigure(Plotly, el, pairs, shape, hidden, first) {
+  const g = TRACE_GEOMETRY;
+  const { align, cols, plotW, panelW, innerW, panelH, rowPx, xMax, yLo, yHi, xStep } = shape;
+  const rows = Math.ceil(pairs.length / cols);
+  const plotH = rows * rowPx - g.gapPx;
+  const top0 = first ? g.t : g.tMore;
   const num = (v) => (v === null || v === undefined ? "–" : v.toFixed(1));
   const few = (p) => p.episodes < FEW_EPISODES;
   const label = (p) => (panelW >= 260
@@ -385,11 +484,11 @@ export async function traces(el, answer, { align, task = "" }) {
 
   const layout = {
     font: { ...FONT, size: 11 },
-    height: g.t + plotH + g.b,
-    margin: { l: g.l, r: g.r, t: g.t, b: g.b, autoexpand: false },
+    height: figureHeight(pairs.length, shape, first),
+    margin: { l: g.l, r: g.r, t: top0, b: g.b, autoexpand: false },
     hovermode: "x unified",
     hoverlabel: { namelength: -1, font: { size: 12 } },
-    showlegend: true,
+    showlegend: first,
     legend: { orientation: "h", x: 0, xanchor: "left", y: 1, yanchor: "bottom", yref: "paper", font: { size: 12 },
       itemclick: "toggle", itemdoubleclick: false },
     paper_bgcolor: "rgba(0,0,0,0)",
@@ -449,26 +548,20 @@ export async function traces(el, answer, { align, task = "" }) {
         meta, visible: shownWith(meta, hidden) });
     }
   });
-  // The legend: one entry per signal and one for the bands, traces without data of their own;
-  // a click hides or shows every panel's traces of the entry (a signal: its means and bands).
-  for (const s of SIGNALS) {
-    const meta = { legend: s.key };
-    data.push({ type: "scatter", mode: "lines", x: [null], y: [null], name: s.name, line: { color: COLORS[s.key], width: 2.5 },
-      hoverinfo: "skip", meta, visible: shownWith(meta, hidden) });
+  if (first) {
+    // The legend: one entry per signal and one for the bands, traces without data of their own;
+    // a click hides or shows every panel's traces of the entry (a signal: its means and bands),
+    // in every figure of the traces.
+    for (const s of SIGNALS) {
+      const meta = { legend: s.key };
+      data.push({ type: "scatter", mode: "lines", x: [null], y: [null], name: s.name, line: { color: COLORS[s.key], width: 2.5 },
+        hoverinfo: "skip", meta, visible: shownWith(meta, hidden) });
+    }
+    const bandMeta = { legend: BAND_KEY };
+    data.push({ type: "scatter", mode: "lines", x: [null], y: [null], name: "95% confidence bands", fill: "toself",
+      fillcolor: rgba("#8c959f", 0.35), line: { width: 0 }, hoverinfo: "skip", meta: bandMeta, visible: shownWith(bandMeta, hidden) });
   }
-  const bandMeta = { legend: BAND_KEY };
-  data.push({ type: "scatter", mode: "lines", x: [null], y: [null], name: "95% confidence bands", fill: "toself",
-    fillcolor: rgba("#8c959f", 0.35), line: { width: 0 }, hoverinfo: "skip", meta: bandMeta, visible: shownWith(bandMeta, hidden) });
-
-  const names = pairs.map((p) => `${p.biceps_threshold}/${p.triceps_threshold}`).join(", ");
-  el.setAttribute("role", "img");
-  el.tabIndex = 0;
-  el.setAttribute("aria-label", `Angle and effort traces, mean and 95% confidence interval per step, of the pairs ${names}. `
-    + "Arrow keys read out the values step by step; up and down change the pair.");
-  await Plotly.react(el, data, layout, { ...CONFIG, toImageButtonOptions: { ...CONFIG.toImageButtonOptions, filename: tracesFileName(task, pairs) } });
-  el.exotunePairs = pairs;
-  if (!legendBound.has(el)) bindLegend(el, Plotly);
-  if (!keysBound.has(el)) bindKeys(el, Plotly);
+  await Plotly.react(el, data, layout, { ...CONFIG, toImageButtonOptions: { ...CONFIG.toImageButtonOptions, filename: tracesFileName(shape.task, pairs) } });
 }
 
 /** The legend's entries hide and show every panel's traces of the entry (a signal: its means and bands). */
@@ -479,7 +572,9 @@ function bindLegend(el, Plotly) {
     if (!k) return false;
     const h = hiddenLayers.get(el);
     if (h.has(k)) h.delete(k); else h.add(k);
-    Plotly.restyle(el, { visible: el.data.map((t) => shownWith(t.meta, h)) });
+    for (const f of figuresOf(el)) {
+      if (f.el._fullLayout) Plotly.restyle(f.el, { visible: f.el.data.map((t) => shownWith(t.meta, h)) });
+    }
     return false; // handled here: Plotly's own toggle would hide the entry's empty trace only
   });
   el.on("plotly_legenddoubleclick", () => false);
@@ -488,12 +583,14 @@ function bindLegend(el, Plotly) {
 function bindKeys(el, Plotly) {
   keysBound.add(el);
   // Keyboard: focus the traces, then arrows move the readout along the steps (with Shift, a
-  // tenth of the episode at a time) and up and down to the previous and next pair.
+  // tenth of the episode at a time) and up and down to the previous and next pair, into the
+  // figures below the first (drawn first if they are not yet).
   let at = null;
-  el.addEventListener("keydown", (ev) => {
+  let shownIn = null; // the figure whose panel the readout is in
+  el.addEventListener("keydown", async (ev) => {
     const ps = el.exotunePairs || [];
     if (!el._fullLayout) return; // purged: nothing drawn
-    if (ev.key === "Escape") { Plotly.Fx.unhover(el); at = null; return; }
+    if (ev.key === "Escape") { if (shownIn?._fullLayout) Plotly.Fx.unhover(shownIn); at = null; return; }
     if (!["ArrowLeft", "ArrowRight", "ArrowUp", "ArrowDown"].includes(ev.key)) return;
     let i = at && at.i < ps.length ? at.i : 0, k = at ? at.k : -1;
     const len = (j) => ps[j].step.length;
@@ -509,10 +606,16 @@ function bindKeys(el, Plotly) {
     if (!len(i)) return;
     ev.preventDefault();
     at = { i, k: Math.max(0, k) };
-    const n = i ? String(i + 1) : "";
-    Plotly.Fx.hover(el, { xval: ps[i].step[at.k] }, `x${n}y${n}`);
+    const want = at;
+    const f = figuresOf(el).findLast((x) => x.offset <= i);
+    if (f.draw) await f.draw();
+    if (at !== want || !f.el._fullLayout) return; // another key came meanwhile
+    if (shownIn && shownIn !== f.el && shownIn._fullLayout) Plotly.Fx.unhover(shownIn);
+    shownIn = f.el;
+    const local = i - f.offset, n = local ? String(local + 1) : "";
+    Plotly.Fx.hover(f.el, { xval: ps[i].step[at.k] }, `x${n}y${n}`);
   });
-  el.addEventListener("blur", () => { at = null; if (el._fullLayout) Plotly.Fx.unhover(el); });
+  el.addEventListener("blur", () => { at = null; if (shownIn?._fullLayout) Plotly.Fx.unhover(shownIn); });
 }
 
 // --- training loss ------------------------------------------------------------------------------

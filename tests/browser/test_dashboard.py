@@ -56,14 +56,15 @@ def heat_cell(page, b: int, t: int):
 
 def signal_traces(page) -> tuple[list[dict], list[dict]]:
     """The traces plot's bands and means (Plotly's figure data, one trace per pair and signal,
-    docs/adr/0021), one entry per signal: the pairs it holds and the points of each unbroken
+    docs/adr/0021; over every figure drawn, docs/adr/0029), one entry per signal: the pairs it holds and the points of each unbroken
     run over all its pairs (a mean's run: its points; a band's: its steps, half its outline).
     Every point must be a finite number or a gap (null)."""
     drawn = page.evaluate(
         """() => { const out = {};
-          const el = document.querySelector('[data-testid=traces-plot]');
+          const figs = [...document.querySelectorAll(
+            '[data-testid=traces-plot], [data-testid=traces-more-plot][data-state=drawn]')];
           let bad = 0;
-          for (const t of el.data.filter(t => t.meta && t.meta.signal)) {
+          for (const t of figs.flatMap(el => el.data).filter(t => t.meta && t.meta.signal)) {
             const k = t.meta.signal + '|' + t.meta.band, band = t.meta.band;
             const e = out[k] ||= { meta: { signal: t.meta.signal, band, pairs: [] }, runs: [] };
             e.meta.pairs.push(t.meta.pair);
@@ -321,6 +322,18 @@ def test_demo_task_view(page, server):
     # all 49 pairs: small panels, drawn from an answer binned to about a point per pixel
     p.click("text=Select all 49")
     p.wait_for_selector('[data-testid=traces-plot][data-state="drawn"][data-pairs="49"]')
+    # the first rows are one figure, the rest figures drawn as they come near the view: the
+    # last is not drawn until the page is scrolled to it (docs/adr/0029)
+    more = p.query_selector_all("[data-testid=traces-more-plot]")
+    assert len(more) >= 2 and more[-1].get_attribute("data-state") == "waiting"
+    for fig in more:
+        fig.scroll_into_view_if_needed()
+        p.wait_for_function("(el) => el.dataset.state === 'drawn'", arg=fig, timeout=60_000)
+    assert (
+        sum(int(f.get_attribute("data-pairs")) for f in more)
+        + len(p.evaluate("() => document.querySelector('[data-testid=traces-plot]').exotuneFirst"))
+        == 49
+    )
     bands, means = signal_traces(p)
     assert all(len(t["runs"]) == 49 for t in bands + means), "every pair has its band and mean"
     assert all(max(t["runs"]) <= 400 for t in means), "binned: fewer points than 800 steps"

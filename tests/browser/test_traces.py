@@ -199,3 +199,54 @@ def test_a_pair_of_one_episode_draws_no_band_and_of_two_is_marked_few(page, serv
     assert len(normal) == 3 and not any(t["few"] for t in normal)
     assert len({t["fill"] for t in normal}) == 3, "three episodes: the signals' own colours"
     assert [("few episodes" in t) for t in fig["titles"]] == [True, True, False], fig["titles"]
+
+
+MORE = "[data-testid=traces-more-plot]"
+
+
+def test_many_pairs_draw_the_rows_in_view_first_and_the_legend_acts_on_every_figure(page, server):
+    """49 pairs: the first rows are the traces' figure, the rest figures of as many rows below
+    it, each drawn as it comes near the view (docs/adr/0029); the one legend hides a signal in
+    every figure, drawn before or after the click, and the keyboard reads out a pair of a
+    later figure."""
+    w, p = page, page.page
+    pairs = ",".join(f"{b}-{t}" for b in range(20, 55, 5) for t in range(20, 55, 5))
+    sign_in(w, server, then=f"#/patients/1/task/vertical?pairs={pairs}")
+    p.wait_for_selector(f'{TRACES}[data-state="drawn"][data-pairs="49"].js-plotly-plot')
+    first = p.evaluate(
+        "() => document.querySelector('[data-testid=traces-plot]').exotuneFirst.length"
+    )
+    states = p.eval_on_selector_all(
+        MORE, "els => els.map(e => [e.dataset.state, +e.dataset.pairs])"
+    )
+    assert first < 49 and first + sum(n for _, n in states) == 49, (first, states)
+    assert states[-1][0] == "waiting", "the last rows are not drawn before they are near the view"
+    # the legend, with figures still waiting: biceps off
+    p.query_selector(TRACES).scroll_into_view_if_needed()
+    p.click(f"{TRACES} .legend .traces:has-text('Biceps effort')")
+    figs = p.query_selector_all(MORE)
+    for fig in figs:
+        fig.scroll_into_view_if_needed()
+        p.wait_for_function("(el) => el.dataset.state === 'drawn'", arg=fig, timeout=60_000)
+    seen = p.evaluate(
+        """() => [...document.querySelectorAll('[data-testid=traces-plot], [data-testid=traces-more-plot]')]
+          .flatMap(el => el.data).filter(t => t.meta && t.meta.signal)
+          .map(t => [t.meta.signal, t.meta.pair, t.visible])"""
+    )
+    assert len({pair for _, pair, _ in seen}) == 49
+    assert all((v is False) == (s == "biceps") for s, _, v in seen), "hidden in every figure"
+    # every figure has its own mode bar (its own image download)
+    assert p.eval_on_selector_all(
+        f"{MORE} .modebar-btn[data-title='Download plot as a PNG']", "els => els.length"
+    ) == len(figs)
+    # the keyboard: from the first pair down past the first figure's pairs
+    p.focus(TRACES)
+    p.keyboard.press("ArrowRight")
+    for _ in range(first):
+        p.keyboard.press("ArrowDown")
+    b, t = (20 + 5 * (first // 7), 20 + 5 * (first % 7))
+    p.wait_for_function(
+        """(want) => [...document.querySelectorAll('[data-testid=traces-more-plot] .hoverlayer .legend text')]
+          .some(t => t.textContent.startsWith(want))""",
+        arg=f"biceps {b} / triceps {t}",
+    )

@@ -83,6 +83,13 @@ export async function renderTask(main, route) {
   early.summary.catch(() => {}); // reported below, once the page frame exists
   early.outcomes = api.outcomes(route.params.patientId, task, { signal });
   early.outcomes.catch(() => {});
+  // The recommendation's line is part of the first view: asked for with the rest, not after
+  // the patient's frame is drawn.
+  const recommendation = api.recommendations(route.params.patientId, task)
+    .then((rec) => rec.items?.find((r) => r.task === task) ?? null);
+  recommendation.catch(() => {}); // the star below reports a failure
+  let recKnown = null; // {item}: the recommendation, once it has arrived
+  recommendation.then((item) => { recKnown = { item }; }, () => {});
   const urlPairs = parsePairs(route.query.pairs);
   if (urlPairs?.length) {
     early.traces = api.traces(route.params.patientId, task, urlPairs.map(([b, t]) => `${b}-${t}`),
@@ -120,9 +127,6 @@ export async function renderTask(main, route) {
   const tracesTitle = h("h2", { id: "tr-h" }, "Traces");
   const recLine = h("div", { class: "rec-line", "data-testid": "task-recommendation", "aria-live": "polite" });
 
-  const recommendation = api.recommendations(route.params.patientId, task)
-    .then((rec) => rec.items?.find((r) => r.task === task) ?? null);
-  recommendation.catch(() => {}); // the star below reports a failure
   replace(content,
     nextCard(patient, task, { recommendation }),
     h("div", { class: "evidence" },
@@ -138,7 +142,8 @@ export async function renderTask(main, route) {
         h("div", { class: "section-head" }, tracesTitle, alignBox),
         h("p", { class: "hint" }, "Solid lines: mean over the pair's episodes; shaded: 95% confidence interval (none where fewer than two episodes cover a step; grey for a pair of fewer than three episodes, marked \"few episodes\"). Red: motor angle (°); blue: biceps effort; purple: triceps effort (0–100). Drag to zoom into a panel, double-click to reset it; the camera icon saves the traces as an image."),
         tracesStatus,
-        h("div", { class: "traces-with-panels" }, tracesEl, panelsEl))));
+        // (the traces' figures after the first, for many pairs, go after tracesEl in its box)
+        h("div", { class: "traces-with-panels" }, h("div", { class: "traces-figures" }, tracesEl), panelsEl))));
   heatEl.append(loading("Loading the summary…"));
 
   let timer = null;
@@ -445,29 +450,38 @@ export async function renderTask(main, route) {
     scheduleTraces();
   });
 
-  // The grid first; the picker's chips and the pair panels (beside the traces, below the grid)
-  // after the browser has painted it (a frame, or 100 ms in a background tab).
-  const heatDrawn = drawHeat();
-  heatDrawn.catch(() => {}); // reported by the await below, not as an unhandled rejection meanwhile
-  const painted = () => Promise.race([new Promise((r) => { requestAnimationFrame(() => setTimeout(r, 0)); }),
-    new Promise((r) => { setTimeout(r, 100); })]);
-  await painted();
-  if (signal.aborted) return;
-  drawPicker();
-  drawPanels();
-  // The recommended pair, as a star on the grid, and in one line with its confidence and flags.
-  const cardShown = recommendation.then((item) => {
-    if (!item || signal.aborted) return;
-    view.marks = [{ b: item.biceps_threshold, t: item.triceps_threshold, label: "recommended" }];
+  // The grid and the recommendation's line first (the star in the grid's first drawing when
+  // the recommendation came before the summary); the picker's chips and the pair panels
+  // (beside the traces, below the grid) after the browser has painted them (a frame, or 100 ms
+  // in a background tab).
+  const showCard = (item) => {
     replace(recLine, h("p", {}, h("strong", {}, `★ Recommended: biceps ${fmt(item.biceps_threshold, 1)} / triceps ${fmt(item.triceps_threshold, 1)}`),
       typeof item.confidence === "number" ? ` — ${Math.round(item.confidence * 100)}% chance it is within a small margin of the best. ` : " ",
       h("a", { href: `#/patients/${patient.id}/recommendations` }, "What changes for the patient")),
     (item.messages || []).length ? h("ul", { class: "rec-flags" }, item.messages.map((m) => h("li", {}, `⚠ ${m.charAt(0).toUpperCase()}${m.slice(1)}.`))) : null);
     performance.mark("exotune:card-drawn");
-    if (bs.includes(item.biceps_threshold) && ts.includes(item.triceps_threshold)) drawHeat();
+  };
+  const starOf = (item) => (bs.includes(item.biceps_threshold) && ts.includes(item.triceps_threshold)
+    ? [{ b: item.biceps_threshold, t: item.triceps_threshold, label: "recommended" }] : []);
+  const recFirst = recKnown?.item ?? null;
+  if (recFirst) view.marks = starOf(recFirst);
+  const heatDrawn = drawHeat();
+  heatDrawn.catch(() => {}); // reported by the await below, not as an unhandled rejection meanwhile
+  if (recFirst) showCard(recFirst);
+  const painted = () => Promise.race([new Promise((r) => { requestAnimationFrame(() => setTimeout(r, 0)); }),
+    new Promise((r) => { setTimeout(r, 100); })]);
+  const cardShown = recKnown ? Promise.resolve() : recommendation.then((item) => {
+    if (!item || signal.aborted) return;
+    view.marks = starOf(item);
+    showCard(item);
+    if (view.marks.length) drawHeat();
   }).catch((err) => {
     if (err.status !== 404 && err.name !== "AbortError") showError("The recommendation could not be loaded", err);
   });
+  await painted();
+  if (signal.aborted) return;
+  drawPicker();
+  drawPanels();
   // Then the traces: once the grid and the recommendation's line are painted, or 1 s after the
   // grid when the recommendation is still being computed (a first estimate can take seconds).
   heatDrawn.catch(() => {}).then(() => Promise.race([cardShown, new Promise((r) => { setTimeout(r, 1000); })]))
