@@ -333,6 +333,46 @@ class Confirmation(BaseModel):
     best_recorded: BestRecorded | None
 
 
+class Dynamic(BaseModel):
+    """The guard's verdict on changing thresholds during the task (``models.guard.decide``),
+    from the newest model trained for the task (docs/adr/0027)."""
+
+    offered: bool = Field(
+        description=(
+            "true only when the lower end of the 95% interval of the gain over holding "
+            "`held_pair` is above zero; false: hold the pair"
+        )
+    )
+    gain: Interval | None = Field(
+        description=(
+            "the best in-support change's gain over holding `held_pair`, in mean clinical "
+            "reward per step, with its 95% interval (valued on episodes it was not chosen "
+            "on); null when too few episodes were recorded to value a change"
+        )
+    )
+    reason: str = Field(description="the verdict in one sentence")
+    model_id: int = Field(description="the trained model whose guard gave the verdict")
+    held_pair: list[float] = Field(
+        min_length=2,
+        max_length=2,
+        description="[biceps, triceps]: the pair the change was valued against",
+    )
+    schedule: list[dict[str, Any]] | None = Field(
+        None,
+        description=(
+            "the change valued: [{from_s, pair: [biceps, triceps]}, ...], the pair to set "
+            "from each time (s from the start of the task), stepped by the device's limits"
+        ),
+    )
+    episode_most_different: int | None = Field(
+        None,
+        description=(
+            "the recorded episode (its id) at the schedule's pair furthest from `held_pair`: "
+            "where the change would differ most"
+        ),
+    )
+
+
 class Recommendation(BaseModel):
     """Mirrors ``backend.training.registry.ModelRecommendation`` (``models.recommendation.Recommendation``
     plus the model's id, scope, creation time and staleness; None when no model covers the
@@ -374,6 +414,13 @@ class Recommendation(BaseModel):
     model_scope: str | None
     created_at: dt.datetime
     stale: bool | None
+    dynamic: Dynamic | None = Field(
+        None,
+        description=(
+            "whether changing thresholds during the task is offered instead of holding one "
+            "pair, from the newest model trained for the task; null when none has been"
+        ),
+    )
 
 
 class Recommendations(BaseModel):
@@ -461,6 +508,22 @@ class PolicyOut(BaseModel):
     changes: int = Field(description="times the held pair changes after the first state sets it")
     limits: PolicyLimits
     trained_range: dict[str, list[float]]
+    offered: bool = Field(
+        description=(
+            "whether the product offers changing thresholds during this task (the guard's "
+            "verdict, `dynamic`); false: the policy is answered for research use only, and "
+            "holding `dynamic.held_pair` is as good or better"
+        )
+    )
+    dynamic: Dynamic | None = Field(
+        description="the guard's verdict for the task, as in the recommendations; null for a model without one"
+    )
+    schedule_thresholds: list[tuple[float, float]] | None = Field(
+        description=(
+            "per state, the pair the change the guard valued (`dynamic.schedule`) sets at that "
+            "time (state i at i * dt_s s), held by the same limits; null without a schedule"
+        )
+    )
 
 
 class AppliedCreate(BaseModel):

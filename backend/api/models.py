@@ -114,6 +114,9 @@ def policy(model: ModelDep, body: PolicyRequest) -> PolicyOut:
     person can follow: a change at most every ``min_dwell_s`` seconds, by at most
     ``max_step`` units per threshold (``models.policy.hold_thresholds``).
     ``min_dwell_s: 0, max_step: null`` gives the raw answer in ``thresholds`` too.
+    ``offered`` and ``dynamic``: the guard's verdict for the task (``models.guard.decide``);
+    the policy answers whether or not it is offered, for research use.
+    ``schedule_thresholds``: the change the guard valued, along the same states.
     """
     if body.task is not None and body.task not in model.tasks:
         raise ApiError(
@@ -132,13 +135,40 @@ def policy(model: ModelDep, body: PolicyRequest) -> PolicyOut:
         max_step=body.max_step,
         trained_range=rng,
     )
+    dynamic = registry.dynamic_of(model, body.task or model.task or "")
     return PolicyOut(
+        offered=bool(dynamic and dynamic["offered"]),
+        dynamic=dynamic,
+        schedule_thresholds=_schedule_along(dynamic, len(body.states), body),
         thresholds=[(float(b), float(t)) for b, t in held],
         raw_thresholds=[(float(b), float(t)) for b, t in raw],
         changes=int(np.any(held[1:] != held[:-1], axis=1).sum()),
         limits=PolicyLimits(dt_s=body.dt_s, min_dwell_s=body.min_dwell_s, max_step=body.max_step),
         trained_range=rng,
     )
+
+
+def _schedule_along(
+    dynamic: dict | None, n: int, body: PolicyRequest
+) -> list[tuple[float, float]] | None:
+    """The guard's schedule (``[{from_s, pair}, ...]``) at the ``n`` states' times, held by
+    the request's limits as the policy's answer is."""
+    schedule = (dynamic or {}).get("schedule")
+    if not schedule:
+        return None
+    t = np.arange(n) * body.dt_s
+    raw = np.empty((n, 2))
+    for step in sorted(schedule, key=lambda s: s["from_s"]):
+        raw[t >= float(step["from_s"]) - 1e-9] = step["pair"]
+    raw[t < float(min(s["from_s"] for s in schedule)) - 1e-9] = schedule[0]["pair"]
+    held = hold_thresholds(
+        raw,
+        dt_s=body.dt_s,
+        min_dwell_s=body.min_dwell_s,
+        max_step=body.max_step,
+        trained_range=None,
+    )
+    return [(float(b), float(th)) for b, th in held]
 
 
 @applied_router.post(

@@ -333,6 +333,7 @@ def recommendation(
         model_scope=model.scope if model is not None else None,
         created_at=_data_changed_at(evidence, db=db),
         stale=registry.is_stale(model, db=db) if model is not None else None,
+        dynamic=registry.dynamic_of(model, task),
     )
 
 

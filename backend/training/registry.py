@@ -10,6 +10,7 @@ import dataclasses
 import datetime as dt
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -66,6 +67,29 @@ class ModelRecommendation(Recommendation):
     model_scope: str | None = None
     created_at: dt.datetime
     stale: bool | None = None
+    dynamic: dict[str, Any] | None = None
+
+
+def dynamic_of(model: ModelRow | None, task: str) -> dict[str, Any] | None:
+    """The guard's verdict stored with ``model`` for ``task`` (``models.guard.decide``, kept by
+    the training run with the model's id), in the answer's shape; None when the model has
+    none (no model, or one trained before the guard)."""
+    stored = (model.recommendation or {}).get(task) if model is not None else None
+    d = stored.get("dynamic") if isinstance(stored, dict) else None
+    if not isinstance(d, dict) or not isinstance(d.get("offered"), bool):
+        return None
+    episode = d.get("episode_most_different")
+    return {
+        "offered": d["offered"],
+        "gain": d.get("gain"),
+        "reason": d.get("reason", ""),
+        "model_id": d.get("model_id", model.id),  # type: ignore[union-attr]
+        "held_pair": d.get("held_pair"),
+        "schedule": d.get("schedule"),
+        "episode_most_different": episode
+        if d.get("episode_most_different_is") == "id" and isinstance(episode, int)
+        else None,
+    }
 
 
 def recommendation_item(model: ModelRow, task: str, *, stale: bool) -> ModelRecommendation | None:
@@ -80,6 +104,7 @@ def recommendation_item(model: ModelRow, task: str, *, stale: bool) -> ModelReco
         model_scope=model.scope,
         created_at=model.created_at,
         stale=stale,
+        dynamic=dynamic_of(model, task),
     )
 
 
