@@ -644,15 +644,17 @@ export async function lossCurve(el, points, { key = "losses/td" } = {}) {
 // --- the dynamic policy over a recorded episode --------------------------------------------------
 
 /**
- * Top: motor angle. Bottom: recorded efforts, the thresholds the policy would have set at
- * each step, and the thresholds that were set during the recording.
+ * Top: motor angle. Bottom: recorded efforts and, per step, the thresholds of `lines`:
+ * `held` (the pair held, [b, t]: dotted), `change` (the thresholds the change the guard
+ * valued sets, [[b, t], ...] or null: dashed) and `policy` (the model's own policy, [[b, t],
+ * ...]: thin, for research).
  */
-export async function policyChart(el, samples, thresholds, recorded) {
+export async function policyChart(el, samples, { held, change, policy }) {
   const Plotly = await loadPlotly();
-  const t = samples.time_s.slice(0, thresholds.length);
-  const dash = (name, color, y, style) => ({
+  const t = samples.time_s.slice(0, policy.length);
+  const line = (name, color, y, style, width = 2.2) => ({
     type: "scatter", mode: "lines", name, x: t, y, xaxis: "x", yaxis: "y2",
-    line: { color, width: 2.2, dash: style },
+    line: { color, width, dash: style }, meta: { line: name },
     hovertemplate: `${name} %{y:.1f}<extra></extra>`,
   });
   const data = [
@@ -664,17 +666,19 @@ export async function policyChart(el, samples, thresholds, recorded) {
     { type: "scatter", mode: "lines", name: "Triceps effort", x: t, y: samples.triceps_effort.slice(0, t.length),
       xaxis: "x", yaxis: "y2", line: { color: COLORS.triceps, width: 1.2 }, opacity: 0.75,
       hovertemplate: "triceps effort %{y:.1f}<extra></extra>" },
-    dash("Policy biceps threshold", "#004b75", thresholds.map((p) => p[0]), "dash"),
-    dash("Policy triceps threshold", "#8e3d6e", thresholds.map((p) => p[1]), "dashdot"),
+    line("Held biceps threshold", "#56B4E9", t.map(() => held[0]), "dot"),
+    line("Held triceps threshold", "#E69F00", t.map(() => held[1]), "dot"),
   ];
-  if (recorded) {
-    data.push(dash("Recorded biceps threshold", "#56B4E9", t.map(() => recorded[0]), "dot"));
-    data.push(dash("Recorded triceps threshold", "#E69F00", t.map(() => recorded[1]), "dot"));
+  if (change) {
+    data.push(line("Changing: biceps threshold", "#004b75", change.slice(0, t.length).map((p) => p[0]), "dash"));
+    data.push(line("Changing: triceps threshold", "#8e3d6e", change.slice(0, t.length).map((p) => p[1]), "dash"));
   }
+  data.push(line("Model's policy (research): biceps", "#004b75", policy.map((p) => p[0]), "solid", 0.9));
+  data.push(line("Model's policy (research): triceps", "#8e3d6e", policy.map((p) => p[1]), "solid", 0.9));
   const layout = {
     font: FONT,
-    height: 520,
-    margin: { l: 64, r: 12, t: 40, b: 56 },
+    height: 560,
+    margin: { l: 64, r: 12, t: 64, b: 56 },
     hovermode: "x unified",
     legend: { orientation: "h", x: 0, y: 1.02, yanchor: "bottom", yref: "paper" },
     xaxis: { title: { text: "Time (s)" }, anchor: "y2", zeroline: false },

@@ -64,6 +64,24 @@ export function pairText(b, t) {
   return `biceps ${fmt(b, 1)} / triceps ${fmt(t, 1)}`;
 }
 
+/**
+ * The guard's verdict on changing thresholds during the task (a recommendation's `dynamic`,
+ * docs/adr/0027) in one sentence; null without a trained model's verdict. Not offered with a
+ * valued change: holding the pair is as good or better; nothing valued: the reason, which
+ * says why (too few episodes).
+ */
+export function dynamicSentence(d) {
+  if (!d) return null;
+  const held = d.held_pair ? pairText(d.held_pair[0], d.held_pair[1]) : "the recommended pair";
+  const g = d.gain;
+  if (d.offered && g) {
+    return `Changing thresholds during the task is expected to do better than holding ${held} by ${fmt(g.mean, 3)} `
+      + `(95%: ${fmt(g.ci_low, 3)}–${fmt(g.ci_high, 3)}, in average clinical reward per step).`;
+  }
+  if (g) return `Holding ${held} is as good as or better than changing thresholds during the task.`;
+  return d.reason;
+}
+
 export function pairKey(b, t) {
   return `${+b}-${+t}`;
 }

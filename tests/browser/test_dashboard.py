@@ -221,7 +221,9 @@ def test_whole_flow(page, server):
     p.click("nav.tabs >> text=Policy view")
     p.wait_for_selector('[data-testid=policy-plot][data-state="drawn"]', timeout=60_000)
     names = [t["name"] for t in plot_data(p, "policy-plot")]
-    assert "Policy biceps threshold" in names and "Policy triceps threshold" in names
+    assert "Held biceps threshold" in names and "Model's policy (research): triceps" in names
+    # the verdict first: three episodes a pair are too few to value a change (docs/adr/0027)
+    assert "too few episodes were recorded" in p.text_content("[data-testid=policy-verdict]")
     w.shot("07-policy", docs="policy")
     # a reload at the policy view's address in this signed-in tab: Plotly is preloaded while
     # the sign-in is checked, then run once from that download

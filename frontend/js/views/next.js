@@ -4,7 +4,7 @@
 // patient page, for a task with no data yet.
 
 import * as api from "../api.js";
-import { fmt, h, newId, pairText, plural, replace } from "../dom.js";
+import { dynamicSentence, fmt, h, newId, pairText, plural, replace } from "../dom.js";
 import { navigate } from "../state.js";
 import { confirmationBlock, errorBlock, field, loading, showError, toast } from "../ui.js";
 
@@ -62,6 +62,14 @@ export function nextCard(patient, task, { recommendation = Promise.resolve(null)
     recommendation.then((rec) => {
       if (rec?.stale) body.prepend(h("p", { class: "banner status-stale", "data-testid": "rec-stale" },
         `The newest trained model (model ${rec.model_id}) is older than the data: train again to update its evaluation.`));
+      // the trained model's verdict on changing thresholds during the task, under the best pair
+      if (rec?.dynamic) {
+        const verdict = h("p", { class: rec.dynamic.offered ? "dynamic-verdict offered" : "dynamic-verdict", "data-testid": "dynamic-verdict",
+          dataset: { offered: String(rec.dynamic.offered) } }, dynamicSentence(rec.dynamic), " ",
+        h("a", { href: `#/patients/${patient.id}/policy?model=${rec.dynamic.model_id}&task=${encodeURIComponent(task)}` }, "See it over an episode"));
+        const best = body.querySelector("[data-testid=best-so-far]");
+        if (best) best.after(verdict); else body.prepend(verdict);
+      }
     }).catch(() => {});
   };
 

@@ -1,8 +1,11 @@
-// The policy view: on a recorded episode, the thresholds the dynamic policy would have set.
+// The policy view: the trained model's verdict on changing thresholds during the task first
+// (docs/adr/0027), then on a recorded episode (by default the one where the change valued
+// would differ most from the held pair) the held pair beside the thresholds the change sets,
+// and the model's own state-dependent policy, answered for research use.
 
 import * as api from "../api.js";
 import * as charts from "../charts.js";
-import { fmt, fmtDate, h, replace } from "../dom.js";
+import { dynamicSentence, fmt, fmtDate, h, pairText, replace } from "../dom.js";
 import { onLeave, updateQuery, viewSignal } from "../state.js";
 import { empty, errorBlock, field, loadInto, loading, showError } from "../ui.js";
 import { patientShell } from "./shell.js";
@@ -14,10 +17,11 @@ export async function renderPolicy(main, route) {
   if (!shell) return;
   const { patient, content } = shell;
   const signal = viewSignal();
-  const loaded = await loadInto(content, () => Promise.all([api.listModels(patient.id), api.listSessions(patient.id)]),
-    { text: "Loading models and sessions…", failure: "The models or sessions could not be loaded" });
+  const loaded = await loadInto(content, () => Promise.all([api.listModels(patient.id), api.listSessions(patient.id),
+    api.recommendations(patient.id).catch(() => ({ items: [] }))]),
+  { text: "Loading models and sessions…", failure: "The models or sessions could not be loaded" });
   if (!loaded || signal.aborted) return;
-  const [models, sessions] = loaded;
+  const [models, sessions, recs] = loaded;
   if (!models.items.length) {
     replace(content, h("section", { class: "card" }, empty("No trained model yet: the policy view needs one.",
       h("a", { href: `#/patients/${patient.id}/models`, class: "btn btn-primary" }, "Go to training"))));
@@ -30,13 +34,16 @@ export async function renderPolicy(main, route) {
   const plot = h("div", { class: "plot plot-policy", "data-testid": "policy-plot" });
   const status = h("div", { "aria-live": "polite" });
   const info = h("p", { class: "hint" });
+  const verdict = h("div", { class: "policy-verdict", "data-testid": "policy-verdict", "aria-live": "polite" });
   replace(content, h("section", { class: "card", "aria-labelledby": "pol-h" },
-    h("h2", { id: "pol-h" }, "Dynamic policy on a recorded episode"),
-    h("p", { class: "hint" }, "The model's policy sets the thresholds from the state (angle, biceps and triceps effort) at each step. Here it is applied to a recorded episode: dashed lines are the thresholds it would have set, held as a device and a person can follow (a change at most every 2 s, by at most 5 units), dotted lines the thresholds used during the recording. The recorded movement itself would have differed under other thresholds."),
+    h("h2", { id: "pol-h" }, "Changing thresholds during the task"),
+    verdict,
     h("div", { class: "field-row" }, field("Model", modelSel), field("Episode", epSel)),
+    h("p", { class: "hint" }, "On a recorded episode: dotted lines, the pair held; dashed lines, the thresholds the best change found would set (one change at most every 2 s, by at most 5 units, as a device and a person can follow); thin lines, the model's own policy, which sets the thresholds from the state (angle, biceps and triceps effort) at each step and is shown for research. The recorded movement itself would have differed under other thresholds."),
     info, status, plot));
   onLeave(() => charts.purge(plot));
 
+  const recOf = (task) => (recs.items || []).find((r) => r.task === task) || null;
   const model = () => models.items.find((m) => String(m.id) === modelSel.value);
   const fillEpisodes = (keep) => {
     const m = model();
@@ -48,6 +55,21 @@ export async function renderPolicy(main, route) {
     return list.length;
   };
   if (route.query.model && models.items.some((m) => String(m.id) === route.query.model)) modelSel.value = route.query.model;
+  // The task whose verdict is shown: the model's, or for a combined model the address's (else its first).
+  const taskOf = (m) => m.task || (m.tasks || []).find((t) => t === route.query.task) || (m.tasks || [])[0] || null;
+  /** The verdict for the selected model and task: the recommendations' when from this model. */
+  const verdictOf = (m) => {
+    const d = recOf(taskOf(m))?.dynamic;
+    return d && d.model_id === m.id ? d : null;
+  };
+  const showVerdict = (d, m) => {
+    const task = taskOf(m);
+    replace(verdict, d
+      ? h("p", { class: d.offered ? "dynamic-verdict offered" : "dynamic-verdict", dataset: { offered: String(d.offered) } },
+        h("strong", {}, d.offered ? "Offered: " : "Not offered: "), dynamicSentence(d))
+      : h("p", { class: "muted" }, `Model #${m.id} has no verdict on changing thresholds during ${task ? `task ${task}` : "the task"} (trained before the guard, or not the newest model): its policy is shown for research only.`));
+    verdict.dataset.offered = d ? String(d.offered) : "";
+  };
 
   let seq = 0;
   const draw = async () => {
@@ -77,21 +99,30 @@ export async function renderPolicy(main, route) {
       const answer = await api.policy(m.id, states, m.task ? undefined : ep.task, limits);
       if (my !== seq || signal.aborted) return;
       replace(status);
+      const d = answer.dynamic;
+      if (d) showVerdict(d, m);
       const th = answer.thresholds;
       const mean = (j) => th.reduce((a, p) => a + p[j], 0) / Math.max(th.length, 1);
-      info.textContent = `${th.length} steps${k > 1 ? ` (every ${k}th sample)` : ""}, ${answer.changes} changes of the pair. Policy thresholds average biceps ${fmt(mean(0), 1)} / triceps ${fmt(mean(1), 1)}; recorded with ${fmt(ep.biceps_threshold, 1)} / ${fmt(ep.triceps_threshold, 1)}.`;
-      await charts.policyChart(plot, s, th, [ep.biceps_threshold, ep.triceps_threshold]);
+      const held = d?.held_pair || [ep.biceps_threshold, ep.triceps_threshold];
+      info.textContent = `Episode recorded with ${pairText(ep.biceps_threshold, ep.triceps_threshold)}`
+        + `${d?.episode_most_different === ep.id ? " (where the change would differ most from the pair held)" : ""}; `
+        + `${th.length} steps${k > 1 ? ` (every ${k}th sample)` : ""}. `
+        + `Held pair: ${pairText(held[0], held[1])}. The model's own policy changes the pair ${answer.changes} times, averaging ${pairText(mean(0), mean(1))}.`;
+      await charts.policyChart(plot, s, { held, change: answer.schedule_thresholds, policy: th });
       plot.dataset.state = "drawn";
+      plot.dataset.episode = String(ep.id);
     } catch (err) {
       if (err.name === "AbortError" || my !== seq) return;
       replace(status, errorBlock("The policy could not be shown", err));
     }
   };
   modelSel.addEventListener("change", () => {
-    fillEpisodes(null);
+    fillEpisodes(verdictOf(model())?.episode_most_different ?? null);
+    showVerdict(verdictOf(model()), model());
     draw().catch((err) => showError("The policy could not be drawn", err));
   });
   epSel.addEventListener("change", () => draw().catch((err) => showError("The policy could not be drawn", err)));
-  fillEpisodes(route.query.episode);
+  showVerdict(verdictOf(model()), model());
+  fillEpisodes(route.query.episode || verdictOf(model())?.episode_most_different);
   await draw();
 }

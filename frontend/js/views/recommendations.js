@@ -3,7 +3,7 @@
 // data support, alternatives, the newest model with its evaluation, and "mark as applied".
 
 import * as api from "../api.js";
-import { fmt, fmtDate, h, plural, replace } from "../dom.js";
+import { dynamicSentence, fmt, fmtDate, h, plural, replace } from "../dom.js";
 import { viewSignal } from "../state.js";
 import { confirmationBlock, empty, field, loadInto, setBusy, showError, toast } from "../ui.js";
 import { patientShell } from "./shell.js";
@@ -249,6 +249,8 @@ function recommendationCard(patient, r, appliedList, onApplied, refresh) {
       r.stale ? h("span", { class: "badge status-stale", title: "The patient's data changed since the newest model was trained" }, "model stale: the data changed since training") : null),
     h("p", { class: "rec-pair", "data-testid": "recommended-pair" }, pair(r.biceps_threshold, r.triceps_threshold)),
     confirmationBlock(r.confirmation),
+    r.dynamic ? h("p", { class: r.dynamic.offered ? "dynamic-verdict offered" : "dynamic-verdict", "data-testid": "dynamic-verdict",
+      dataset: { offered: String(r.dynamic.offered) } }, dynamicSentence(r.dynamic)) : null,
     messages.length ? h("ul", { class: "rec-flags", "data-testid": "flags" }, messages.map((m) => h("li", {}, `⚠ ${m.charAt(0).toUpperCase()}${m.slice(1)}.`))) : null,
     h("h4", {}, "What changes for the patient"),
     changesTable(r),

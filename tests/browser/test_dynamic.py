@@ -1,0 +1,129 @@
+"""The guard's verdict on changing thresholds during the task, in the dashboard (issue 26,
+docs/adr/0027): a model trained in the test on a simulated patient whose tone rises during
+the task; the "Next to record" card says the verdict in one sentence, and the policy view
+says it first, opens on the episode where the change would differ most and draws the held
+pair beside the change's thresholds."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from tests.browser.conftest import sign_in
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+BLOCK = [(b, t) for b in (20.0, 25.0, 30.0) for t in (20.0, 25.0, 30.0)]
+
+
+def _session_file() -> bytes:
+    from backend.ingest.writers import to_canonical_csv
+    from models.simulator import simulate_episodes
+
+    eps = simulate_episodes(
+        "horizontal", BLOCK, profile="rising-spasticity", episodes_per_pair=10, seed=1
+    )
+    return to_canonical_csv(eps)
+
+
+def test_the_card_and_the_policy_view_say_the_trained_models_verdict(page, server):
+    w, p = page, page.page
+    sign_in(w, server, then="#/patients")
+    p.wait_for_selector("[data-testid=patients-table]")
+    p.fill("input[name=code]", "P-DYN-01")
+    p.click("text=Create patient")
+    p.wait_for_selector("[data-testid=patient-code]")
+    pid = int(p.url.rsplit("/", 1)[1])
+    p.set_input_files(
+        "input[type=file]",
+        files=[{"name": "rising.csv", "mimeType": "text/csv", "buffer": _session_file()}],
+    )
+    p.fill("input[name=task]", "horizontal")
+    p.click("form.upload button[type=submit]")
+    p.wait_for_selector('.upload-item.is-ok[data-file="rising.csv"]', timeout=120_000)
+
+    # no model yet: the card has no verdict
+    p.goto(f"{server.base}/#/patients/{pid}/task/horizontal")
+    p.wait_for_selector(
+        '[data-testid=next-card][data-state]:not([data-state="loading"])', timeout=120_000
+    )
+    assert p.query_selector("[data-testid=dynamic-verdict]") is None
+
+    # train the task's model (small, fast settings)
+    p.goto(f"{server.base}/#/patients/{pid}/models")
+    p.click("text=Training settings")
+    p.fill("input[name=max_steps]", "800")
+    p.fill("input[name=replicates]", "2")
+    p.check("input[name=scope][value=horizontal]")
+    p.click("text=Start training")
+    job = p.wait_for_selector("[data-testid=job]")
+    job_id = job.get_attribute("data-job")
+    p.wait_for_selector(f'[data-job="{job_id}"][data-status="succeeded"]', timeout=300_000)
+
+    rec = p.evaluate(
+        f"""() => fetch('/api/v1/patients/{pid}/recommendations?task=horizontal')
+          .then(r => r.json())"""
+    )
+    [item] = rec["items"]
+    dyn = item["dynamic"]
+    # ten episodes a pair of a patient built to need a change (tests/models/test_guard.py)
+    assert dyn is not None and dyn["schedule"] and dyn["offered"] is True, dyn
+    b, t = dyn["held_pair"]
+    held = f"biceps {b:g} / triceps {t:g}"
+
+    # the card: the verdict in one sentence, under the best pair
+    p.goto(f"{server.base}/#/patients/{pid}/task/horizontal")
+    verdict = p.wait_for_selector(
+        "[data-testid=next-card] [data-testid=dynamic-verdict]", timeout=120_000
+    )
+    text = verdict.text_content()
+    assert verdict.get_attribute("data-offered") == str(dyn["offered"]).lower()
+    if dyn["offered"]:
+        g = dyn["gain"]
+        m = re.search(
+            rf"Changing thresholds during the task is expected to do better than holding {held} "
+            r"by (-?[\d.]+) \(95%: (-?[\d.]+)–(-?[\d.]+)",
+            text,
+        )
+        assert m, text
+        got = [float(x) for x in m.groups()]
+        assert got == pytest.approx([g["mean"], g["ci_low"], g["ci_high"]], abs=6e-4)
+        assert got[1] > 0
+    else:
+        assert (
+            f"Holding {held} is as good as or better than changing thresholds during the task"
+            in text
+        )
+    w.shot("card-verdict")
+
+    # the policy view: the verdict first, on the episode where the change differs most
+    verdict.query_selector("a").click()
+    p.wait_for_selector('[data-testid=policy-plot][data-state="drawn"]', timeout=120_000)
+    first = p.evaluate(
+        """() => { const sec = document.querySelector('[data-testid=policy-verdict]').closest('section');
+          const v = sec.querySelector('[data-testid=policy-verdict]'), plot = sec.querySelector('[data-testid=policy-plot]');
+          return !!(v.compareDocumentPosition(plot) & Node.DOCUMENT_POSITION_FOLLOWING)
+            && v.textContent.length > 0; }"""
+    )
+    assert first, "the verdict comes before the chart"
+    words = p.text_content("[data-testid=policy-verdict]")
+    assert ("Offered: " if dyn["offered"] else "Not offered: ") in words and held in words
+    if dyn["episode_most_different"] is not None:
+        assert p.input_value("select[name=episode]") == str(dyn["episode_most_different"])
+        assert p.get_attribute("[data-testid=policy-plot]", "data-episode") == str(
+            dyn["episode_most_different"]
+        )
+    lines = p.evaluate(
+        """() => Object.fromEntries(document.querySelector('[data-testid=policy-plot]').data
+          .filter(t => t.meta && t.meta.line).map(t => [t.meta.line, t.y]))"""
+    )
+    assert set(lines["Held biceps threshold"]) == {b} and set(lines["Held triceps threshold"]) == {
+        t
+    }
+    change_b = lines["Changing: biceps threshold"]
+    change_t = lines["Changing: triceps threshold"]
+    start, end = dyn["schedule"][0]["pair"], dyn["schedule"][-1]["pair"]
+    assert (change_b[0], change_t[0]) == tuple(start) and (change_b[-1], change_t[-1]) == tuple(end)
+    assert "Model's policy (research): biceps" in lines
+    w.shot("policy-verdict", docs="policy-verdict")
