@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 from fastapi import APIRouter, Query, Request, Response, status
@@ -20,6 +20,7 @@ from backend.report.tables import download, download_responses
 from backend.schemas import (
     AppliedCreate,
     AppliedOut,
+    Dynamic,
     ModelOut,
     Page,
     PolicyLimits,
@@ -138,7 +139,7 @@ def policy(model: ModelDep, body: PolicyRequest) -> PolicyOut:
     dynamic = registry.dynamic_of(model, body.task or model.task or "")
     return PolicyOut(
         offered=bool(dynamic and dynamic["offered"]),
-        dynamic=dynamic,
+        dynamic=Dynamic.model_validate(dynamic) if dynamic else None,
         schedule_thresholds=_schedule_along(dynamic, len(body.states), body),
         thresholds=[(float(b), float(t)) for b, t in held],
         raw_thresholds=[(float(b), float(t)) for b, t in raw],
@@ -149,7 +150,7 @@ def policy(model: ModelDep, body: PolicyRequest) -> PolicyOut:
 
 
 def _schedule_along(
-    dynamic: dict | None, n: int, body: PolicyRequest
+    dynamic: dict[str, Any] | None, n: int, body: PolicyRequest
 ) -> list[tuple[float, float]] | None:
     """The guard's schedule (``[{from_s, pair}, ...]``) at the ``n`` states' times, held by
     the request's limits as the policy's answer is."""
