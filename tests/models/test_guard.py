@@ -133,13 +133,51 @@ def test_the_guard_says_when_too_few_episodes_were_recorded():
 
 @pytest.mark.slow
 def test_the_intervals_cover_the_true_value_on_a_small_population():
+    """Coverage of the 95% intervals over the true clinical value, on a population used for
+    nothing else (404): the bench measures 82-86% over 16-36 patient-tasks; 4 patient-tasks
+    here (216 intervals, correlated within a case) must reach 75%."""
     from models.guard_check import check_case, summarise
     from models.simulator import sample_population
 
-    cases = [check_case(p, "vertical", noise_seed=5) for p in sample_population(2, 404)] + [
-        check_case("rising-spasticity", "horizontal", noise_seed=5)
+    cases = [
+        check_case(p, task, noise_seed=5)
+        for p in sample_population(2, 404)
+        for task in ("vertical", "horizontal")
     ]
     s = summarise(cases)
-    assert s["coverage"] >= 0.8
+    assert s["coverage"] >= 0.75
     assert s["rank_clinical_mean"] >= 0.6
     assert s["guarded_minus_held_worst"] <= 0.05
+
+
+def test_a_decision_is_scored_by_the_closed_loop_truth():
+    from models.ground_truth import TrueValues, regret, value_regret
+    from models.guard_check import RIGHT_TOLERANCE, schedule_of, score_decision
+    from models.simulator import PROFILES
+
+    truth = TrueValues(PROFILES["typical"], "vertical", duration_s=16.0)
+    grid = BLOCK
+    held = (20.0, 20.0)
+    decision = {
+        "offered": True,
+        "schedule": Schedule(held, (30.0, 30.0), 10.0).as_dict(),
+    }
+    s = schedule_of(decision)
+    assert s == Schedule(held, (30.0, 30.0), 10.0)
+    r_held = regret(truth, grid, held)
+    out = score_decision(truth, grid, decision, r_held)
+    value = truth.closed_loop(s.policy())["mean"]
+    assert out["regret_unguarded"] == value_regret(truth, grid, value)
+    assert out["regret_guarded"] == out["regret_unguarded"]  # offered: the schedule is taken
+    assert out["right"] == out["truly_better"] == (out["regret_unguarded"] < r_held)
+    held_out = score_decision(truth, grid, {**decision, "offered": False}, r_held)
+    assert held_out["regret_guarded"] == r_held
+    assert held_out["right"] == (out["regret_unguarded"] >= r_held - RIGHT_TOLERANCE)
+    none = score_decision(truth, grid, {"offered": False, "schedule": None}, r_held)
+    assert none == {
+        "offered": False,
+        "regret_guarded": r_held,
+        "regret_unguarded": None,
+        "right": True,
+        "truly_better": None,
+    }
