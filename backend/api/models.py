@@ -129,13 +129,7 @@ def policy(model: ModelDep, body: PolicyRequest) -> PolicyOut:
     trained = _loaded(model)
     raw = trained.policy(np.asarray(body.states, dtype=np.float64), task=body.task)
     rng = trained.manifest["trained_range"]
-    held = hold_thresholds(
-        raw,
-        dt_s=body.dt_s,
-        min_dwell_s=body.min_dwell_s,
-        max_step=body.max_step,
-        trained_range=rng,
-    )
+    held = _held(raw, body, rng)
     dynamic = registry.dynamic_of(model, body.task or model.task or "")
     return PolicyOut(
         offered=bool(dynamic and dynamic["offered"]),
@@ -162,14 +156,18 @@ def _schedule_along(
     for step in sorted(schedule, key=lambda s: s["from_s"]):
         raw[t >= float(step["from_s"]) - 1e-9] = step["pair"]
     raw[t < float(min(s["from_s"] for s in schedule)) - 1e-9] = schedule[0]["pair"]
-    held = hold_thresholds(
+    return [(float(b), float(th)) for b, th in _held(raw, body, None)]
+
+
+def _held(raw: np.ndarray, body: PolicyRequest, trained_range: Any) -> np.ndarray:
+    """``raw`` pairs held by the request's device limits (``models.policy.hold_thresholds``)."""
+    return hold_thresholds(
         raw,
         dt_s=body.dt_s,
         min_dwell_s=body.min_dwell_s,
         max_step=body.max_step,
-        trained_range=None,
+        trained_range=trained_range,
     )
-    return [(float(b), float(th)) for b, th in held]
 
 
 @applied_router.post(

@@ -258,3 +258,34 @@ def sign_in(w: Watched, server: Server, *, then: str | None = None) -> None:
     page.fill("input[name=password]", server.admin_password)
     page.click("form.signin button[type=submit]")
     page.wait_for_selector("[data-testid=signed-in-user]")
+
+
+def new_patient_with_file(
+    w: Watched, server: Server, code: str, name: str, data: bytes, task: str
+) -> int:
+    """Signed in, from the patient list: create patient ``code`` and upload ``data`` as the
+    file ``name`` of ``task``; the patient's id."""
+    page = w.page
+    page.goto(server.base + "/#/patients")
+    page.wait_for_selector("[data-testid=patients-table]")
+    page.fill("input[name=code]", code)
+    page.click("text=Create patient")
+    page.wait_for_selector("[data-testid=patient-code]")
+    pid = int(page.url.rsplit("/", 1)[1])
+    page.set_input_files(
+        "input[type=file]", files=[{"name": name, "mimeType": "text/csv", "buffer": data}]
+    )
+    page.fill("input[name=task]", task)
+    page.click("form.upload button[type=submit]")
+    page.wait_for_selector(f'.upload-item.is-ok[data-file="{name}"]', timeout=120_000)
+    return pid
+
+
+def start_training(page, scope: str, *, max_steps: int, replicates: int = 2) -> str:
+    """On a patient's training page: train ``scope`` with these settings; the job's id."""
+    page.click("text=Training settings")
+    page.fill("input[name=max_steps]", str(max_steps))
+    page.fill("input[name=replicates]", str(replicates))
+    page.check(f"input[name=scope][value={scope}]")
+    page.click("text=Start training")
+    return page.wait_for_selector("[data-testid=job]").get_attribute("data-job")

@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from tests.browser.conftest import sign_in
+from tests.browser.conftest import sign_in, start_training
 from tests.browser.data import bad_csv, good_csv
 from tests.browser.test_static import pinned_plotly
 
@@ -176,13 +176,7 @@ def test_whole_flow(page, server):
 
     # 5. training: start, watch the progress reach the end, the loss curve drawn
     p.click("nav.tabs >> text=Training & models")
-    p.click("text=Training settings")
-    p.fill("input[name=max_steps]", "300")
-    p.fill("input[name=replicates]", "2")
-    p.check("input[name=scope][value=vertical]")
-    p.click("text=Start training")
-    job = p.wait_for_selector("[data-testid=job]")
-    job_id = job.get_attribute("data-job")
+    job_id = start_training(p, "vertical", max_steps=300)
     w.shot("04-training-started")
     p.wait_for_selector(f'[data-job="{job_id}"][data-status="succeeded"]', timeout=300_000)
     assert p.eval_on_selector(f'[data-job="{job_id}"] progress', "e => e.value") == 1

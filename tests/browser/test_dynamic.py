@@ -10,7 +10,7 @@ import re
 
 import pytest
 
-from tests.browser.conftest import sign_in
+from tests.browser.conftest import new_patient_with_file, sign_in, start_training
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -30,18 +30,7 @@ def _session_file() -> bytes:
 def test_the_card_and_the_policy_view_say_the_trained_models_verdict(page, server):
     w, p = page, page.page
     sign_in(w, server, then="#/patients")
-    p.wait_for_selector("[data-testid=patients-table]")
-    p.fill("input[name=code]", "P-DYN-01")
-    p.click("text=Create patient")
-    p.wait_for_selector("[data-testid=patient-code]")
-    pid = int(p.url.rsplit("/", 1)[1])
-    p.set_input_files(
-        "input[type=file]",
-        files=[{"name": "rising.csv", "mimeType": "text/csv", "buffer": _session_file()}],
-    )
-    p.fill("input[name=task]", "horizontal")
-    p.click("form.upload button[type=submit]")
-    p.wait_for_selector('.upload-item.is-ok[data-file="rising.csv"]', timeout=120_000)
+    pid = new_patient_with_file(w, server, "P-DYN-01", "rising.csv", _session_file(), "horizontal")
 
     # no model yet: the card has no verdict
     p.goto(f"{server.base}/#/patients/{pid}/task/horizontal")
@@ -52,13 +41,7 @@ def test_the_card_and_the_policy_view_say_the_trained_models_verdict(page, serve
 
     # train the task's model (small, fast settings)
     p.goto(f"{server.base}/#/patients/{pid}/models")
-    p.click("text=Training settings")
-    p.fill("input[name=max_steps]", "800")
-    p.fill("input[name=replicates]", "2")
-    p.check("input[name=scope][value=horizontal]")
-    p.click("text=Start training")
-    job = p.wait_for_selector("[data-testid=job]")
-    job_id = job.get_attribute("data-job")
+    job_id = start_training(p, "horizontal", max_steps=800)
     p.wait_for_selector(f'[data-job="{job_id}"][data-status="succeeded"]', timeout=300_000)
 
     rec = p.evaluate(

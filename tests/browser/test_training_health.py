@@ -5,25 +5,15 @@ from __future__ import annotations
 
 import pytest
 
-from tests.backend.training.conftest import TINY
-from tests.browser.conftest import sign_in
+from tests.backend.training.test_limits import DIVERGING
+from tests.browser.conftest import new_patient_with_file, sign_in
 
 pytestmark = pytest.mark.browser
 
-#: the settings of tests/backend/training/test_limits.py's diverging run
-DIVERGING = {
-    **TINY,
-    "max_steps": 1000,
-    "min_steps": 1000,
-    "lr": 1.0,
-    "tau": 1.0,
-    "gamma": 0.999,
-    "activation": "relu",
-}
-
 
 def _session_file() -> bytes:
-    """The data of that run: two pairs, three short episodes each."""
+    """The data of tests/backend/training/test_limits.py's diverging run: two pairs, three
+    short episodes each."""
     from backend.ingest.writers import to_canonical_csv
     from models.simulator import simulate_episodes
 
@@ -36,18 +26,7 @@ def _session_file() -> bytes:
 def test_a_diverged_run_is_shown_failed_in_red_with_its_reason(page, server):
     w, p = page, page.page
     sign_in(w, server, then="#/patients")
-    p.wait_for_selector("[data-testid=patients-table]")
-    p.fill("input[name=code]", "P-HEALTH-01")
-    p.click("text=Create patient")
-    p.wait_for_selector("[data-testid=patient-code]")
-    pid = int(p.url.rsplit("/", 1)[1])
-    p.set_input_files(
-        "input[type=file]",
-        files=[{"name": "health.csv", "mimeType": "text/csv", "buffer": _session_file()}],
-    )
-    p.fill("input[name=task]", "vertical")
-    p.click("form.upload button[type=submit]")
-    p.wait_for_selector('.upload-item.is-ok[data-file="health.csv"]', timeout=120_000)
+    pid = new_patient_with_file(w, server, "P-HEALTH-01", "health.csv", _session_file(), "vertical")
     # settings the form does not offer (a learning rate of 1): through the API, as this tab
     started = p.evaluate(
         """async ([pid, config]) => {
