@@ -79,6 +79,18 @@ def test_the_card_and_the_policy_view_say_the_trained_models_verdict(page, serve
             in text
         )
     w.shot("card-verdict")
+    sentence = text.replace("See it over an episode", "").strip()
+
+    # the recommendations view: the same sentence on the task's card
+    p.goto(f"{server.base}/#/patients/{pid}/recommendations")
+    rec_verdict = p.wait_for_selector(
+        '[data-testid=recommendation][data-task="horizontal"] [data-testid=dynamic-verdict]'
+    )
+    assert rec_verdict.text_content().strip() == sentence
+    p.goto(f"{server.base}/#/patients/{pid}/task/horizontal")
+    verdict = p.wait_for_selector(
+        "[data-testid=next-card] [data-testid=dynamic-verdict]", timeout=120_000
+    )
 
     # the policy view: the verdict first, on the episode where the change differs most
     verdict.query_selector("a").click()
