@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from tests.browser.conftest import sign_in
+from tests.browser.conftest import sign_in, start_training
 from tests.browser.data import bad_csv, good_csv
 from tests.browser.test_static import pinned_plotly
 
@@ -56,14 +56,15 @@ def heat_cell(page, b: int, t: int):
 
 def signal_traces(page) -> tuple[list[dict], list[dict]]:
     """The traces plot's bands and means (Plotly's figure data, one trace per pair and signal,
-    docs/adr/0021), one entry per signal: the pairs it holds and the points of each unbroken
+    docs/adr/0021; over every figure drawn, docs/adr/0028), one entry per signal: the pairs it holds and the points of each unbroken
     run over all its pairs (a mean's run: its points; a band's: its steps, half its outline).
     Every point must be a finite number or a gap (null)."""
     drawn = page.evaluate(
         """() => { const out = {};
-          const el = document.querySelector('[data-testid=traces-plot]');
+          const figs = [...document.querySelectorAll(
+            '[data-testid=traces-plot], [data-testid=traces-more-plot][data-state=drawn]')];
           let bad = 0;
-          for (const t of el.data.filter(t => t.meta && t.meta.signal)) {
+          for (const t of figs.flatMap(el => el.data).filter(t => t.meta && t.meta.signal)) {
             const k = t.meta.signal + '|' + t.meta.band, band = t.meta.band;
             const e = out[k] ||= { meta: { signal: t.meta.signal, band, pairs: [] }, runs: [] };
             e.meta.pairs.push(t.meta.pair);
@@ -175,13 +176,7 @@ def test_whole_flow(page, server):
 
     # 5. training: start, watch the progress reach the end, the loss curve drawn
     p.click("nav.tabs >> text=Training & models")
-    p.click("text=Training settings")
-    p.fill("input[name=max_steps]", "300")
-    p.fill("input[name=replicates]", "2")
-    p.check("input[name=scope][value=vertical]")
-    p.click("text=Start training")
-    job = p.wait_for_selector("[data-testid=job]")
-    job_id = job.get_attribute("data-job")
+    job_id = start_training(p, "vertical", max_steps=300)
     w.shot("04-training-started")
     p.wait_for_selector(f'[data-job="{job_id}"][data-status="succeeded"]', timeout=300_000)
     assert p.eval_on_selector(f'[data-job="{job_id}"] progress', "e => e.value") == 1
@@ -220,7 +215,9 @@ def test_whole_flow(page, server):
     p.click("nav.tabs >> text=Policy view")
     p.wait_for_selector('[data-testid=policy-plot][data-state="drawn"]', timeout=60_000)
     names = [t["name"] for t in plot_data(p, "policy-plot")]
-    assert "Policy biceps threshold" in names and "Policy triceps threshold" in names
+    assert "Held biceps threshold" in names and "Model's policy (research): triceps" in names
+    # the verdict first: three episodes a pair are too few to value a change (docs/adr/0027)
+    assert "too few episodes were recorded" in p.text_content("[data-testid=policy-verdict]")
     w.shot("07-policy", docs="policy")
     # a reload at the policy view's address in this signed-in tab: Plotly is preloaded while
     # the sign-in is checked, then run once from that download
@@ -321,6 +318,18 @@ def test_demo_task_view(page, server):
     # all 49 pairs: small panels, drawn from an answer binned to about a point per pixel
     p.click("text=Select all 49")
     p.wait_for_selector('[data-testid=traces-plot][data-state="drawn"][data-pairs="49"]')
+    # the first rows are one figure, the rest figures drawn as they come near the view: the
+    # last is not drawn until the page is scrolled to it (docs/adr/0028)
+    more = p.query_selector_all("[data-testid=traces-more-plot]")
+    assert len(more) >= 2 and more[-1].get_attribute("data-state") == "waiting"
+    for fig in more:
+        fig.scroll_into_view_if_needed()
+        p.wait_for_function("(el) => el.dataset.state === 'drawn'", arg=fig, timeout=60_000)
+    assert (
+        sum(int(f.get_attribute("data-pairs")) for f in more)
+        + len(p.evaluate("() => document.querySelector('[data-testid=traces-plot]').exotuneFirst"))
+        == 49
+    )
     bands, means = signal_traces(p)
     assert all(len(t["runs"]) == 49 for t in bands + means), "every pair has its band and mean"
     assert all(max(t["runs"]) <= 400 for t in means), "binned: fewer points than 800 steps"
