@@ -27,6 +27,7 @@ from backend.api import (
     objective,
     outcomes,
     patients,
+    preferences,
     proposals,
     sessions,
     users,
@@ -263,6 +264,8 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
         (analysis.router, Access("patients:read", "patients:write")),
         # outcomes and ratings of recorded sessions
         (outcomes.router, Access("sessions:read", "sessions:write")),
+        # what the patient felt of two recorded pairs: recorded with the sessions
+        (preferences.router, Access("sessions:read", "sessions:write")),
         (jobs.router, Access("models:read", "models:write")),  # training makes models
         (models.router, Access("models:read", "models:write")),
         (models.recommendations_router, Access("recommendations:read", "models:write")),

@@ -17,6 +17,7 @@ from typing import Annotated, Any
 import numpy as np
 from sqlalchemy import (
     JSON,
+    Boolean,
     Date,
     DateTime,
     Float,
@@ -250,6 +251,28 @@ class RatingRow(Base):
     note: Mapped[str | None] = mapped_column(Text)
     rated_by: Mapped[str | None] = mapped_column(String(64))  # "user:N", "key:N" or "cli"
     rated_by_name: Mapped[str | None] = mapped_column(String(100))
+    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class PreferenceRow(Base):
+    """What the patient felt: of two threshold pairs of a task, the one that felt better
+    (``better`` / ``worse``), or both about the same (``same``: the order then says
+    nothing). Each pair was recorded for the task when it was stored; who recorded it
+    and when is kept. It enters the task's assessment (ADR 0026)."""
+
+    __tablename__ = "preference"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    patient_id: Mapped[PatientRef]
+    task: Mapped[str] = mapped_column(String(64))
+    better_biceps: Mapped[float] = mapped_column(Float)
+    better_triceps: Mapped[float] = mapped_column(Float)
+    worse_biceps: Mapped[float] = mapped_column(Float)
+    worse_triceps: Mapped[float] = mapped_column(Float)
+    same: Mapped[bool] = mapped_column(Boolean, default=False)
+    note: Mapped[str | None] = mapped_column(Text)
+    created_by: Mapped[str | None] = mapped_column(String(64))  # "user:N", "key:N" or "cli"
+    created_by_name: Mapped[str | None] = mapped_column(String(100))
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
 

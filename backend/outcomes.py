@@ -351,22 +351,7 @@ def rate_pair(
     rated_by_name: str | None = None,
 ) -> RatingRow:
     """Store a rating of a threshold pair as a whole; 404 unless the patient recorded it."""
-    recorded = db.scalar(
-        select(EpisodeRow.id)
-        .where(
-            EpisodeRow.patient_id == patient.id,
-            EpisodeRow.task == task,
-            EpisodeRow.biceps_threshold == float(biceps_threshold),
-            EpisodeRow.triceps_threshold == float(triceps_threshold),
-        )
-        .limit(1)
-    )
-    if recorded is None:
-        raise NotFound(
-            f"patient {patient.code} has no episodes of task {task!r} at thresholds "
-            f"{biceps_threshold:g}/{triceps_threshold:g}",
-            column="biceps_threshold",
-        )
+    require_recorded(patient, task, (biceps_threshold, triceps_threshold), db=db)
     row = RatingRow(
         patient_id=patient.id,
         episode_id=None,
@@ -381,6 +366,34 @@ def rate_pair(
     db.add(row)
     db.flush()
     return row
+
+
+def require_recorded(
+    patient: PatientRow,
+    task: str,
+    pair: tuple[float, float],
+    *,
+    db: Session,
+    column: str = "biceps_threshold",
+) -> None:
+    """A :class:`NotFound` naming ``column`` unless the patient has an episode of ``task``
+    at ``pair`` (biceps, triceps): a pair is rated or compared only where it was recorded."""
+    b, t = float(pair[0]), float(pair[1])
+    recorded = db.scalar(
+        select(EpisodeRow.id)
+        .where(
+            EpisodeRow.patient_id == patient.id,
+            EpisodeRow.task == task,
+            EpisodeRow.biceps_threshold == b,
+            EpisodeRow.triceps_threshold == t,
+        )
+        .limit(1)
+    )
+    if recorded is None:
+        raise NotFound(
+            f"patient {patient.code} has no episodes of task {task!r} at thresholds {b:g}/{t:g}",
+            column=column,
+        )
 
 
 def _valid_rating(rating: Any) -> int:

@@ -704,6 +704,49 @@ class PairRatingCreate(BaseModel):
     note: Note = None
 
 
+Threshold = Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)]
+ThresholdPair = Annotated[
+    tuple[Threshold, Threshold],
+    Field(description="[biceps, triceps]: a pair recorded for the task, each 0 to 100"),
+]
+
+
+class PreferenceCreate(BaseModel):
+    """Which of two recorded pairs of a task felt better to the patient."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "description": (
+                "better and worse must differ and each be recorded for the task (an episode "
+                "of the task at the pair; else 404 naming it); same: the two felt about the "
+                "same (the order then says nothing)"
+            )
+        },
+    )
+
+    task: Annotated[TaskLabel, Field(description="the task label, e.g. vertical")]
+    better: ThresholdPair
+    worse: ThresholdPair
+    same: bool = Field(False, description="the two pairs felt about the same")
+    note: Note = None
+
+
+class PreferenceOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: int
+    patient_id: int
+    task: str
+    better: tuple[float, float]
+    worse: tuple[float, float]
+    same: bool
+    note: str | None
+    created_by: str | None
+    created_by_name: str | None
+    created_at: dt.datetime
+
+
 class RatingOut(BaseModel):
     model_config = ConfigDict(from_attributes=True)
 

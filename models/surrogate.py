@@ -54,6 +54,9 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
+from models.comparisons import Comparisons, LinearObservations, condition
+from models.comparisons import model as comparisons_model
+
 DTYPE = torch.float64
 DEFAULT_SAMPLES = 2048
 CI_LEVEL = 0.95
@@ -203,7 +206,9 @@ class PairSurrogate:
     y_mean: float
     y_scale: float
     hyper: Hyperparameters
+    comparisons: Comparisons | None = None  # what the patient felt (models.comparisons)
     _model: Any = field(default=None, repr=False)
+    _observed: LinearObservations | None = field(default=None, repr=False)
 
     @property
     def replicate_df(self) -> int:
@@ -217,10 +222,29 @@ class PairSurrogate:
 
     @property
     def model(self) -> Any:
-        """The BoTorch ``SingleTaskGP`` (normalised inputs, standardised outcomes); None without data."""
+        """The BoTorch model (normalised inputs, standardised outcomes); None without data:
+        a ``SingleTaskGP``, or with comparisons the GP conditioned on them too
+        (``models.comparisons.model``)."""
         if self._model is None and self.n_episodes > 0:
-            self._model = _build_model(self)
+            observed = self.observed
+            self._model = _build_model(self) if observed is None else comparisons_model(observed)
         return self._model
+
+    @property
+    def observed(self) -> LinearObservations | None:
+        """With comparisons: the GP conditioned on the episodes and on them (None without)."""
+        if self._observed is None and self.comparisons is not None and self.n_episodes > 0:
+            c = self.comparisons
+            self._observed = condition(
+                _kernel(self.hyper),
+                self.hyper.mean,
+                torch.as_tensor(self.bounds.normalise(self.inputs), dtype=DTYPE),
+                torch.as_tensor((self.input_means - self.y_mean) / self.y_scale, dtype=DTYPE),
+                torch.as_tensor(self.hyper.noise / self.input_counts, dtype=DTYPE),
+                c,
+                torch.as_tensor(self.bounds.normalise(c.points()), dtype=DTYPE),
+            )
+        return self._observed
 
     def episodes_at(self, pairs: np.ndarray) -> np.ndarray:
         """Episodes recorded at each of ``pairs [k, 2]``."""
@@ -240,6 +264,8 @@ class PairSurrogate:
                 cov = kern(x).to_dense()
             return torch.full((len(pts),), self.hyper.mean, dtype=DTYPE), cov
         with torch.no_grad():
+            if self.observed is not None:
+                return self.observed.joint(x)
             post = self.model.posterior(x)
             mvn = post.distribution
             return mvn.mean.reshape(-1), mvn.covariance_matrix.reshape(len(pts), len(pts))
@@ -252,6 +278,8 @@ class PairSurrogate:
             )
         x = torch.as_tensor(self.bounds.normalise(points), dtype=DTYPE)
         with torch.no_grad():
+            if self.observed is not None:
+                return self.observed.marginal(x)
             post = self.model.posterior(x)
             return post.mean.reshape(-1), post.variance.reshape(-1)
 
@@ -463,14 +491,25 @@ def _pool(pairs: np.ndarray, bounds: Bounds) -> np.ndarray:
     return np.zeros(len(pairs), dtype=int)
 
 
-def fit_surrogate(pairs: Any, scores: Any, bounds: Any) -> PairSurrogate:
+def fit_surrogate(
+    pairs: Any, scores: Any, bounds: Any, comparisons: Comparisons | None = None
+) -> PairSurrogate:
     """Fit the pair surrogate to per-episode ``scores`` at ``pairs`` inside ``bounds``.
 
     Zero episodes give the prior; one episode, every episode at one pair and
     constant scores are all answered (the priors carry what the data cannot).
+    ``comparisons`` (what the patient felt of two pairs, inside ``bounds``) condition the
+    surface too (``models.comparisons``); the hyperparameters are the episodes' alone.
     """
     bnd = Bounds.parse(bounds)
     p, s = check_data(pairs, scores, bnd)
+    if comparisons is not None and len(comparisons) == 0:
+        comparisons = None
+    if comparisons is not None:
+        outside = ~bnd.contains(comparisons.points())
+        if np.any(outside):
+            q = comparisons.points()[int(np.flatnonzero(outside)[0])]
+            raise ValueError(f"compared pair ({q[0]:g}, {q[1]:g}) lies outside the bounds")
     n = len(s)
     if n == 0:
         empty = np.zeros((0, 2))
@@ -525,6 +564,7 @@ def fit_surrogate(pairs: Any, scores: Any, bounds: Any) -> PairSurrogate:
         y_mean=y_mean,
         y_scale=y_scale,
         hyper=hyper,
+        comparisons=comparisons,
     )
 
 

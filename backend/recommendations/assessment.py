@@ -19,6 +19,9 @@ value, so one pair carries one number with one interval everywhere:
 * the flags (``flat``, ``edge``, ``thin``) as facts: the words are written where the
   answer is assembled (``backend.recommendations.answer``).
 
+The task's preferences (which of two pairs the patient felt better) condition the same
+surface (``models.comparisons``, ADR 0026), so they move every number above at once.
+
 Assessments are kept in-process by the evidence's fingerprint and the seed (the same
 data gives the same assessment; stored samples never change), without the episodes'
 outcome metrics (``Evidence.slim``): a hit is answered with the asking request's evidence.
@@ -215,6 +218,7 @@ def assess_task(evidence: Evidence, *, seed: int = 0) -> TaskAssessment:
     cached = _CACHE.get(key)
     if cached is not None:  # the same data: this request's evidence with the kept result
         return replace(cached, evidence=evidence)
+    from models.comparisons import Comparisons
     from models.surrogate import Bounds, assess, fit_surrogate, interval, recorded_lattice
 
     try:
@@ -222,8 +226,9 @@ def assess_task(evidence: Evidence, *, seed: int = 0) -> TaskAssessment:
     except ValueError as exc:
         raise Invalid(str(exc), column="bounds") from exc
     pairs = evidence.pairs
-    box = fit_box(clinical, pairs)
-    surrogate = fit_surrogate(pairs, evidence.scores, box)
+    compared = Comparisons.of(evidence.preferences) if evidence.preferences else None
+    box = fit_box(clinical, pairs if compared is None else np.vstack([pairs, compared.points()]))
+    surrogate = fit_surrogate(pairs, evidence.scores, box, compared)
     lattice = recorded_lattice(surrogate, to_bounds=True)
     inside = clinical.contains(lattice)
     lo, hi = pairs.min(axis=0), pairs.max(axis=0)

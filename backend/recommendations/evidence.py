@@ -4,7 +4,8 @@ assessment, card, heatmap, proposal, report and export of the task is computed f
 :func:`load_evidence` reads the task's trainable episodes' stored outcomes with the
 ratings that apply to each, the patient's objective (or the one asked for) and the
 threshold bounds (the request's, else the stored objective's, else the defaults), and
-scores every episode. Nothing downstream reads the database again for them.
+scores every episode, and the task's preferences (what the patient felt of two pairs,
+``backend.preferences``). Nothing downstream reads the database again for them.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from sqlalchemy.orm import Session
 
 from backend.db import PatientRow
 from backend.outcomes import StoredOutcome, episode_outcomes_of
+from backend.preferences import Preference, preferences_of
 from backend.recommendations.objective import DEFAULT_BOUNDS, check_bounds, objective_of
 from models.objective import MIN_DELTA, Objective
 
@@ -45,6 +47,7 @@ class Evidence:
     bounds_source: BoundsSource
     pairs: np.ndarray = field(repr=False)  # [n, 2] each episode's (biceps, triceps)
     scores: np.ndarray = field(repr=False)  # [n] each episode's score by the objective
+    preferences: tuple[Preference, ...] = ()  # the task's, in the order recorded
 
     @property
     def n_episodes(self) -> int:
@@ -71,11 +74,11 @@ class Evidence:
 
     def fingerprint(self, *extra: Any) -> str:  # noqa: ANN401
         """A digest of everything an assessment of this evidence depends on (the scores
-        carry the outcomes, ratings and objective), plus ``extra``."""
+        carry the outcomes, ratings and objective; the preferences), plus ``extra``."""
         h = hashlib.sha256()
         h.update(np.ascontiguousarray(self.pairs, dtype=np.float64).tobytes())
         h.update(np.ascontiguousarray(self.scores, dtype=np.float64).tobytes())
-        h.update(repr((self.bounds, MIN_DELTA, extra)).encode())
+        h.update(repr((self.bounds, MIN_DELTA, self.preferences, extra)).encode())
         return h.hexdigest()
 
 
@@ -121,4 +124,5 @@ def load_evidence(
         bounds_source=source,  # type: ignore[arg-type]
         pairs=pairs,
         scores=scores,
+        preferences=preferences_of(patient, task, db=db),
     )

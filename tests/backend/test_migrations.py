@@ -264,3 +264,58 @@ def test_0009_gives_stored_sessions_the_digest_an_upload_of_their_recording_has(
         assert duplicate and got.id == 1
     assert table_counts(db) == before
     db.dispose()
+
+
+def _check_preferences_up_and_down(url: str) -> None:
+    """Migration 0012 adds the preference table (rows deleted with their patient) and its
+    downgrade drops it, keeping every other row."""
+    import datetime as dt
+
+    import sqlalchemy as sa
+
+    from backend.db import PreferenceRow
+
+    migrate.upgrade(url, FIRST)
+    db = Database(url)
+    _populate(db)
+    migrate.upgrade(url, "0010")
+    assert "preference" not in _tables(url)
+    migrate.upgrade(url, "0012")
+    assert "preference" in _tables(url)
+    with db.session() as s:
+        s.add(
+            PreferenceRow(
+                patient_id=1, task="vertical", better_biceps=20.0, better_triceps=25.0,
+                worse_biceps=25.0, worse_triceps=25.0, same=False, note="lighter",
+                created_at=dt.datetime(2026, 1, 2, tzinfo=dt.UTC),
+            )
+        )  # fmt: skip
+    before = table_counts(db)
+    assert before["preference"] == 1
+    migrate.downgrade(url, "0010")
+    after = table_counts(db)
+    assert "preference" not in after
+    assert after == {k: v for k, v in before.items() if k != "preference"}
+    migrate.upgrade(url)
+    with db.engine.begin() as conn:  # the foreign key deletes a patient's preferences with it
+        conn.execute(
+            sa.text(
+                "INSERT INTO preference (patient_id, task, better_biceps, better_triceps, "
+                "worse_biceps, worse_triceps, same, created_at) VALUES (1, 'vertical', 20, 25, "
+                "25, 25, :same, :at)"
+            ),
+            {"same": True, "at": dt.datetime(2026, 1, 3, tzinfo=dt.UTC)},
+        )
+    with db.session() as s:
+        s.delete(s.get(PatientRow, 1))
+    assert table_counts(db)["preference"] == 0
+    db.dispose()
+
+
+def test_0012_preferences_sqlite(tmp_path):
+    _check_preferences_up_and_down(f"sqlite:///{tmp_path / 'x.db'}")
+
+
+@pytest.mark.postgres
+def test_0012_preferences_postgres(pg_url):
+    _check_preferences_up_and_down(pg_url)

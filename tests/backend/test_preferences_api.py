@@ -1,0 +1,133 @@
+"""Preferences: which of two recorded pairs felt better, stored per patient and task, audited,
+validated (each error naming its field), listed, deleted; scope sessions:write."""
+
+from __future__ import annotations
+
+import pytest
+
+from backend.demo import write_format
+from models.simulator import simulate_episodes
+from tests.conftest import table_counts
+
+PAIRS = [(20.0, 20.0), (20.0, 40.0), (40.0, 20.0)]
+
+
+@pytest.fixture
+def uploaded(client, patient):
+    eps = simulate_episodes("vertical", PAIRS, episodes_per_pair=2, duration_s=8.0, seed=5)
+    r = client.post(
+        f"/api/v1/patients/{patient['id']}/sessions",
+        files={"file": ("sim.csv", write_format(eps, "canonical"), "text/csv")},
+        data={"task": "vertical"},
+    )
+    assert r.status_code == 201, r.text
+    return r.json()
+
+
+def _url(patient) -> str:
+    return f"/api/v1/patients/{patient['id']}/preferences"
+
+
+def test_a_preference_is_stored_listed_audited_and_deleted(client, patient, uploaded, database):
+    r = client.post(
+        _url(patient),
+        json={"task": "vertical", "better": [20, 40], "worse": [40, 20], "note": "smoother"},
+    )
+    assert r.status_code == 201, r.text
+    first = r.json()
+    assert first["better"] == [20.0, 40.0] and first["worse"] == [40.0, 20.0]
+    assert first["same"] is False and first["note"] == "smoother"
+    assert first["created_by"].startswith("user:") and first["created_by_name"] == "admin"
+    r = client.post(
+        _url(patient), json={"task": "vertical", "better": [20, 20], "worse": [20, 40], "same": True}
+    )
+    assert r.status_code == 201, r.text
+    second = r.json()
+    listed = client.get(_url(patient), params={"task": "vertical"}).json()
+    assert listed["total"] == 2 and [i["id"] for i in listed["items"]] == [second["id"], first["id"]]
+    assert client.get(_url(patient), params={"task": "horizontal"}).json()["total"] == 0
+    audit = client.get("/api/v1/audit", params={"patient": patient["id"]}).json()["items"]
+    actions = [i["action"] for i in audit]
+    assert actions.count("record_preference") == 2 and "list_preferences" in actions
+    assert client.delete(f"{_url(patient)}/{first['id']}").status_code == 204
+    left = client.get(_url(patient)).json()
+    assert [i["id"] for i in left["items"]] == [second["id"]]
+    r = client.delete(f"{_url(patient)}/{first['id']}")
+    assert r.status_code == 404 and "preference" in r.text
+    audit = client.get("/api/v1/audit", params={"patient": patient["id"]}).json()["items"]
+    assert [i["action"] for i in audit].count("delete_preference") == 2
+    assert table_counts(database)["preference"] == 1
+
+
+@pytest.mark.parametrize(
+    ("body", "status", "field"),
+    [
+        ({"better": [20, 40], "worse": [20, 40]}, 422, "worse"),  # the same pair twice
+        ({"better": [20, 40, 1], "worse": [40, 20]}, 422, "better"),
+        ({"better": [20, 140], "worse": [40, 20]}, 422, "better"),  # past the device's limit
+        ({"better": [20, 40], "worse": [-1, 20]}, 422, "worse"),
+        ({"better": [20, 40], "worse": "40,20"}, 422, "worse"),
+        ({"better": [20, 40]}, 422, "worse"),  # missing
+        ({"better": [25, 40], "worse": [40, 20]}, 404, "better"),  # never recorded
+        ({"better": [20, 40], "worse": [40, 25]}, 404, "worse"),
+        ({"better": [20, 40], "worse": [40, 20], "extra": 1}, 422, "extra"),
+    ],
+)
+def test_bad_preferences_are_refused_naming_the_field_and_store_nothing(
+    client, patient, uploaded, database, body, status, field
+):
+    before = table_counts(database)
+    r = client.post(_url(patient), json={"task": "vertical", **body})
+    assert r.status_code == status, r.text
+    assert field in {e.get("column") for e in r.json()["errors"]} or field in r.text
+    assert table_counts(database) == before
+
+
+def test_a_preference_of_another_task_or_patient_is_refused(
+    client, client_as, patient, uploaded, database
+):
+    before = table_counts(database)
+    r = client.post(
+        _url(patient), json={"task": "horizontal", "better": [20, 40], "worse": [40, 20]}
+    )
+    assert r.status_code in (404, 422) and "horizontal" in r.text
+    other = client.post("/api/v1/patients", json={"code": "P-OTHER"}).json()
+    made = client.post(
+        _url(patient), json={"task": "vertical", "better": [20, 40], "worse": [40, 20]}
+    ).json()
+    # another patient's path cannot delete it
+    assert client.delete(f"{_url(other)}/{made['id']}").status_code == 404
+    # a clinician who may not see the patient: it does not exist for them
+    stranger = client_as("clinician")
+    r = stranger.post(
+        _url(patient), json={"task": "vertical", "better": [20, 40], "worse": [40, 20]}
+    )
+    assert r.status_code == 404
+    assert stranger.get(_url(patient)).status_code == 404
+    counts = table_counts(database)
+    assert counts["preference"] == before["preference"] + 1
+
+
+def test_recording_a_preference_needs_sessions_write(client, client_as, patient, uploaded):
+    viewer = client_as("viewer")
+    client.post(f"/api/v1/patients/{patient['id']}/access/{viewer.user_id}")
+    body = {"task": "vertical", "better": [20, 40], "worse": [40, 20]}
+    assert viewer.get(_url(patient)).status_code == 200
+    assert viewer.post(_url(patient), json=body).status_code == 403
+    made = client.post(_url(patient), json=body).json()
+    assert viewer.delete(f"{_url(patient)}/{made['id']}").status_code == 403
+
+
+def test_the_schema_states_the_rules(client):
+    schema = client.get("/api/v1/openapi.json").json()
+    post = schema["paths"]["/api/v1/patients/{patient_id}/preferences"]["post"]
+    assert post["x-scope"] == "sessions:write"
+    body = schema["components"]["schemas"]["PreferenceCreate"]
+    assert set(body["required"]) == {"task", "better", "worse"}
+    assert body["additionalProperties"] is False
+    better = body["properties"]["better"]
+    assert better["minItems"] == better["maxItems"] == 2
+    assert all(i["minimum"] == 0 and i["maximum"] == 100 for i in better["prefixItems"])
+    assert "differ" in body["description"] and "recorded for the task" in body["description"]
+    delete = schema["paths"]["/api/v1/patients/{patient_id}/preferences/{preference_id}"]
+    assert delete["delete"]["x-scope"] == "sessions:write"
