@@ -51,6 +51,7 @@ class TaskProposals:
     objective: str  # the objective's preset name ("custom" for own weights)
     best: PairScore | None  # the assessment's recommended pair and its score
     confirmation: dict[str, Any] | None  # whether ``best`` can be set as it is
+    compare: dict[str, Any] | None = None  # the comparison to ask the patient (comparison_for)
 
     def as_dict(self) -> dict[str, Any]:
         r = self.result
@@ -74,6 +75,7 @@ class TaskProposals:
                 "score": best.interval(),
             },
             "confirmation": self.confirmation,
+            "compare": self.compare,
             "stop": r.stop,
             "stop_reason": r.stop_reason,
             "method": r.method,
@@ -170,6 +172,41 @@ def _worded(result: Proposals, a: TaskAssessment) -> Proposals:
     )
 
 
+def comparison_for(a: TaskAssessment) -> dict[str, Any] | None:
+    """Which two recorded pairs to ask the patient about, or None (ADR 0026).
+
+    Among the recorded pairs inside the bounds, the best ``COMPARE_AMONG`` by the surface,
+    the two that EUBO picks (``models.comparisons.question``): the comparison whose
+    answer most raises the value expected of the better of the two, asked only while the
+    surface cannot order them (``COMPARE_UNSURE``), and a pair not compared yet first.
+    """
+    import numpy as np
+
+    from models.comparisons import COMPARE_AMONG, question
+    from models.surrogate import DEFAULT_SAMPLES
+
+    recorded = sorted(
+        (p for p in a.pairs.values() if p.candidate and p.episodes > 0), key=lambda p: -p.mean
+    )[:COMPARE_AMONG]
+    if len(recorded) < 2:
+        return None
+    pts = np.array([p.pair for p in recorded], dtype=float)
+    samples = a.surrogate.sample(pts, n_samples=DEFAULT_SAMPLES, seed=a.seed)
+    asked = {frozenset({p.better, p.worse}) for p in a.evidence.preferences}
+    q = question(samples, pts, asked)
+    if q is None:
+        return None
+    return {
+        "a": list(q.a),
+        "b": list(q.b),
+        "why": (
+            f"the data cannot yet tell which of {pair_words(q.a)} and {pair_words(q.b)} is "
+            f"better (chance the second is: {q.p_b_better:.0%}): which felt better to the "
+            "patient decides between the best pairs recorded"
+        ),
+    }
+
+
 def proposals_for(
     patient: PatientRow,
     task: str,
@@ -232,4 +269,5 @@ def proposals_for(
         objective=evidence.objective.preset,
         best=assessment.recommended if assessment is not None else None,
         confirmation=confirmation(assessment) if assessment is not None else None,
+        compare=comparison_for(assessment) if assessment is not None else None,
     )

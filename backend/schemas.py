@@ -599,6 +599,12 @@ class BestSoFar(BaseModel):
     score: Interval
 
 
+class Comparison(BaseModel):
+    a: tuple[int, int] = Field(description="[biceps, triceps], the pair of higher estimate")
+    b: tuple[int, int] = Field(description="[biceps, triceps]")
+    why: str
+
+
 class ProposalsOut(BaseModel):
     task: str
     proposals: list[ProposedPair]
@@ -607,6 +613,14 @@ class ProposalsOut(BaseModel):
     )
     confirmation: Confirmation | None = Field(
         None, description="whether the best so far can be set as it is, or must be recorded first"
+    )
+    compare: Comparison | None = Field(
+        None,
+        description=(
+            "when asking the patient which of two recorded pairs felt better is the most "
+            "informative next step (EUBO over the recorded pairs, while their order is "
+            "unsure): the two pairs and why; record the answer with POST preferences"
+        ),
     )
     stop: bool
     stop_reason: str

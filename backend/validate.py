@@ -93,6 +93,11 @@ PAPER = "paper reward (legacy MQF pair)"
 CLOSED_LOOP = "closed-loop policy (clinical MQF, held)"
 
 Progress = Callable[[str], None]
+Pair = tuple[float, float]
+#: the simulated patient's choice between two pairs (``--preferences``): probit on the true
+#: difference, in units of the patient's best-minus-median true value on the paper grid: a
+#: difference of a quarter of it is told right 84% of the time
+CHOICE_SD = 0.25
 
 
 @dataclass
@@ -234,6 +239,28 @@ class Pipeline:
             blob = s.scalars(select(ModelRow.artifact).where(ModelRow.job_id == job_id)).one()
         return TrainedModel.from_bytes(blob), seconds
 
+    def compare(self, patient_id: int, task: str) -> dict[str, Any] | None:
+        """The comparison ``POST /proposals`` would ask for now (``proposals.comparison_for``)."""
+        from backend import patients, proposals
+        from backend.recommendations.assessment import assess_task
+        from backend.recommendations.evidence import load_evidence
+
+        with self.db.session() as s:
+            patient = patients.get_patient(patient_id, db=s)
+            a = assess_task(load_evidence(patient, task, db=s, bounds=GRID_BOUNDS))
+            return proposals.comparison_for(a)
+
+    def prefer(self, patient_id: int, task: str, better: Pair, worse: Pair) -> None:
+        """Record a preference as ``POST /preferences`` does (``preferences.record_preference``)."""
+        from backend import patients, preferences
+
+        with self.db.session() as s:
+            patient = patients.get_patient(patient_id, db=s)
+            preferences.record_preference(
+                patient, task, better, worse, db=s, created_by="exotune validate"
+            )
+            s.commit()
+
     def propose(self, patient_id: int, task: str, count: int, seed: int) -> Any:
         """What ``POST /proposals`` answers (``models.proposals.Proposals``)."""
         from backend import patients, proposals
@@ -373,8 +400,13 @@ def run_adaptive_case(
     duration_s: float,
     index: int,
     noise_seed: int = 0,
+    preferences: int = 0,
 ) -> CaseResult:
-    """Start with no data; record what the proposals say, round by round, up to ``budget``."""
+    """Start with no data; record what the proposals say, round by round, up to ``budget``.
+
+    ``preferences``: that many of the patient's choices between two recorded pairs (the
+    proposals' ``compare``, answered by ``felt``), spread evenly over the rounds, each
+    recorded after its round's episodes."""
     t0 = time.perf_counter()
     grid = paper_grid()
     truth = TrueValues(profile, task, duration_s=duration_s)
@@ -382,6 +414,8 @@ def run_adaptive_case(
     pid = pipe.new_patient(f"SIMA-{seed}-{index}-{task[:1].upper()}")
     recorded = 0
     rnd = 0
+    rounds = -(-budget // per_round)
+    felt_so_far = 0
     while True:
         # seed 0 every round, as the dashboard asks: the start design continues round to round
         prop = pipe.propose(pid, task, max(1, min(per_round, budget - recorded)), seed=0)
@@ -409,12 +443,27 @@ def run_adaptive_case(
         )
         recorded += len(pairs)
         rnd += 1
+        due = round(preferences * rnd / rounds) - felt_so_far
+        for _ in range(max(0, due)):
+            q = pipe.compare(pid, task)
+            if q is None:
+                break
+            rng = np.random.default_rng(
+                recording_seed(seed, noise_seed, 1000 * index + 500 + felt_so_far)
+            )
+            better, worse = felt(truth, grid, tuple(q["a"]), tuple(q["b"]), rng)
+            pipe.prefer(pid, task, better, worse)
+            felt_so_far += 1
+        if felt_so_far:
+            a = pipe.recommend(pid, task, bounds=GRID_BOUNDS)
+            chosen = (float(a.recommended[0]), float(a.recommended[1]))
         res.curve.append(
             {
                 "episodes": recorded,
                 "regret": regret(truth, grid, chosen),
                 "confidence": float(a.confidence),
                 "pair": list(chosen),
+                "preferences": felt_so_far,
             }
         )
     final = res.curve[-1]
@@ -447,6 +496,20 @@ def run_adaptive_case(
         res.regrets[name] = regret(truth, grid, pair)
     res.seconds = time.perf_counter() - t0
     return res
+
+
+def felt(
+    truth: TrueValues, grid: Sequence[Pair], a: Pair, b: Pair, rng: np.random.Generator
+) -> tuple[Pair, Pair]:
+    """The simulated patient's answer to "which felt better?": ``(better, worse)``, a
+    probit choice on the true difference (``CHOICE_SD`` of the best-minus-median gap)."""
+    from scipy.stats import norm
+
+    values = truth.of(grid)
+    gap = max(values.values()) - float(np.median(list(values.values())))
+    ta, tb = (truth.of([p])[(float(p[0]), float(p[1]))] for p in (a, b))
+    p_a = float(norm.cdf((ta - tb) / (CHOICE_SD * max(gap, 1e-9))))
+    return (a, b) if rng.random() < p_a else (b, a)
 
 
 def summarise(cases: Sequence[CaseResult]) -> dict[str, Any]:
@@ -566,6 +629,7 @@ def run(
     mqf_overrides: Mapping[str, Any] | None = None,
     progress: Progress | None = None,
     noise_seed: int = 0,
+    preferences: int = 0,
 ) -> dict[str, Any]:
     """Run the harness; answers the summary and every case (JSON-able).
 
@@ -581,6 +645,10 @@ def run(
         raise ValueError("profiles, episodes, budget and per_round must be at least 1")
     if not 0 <= noise_seed < 100:
         raise ValueError("noise_seed must be from 0 to 99")
+    if not 0 <= preferences < 500:
+        raise ValueError("preferences must be from 0 to 499")
+    if preferences and design != "adaptive":
+        raise ValueError("preferences are recorded in the adaptive design only")
     # a case's recording seeds are 1000 * index + round (+ 999: the lattice), below NOISE_STRIDE
     if design == "adaptive" and -(-budget // per_round) >= 999:
         raise ValueError("budget / per_round: at most 998 rounds")
@@ -599,7 +667,9 @@ def run(
             run_case = (
                 partial(run_grid_case, episodes=episodes, mqf=settings)
                 if design == "grid"
-                else partial(run_adaptive_case, budget=budget, per_round=per_round)
+                else partial(
+                    run_adaptive_case, budget=budget, per_round=per_round, preferences=preferences
+                )
             )
             for i, prof in enumerate(sample_population(profiles, seed)):
                 for task in tasks:
@@ -627,6 +697,7 @@ def run(
         "budget": budget if design == "adaptive" else None,
         "seed": seed,
         "noise_seed": noise_seed,
+        "preferences": preferences if design == "adaptive" else None,
         "duration_s": duration_s,
         "tasks": list(tasks),
         "mqf_settings": settings,
@@ -648,7 +719,8 @@ def render(result: dict[str, Any]) -> str:
     lines = [
         f"design {result['design']}, {result['profiles']} profiles x {len(result['tasks'])} "
         f"tasks, seed {result['seed']}, noise seed {result.get('noise_seed', 0)}, "
-        f"{result['seconds']:.0f} s",
+        + (f"{result['preferences']} preferences, " if result.get("preferences") else "")
+        + f"{result['seconds']:.0f} s",
         f"{'method':40s} {'mean regret':>11s} {'95% interval':>16s} {'worst':>7s}",
     ]
     for m, v in sorted(result["summary"]["methods"].items(), key=lambda kv: kv[1]["mean"]):

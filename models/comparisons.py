@@ -137,15 +137,16 @@ def condition(
     input_noise: torch.Tensor,
     comparisons: Comparisons,
     compared: torch.Tensor,
-    scale: float = PREFERENCE_SD,
+    scale: float | None = None,
 ) -> LinearObservations:
     """The surrogate's GP (pooled episode means ``input_means`` at ``inputs`` with noise
     ``input_noise``, standardised) conditioned on ``comparisons`` too (``compared``: their
     pairs, normalised, as ``Comparisons.points`` orders them), by EP (see the module doc)."""
+    kernel.requires_grad_(False)  # fixed hyperparameters: no gradient through them
     g, k = len(inputs), len(comparisons)
     points = torch.cat([inputs, compared], dim=0)
     a = torch.cat([torch.eye(g, g + 2 * k, dtype=DTYPE), _difference_rows(g, k)], dim=0)
-    s2 = float(scale) ** 2
+    s2 = float(PREFERENCE_SD if scale is None else scale) ** 2
     same = torch.as_tensor(comparisons.same)
     site_y = torch.zeros(k, dtype=DTYPE)
     # a "same" site is Gaussian already; a strict one starts uninformative (infinite variance)
@@ -238,3 +239,60 @@ def model(obs: LinearObservations) -> Any:
             return post if posterior_transform is None else posterior_transform(post)
 
     return LinearObservationGP()
+
+
+#: recorded pairs, best posterior mean first, among which a comparison is sought
+COMPARE_AMONG = 6
+#: a comparison is asked for only while the order of its two pairs is this uncertain
+COMPARE_UNSURE = (0.1, 0.9)
+
+
+@dataclass(frozen=True)
+class Question:
+    """The comparison to ask: which of ``a`` and ``b`` felt better."""
+
+    a: tuple[int, int]
+    b: tuple[int, int]
+    p_b_better: float  # posterior probability that b's value exceeds a's
+    eubo: float  # expected utility of the best of the two (score units)
+
+
+def question(
+    samples: np.ndarray,
+    pairs: np.ndarray,
+    asked: set[frozenset[tuple[float, float]]] | None = None,
+) -> Question | None:
+    """The most informative comparison among recorded ``pairs [m, 2]``, from their joint
+    posterior ``samples [S, m]`` (score units), or None when no two pairs' order is unsure.
+
+    EUBO (Lin et al. 2022, "Preference exploration for efficient Bayesian optimization
+    with multiple outcomes"): of the ``COMPARE_AMONG`` recorded pairs of highest mean, the
+    two whose better one is expected to be best, ``E[max(f(a), f(b))]``, among those whose
+    order is unsure (``COMPARE_UNSURE``) and not compared before (``asked``) when another
+    is left. ``a`` is the one of higher mean.
+    """
+    m = len(pairs)
+    if m < 2:
+        return None
+    order = np.argsort(-samples.mean(axis=0), kind="stable")[:COMPARE_AMONG]
+    asked = asked or set()
+    best: tuple[bool, float, int, int, float] | None = None
+    for x, i in enumerate(order):
+        for j in order[x + 1 :]:
+            p = float((samples[:, j] > samples[:, i]).mean())
+            if not COMPARE_UNSURE[0] < p < COMPARE_UNSURE[1]:
+                continue
+            key = frozenset({tuple(map(float, pairs[i])), tuple(map(float, pairs[j]))})
+            eubo = float(np.maximum(samples[:, i], samples[:, j]).mean())
+            cand = (key not in asked, eubo, int(i), int(j), p)
+            if best is None or cand[:2] > best[:2]:
+                best = cand
+    if best is None:
+        return None
+    _, eubo, i, j, p = best
+    return Question(
+        a=(int(pairs[i, 0]), int(pairs[i, 1])),
+        b=(int(pairs[j, 0]), int(pairs[j, 1])),
+        p_b_better=p,
+        eubo=eubo,
+    )

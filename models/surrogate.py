@@ -503,29 +503,11 @@ def fit_surrogate(
     """
     bnd = Bounds.parse(bounds)
     p, s = check_data(pairs, scores, bnd)
-    if comparisons is not None and len(comparisons) == 0:
-        comparisons = None
-    if comparisons is not None:
-        outside = ~bnd.contains(comparisons.points())
-        if np.any(outside):
-            q = comparisons.points()[int(np.flatnonzero(outside)[0])]
-            raise ValueError(f"compared pair ({q[0]:g}, {q[1]:g}) lies outside the bounds")
+    if comparisons is not None:  # checked before the fit
+        with_comparisons(_empty(bnd), comparisons)
     n = len(s)
     if n == 0:
-        empty = np.zeros((0, 2))
-        return PairSurrogate(
-            bounds=bnd,
-            pairs=empty,
-            counts=np.zeros(0, dtype=int),
-            pair_means=np.zeros(0),
-            inputs=empty,
-            input_counts=np.zeros(0, dtype=int),
-            input_means=np.zeros(0),
-            n_episodes=0,
-            y_mean=0.0,
-            y_scale=1.0,
-            hyper=prior_hyperparameters(),
-        )
+        return _empty(bnd)
     uniq, inverse, counts = np.unique(p, axis=0, return_inverse=True, return_counts=True)
     inverse = inverse.reshape(-1)
     y_mean = float(s.mean())
@@ -552,7 +534,7 @@ def fit_surrogate(
         )
     )
     pair_means = np.bincount(inverse, weights=s, minlength=len(uniq)) / counts
-    return PairSurrogate(
+    fitted = PairSurrogate(
         bounds=bnd,
         pairs=uniq,
         counts=counts.astype(int),
@@ -564,8 +546,42 @@ def fit_surrogate(
         y_mean=y_mean,
         y_scale=y_scale,
         hyper=hyper,
-        comparisons=comparisons,
     )
+    return with_comparisons(fitted, comparisons)
+
+
+def _empty(bnd: Bounds) -> PairSurrogate:
+    """The prior: no episodes."""
+    empty = np.zeros((0, 2))
+    return PairSurrogate(
+        bounds=bnd,
+        pairs=empty,
+        counts=np.zeros(0, dtype=int),
+        pair_means=np.zeros(0),
+        inputs=empty,
+        input_counts=np.zeros(0, dtype=int),
+        input_means=np.zeros(0),
+        n_episodes=0,
+        y_mean=0.0,
+        y_scale=1.0,
+        hyper=prior_hyperparameters(),
+    )
+
+
+def with_comparisons(surrogate: PairSurrogate, comparisons: Comparisons | None) -> PairSurrogate:
+    """``surrogate`` (fitted to episodes) conditioned on ``comparisons`` instead of its own:
+    what ``fit_surrogate(..., comparisons)`` answers for the same episodes (the
+    hyperparameters are the episodes' alone), without fitting again."""
+    from dataclasses import replace
+
+    if comparisons is not None and len(comparisons) == 0:
+        comparisons = None
+    if comparisons is not None:
+        outside = ~surrogate.bounds.contains(comparisons.points())
+        if np.any(outside):
+            q = comparisons.points()[int(np.flatnonzero(outside)[0])]
+            raise ValueError(f"compared pair ({q[0]:g}, {q[1]:g}) lies outside the bounds")
+    return replace(surrogate, comparisons=comparisons, _model=None, _observed=None)
 
 
 def _build_model(s: PairSurrogate) -> Any:

@@ -61,6 +61,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help="the recordings' noise (0 to 99, default 0): another value records the same "
         "patients again, to see how much of a figure is one recording's noise",
     )
+    s.add_argument(
+        "--preferences",
+        type=int,
+        default=0,
+        help="adaptive design: record that many of the simulated patient's choices between "
+        "two recorded pairs (what the proposals ask to compare), spread over the rounds",
+    )
     s.add_argument("--json", action="store_true", help="print the whole result as JSON")
     s.set_defaults(func=cmd_validate)
 
@@ -90,6 +97,7 @@ def cmd_validate(args: argparse.Namespace) -> None:
             mqf_overrides=overrides,
             progress=say,
             noise_seed=args.noise_seed,
+            preferences=args.preferences,
         )
     except ValueError as exc:
         raise CliError(str(exc)) from exc

@@ -49,6 +49,10 @@ CONFIRM_EPISODES = 2
 ALTERNATIVES = 3  # alternative pairs reported
 ALTERNATIVE_MIN_DISTANCE = 5.0  # threshold units (Euclidean) between reported pairs
 _CACHE: LRU[TaskAssessment] = LRU(64)
+#: surfaces fitted to episodes, by the episodes and the fit box: a new preference
+#: conditions the kept fit again instead of fitting it again (its hyperparameters are the
+#: episodes' alone, ADR 0026)
+_FITS: LRU[PairSurrogate] = LRU(64)
 
 
 @dataclass(frozen=True)
@@ -219,7 +223,14 @@ def assess_task(evidence: Evidence, *, seed: int = 0) -> TaskAssessment:
     if cached is not None:  # the same data: this request's evidence with the kept result
         return replace(cached, evidence=evidence)
     from models.comparisons import Comparisons
-    from models.surrogate import Bounds, assess, fit_surrogate, interval, recorded_lattice
+    from models.surrogate import (
+        Bounds,
+        assess,
+        fit_surrogate,
+        interval,
+        recorded_lattice,
+        with_comparisons,
+    )
 
     try:
         clinical = Bounds.parse(evidence.bounds)
@@ -228,7 +239,12 @@ def assess_task(evidence: Evidence, *, seed: int = 0) -> TaskAssessment:
     pairs = evidence.pairs
     compared = Comparisons.of(evidence.preferences) if evidence.preferences else None
     box = fit_box(clinical, pairs if compared is None else np.vstack([pairs, compared.points()]))
-    surrogate = fit_surrogate(pairs, evidence.scores, box, compared)
+    fit_key = replace(evidence, preferences=()).fingerprint("fit", box)
+    fitted = _FITS.get(fit_key)
+    if fitted is None:
+        fitted = fit_surrogate(pairs, evidence.scores, box)
+        _FITS.put(fit_key, fitted)
+    surrogate = with_comparisons(fitted, compared)
     lattice = recorded_lattice(surrogate, to_bounds=True)
     inside = clinical.contains(lattice)
     lo, hi = pairs.min(axis=0), pairs.max(axis=0)
