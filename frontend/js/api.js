@@ -181,6 +181,9 @@ export function uploadSession(patientId, file, fields, onProgress) {
 export const summary = (id, task, opts) => get(`/patients/${id}/summary`, { task }, opts);
 export const outcomes = (id, task, opts) => get(`/patients/${id}/outcomes`, { task }, opts);
 export const ratePair = (id, body) => post(`/patients/${id}/ratings`, body);
+/** body: {task, better: [b, t], worse: [b, t], same?, note?}: which recorded pair felt better. */
+export const prefer = (id, body) => post(`/patients/${id}/preferences`, body);
+export const listPreferences = (id, task, { limit = 50 } = {}) => get(`/patients/${id}/preferences`, { task, limit });
 /** Traces of `pairs`, at most `points` points per pair (binned by the server). */
 export const traces = (id, task, pairs, align, points, opts) =>
   get(`/patients/${id}/traces`, { task, pairs: pairs.join(","), align, points }, opts);

@@ -36,7 +36,47 @@ def _key(d: dict) -> tuple[float, float]:
 
 
 def test_every_answer_shows_one_number_per_pair(client, recorded, database) -> None:
+    _one_number_per_pair(client, recorded, database)
+
+
+def test_with_preferences_every_answer_still_shows_one_number_per_pair(
+    client, recorded, database
+) -> None:
+    """Preferences move the surface (the heatmap's numbers of the compared pairs change),
+    and every answer moves with it: still one number per pair everywhere."""
     pid = recorded
+    url = f"{API}/patients/{pid}/preferences"
+
+    def heat() -> dict:
+        body = client.get(f"{API}/patients/{pid}/outcomes", params={"task": TASK}).json()
+        return {_key(p): p["score"]["mean"] for p in body["pairs"]}
+
+    before = heat()
+    for body in (
+        {"task": TASK, "better": [20, 20], "worse": [35, 35]},
+        {"task": TASK, "better": [20, 20], "worse": [35, 35]},
+        {"task": TASK, "better": [50, 20], "worse": [20, 35], "same": True},
+    ):
+        assert client.post(url, json=body).status_code == 201
+    after = heat()
+    moved = after[(20.0, 20.0)] - after[(35.0, 35.0)]
+    assert moved > before[(20.0, 20.0)] - before[(35.0, 35.0)]
+    assert abs(after[(50.0, 20.0)] - after[(20.0, 35.0)]) < abs(
+        before[(50.0, 20.0)] - before[(20.0, 35.0)]
+    )
+    _one_number_per_pair(client, pid, database)
+    proposals = client.post(f"{API}/patients/{pid}/proposals", json={"task": TASK}).json()
+    if proposals["compare"] is not None:  # two recorded pairs, never one twice
+        recorded_pairs = set(after)
+        a, b = (tuple(map(float, proposals["compare"][k])) for k in ("a", "b"))
+        assert a != b and {a, b} <= recorded_pairs and proposals["compare"]["why"]
+    # deleting them gives the first answer back (the fingerprint carries the preferences)
+    for item in client.get(url).json()["items"]:
+        assert client.delete(f"{url}/{item['id']}").status_code == 204
+    assert heat() == before
+
+
+def _one_number_per_pair(client, pid, database) -> None:
     outcomes = client.get(f"{API}/patients/{pid}/outcomes", params={"task": TASK}).json()
     heat = {_key(p): p["score"] for p in outcomes["pairs"]}
     assert all(s is not None for s in heat.values())

@@ -7,6 +7,7 @@ import * as api from "../api.js";
 import { fmt, h, newId, pairText, plural, replace } from "../dom.js";
 import { navigate } from "../state.js";
 import { confirmationBlock, errorBlock, field, loading, showError, toast } from "../ui.js";
+import { preferenceControl } from "./preference.js";
 
 const DEFAULT_COUNT = 4;
 
@@ -97,6 +98,7 @@ export function nextCard(patient, task, { recommendation = Promise.resolve(null)
       h("div", { class: "actions" }, copy,
         h("a", { class: "btn", href: `#/patients/${patient.id}` }, "Upload the recorded sessions")),
       fallback,
+      preferenceControl(patient, task, a, () => load().catch((err) => showError("The proposals could not be worked out", err))),
       h("p", { class: "hint" },
         `Thresholds allowed: biceps ${a.bounds.biceps[0]}–${a.bounds.biceps[1]}, triceps ${a.bounds.triceps[0]}–${a.bounds.triceps[1]}` +
         (a.bounds_source === "default" ? " (the default range)" : a.bounds_source === "objective" ? " (set with the objective)" : "") +
