@@ -50,10 +50,22 @@ def main() -> None:
             )
             m = r["summary"]["methods"]["adaptive (proposals)"]
             regrets.append(m["mean"])
-            print(json.dumps({"setting": name, "noise_seed": noise, "mean": m["mean"],
-                              "worst": m["worst"], "seconds": round(r["seconds"])}), flush=True)
-        print(json.dumps({"setting": name, "mean over noise seeds": float(np.mean(regrets))}),
-              flush=True)
+            print(
+                json.dumps(
+                    {
+                        "setting": name,
+                        "noise_seed": noise,
+                        "mean": m["mean"],
+                        "worst": m["worst"],
+                        "seconds": round(r["seconds"]),
+                    }
+                ),
+                flush=True,
+            )
+        print(
+            json.dumps({"setting": name, "mean over noise seeds": float(np.mean(regrets))}),
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -196,7 +196,9 @@ def _probit_site(m: float, v: float, s2: float) -> tuple[float, float]:
     denom = math.sqrt(s2 + v)
     z = m / denom
     zt = torch.tensor(z, dtype=DTYPE)
-    ratio = float(torch.exp(-0.5 * zt * zt - 0.5 * math.log(2 * math.pi) - torch.special.log_ndtr(zt)))
+    ratio = float(
+        torch.exp(-0.5 * zt * zt - 0.5 * math.log(2 * math.pi) - torch.special.log_ndtr(zt))
+    )
     mean_t = m + v * ratio / denom
     var_t = v - v * v * ratio * (z + ratio) / (s2 + v)
     var_t = min(max(var_t, 1e-12), v * (1 - 1e-9))

@@ -39,12 +39,16 @@ def test_a_preference_is_stored_listed_audited_and_deleted(client, patient, uplo
     assert first["same"] is False and first["note"] == "smoother"
     assert first["created_by"].startswith("user:") and first["created_by_name"] == "admin"
     r = client.post(
-        _url(patient), json={"task": "vertical", "better": [20, 20], "worse": [20, 40], "same": True}
+        _url(patient),
+        json={"task": "vertical", "better": [20, 20], "worse": [20, 40], "same": True},
     )
     assert r.status_code == 201, r.text
     second = r.json()
     listed = client.get(_url(patient), params={"task": "vertical"}).json()
-    assert listed["total"] == 2 and [i["id"] for i in listed["items"]] == [second["id"], first["id"]]
+    assert listed["total"] == 2 and [i["id"] for i in listed["items"]] == [
+        second["id"],
+        first["id"],
+    ]
     assert client.get(_url(patient), params={"task": "horizontal"}).json()["total"] == 0
     audit = client.get("/api/v1/audit", params={"patient": patient["id"]}).json()["items"]
     actions = [i["action"] for i in audit]

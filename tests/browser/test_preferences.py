@@ -1,6 +1,6 @@
-""""Which felt better?" on the "Next to record" card: after two recorded pairs the clinician
-records the patient's preference (A, B or about the same, with a note), it is stored, and
-the card refreshes with it counted."""
+"""The "Which felt better?" control on the "Next to record" card: after two recorded pairs
+the clinician records the patient's preference (A, B or about the same, with a note), it is
+stored, and the card refreshes with it counted."""
 
 from __future__ import annotations
 
@@ -47,7 +47,9 @@ def test_the_card_records_which_pair_felt_better(page, server):
     p.click(f"nav.tabs >> text=Evidence: {TASK}")
     card_ready(p)
 
-    control = p.wait_for_selector("[data-testid=preference] >> text=Which felt better?", timeout=SLOW)
+    control = p.wait_for_selector(
+        "[data-testid=preference] >> text=Which felt better?", timeout=SLOW
+    )
     assert control is not None
     assert "0 preferences recorded" in p.text_content("[data-testid=preference-count]")
     options = p.eval_on_selector_all(
@@ -65,7 +67,9 @@ def test_the_card_records_which_pair_felt_better(page, server):
     p.select_option("[data-testid=preference] select[name=pref-b]", "35/35")
     p.fill("[data-testid=preference] input[name=pref-note]", "lighter to lift")
     p.click("[data-testid=preference] button[data-choice=b]")  # B felt better
-    p.wait_for_selector("text=Saved: biceps 35 / triceps 35 felt better than biceps 20 / triceps 20.")
+    p.wait_for_selector(
+        "text=Saved: biceps 35 / triceps 35 felt better than biceps 20 / triceps 20."
+    )
     card_ready(p)
     p.wait_for_selector(
         "[data-testid=preference-count] >> text=1 preference recorded for this task", timeout=SLOW

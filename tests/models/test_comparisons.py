@@ -102,9 +102,7 @@ def test_the_botorch_model_answers_the_same_posterior_in_batches():
     )
     marg_mean, marg_sd = s.posterior(pts)
     np.testing.assert_allclose(marg_mean, mean.numpy() * s.y_scale + s.y_mean, rtol=1e-10)
-    np.testing.assert_allclose(
-        marg_sd, np.sqrt(np.diag(cov.numpy())) * s.y_scale, rtol=1e-6
-    )
+    np.testing.assert_allclose(marg_sd, np.sqrt(np.diag(cov.numpy())) * s.y_scale, rtol=1e-6)
 
 
 def test_bad_comparisons_are_refused():
