@@ -414,9 +414,6 @@ def list_ratings(
     patient: PatientRow, *, db: Session, task: str | None = None, limit: int = 50, offset: int = 0
 ) -> tuple[list[RatingRow], int]:
     """A patient's ratings, newest first (optionally of one task)."""
-    stmt = select(RatingRow).where(RatingRow.patient_id == patient.id)
-    if task is not None:
-        stmt = stmt.where(RatingRow.task == task)
-    return rows.page(
-        stmt, RatingRow.created_at.desc(), RatingRow.id.desc(), db=db, limit=limit, offset=offset
+    return rows.newest_of_patient(
+        RatingRow, patient.id, db=db, task=task, limit=limit, offset=offset
     )

@@ -103,16 +103,8 @@ def list_preferences(
     patient: PatientRow, *, db: Session, task: str | None = None, limit: int = 50, offset: int = 0
 ) -> tuple[list[PreferenceRow], int]:
     """A patient's preferences, newest first (optionally of one task)."""
-    stmt = select(PreferenceRow).where(PreferenceRow.patient_id == patient.id)
-    if task is not None:
-        stmt = stmt.where(PreferenceRow.task == task)
-    return rows.page(
-        stmt,
-        PreferenceRow.created_at.desc(),
-        PreferenceRow.id.desc(),
-        db=db,
-        limit=limit,
-        offset=offset,
+    return rows.newest_of_patient(
+        PreferenceRow, patient.id, db=db, task=task, limit=limit, offset=offset
     )
 
 

@@ -25,6 +25,17 @@ def page(
 T = TypeVar("T")
 
 
+def newest_of_patient(
+    table: Any, patient_id: int, *, db: Session, task: str | None, limit: int, offset: int
+) -> tuple[list[Any], int]:
+    """One page of a patient's rows of ``table`` (ratings, applied settings, preferences:
+    ``patient_id``, ``task``, ``created_at``, ``id``), newest first, optionally of one task."""
+    stmt = select(table).where(table.patient_id == patient_id)
+    if task is not None:
+        stmt = stmt.where(table.task == task)
+    return page(stmt, table.created_at.desc(), table.id.desc(), db=db, limit=limit, offset=offset)
+
+
 def get_or_404(table: type[T], ident: int, what: str, *, db: Session) -> T:
     """The row of ``table`` with primary key ``ident``, or a 404 naming ``what``."""
     row = db.get(table, ident)

@@ -120,14 +120,6 @@ def record_applied(
 def get_all_applied(
     patient: PatientRow, *, db: Session, task: str | None = None, limit: int = 50, offset: int = 0
 ) -> tuple[list[AppliedSettingRow], int]:
-    base = select(AppliedSettingRow).where(AppliedSettingRow.patient_id == patient.id)
-    if task is not None:
-        base = base.where(AppliedSettingRow.task == task)
-    return rows.page(
-        base,
-        AppliedSettingRow.created_at.desc(),
-        AppliedSettingRow.id.desc(),
-        db=db,
-        limit=limit,
-        offset=offset,
+    return rows.newest_of_patient(
+        AppliedSettingRow, patient.id, db=db, task=task, limit=limit, offset=offset
     )
