@@ -135,3 +135,29 @@ def test_the_schema_states_the_rules(client):
     assert "differ" in body["description"] and "recorded for the task" in body["description"]
     delete = schema["paths"]["/api/v1/patients/{patient_id}/preferences/{preference_id}"]
     assert delete["delete"]["x-scope"] == "sessions:write"
+
+
+def test_the_proposals_may_ask_to_compare_two_recorded_pairs(client, patient):
+    """Four neighbouring pairs, one episode each, that the surface cannot order: the
+    proposals' compare names two different recorded pairs and why; its answer is a valid
+    preference, and the next question is another pair."""
+    close = [(30.0, 30.0), (32.0, 30.0), (30.0, 32.0), (32.0, 32.0)]
+    eps = simulate_episodes("vertical", close, episodes_per_pair=1, duration_s=8.0, seed=5)
+    r = client.post(
+        f"/api/v1/patients/{patient['id']}/sessions",
+        files={"file": ("close.csv", write_format(eps, "canonical"), "text/csv")},
+        data={"task": "vertical"},
+    )
+    assert r.status_code == 201, r.text
+    r = client.post(f"/api/v1/patients/{patient['id']}/proposals", json={"task": "vertical"})
+    assert r.status_code == 200, r.text
+    ask = r.json()["compare"]
+    assert ask is not None  # this recording cannot order its best pairs yet
+    a, b = tuple(map(float, ask["a"])), tuple(map(float, ask["b"]))
+    assert a != b and {a, b} <= set(close) and "felt better" in ask["why"]
+    body = {"task": "vertical", "better": ask["b"], "worse": ask["a"]}
+    assert client.post(_url(patient), json=body).status_code == 201
+    again = client.post(f"/api/v1/patients/{patient['id']}/proposals", json={"task": "vertical"})
+    nxt = again.json()["compare"]
+    if nxt is not None:  # a pair not compared yet comes first
+        assert {tuple(nxt["a"]), tuple(nxt["b"])} != {tuple(ask["a"]), tuple(ask["b"])}

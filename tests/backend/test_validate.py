@@ -56,6 +56,47 @@ def test_adaptive_design_records_what_the_proposals_say():
     assert curve[-1]["says_stop"] == int(case["curve"][-1]["stop"])
 
 
+def test_preferences_are_the_simulated_patients_choices_recorded_between_rounds():
+    """``preferences=2`` over two rounds: one choice after each, asked by the proposals'
+    compare, answered from the truth, stored through the preference use case."""
+    result = validate.run(
+        profiles=1,
+        design="adaptive",
+        budget=8,
+        per_round=4,
+        duration_s=20.0,
+        seed=REPORT_SEED,
+        tasks=("vertical",),
+        preferences=2,
+    )
+    (case,) = result["cases"]
+    assert result["preferences"] == 2
+    felt = [p["preferences"] for p in case["curve"]]
+    assert felt[-1] <= 2 and felt == sorted(felt)  # none when nothing was unsure to compare
+
+
+def test_the_simulated_patient_prefers_the_truly_better_pair_most_of_the_time():
+    import numpy as np
+
+    from models.ground_truth import TrueValues
+    from models.simulator import paper_grid, sample_population
+
+    (profile,) = sample_population(1, REPORT_SEED)
+    truth = TrueValues(profile, "vertical", duration_s=20.0, episodes=4)
+    grid = paper_grid()
+    values = truth.of(grid)
+    ranked = sorted(values, key=values.get)
+    worst, best = ranked[0], ranked[-1]
+    median = ranked[len(ranked) // 2]
+    rng = np.random.default_rng(0)
+    far = [validate.felt(truth, grid, worst, best, rng)[0] for _ in range(200)]
+    assert far.count(best) == 200  # a difference of the whole range is never mistaken
+    near = [
+        validate.felt(truth, grid, median, ranked[len(ranked) // 2 + 1], rng)[0] for _ in range(400)
+    ]
+    assert 40 < near.count(median) < 360  # a small one sometimes is, both ways
+
+
 def test_another_noise_seed_records_the_same_patients_again():
     """Same population and ground truth (the fixed rules score the same), fresh recordings."""
     kw = dict(
@@ -107,6 +148,8 @@ def test_bad_arguments_are_refused_before_any_work():
         validate.run(profiles=0)
     with pytest.raises(ValueError, match="noise_seed"):
         validate.run(noise_seed=100)
+    with pytest.raises(ValueError, match="adaptive design only"):
+        validate.run(preferences=3)
     with pytest.raises(ValueError, match="998 rounds"):
         validate.run(design="adaptive", budget=1000, per_round=1)
     with pytest.raises(ValueError, match="profiles: at most"):

@@ -113,3 +113,38 @@ def test_bad_comparisons_are_refused():
     pairs, scores = _data()
     with pytest.raises(ValueError, match="outside the bounds"):
         fit_surrogate(pairs, scores, BOUNDS, Comparisons.of([(A, (70, 20), False)]))
+
+
+def test_the_question_is_the_eubo_pair_among_the_unsure_ones_a_new_one_first():
+    from models.comparisons import question
+
+    rng = np.random.default_rng(0)
+    pts = np.array([(20, 20), (30, 30), (40, 40), (50, 50)], dtype=float)
+    # 0 and 1 close (unsure), 2 far below but very uncertain, 3 sure and worst
+    f = np.stack(
+        [
+            rng.normal(1.0, 0.1, 4000),
+            rng.normal(0.95, 0.1, 4000),
+            rng.normal(0.5, 1.0, 4000),
+            rng.normal(-3.0, 0.01, 4000),
+        ],
+        axis=1,
+    )
+    q = question(f, pts)
+    eubo = {
+        (i, j): np.maximum(f[:, i], f[:, j]).mean()
+        for i in range(4)
+        for j in range(i + 1, 4)
+        if 0.1 < (f[:, j] > f[:, i]).mean() < 0.9
+    }
+    i, j = max(eubo, key=eubo.get)
+    assert (q.a, q.b) == (tuple(map(int, pts[i])), tuple(map(int, pts[j])))
+    assert q.eubo == pytest.approx(eubo[(i, j)])
+    # once asked, another unsure pair comes first
+    asked = {frozenset({tuple(map(float, pts[i])), tuple(map(float, pts[j]))})}
+    again = question(f, pts, asked)
+    assert {again.a, again.b} != {q.a, q.b}
+    # nothing unsure: no question
+    sure = np.stack([rng.normal(1.0, 0.01, 500), rng.normal(-1.0, 0.01, 500)], axis=1)
+    assert question(sure, pts[:2]) is None
+    assert question(f[:, :1], pts[:1]) is None
