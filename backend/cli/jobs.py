@@ -343,3 +343,6 @@ def cmd_propose(args: argparse.Namespace) -> None:
         print(
             f"  {i}. biceps {pr['biceps_threshold']} / triceps {pr['triceps_threshold']}: {pr['why']}"
         )
+    ask = out.get("compare")
+    if ask is not None:
+        print(f"ask the patient which felt better: {ask['why']}")
