@@ -55,6 +55,21 @@ ENDPOINTS = [
         {"json": {"states": [[30.0, 10.0, 5.0]]}},
     ),
     ("list applied", "GET", "/api/v1/patients/{pid}/applied", "recommendations:read", {}),
+    ("list preferences", "GET", "/api/v1/patients/{pid}/preferences", "sessions:read", {}),
+    (
+        "record preference",
+        "POST",
+        "/api/v1/patients/{pid}/preferences",
+        "sessions:write",
+        {"json": {"task": "vertical", "better": [20, 25], "worse": [25, 25]}},
+    ),
+    (
+        "delete preference",
+        "DELETE",
+        "/api/v1/patients/{pid}/preferences/999999",
+        "sessions:write",
+        {},
+    ),
     (
         "proposals",
         "POST",
