@@ -26,6 +26,9 @@ from backend.outcomes import require_recorded
 
 #: the device's threshold range (either muscle)
 DEVICE_LIMITS = (0.0, 100.0)
+#: the newest preferences of a task that the assessment counts (each costs a solve of the
+#: surface in every EP sweep; a fitting records a handful)
+COUNTED = 50
 
 
 @dataclass(frozen=True)
@@ -120,7 +123,8 @@ def delete_preference(patient: PatientRow, preference_id: int, *, db: Session) -
 
 
 def preferences_of(patient: PatientRow, task: str, *, db: Session) -> tuple[Preference, ...]:
-    """The task's preferences in the order recorded (what the assessment reads)."""
+    """The task's newest ``COUNTED`` preferences in the order recorded (what the assessment
+    reads)."""
     found = db.execute(
         select(
             PreferenceRow.better_biceps,
@@ -130,9 +134,10 @@ def preferences_of(patient: PatientRow, task: str, *, db: Session) -> tuple[Pref
             PreferenceRow.same,
         )
         .where(PreferenceRow.patient_id == patient.id, PreferenceRow.task == task)
-        .order_by(PreferenceRow.id)
+        .order_by(PreferenceRow.id.desc())
+        .limit(COUNTED)
     ).all()
     return tuple(
         Preference(better=(bb, bt), worse=(wb, wt), same=bool(same))
-        for bb, bt, wb, wt, same in found
+        for bb, bt, wb, wt, same in reversed(found)
     )

@@ -161,3 +161,21 @@ def test_the_proposals_may_ask_to_compare_two_recorded_pairs(client, patient):
     nxt = again.json()["compare"]
     if nxt is not None:  # a pair not compared yet comes first
         assert {tuple(nxt["a"]), tuple(nxt["b"])} != {tuple(ask["a"]), tuple(ask["b"])}
+
+
+def test_the_assessment_counts_the_newest_preferences_in_the_order_recorded(
+    client, patient, uploaded, database, monkeypatch
+):
+    from backend import preferences
+    from backend.db import PatientRow
+
+    monkeypatch.setattr(preferences, "COUNTED", 2)
+    for better, worse in (([20, 20], [20, 40]), ([20, 40], [40, 20]), ([40, 20], [20, 20])):
+        body = {"task": "vertical", "better": better, "worse": worse}
+        assert client.post(_url(patient), json=body).status_code == 201
+    with database.session() as s:
+        got = preferences.preferences_of(s.get(PatientRow, patient["id"]), "vertical", db=s)
+    assert [(p.better, p.worse) for p in got] == [
+        ((20.0, 40.0), (40.0, 20.0)),
+        ((40.0, 20.0), (20.0, 20.0)),
+    ]
