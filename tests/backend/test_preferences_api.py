@@ -179,3 +179,11 @@ def test_the_assessment_counts_the_newest_preferences_in_the_order_recorded(
         ((20.0, 40.0), (40.0, 20.0)),
         ((40.0, 20.0), (20.0, 20.0)),
     ]
+
+
+def test_a_deleted_patient_takes_its_preferences_with_it(client, patient, uploaded, database):
+    body = {"task": "vertical", "better": [20, 40], "worse": [40, 20]}
+    assert client.post(_url(patient), json=body).status_code == 201
+    assert table_counts(database)["preference"] == 1
+    assert client.delete(f"/api/v1/patients/{patient['id']}").status_code == 204
+    assert table_counts(database)["preference"] == 0
