@@ -115,14 +115,17 @@ def rounds_for(
         per_session = Counter(session_ids)
         out: list[Round] = []
         n = 0
-        for number, group in enumerate(split_rounds(list(times.items()), gap_s), 1):
+        groups = split_rounds(list(times.items()), gap_s)
+        for number, group in enumerate(groups, 1):
             ids = {sid for sid, _ in group}
             added = sum(per_session[sid] for sid in ids)
             # the outcomes are in upload order and a round's sessions follow one another
             recorded = Counter(o.pair for o in evidence.outcomes[n : n + added])
             n += added
             try:
-                result, assessment = proposals_on(evidence.upto(n), count=DEFAULT_COUNT)
+                # a preference recorded before the next round's first upload belongs to this one
+                until = groups[number][0][1] if number < len(groups) else None
+                result, assessment = proposals_on(evidence.upto(n, until), count=DEFAULT_COUNT)
                 assert assessment is not None  # the round added episodes
                 best, stop, reason = _best(assessment), result.stop, result.stop_reason
                 regret, conf = result.expected_regret, result.confidence

@@ -26,7 +26,7 @@ def patient_page(
     table: Any, patient_id: int, *, db: Session, task: str | None, limit: int, offset: int
 ) -> tuple[list[Any], int]:
     """One page of ``table``'s rows of a patient (of one ``task`` when given), newest first
-    (``created_at``, then ``id``): the ratings and the applied settings."""
+    (``created_at``, then ``id``): the ratings, the applied settings and the preferences."""
     stmt = select(table).where(table.patient_id == patient_id)
     if task is not None:
         stmt = stmt.where(table.task == task)

@@ -685,6 +685,12 @@ class BestSoFar(BaseModel):
     score: Interval
 
 
+class Comparison(BaseModel):
+    a: tuple[int, int] = Field(description="[biceps, triceps], the pair of higher estimate")
+    b: tuple[int, int] = Field(description="[biceps, triceps]")
+    why: str
+
+
 class ProposalsOut(BaseModel):
     task: str
     proposals: list[ProposedPair]
@@ -693,6 +699,14 @@ class ProposalsOut(BaseModel):
     )
     confirmation: Confirmation | None = Field(
         None, description="whether the best so far can be set as it is, or must be recorded first"
+    )
+    compare: Comparison | None = Field(
+        None,
+        description=(
+            "when asking the patient which of two recorded pairs felt better is the most "
+            "informative next step (EUBO over the recorded pairs, while their order is "
+            "unsure): the two pairs and why; record the answer with POST preferences"
+        ),
     )
     stop: bool
     stop_reason: str
@@ -838,6 +852,49 @@ class PairRatingCreate(BaseModel):
     triceps_threshold: float = Field(ge=0, le=100)
     rating: Stars
     note: Note = None
+
+
+Threshold = Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)]
+ThresholdPair = Annotated[
+    tuple[Threshold, Threshold],
+    Field(description="[biceps, triceps]: a pair recorded for the task, each 0 to 100"),
+]
+
+
+class PreferenceCreate(BaseModel):
+    """Which of two recorded pairs of a task felt better to the patient."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "description": (
+                "better and worse must differ and each be recorded for the task (an episode "
+                "of the task at the pair; else 404 naming it); same: the two felt about the "
+                "same (the order then says nothing)"
+            )
+        },
+    )
+
+    task: Annotated[TaskLabel, Field(description="the task label, e.g. vertical")]
+    better: ThresholdPair
+    worse: ThresholdPair
+    same: bool = Field(False, description="the two pairs felt about the same")
+    note: Note = None
+
+
+class PreferenceOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: int
+    patient_id: int
+    task: str
+    better: tuple[float, float]
+    worse: tuple[float, float]
+    same: bool
+    note: str | None
+    created_by: str | None
+    created_by_name: str | None
+    created_at: dt.datetime
 
 
 class RatingOut(BaseModel):

@@ -17,6 +17,7 @@ from sqlalchemy.orm import Session
 
 from backend import rows
 from backend.db import EpisodeRow, OutcomeRow, PatientRow, RatingRow
+from backend.errors import NotFound
 from backend.report.tables import to_csv
 from backend.training.dataset import is_trainable
 from models import outcomes as om
@@ -238,6 +239,34 @@ def outcomes_csv(answer: dict[str, Any]) -> str:
         for p in answer["pairs"]
     ]
     return to_csv(rows, {"task": answer["task"]})
+
+
+def require_recorded(
+    patient: PatientRow,
+    task: str,
+    pair: tuple[float, float],
+    *,
+    db: Session,
+    column: str = "biceps_threshold",
+) -> None:
+    """A :class:`NotFound` naming ``column`` unless the patient has an episode of ``task``
+    at ``pair`` (biceps, triceps): a pair is rated or compared only where it was recorded."""
+    b, t = float(pair[0]), float(pair[1])
+    recorded = db.scalar(
+        select(EpisodeRow.id)
+        .where(
+            EpisodeRow.patient_id == patient.id,
+            EpisodeRow.task == task,
+            EpisodeRow.biceps_threshold == b,
+            EpisodeRow.triceps_threshold == t,
+        )
+        .limit(1)
+    )
+    if recorded is None:
+        raise NotFound(
+            f"patient {patient.code} has no episodes of task {task!r} at thresholds {b:g}/{t:g}",
+            column=column,
+        )
 
 
 def list_ratings(

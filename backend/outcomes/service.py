@@ -15,8 +15,8 @@ from sqlalchemy.orm import Session
 
 from backend import sessions
 from backend.db import Database, EpisodeRow, OutcomeRow, PatientRow, RatingRow
-from backend.errors import Invalid, NotFound
-from backend.outcomes.queries import stale_episode_ids
+from backend.errors import Invalid
+from backend.outcomes.queries import require_recorded, stale_episode_ids
 from backend.outcomes.store import store
 from models.episode import Episode as DataEpisode
 
@@ -108,22 +108,7 @@ def rate_pair(
     rated_by_name: str | None = None,
 ) -> RatingRow:
     """Store a rating of a threshold pair as a whole; 404 unless the patient recorded it."""
-    recorded = db.scalar(
-        select(EpisodeRow.id)
-        .where(
-            EpisodeRow.patient_id == patient.id,
-            EpisodeRow.task == task,
-            EpisodeRow.biceps_threshold == float(biceps_threshold),
-            EpisodeRow.triceps_threshold == float(triceps_threshold),
-        )
-        .limit(1)
-    )
-    if recorded is None:
-        raise NotFound(
-            f"patient {patient.code} has no episodes of task {task!r} at thresholds "
-            f"{biceps_threshold:g}/{triceps_threshold:g}",
-            column="biceps_threshold",
-        )
+    require_recorded(patient, task, (biceps_threshold, triceps_threshold), db=db)
     return _store_rating(
         RatingRow(
             patient_id=patient.id,
