@@ -20,13 +20,20 @@ import numpy as np
 from backend import patients, sessions
 from backend.db import Database
 from backend.ingest import UploadMeta
-from backend.ingest.writers import to_canonical_csv, to_model_data_csv, to_raw_log
+from backend.ingest.writers import (
+    to_annotated_lab_csv,
+    to_canonical_csv,
+    to_model_data_csv,
+    to_raw_log,
+)
 from models.episode import Episode
 from models.simulator import SimulatedEpisode, paper_grid, simulate_episodes
 
 DEMO_CODE = "DEMO-001"
 DEMO_TASKS = ("vertical", "horizontal")
 FORMATS = ("canonical", "model-data", "raw")
+#: Formats ``exotune simulate`` also writes on request (not in "all": they need annotations).
+ANNOTATED_FORMAT = "annotated"
 
 Progress = Callable[[int, int, str], None]
 
@@ -40,7 +47,11 @@ def write_format(episodes: Sequence[Episode], fmt: str, *, seed: int = 0) -> byt
     if fmt == "raw":
         gains = (episodes[0].biceps_gain or 1.0, episodes[0].triceps_gain or 1.0)
         return to_raw_log(episodes, gains=gains, seed=seed)
-    raise ValueError(f"unknown format {fmt!r}; choose one of {', '.join(FORMATS)}")
+    if fmt == ANNOTATED_FORMAT:
+        return to_annotated_lab_csv(episodes)
+    raise ValueError(
+        f"unknown format {fmt!r}; choose one of {', '.join((*FORMATS, ANNOTATED_FORMAT))}"
+    )
 
 
 def truth_summary(episodes: Sequence[SimulatedEpisode]) -> list[dict[str, Any]]:

@@ -35,6 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from models.outcomes import METRICS, outcomes_many  # noqa: E402
+from models.stats import spearman  # noqa: E402
 
 DIRECTION = {m.name: m.direction for m in METRICS}
 from models.simulator import paper_grid, sample_population, simulate_episodes  # noqa: E402
@@ -66,34 +67,6 @@ EXTRA_ROWS = (
     ("onset_latency_s", "tracking_rmse_deg"),
 )
 ROWS = tuple(TRUTH_OF.items()) + EXTRA_ROWS
-
-
-def _ranks(x: np.ndarray) -> np.ndarray:
-    order = np.argsort(x, kind="mergesort")
-    r = np.empty(x.size)
-    r[order] = np.arange(x.size, dtype=float)
-    xs = x[order]
-    # average ranks of ties
-    bounds = np.flatnonzero(np.diff(xs) != 0) + 1
-    starts = np.concatenate(([0], bounds))
-    ends = np.concatenate((bounds, [x.size]))
-    for s, e in zip(starts, ends, strict=True):
-        if e - s > 1:
-            r[order[s:e]] = 0.5 * (s + e - 1)
-    return r
-
-
-def spearman(x: np.ndarray, y: np.ndarray) -> float | None:
-    """Spearman's rho (average ranks for ties); None if either side is constant or < 3 points."""
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    ok = np.isfinite(x) & np.isfinite(y)
-    x, y = x[ok], y[ok]
-    if x.size < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
-        return None
-    rx, ry = _ranks(x), _ranks(y)
-    rx -= rx.mean()
-    ry -= ry.mean()
-    return float((rx * ry).sum() / np.sqrt((rx * rx).sum() * (ry * ry).sum()))
 
 
 def _pair_means(values: list[float | None], keys: list[tuple], pairs: list[tuple]) -> np.ndarray:

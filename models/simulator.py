@@ -180,6 +180,7 @@ class PatientProfile:
     tone_*:            resting tone (activity with no intent)
     co_contraction:    fraction of the agonist drive that leaks to the antagonist
     noise_abs/rel:     sensor noise std = noise_abs + noise_rel * activity
+    sensor_drift(_s):  std (and correlation time) of a slow correlated sensor noise
     noise_corr:        AR(1) coefficient of that noise per 0.05 s (envelope smoothing)
     reaction_lag_s:    delay of the visual/proprioceptive feedback
     correction_time_s: time constant the user means to close a seen error in
@@ -225,6 +226,11 @@ class PatientProfile:
     tempo: float = 1.2
     biceps_gain: float = 1.0
     triceps_gain: float = 1.0
+    #: A sensor that picks up slow correlated noise (skin contact, cable motion): std of an
+    #: extra AR(1) noise per channel, unity-gain units, with correlation time
+    #: ``sensor_drift_s`` (0: none).  It crosses low thresholds while the user holds still.
+    sensor_drift: float = 0.0
+    sensor_drift_s: float = 1.5
 
     def __post_init__(self) -> None:
         for g in (self.biceps_gain, self.triceps_gain):
@@ -234,6 +240,8 @@ class PatientProfile:
             raise ValueError("co_contraction must be in [0, 1)")
         if self.tempo <= 0 or self.reaction_lag_s < 0:
             raise ValueError("tempo must be positive and reaction_lag_s non-negative")
+        if self.sensor_drift < 0 or self.sensor_drift_s <= 0:
+            raise ValueError("sensor_drift must be non-negative and sensor_drift_s positive")
 
 
 PROFILES: dict[str, PatientProfile] = {
@@ -282,6 +290,15 @@ PROFILES: dict[str, PatientProfile] = {
             fatigue_rate=0.04,
             fatigue_recovery_s=120.0,
             fatigue_max=0.7,
+        ),
+        PatientProfile(
+            name="noisy-sensor",
+            description=(
+                "As typical but the effort sensors pick up slow correlated noise (about 9 "
+                "units, 1.5 s correlation): low thresholds move the arm while the user "
+                "holds still."
+            ),
+            sensor_drift=9.0,
         ),
         PatientProfile(
             name="healthy-control",
@@ -483,6 +500,7 @@ class _Inputs:
     white: np.ndarray  # [2, episodes, n]: the sensor noise's innovations
     lag: np.ndarray  # reaction lag in samples
     tone_scale: np.ndarray
+    drift: np.ndarray | None = None  # [2, episodes, n]: slow correlated sensor noise, unit std
 
 
 def _check_settings(duration_s: float, rate_hz: float, jitter_s: float, k_p: float) -> int:
@@ -527,7 +545,22 @@ def _random_inputs(
         ins.white[:, j, :] = rng.standard_normal((2, n))
         ins.lag[j] = int(round(p.reaction_lag_s * rng.uniform(0.85, 1.15) * rate_hz))
         ins.tone_scale[j] = rng.uniform(0.85, 1.15)
+        if p.sensor_drift > 0:  # drawn last: the other draws stay those of a clean sensor
+            if ins.drift is None:
+                ins.drift = np.zeros((2, bsz, n))
+            ins.drift[:, j, :] = _drift_noise(rng.standard_normal((2, n)), step, p.sensor_drift_s)
     return ins
+
+
+def _drift_noise(white: np.ndarray, step: float, corr_s: float) -> np.ndarray:
+    """Unit-variance AR(1) noise with correlation time ``corr_s`` from ``white`` ``[2, n]``."""
+    rho = float(np.exp(-step / corr_s))
+    innov = np.sqrt(1.0 - rho**2)
+    out = np.empty_like(white)
+    out[:, 0] = white[:, 0]
+    for i in range(1, white.shape[1]):
+        out[:, i] = rho * out[:, i - 1] + innov * white[:, i]
+    return out
 
 
 @dataclass(frozen=True)
@@ -646,9 +679,13 @@ def _sensor(
     if i > 0:
         s.n_b = body.rho * s.n_b + body.innov * ins.white[0, :, i]
         s.n_t = body.rho * s.n_t + body.innov * ins.white[1, :, i]
+    drift_b = drift_t = 0.0
+    if ins.drift is not None:
+        drift_b = p.sensor_drift * ins.drift[0, :, i]
+        drift_t = p.sensor_drift * ins.drift[1, :, i]
     e_b = (
         np.clip(
-            np.rint(p.biceps_gain * (u_b + (p.noise_abs + p.noise_rel * u_b) * s.n_b)),
+            np.rint(p.biceps_gain * (u_b + (p.noise_abs + p.noise_rel * u_b) * s.n_b + drift_b)),
             0.0,
             EFFORT_MAX,
         )
@@ -656,7 +693,7 @@ def _sensor(
     )  # no -0.0
     e_t = (
         np.clip(
-            np.rint(p.triceps_gain * (u_t + (p.noise_abs + p.noise_rel * u_t) * s.n_t)),
+            np.rint(p.triceps_gain * (u_t + (p.noise_abs + p.noise_rel * u_t) * s.n_t + drift_t)),
             0.0,
             EFFORT_MAX,
         )
@@ -816,6 +853,95 @@ def _truths(
     return out
 
 
+#: Annotation noise (``annotations``): labels within ``LABEL_EDGE_S`` of a change of the
+#: clean label take the other side's label with probability ``LABEL_FLIP_P`` (a pressure
+#: sensor's hysteresis); dropouts (no label, NaN) occur ``DROPOUT_PER_MIN`` times a minute
+#: for ``DROPOUT_S`` seconds each (lost contact).
+LABEL_EDGE_S = 0.1
+LABEL_FLIP_P = 0.3
+DROPOUT_PER_MIN = 2.0
+DROPOUT_S = (0.1, 0.4)
+#: Pressure channels ``daq_0`` (flexion side) and ``daq_1`` (extension side): an offset,
+#: plus the speed the user wants minus the device's (deg/s) over ``DAQ_DEG_S_PER_UNIT``,
+#: plus sensor noise of std ``DAQ_NOISE``.
+DAQ_OFFSET = (-2.8, -3.0)
+DAQ_DEG_S_PER_UNIT = 30.0
+DAQ_NOISE = 0.05
+
+
+def _clean_labels(
+    time: np.ndarray, angle: np.ndarray, drive: np.ndarray, k_p: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per sample, from the truth: intention (0 none, 1 biceps/flex, 2 triceps/extend: the
+    sign of the user's drive), fighting (the device moves the arm from ``i`` to ``i + 1``
+    while the user wants no motion or the other direction), and the interaction force
+    (speed wanted minus device speed, deg/s)."""
+    intention = np.where(drive > 0, 1.0, np.where(drive < 0, 2.0, 0.0))
+    step = np.zeros_like(angle)
+    step[:, :-1] = np.diff(angle, axis=1)
+    dt = np.empty_like(time)
+    dt[:, :-1] = np.diff(time, axis=1)
+    dt[:, -1] = dt[:, -2] if time.shape[1] > 1 else 1.0
+    device_dir = np.sign(step)
+    wanted_dir = np.where(intention == 1.0, 1.0, np.where(intention == 2.0, -1.0, 0.0))
+    fighting = (device_dir != 0) & (device_dir != wanted_dir)
+    wanted = np.clip(drive * k_p * DEG_PER_S_PER_SPEED, -MAX_SPEED * DEG_PER_S_PER_SPEED,
+                     MAX_SPEED * DEG_PER_S_PER_SPEED)  # fmt: skip
+    force = wanted - step / dt
+    return intention, fighting.astype(np.float64), force
+
+
+def _label_noise(
+    labels: np.ndarray, time: np.ndarray, rng: np.random.Generator, dropouts: np.ndarray
+) -> np.ndarray:
+    """One episode's labels with flips near changes and the dropouts (NaN) applied."""
+    out = labels.copy()
+    n = labels.size
+    if n > 1:
+        dt = float(np.median(np.diff(time)))
+        k = max(int(round(LABEL_EDGE_S / max(dt, 1e-9))), 1)
+        change = np.flatnonzero(labels[1:] != labels[:-1])  # between i and i + 1
+        for c in change:
+            before, after = labels[c], labels[c + 1]
+            lo, hi = max(c - k + 1, 0), min(c + k + 1, n)
+            flip = rng.random(hi - lo) < LABEL_FLIP_P
+            idx = np.arange(lo, hi)
+            out[idx[flip & (idx <= c)]] = after  # the new label early
+            out[idx[flip & (idx > c)]] = before  # the old label late
+    out[dropouts] = np.nan
+    return out
+
+
+def annotations(episode: SimulatedEpisode, seed: int = 0) -> dict[str, np.ndarray]:
+    """The channels an annotated lab log carries, for one simulated episode (``channels``).
+
+    ``intention`` and ``fighting`` from the truth (``_clean_labels``, kept clean in
+    ``truth["intention"]`` / ``truth["fighting"]``) with sensor-like noise: label flips near
+    transitions and short dropouts (NaN: no label); ``daq_0`` / ``daq_1`` the pressure
+    between arm and brace on the flexion and extension side.  The noise has its own
+    generator (``seed`` and the episode's seed key), so the data arrays never change.
+    """
+    t = episode.truth
+    time = episode.time_s
+    rng = np.random.Generator(
+        np.random.PCG64(np.random.SeedSequence([0xA11, int(seed), *t["seed_key"]]))
+    )
+    n = time.size
+    drop = np.zeros(n, dtype=bool)
+    duration = float(time[-1] - time[0]) if n else 0.0
+    for _ in range(int(rng.poisson(DROPOUT_PER_MIN * duration / 60.0))):
+        start = rng.uniform(time[0], time[-1])
+        drop |= (time >= start) & (time < start + rng.uniform(*DROPOUT_S))
+    force = t["interaction_force_deg_s"] / DAQ_DEG_S_PER_UNIT
+    noise = DAQ_NOISE * rng.standard_normal((2, n))
+    return {
+        "daq_0": DAQ_OFFSET[0] + np.maximum(force, 0.0) + noise[0],
+        "daq_1": DAQ_OFFSET[1] + np.maximum(-force, 0.0) + noise[1],
+        "intention": _label_noise(t["intention"], time, rng, drop),
+        "fighting": _label_noise(t["fighting"], time, rng, drop),
+    }
+
+
 def _simulate(
     specs: Sequence[_Spec],
     p: PatientProfile,
@@ -825,9 +951,10 @@ def _simulate(
     jitter_s: float,
     k_p: float,
     control: _Control | None = None,
+    annotate: bool = False,
 ) -> list[SimulatedEpisode]:
     """Simulate a batch of episodes together: the random input first, then the time loop,
-    then each episode with its truth."""
+    then each episode with its truth (and, with ``annotate``, its lab annotations)."""
     n = _check_settings(duration_s, rate_hz, jitter_s, k_p)
     if not specs:
         return []
@@ -835,6 +962,14 @@ def _simulate(
     ins = _random_inputs(specs, p, n, rate_hz, jitter_s)
     tr = _run(specs, ins, _Body.of(p, specs, ins, step, k_p), step, k_p, control)
     truths = _truths(specs, ins, tr, p, k_p)
+    intention, fighting, force = _clean_labels(ins.time, tr.angle, tr.drive, k_p)
+    for j, truth in enumerate(truths):
+        truth.update(
+            intention=intention[j],
+            fighting=fighting[j],
+            interaction_force_deg_s=force[j],
+            fighting_share=float(fighting[j].mean()),
+        )
     out = []
     for j, sp in enumerate(specs):
         first = (sp.th_b, sp.th_t) if tr.held is None else tuple(tr.held[j, 0])
@@ -853,6 +988,8 @@ def _simulate(
                 truth=truths[j],
             )
         )
+        if annotate:
+            out[-1].channels = annotations(out[-1])
     return out
 
 
@@ -891,8 +1028,13 @@ def simulate_episodes(
     jitter_s: float = 0.0,
     k_p: float = DEFAULT_K_P,
     paired: bool = False,
+    annotate: bool = False,
 ) -> list[SimulatedEpisode]:
     """Simulate every task x pair x repeat, in that order; ``index`` counts from 0.
+
+    ``annotate``: give every episode the channels of an annotated lab log
+    (``annotations``: ``daq_0``, ``daq_1``, ``intention``, ``fighting``); the data
+    arrays are the same either way.
 
     ``jitter_s`` is the standard deviation (s) of the sample-interval jitter (0: a
     regular clock at ``1 / rate_hz``; about 0.003 looks like real logs); time always
@@ -913,7 +1055,10 @@ def simulate_episodes(
                 specs.append(
                     _Spec(len(specs), task, b, t, k, _seed_key(seed, task, b, t, k, paired))
                 )
-    return _simulate(specs, p, duration_s=duration_s, rate_hz=rate_hz, jitter_s=jitter_s, k_p=k_p)
+    return _simulate(
+        specs, p, duration_s=duration_s, rate_hz=rate_hz, jitter_s=jitter_s, k_p=k_p,
+        annotate=annotate,
+    )  # fmt: skip
 
 
 def simulate_episode(
@@ -929,6 +1074,7 @@ def simulate_episode(
     jitter_s: float = 0.0,
     k_p: float = DEFAULT_K_P,
     paired: bool = False,
+    annotate: bool = False,
 ) -> SimulatedEpisode:
     """One episode (``index`` 0); see ``simulate_episodes``."""
     b, t = float(biceps_threshold), float(triceps_threshold)
@@ -941,6 +1087,7 @@ def simulate_episode(
         rate_hz=rate_hz,
         jitter_s=jitter_s,
         k_p=k_p,
+        annotate=annotate,
     )[0]
 
 
@@ -1063,6 +1210,13 @@ POPULATION_RANGES: dict[str, tuple[float, float, str]] = {
 }
 
 
+#: Share of sampled users whose effort sensor picks up slow correlated noise, and the
+#: range of its std (unity-gain units; ``PatientProfile.sensor_drift``).  Drawn after
+#: ``POPULATION_RANGES``, so every other parameter of a profile is as without it.
+SENSOR_DRIFT_SHARE = 0.25
+SENSOR_DRIFT_RANGE = (5.0, 12.0)
+
+
 def sample_population(n: int, seed: int) -> list[PatientProfile]:
     """``n`` simulated users drawn from ``POPULATION_RANGES``; deterministic in ``seed``.
 
@@ -1084,6 +1238,9 @@ def sample_population(n: int, seed: int) -> list[PatientProfile]:
                 values[name] = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
             else:
                 values[name] = float(rng.uniform(lo, hi))
+        drifting = rng.uniform() < SENSOR_DRIFT_SHARE
+        drift = float(rng.uniform(*SENSOR_DRIFT_RANGE))
+        values["sensor_drift"] = drift if drifting else 0.0
         for m in ("biceps", "triceps"):
             gain = values.pop(f"{m}_logged_max") / values[f"max_effort_{m}"]
             values[f"{m}_gain"] = float(np.clip(gain, 0.2, 20.0))
@@ -1094,7 +1251,8 @@ def sample_population(n: int, seed: int) -> list[PatientProfile]:
             f"co-contraction {values['co_contraction']:.2f}, bursts "
             f"{values['burst_rate_per_min']:.1f}/min, reflex {values['stretch_reflex']:.2f}, "
             f"fatigue {values['fatigue_rate']:.3f}, lag {values['reaction_lag_s']:.2f} s, "
-            f"gains {values['biceps_gain']:.2f} / {values['triceps_gain']:.2f}."
+            f"gains {values['biceps_gain']:.2f} / {values['triceps_gain']:.2f}"
+            + (f", drifting sensor {drift:.1f}." if drifting else ".")
         )
         out.append(PatientProfile(name=f"pop{seed}-{i}", description=desc, **values))
     return out

@@ -157,3 +157,44 @@ def interval(
     lower, upper = support_arrays([support])
     low, high = within_support(np.array([mean]), np.array([half]), lower, upper)
     return {"mean": mean, "ci_low": float(low[0]), "ci_high": float(high[0])}
+
+
+def _ranks(x: np.ndarray) -> np.ndarray:
+    order = np.argsort(x, kind="mergesort")
+    r = np.empty(x.size)
+    r[order] = np.arange(x.size, dtype=float)
+    xs = x[order]
+    # average ranks of ties
+    bounds = np.flatnonzero(np.diff(xs) != 0) + 1
+    starts = np.concatenate(([0], bounds))
+    ends = np.concatenate((bounds, [x.size]))
+    for s, e in zip(starts, ends, strict=True):
+        if e - s > 1:
+            r[order[s:e]] = 0.5 * (s + e - 1)
+    return r
+
+
+def spearman(x: np.ndarray, y: np.ndarray) -> float | None:
+    """Spearman's rho (average ranks for ties); None if either side is constant or < 3 points."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    if x.size < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return None
+    rx, ry = _ranks(x), _ranks(y)
+    rx -= rx.mean()
+    ry -= ry.mean()
+    return float((rx * ry).sum() / np.sqrt((rx * rx).sum() * (ry * ry).sum()))
+
+
+def spearman_interval(rho: float, n: int, level: float = 0.95) -> tuple[float, float] | None:
+    """The ``level`` interval of Spearman's rho from ``n`` pairs: Fisher's z with Bonett &
+    Wright's (2000) standard error ``sqrt((1 + rho**2 / 2) / (n - 3))``; None for n < 4."""
+    if n < 4:
+        return None
+    from statistics import NormalDist
+
+    r = min(max(rho, -0.999999), 0.999999)
+    z = math.atanh(r)
+    half = NormalDist().inv_cdf(0.5 + level / 2) * math.sqrt((1.0 + r * r / 2.0) / (n - 3))
+    return math.tanh(z - half), math.tanh(z + half)

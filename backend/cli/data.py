@@ -28,7 +28,7 @@ def cmd_demo(args: argparse.Namespace) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> None:
-    from backend.demo import FORMATS, truth_summary, write_format
+    from backend.demo import ANNOTATED_FORMAT, FORMATS, truth_summary, write_format
     from models.simulator import PROFILES, paper_grid, simulate_episodes
 
     if args.profile not in PROFILES:
@@ -38,6 +38,7 @@ def cmd_simulate(args: argparse.Namespace) -> None:
     out = Path(args.out)
     tasks = args.task or ["vertical", "horizontal"]
     formats = FORMATS if args.format == "all" else (args.format,)
+    annotate = args.annotate or args.format == ANNOTATED_FORMAT
     chosen = parse_pairs(args.pairs) if args.pairs else None
     pairs = chosen or paper_grid()
     if args.episodes < 1:
@@ -50,6 +51,7 @@ def cmd_simulate(args: argparse.Namespace) -> None:
         episodes_per_pair=args.episodes,
         duration_s=args.duration,
         seed=args.seed,
+        annotate=annotate,
     )
     for fmt in formats:
         ext = "log" if fmt == "raw" else "csv"
@@ -255,7 +257,19 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         metavar="B-T,B-T",
         help="threshold pairs to record, e.g. 36-10,37-19 (default: the 7x7 grid 20..50)",
     )
-    s.add_argument("--format", choices=["canonical", "model-data", "raw", "all"], default="all")
+    s.add_argument(
+        "--format",
+        choices=["canonical", "model-data", "raw", "annotated", "all"],
+        default="all",
+        help="file layout; annotated: the annotated lab log (implies --annotate); "
+        "all: canonical, model-data and raw",
+    )
+    s.add_argument(
+        "--annotate",
+        action="store_true",
+        help="add a lab's annotations (daq_0, daq_1, intention, fighting) from the "
+        "simulator's truth, with sensor-like noise (canonical and annotated carry them)",
+    )
     s.add_argument(
         "--task", action="append", help="task (repeatable); default vertical and horizontal"
     )

@@ -1,4 +1,4 @@
-"""Writers for the three upload formats (used by the simulator CLI and tests).
+"""Writers for the upload formats (used by the simulator CLI and tests).
 
 Episodes are :class:`models.episode.Episode` (a simulated one is too). Every
 writer's output re-imports through ``ingest()`` into the same episodes:
@@ -9,7 +9,10 @@ writer's output re-imports through ``ingest()`` into the same episodes:
   about 1e-9 s (the device clock offset is added and removed again); task only
   when the file needs a task column (episodes of different tasks);
 * raw: thresholds, sample counts, gains; efforts and positions are integers in
-  the device's stream, so they come back rounded.
+  the device's stream, so they come back rounded;
+* annotated lab log (``docs/design/session-data.md``): short names, a ``START``
+  marker row and the annotation channels; thresholds, gains, sample counts, angle,
+  efforts and channels exactly, time to about 1e-9 s (device clock).
 """
 
 from __future__ import annotations
@@ -234,6 +237,58 @@ def to_model_data_csv(
     if task_column or (task_column is None and len(tasks) > 1):
         cols["task"] = _PerEpisode([str(e.task) for e in eps], lens)
     return _csv_bytes(cols)
+
+
+# ---------------------------------------------------------------- annotated lab log
+
+#: The annotated lab log's columns before its channels (``docs/design/session-data.md``).
+ANNOTATED_COLUMNS = ("time", "e_b", "e_t", "et_b", "et_t", "gb", "gt", "pose")
+
+
+def to_annotated_lab_csv(
+    episodes: Iterable[Episode], *, start_time: float = 98.945, gap_s: float = 2.0
+) -> bytes:
+    """An annotated lab log: ``ANNOTATED_COLUMNS``, then the channels any episode has
+    (``daq_0``, ``daq_1``, ``intention``, ``fighting``, ``tuning_needed``; labels as
+    text, an empty cell where NaN), opening with the ``START`` marker row.
+
+    Episodes lie on one device clock from ``start_time``, contiguous when the pair
+    changes, ``gap_s`` apart when it does not (so they segment apart).  Gains are
+    written as 1.0 when an episode does not know them.
+    """
+    eps = [e for e in episodes if len(e.time_s)]
+    times, _ = _layout(eps, start_time, gap_s)
+    lens = np.array([len(t) for t in times], dtype=np.int64)
+
+    def cat(attr: str) -> np.ndarray:
+        return np.concatenate([getattr(e, attr) for e in eps]) if eps else np.zeros(0)
+
+    def per_ep(values: Sequence[float]) -> _PerEpisode:
+        return _PerEpisode([float(v) for v in values], lens)
+
+    names = [c for c in CHANNELS if any(c in e.channels for e in eps)]
+    cols: dict[str, Any] = {
+        "time": np.concatenate(times) if eps else np.zeros(0),
+        "e_b": cat("biceps_effort"),
+        "e_t": cat("triceps_effort"),
+        "et_b": per_ep([e.biceps_threshold for e in eps]),
+        "et_t": per_ep([e.triceps_threshold for e in eps]),
+        "gb": per_ep([1.0 if e.biceps_gain is None else e.biceps_gain for e in eps]),
+        "gt": per_ep([1.0 if e.triceps_gain is None else e.triceps_gain for e in eps]),
+        "pose": cat("angle_deg"),
+    }
+    for name in names:
+        v = np.concatenate([e.channels.get(name, np.full(len(e.time_s), np.nan)) for e in eps])
+        cols[name] = _labels(name, v) if name in CHANNEL_LABELS else v
+    body = _csv_bytes(cols).decode("utf-8")
+    header, _, rows = body.partition("\n")
+    if not eps:
+        return (header + "\n").encode("utf-8")
+    first = eps[0]
+    marker = ["START", "0", "0", _num(first.biceps_threshold), _num(first.triceps_threshold)]
+    marker += [_num(first.biceps_gain or 1.0), _num(first.triceps_gain or 1.0), "0"]
+    marker += [CHANNEL_LABELS[c][0] if c in CHANNEL_LABELS else "0.0" for c in names]
+    return (header + "\n" + ",".join(marker) + "\n" + rows).encode("utf-8")
 
 
 # ---------------------------------------------------------------- raw stream log

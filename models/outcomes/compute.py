@@ -18,6 +18,8 @@ import numpy as np
 from models.outcomes.registry import (
     BRIEF_DEG,
     BRIEF_S,
+    LOW_DRIVE_RANGE,
+    LOW_DRIVE_SHARE,
     METRIC_NAMES,
     METRICS,
     MOVEMENT_COLUMNS,
@@ -30,12 +32,13 @@ from models.outcomes.registry import (
     SPARC_FC_HZ,
     SPARC_PADLEVEL,
 )
-from models.outcomes.rest import episode_base, rest_levels
+from models.outcomes.rest import effort_quantiles, episode_base, rest_levels
 from models.outcomes.segmentation import (
     Layout,
     Movements,
     angular_speed,
     check_input,
+    check_pressure,
     direction_signs,
     movements,
     seg_reduce,
@@ -263,6 +266,46 @@ def _unintended(
     return u_all, u_flex, u_all - u_flex
 
 
+def _low_drive(
+    a: np.ndarray, eb: np.ndarray, et: np.ndarray, lay: Layout
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Angle travelled per episode (all, flexion, extension) over steps i -> i+1 inside an
+    episode while the muscle driving the step's direction (at i) is below
+    ``LOW_DRIVE_SHARE`` of its own range (``LOW_DRIVE_RANGE`` quantiles of the episode)."""
+    base = episode_base(lay.counts)
+    step = np.zeros(lay.n)
+    np.subtract(a[1:], a[:-1], out=step[:-1])
+    step[lay.last] = 0.0
+    low = []
+    for e in (eb, et):
+        lo, hi = effort_quantiles(e, base, lay.nep, LOW_DRIVE_RANGE)
+        cut = lo + LOW_DRIVE_SHARE * np.maximum(hi - lo, 1.0)
+        low.append(e < np.repeat(cut, lay.counts))
+    flex = np.where((step > 0) & low[0], step, 0.0)
+    ext = np.where((step < 0) & low[1], -step, 0.0)
+    u_flex = np.add.reduceat(flex, lay.starts)
+    u_ext = np.add.reduceat(ext, lay.starts)
+    return u_flex + u_ext, u_flex, u_ext
+
+
+def _interaction_force(pressure: np.ndarray | None, lay: Layout) -> np.ndarray:
+    """Per episode: mean over samples of |daq_0 - median| + |daq_1 - median| (the medians
+    the episode's own; NaN readings left out; NaN without pressure channels)."""
+    if pressure is None:
+        return np.full(lay.nep, np.nan)
+    ep = np.repeat(np.arange(lay.nep), lay.counts)
+    total = np.zeros(lay.nep)
+    for ch in pressure:
+        med = np.repeat(_group_median(ch, ep, lay.nep), lay.counts)
+        dev = np.abs(ch - med)
+        ok = np.isfinite(dev)
+        n_ok = np.bincount(ep[ok], minlength=lay.nep).astype(float)
+        total += np.bincount(ep[ok], weights=dev[ok], minlength=lay.nep) / np.where(
+            n_ok > 0, n_ok, np.nan
+        )
+    return total
+
+
 def _movement_metrics(
     per_ep: dict[str, np.ndarray], f: _Features, mv: Movements, sparc_mv: np.ndarray,
     peaks: np.ndarray, latency: np.ndarray, moved: np.ndarray, duration_min: np.ndarray,
@@ -301,6 +344,7 @@ def _sample_metrics(
     lay: Layout, pushing: tuple[np.ndarray, np.ndarray, np.ndarray],
     unintended: tuple[np.ndarray, np.ndarray, np.ndarray], fighting: np.ndarray | None,
     range_deg: np.ndarray, duration_min: np.ndarray,
+    low_drive: tuple[np.ndarray, np.ndarray, np.ndarray], force: np.ndarray,
 ) -> None:  # fmt: skip
     """The metrics over every sample of an episode, into ``per_ep``."""
     n, starts, counts, multi, nep = lay.n, lay.starts, lay.counts, lay.multi, lay.nep
@@ -317,6 +361,9 @@ def _sample_metrics(
     per_ep["unintended_motion"] = u_all / dm
     per_ep["unintended_motionflexion"] = u_flex / dm
     per_ep["unintended_motionextension"] = u_ext / dm
+    for key, v in zip(("", "flexion", "extension"), low_drive, strict=True):
+        per_ep[f"low_drive_motion{key}"] = v / dm
+    per_ep["interaction_force"] = np.where(multi, force, np.nan)
     if fighting is not None:
         share = _count_in(fighting, starts) / cnt_all
         per_ep["fighting_share"] = np.where(multi, share, np.nan)
@@ -351,6 +398,7 @@ def _compute(
     et: np.ndarray,
     starts: np.ndarray,
     fighting: np.ndarray | None,
+    pressure: np.ndarray | None = None,
 ) -> _Batch:
     lay = Layout.of(t.shape[0], starts)
     v = angular_speed(t, a, lay)
@@ -367,6 +415,8 @@ def _compute(
     latency = _onset_latency(t, lay, mv, feats.flex, rest)
     pushing = _pushing(eb, et, still, rest, lay, mv, fs_ep)
     unintended = _unintended(a, rest, lay)
+    low_drive = _low_drive(a, eb, et, lay)
+    force = _interaction_force(pressure, lay)
 
     duration_min = (t[lay.last] - t[starts]) / 60.0
     range_deg = np.maximum.reduceat(a, starts) - np.minimum.reduceat(a, starts)
@@ -375,8 +425,9 @@ def _compute(
     with np.errstate(invalid="ignore", divide="ignore"):
         _movement_metrics(per_ep, feats, mv, sparc_mv, peaks, latency, moved, duration_min, lay.nep)
         _sample_metrics(
-            per_ep, a, eb, et, lay, pushing, unintended, fighting, range_deg, duration_min
-        )
+            per_ep, a, eb, et, lay, pushing, unintended, fighting, range_deg, duration_min,
+            low_drive, force,
+        )  # fmt: skip
 
     table = {
         "ep": mv.episode,
@@ -424,20 +475,24 @@ def outcomes_many(
     triceps_effort: Any,
     starts: Any,
     fighting: Any = None,
+    pressure: Any = None,
 ) -> list[EpisodeOutcomes]:
     """Outcomes of many episodes stored end to end in the same four arrays.
 
     ``starts``: the index of each episode's first sample (``[0, n_0, n_0 + n_1, ...]``).
     ``fighting``: optional boolean array (same length) of the ``fighting`` annotation.
+    ``pressure``: optional ``[2, n]`` pressure channels ``daq_0``, ``daq_1`` (NaN: no
+    reading), for ``interaction_force``.
     Raises ``ValueError`` naming the array for non-finite values, unequal lengths,
     time not strictly increasing within an episode, or bad ``starts``.
     """
     t, a, eb, et, st, f = check_input(
         time_s, angle_deg, biceps_effort, triceps_effort, starts, fighting
     )
+    p = check_pressure(pressure, t.shape[0])
     if t.shape[0] == 0:
         return []
-    b = _compute(t, a, eb, et, st, f)
+    b = _compute(t, a, eb, et, st, f, p)
     mv = b.mv
     dirs, muscles = _direction_names(mv["dir"])
     bounds = np.searchsorted(mv["ep"], np.arange(b.nep + 1))
@@ -465,12 +520,15 @@ def episode_outcomes(
     biceps_effort: Any,
     triceps_effort: Any,
     fighting: Any = None,
+    pressure: Any = None,
 ) -> EpisodeOutcomes:
     """Outcomes of one episode (see the package doc for every definition)."""
     n = np.asarray(time_s).reshape(-1).shape[0]
     if n == 0:
         raise ValueError("time_s is empty: an episode needs at least one sample")
-    return outcomes_many(time_s, angle_deg, biceps_effort, triceps_effort, [0], fighting)[0]
+    return outcomes_many(
+        time_s, angle_deg, biceps_effort, triceps_effort, [0], fighting, pressure
+    )[0]
 
 
 def segment_movements(

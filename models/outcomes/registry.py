@@ -14,7 +14,7 @@ from models.episode import ANGLE_ACCEPTED, EFFORT_RANGE
 from models.stats import Support
 
 #: Bump on any change of a definition or constant below: stored outcomes are recomputed.
-OUTCOMES_VERSION = 1
+OUTCOMES_VERSION = 2
 
 ONSET_SPEED_DEG_S = 5.0
 MIN_DURATION_S = 0.25
@@ -42,6 +42,12 @@ SPARC_FC_HZ = 10.0
 SPARC_AMP_TH = 0.05
 SPARC_PADLEVEL = 2
 
+#: Low-drive motion: the driving muscle's own range in the episode runs from its
+#: ``LOW_DRIVE_RANGE`` quantiles; a step counts when that muscle's effort lies below
+#: ``LOW_DRIVE_SHARE`` of the way up it.  Chosen on the training population (seed 101;
+#: ``bench/validate_unintended.py``), reported on 202 and 303.
+LOW_DRIVE_RANGE = (0.10, 0.99)
+LOW_DRIVE_SHARE = 0.4
 DIRECTIONS = ("flexion", "extension")
 #: Whole effort units 0..100: the bins of the resting-band quantiles.
 EFFORT_LEVELS = 101
@@ -203,6 +209,30 @@ METRICS: tuple[Metric, ...] = (
         "motion the person did not drive (brief movements and short reversals are "
         "listed per movement but not added: in validation they were mostly corrections).",
         "exotune; docs/design/outcomes.md.",
+        support=(0.0, None),
+    ),
+    Metric(
+        "low_drive_motion",
+        "deg/min",
+        "lower",
+        "Angle travelled per minute while the muscle that drives the motion's direction "
+        "(biceps for flexion, triceps for extension) is below "
+        f"{LOW_DRIVE_SHARE:.0%} of its own range in the episode (from its "
+        f"{LOW_DRIVE_RANGE[0]:.0%} to its {LOW_DRIVE_RANGE[1]:.0%} quantile): motion the "
+        "person's effort did not drive, including motion that noise or tone triggered "
+        "above the resting band.",
+        "exotune (issue 25); docs/design/outcomes.md (validated against the simulator's "
+        "unintended motion and fighting share).",
+        support=(0.0, None),
+    ),
+    Metric(
+        "interaction_force",
+        "sensor units",
+        "lower",
+        "Mean over samples of the pressure between arm and brace: |daq_0 - its median| + "
+        "|daq_1 - its median| in the episode (only when the log carries daq_0 and daq_1).",
+        "exotune; docs/design/session-data.md (annotated lab logs).",
+        per_direction=False,
         support=(0.0, None),
     ),
     Metric(

@@ -21,13 +21,11 @@ def _z(q: float) -> float:
     return NormalDist().inv_cdf(q)
 
 
-def rest_levels(
-    effort: np.ndarray, base: np.ndarray, nep: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per episode: (rest level, upper edge of the resting band, "well above rest" level).
-
-    ``base``: ``episode * EFFORT_LEVELS`` per sample.  See the package doc ("Resting band").
-    """
+def effort_quantiles(
+    effort: np.ndarray, base: np.ndarray, nep: int, qs: tuple[float, ...]
+) -> list[np.ndarray]:
+    """Per episode, the whole-unit quantiles ``qs`` of one muscle's effort (the lowest level
+    whose cumulative share reaches q).  ``base``: ``episode * EFFORT_LEVELS`` per sample."""
     lvl = effort.astype(np.intp)  # whole units (device efforts are whole numbers)
     np.minimum(lvl, EFFORT_LEVELS - 1, out=lvl)
     np.maximum(lvl, 0, out=lvl)
@@ -35,8 +33,17 @@ def rest_levels(
     hist = np.bincount(lvl, minlength=nep * EFFORT_LEVELS)
     cdf = np.cumsum(hist.reshape(nep, EFFORT_LEVELS), axis=1)
     total = cdf[:, -1]
-    q_hi = np.argmax(cdf >= REST_QUANTILE * total[:, None], axis=1).astype(float)
-    q_lo = np.argmax(cdf >= REST_LOW_QUANTILE * total[:, None], axis=1).astype(float)
+    return [np.argmax(cdf >= q * total[:, None], axis=1).astype(float) for q in qs]
+
+
+def rest_levels(
+    effort: np.ndarray, base: np.ndarray, nep: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per episode: (rest level, upper edge of the resting band, "well above rest" level).
+
+    ``base``: ``episode * EFFORT_LEVELS`` per sample.  See the package doc ("Resting band").
+    """
+    q_hi, q_lo = effort_quantiles(effort, base, nep, (REST_QUANTILE, REST_LOW_QUANTILE))
     zh, zl = _z(REST_QUANTILE), _z(REST_LOW_QUANTILE)
     spread = np.maximum((q_hi - q_lo) / (zh - zl), MIN_REST_SPREAD)
     med = q_hi - zh * spread

@@ -70,6 +70,19 @@ def check_input(
     return t, a, eb, et, st, f
 
 
+def check_pressure(pressure: Any, n: int) -> np.ndarray | None:
+    """The two pressure channels as float64 ``[2, n]`` (NaN: no reading), or None;
+    ``ValueError`` for another shape or an infinite value."""
+    if pressure is None:
+        return None
+    p = np.asarray(pressure, dtype=np.float64)
+    if p.shape != (2, n):
+        raise ValueError(f"pressure must be 2 channels of {n} samples, got shape {p.shape}")
+    if np.isinf(p).any():
+        raise ValueError("pressure is infinite at some sample (NaN marks a missing reading)")
+    return p
+
+
 @dataclass(frozen=True)
 class Layout:
     """Where each of ``nep`` episodes lies in ``n`` samples stored end to end."""
