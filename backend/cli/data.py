@@ -74,6 +74,38 @@ def cmd_simulate(args: argparse.Namespace) -> None:
     print(f"{out / f'{args.profile}-truth.json'}  (ground truth, not for upload)")
 
 
+def cmd_outcomes_check(args: argparse.Namespace) -> None:
+    from backend.outcomes_check import check_folder
+
+    min_s = settings().min_episode_s
+    res = run(lambda: check_folder(Path(args.dir), min_episode_s=min_s))
+    if args.json:
+        print(json.dumps(res, indent=1))
+        return
+    for f in res["files"]:
+        what = f.get("problem") or f"{f['episodes']} episodes, {f['annotated']} annotated"
+        print(f"{f['file']}: {what}")
+    fs, ia = res["fighting_share"], res["intention_agreement"]
+    print(
+        f"{res['episodes']} annotated episodes; fighting share mean {_num(fs['mean'])} "
+        f"({_num(fs['min'])}-{_num(fs['max'])}), intention agreement mean {_num(ia['mean'])}"
+    )
+    print("Spearman per episode, 95% interval (Fisher z), episodes:")
+    print(f"{'measure':24} {'with fighting share':>28} {'with intention agreement':>28}")
+    for m in res["measures"]:
+        cells = []
+        for key in ("fighting", "intention_agreement"):
+            c = m[key]
+            cells.append(
+                f"{_num(c['rho'])} ({_num(c['ci_low'])} to {_num(c['ci_high'])}) n={c['n']}"
+            )
+        print(f"{m['metric']:24} {cells[0]:>28} {cells[1]:>28}")
+
+
+def _num(x: float | None) -> str:
+    return "-" if x is None else f"{x:.2f}"
+
+
 def parse_pairs(text: str) -> list[tuple[float, float]]:
     """``"36-10,37-19"`` as ``[(36, 10), (37, 19)]`` (biceps-triceps, device units 0..100)."""
     pairs: list[tuple[float, float]] = []
@@ -297,6 +329,21 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--task", help="task label; optional when the patient has one task")
     s.add_argument("--json", action="store_true", help="the REST answer's JSON")
     s.set_defaults(func=cmd_outcomes)
+
+    s = sub.add_parser(
+        "outcomes-check",
+        help="rank correlation of each outcome measure with a folder's annotations",
+        description=(
+            "For a folder of annotated logs (real or simulated, any supported format): "
+            "each outcome measure's Spearman rank correlation across episodes with the "
+            "episode's annotated fighting share and with its intention agreement (the "
+            "share of labelled samples whose motion agrees with the intention label), "
+            "with 95%% intervals (Fisher z) and the number of episodes. Nothing is stored."
+        ),
+    )
+    s.add_argument("dir", help="folder of session files")
+    s.add_argument("--json", action="store_true", help="the answer as JSON")
+    s.set_defaults(func=cmd_outcomes_check)
 
     db = sub.add_parser("db", help="database maintenance")
     dbsub = db.add_subparsers(dest="db_command", required=True, metavar="ACTION")
