@@ -544,6 +544,11 @@ class ObjectiveOut(BaseModel):
     preset: str
     weights: dict[str, float]
     rating_weight: float
+    sensor_weights: dict[str, float] = Field(
+        default_factory=dict,
+        description="fighting_share and interaction_force, added with these weights "
+        "(relative to weights, which sum to 1) for episodes whose logs carry them",
+    )
     reference: dict[str, dict[str, float]]
     definition: str
     bounds: dict[str, list[int]] | None
@@ -672,6 +677,12 @@ class ObjectiveInfo(BaseModel):
     preset: str | None
     weights: dict[str, float]
     rating_weight: float
+    sensor_weights: dict[str, float] = Field(
+        default_factory=dict,
+        description="measures from the patient's own pressure sensors and annotations "
+        "(fighting_share, interaction_force), added with these weights (relative to "
+        "weights, which sum to 1) for episodes whose logs carry them",
+    )
 
 
 class Outcomes(BaseModel):

@@ -1,11 +1,17 @@
 """Choose the clinical objective's fixed reference scales and ``balanced`` weights.
 
-Run on the *training* population only (``models.ground_truth.TRAINING_SEED``) and
-confirm on the *held-out* one (``HELDOUT_SEED``); the reported figures come from
-``exotune validate`` on a third population (``REPORT_SEED``).  Writes
-``models/objective_defaults.json`` with ``--write``.
+Chosen on the *training* population only (``models.ground_truth.TRAINING_SEED``);
+``--heldout`` also prints the held-out one's figures (``HELDOUT_SEED``), never used to
+choose; the reported figures come from ``exotune validate`` on the held-out
+populations (202, 303).  Writes ``models/objective_defaults.json`` with ``--write``.
 
     .venv/bin/python bench/choose_objective.py --profiles 16 --episodes 4 [--write]
+
+The recordings carry the simulator's lab annotations (``annotate=True``): the
+``balanced`` weights are fitted on them as logs without sensors give them
+(``without_sensors``), then the weights of the sensor measures
+(``models.objective.SENSOR_METRICS``) are chosen on the annotated recordings
+(``fit_sensor_weights``) and stored as ``sensor_weights``.
 
 Per simulated patient and task it records the paper's 20..50 grid with
 ``--episodes`` episodes a pair, computes the outcome metrics of every episode,
@@ -33,8 +39,11 @@ from models.simulator import paper_grid, sample_population, simulate_episodes  #
 
 TASKS = ("vertical", "horizontal")
 DATA_SEED_OFFSET = 10_000
-#: Metrics the search may weight (fighting_share needs annotations the simulator lacks).
-SEARCH_METRICS = [m for m in METRIC_NAMES if m != "fighting_share"]
+#: Metrics the search may weight: not the sensor measures, which only some logs carry
+#: (their weights are chosen apart, ``fit_sensor_weights``, on annotated recordings).
+SEARCH_METRICS = [m for m in METRIC_NAMES if m not in obj.SENSOR_METRICS]
+#: Candidate sensor weights (relative to the objective's own, which sum to 1).
+SENSOR_GRID = (0.0, 0.25, 0.5, 1.0, 2.0)
 
 
 def record_population(seed: int, n: int, episodes: int, duration_s: float) -> list[dict]:
@@ -50,15 +59,22 @@ def record_population(seed: int, n: int, episodes: int, duration_s: float) -> li
                 episodes_per_pair=episodes,
                 duration_s=duration_s,
                 seed=seed + DATA_SEED_OFFSET,
+                annotate=True,
             )
             lengths = [len(e.time_s) for e in eps]
             starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+
+            def cat(get, eps=eps):
+                return np.concatenate([get(e) for e in eps])
+
             outs = outcomes_many(
-                np.concatenate([e.time_s for e in eps]),
-                np.concatenate([e.angle_deg for e in eps]),
-                np.concatenate([e.biceps_effort for e in eps]),
-                np.concatenate([e.triceps_effort for e in eps]),
+                cat(lambda e: e.time_s),
+                cat(lambda e: e.angle_deg),
+                cat(lambda e: e.biceps_effort),
+                cat(lambda e: e.triceps_effort),
                 starts,
+                np.nan_to_num(cat(lambda e: e.channels["fighting"])) > 0.5,
+                np.stack([cat(lambda e, c=c: e.channels[c]) for c in ("daq_0", "daq_1")]),
             )
             truth = TrueValues(prof, task)
             truth.of(grid)
@@ -112,10 +128,42 @@ def case_regret(objective: obj.Objective, case: dict) -> float:
     return regret(case["truth"], case["grid"], best)
 
 
-def evaluate(weights: dict[str, float], ref: dict, cases: list[dict]) -> tuple[float, float]:
-    o = obj.Objective("candidate", {k: v for k, v in weights.items() if v > 0}, 0.0, ref)
+def without_sensors(cases: list[dict]) -> list[dict]:
+    """The cases as logs without annotations or pressure sensors would give them."""
+    drop = set(obj.SENSOR_METRICS)
+    return [
+        {**c, "metrics": [{k: (None if k in drop else v) for k, v in m.items()} for m in c["metrics"]]}
+        for c in cases
+    ]
+
+
+def evaluate(
+    weights: dict[str, float], ref: dict, cases: list[dict], sensors: dict[str, float] | None = None
+) -> tuple[float, float]:
+    o = obj.Objective(
+        "candidate", {k: v for k, v in weights.items() if v > 0}, 0.0, ref, sensors or {}
+    )
+    if not cases:
+        return float("nan"), float("nan")
     rs = np.array([case_regret(o, c) for c in cases])
     return float(rs.mean()), float(rs.max())
+
+
+def fit_sensor_weights(
+    weights: dict[str, float], ref: dict, cases: list[dict]
+) -> dict[str, float]:
+    """The sensor weights of ``SENSOR_GRID`` with the lowest mean (+ a quarter of the
+    worst) regret on annotated ``cases``, the objective's own weights fixed."""
+    best, best_w = None, {}
+    for wf in SENSOR_GRID:
+        for wi in SENSOR_GRID:
+            cand = {k: v for k, v in zip(obj.SENSOR_METRICS, (wf, wi), strict=True) if v > 0}
+            if any(k not in ref for k in cand):
+                continue
+            r = evaluate(weights, ref, cases, cand)
+            if best is None or r[0] + 0.25 * r[1] < best - 1e-9:
+                best, best_w = r[0] + 0.25 * r[1], cand
+    return best_w
 
 
 def fit_weights(ref: dict, cases: list[dict]) -> dict[str, float]:
@@ -198,6 +246,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--write", action="store_true")
     ap.add_argument(
+        "--heldout",
+        action="store_true",
+        help="also print the held-out population's figures (never used to choose)",
+    )
+    ap.add_argument(
         "--metrics",
         default=",".join(SEARCH_METRICS),
         help="comma-separated metrics the fit may weight (default: all but fighting_share)",
@@ -206,22 +259,33 @@ def main(argv: list[str] | None = None) -> int:
 
     t0 = time.perf_counter()
     train = record_population(TRAINING_SEED, args.profiles, args.episodes, args.duration)
-    held = record_population(HELDOUT_SEED, args.profiles, args.episodes, args.duration)
+    held = (
+        record_population(HELDOUT_SEED, args.profiles, args.episodes, args.duration)
+        if args.heldout
+        else []
+    )
     print(f"recorded {len(train)} + {len(held)} patient-tasks in {time.perf_counter() - t0:.1f} s")
     ref = fit_reference(train)
     SEARCH_METRICS[:] = args.metrics.split(",")
-    weights = fit_weights(ref, train)
+    plain_train, plain_held = without_sensors(train), without_sensors(held)
+    weights = fit_weights(ref, plain_train)
     print("balanced weights (nnls):", json.dumps(weights))
+    sensors = fit_sensor_weights(weights, ref, train)
+    print("sensor weights (annotated logs):", json.dumps(sensors))
+    tr, ho = evaluate(weights, ref, train, sensors), evaluate(weights, ref, held, sensors)
+    print(
+        f"{'balanced + sensors':26s} train mean {tr[0]:.3f} worst {tr[1]:.3f} | held-out mean {ho[0]:.3f} worst {ho[1]:.3f}"
+    )
     rows = {"balanced": weights, **{k: v for k, v in obj.presets().items() if k != "balanced"}}
     for name, w in rows.items():
-        tr = evaluate(w, ref, train)
-        ho = evaluate(w, ref, held)
+        tr = evaluate(w, ref, plain_train)
+        ho = evaluate(w, ref, plain_held)
         print(
             f"{name:26s} train mean {tr[0]:.3f} worst {tr[1]:.3f} | held-out mean {ho[0]:.3f} worst {ho[1]:.3f}"
         )
     if args.random:
-        searched = search(ref, train, args.random, seed=TRAINING_SEED)
-        tr, ho = evaluate(searched, ref, train), evaluate(searched, ref, held)
+        searched = search(ref, plain_train, args.random, seed=TRAINING_SEED)
+        tr, ho = evaluate(searched, ref, plain_train), evaluate(searched, ref, plain_held)
         print(
             f"{'random search':26s} train mean {tr[0]:.3f} worst {tr[1]:.3f} | held-out mean {ho[0]:.3f} worst {ho[1]:.3f}"
         )
@@ -230,6 +294,7 @@ def main(argv: list[str] | None = None) -> int:
         current = obj.defaults()
         current["reference"] = ref
         current["presets"]["balanced"] = weights
+        current["sensor_weights"] = sensors
         current["chosen_on"] = {
             "training_seed": TRAINING_SEED,
             "heldout_seed": HELDOUT_SEED,

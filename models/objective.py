@@ -22,8 +22,11 @@ better for the patient::
 * **A metric that cannot be computed** (no completed movement: no excursion,
   no effort to move, no onset) counts as the worst standardised value
   (``-Z_CLIP`` in the good direction): a pair the person could not move with is a
-  bad pair, not an average one.  ``fighting_share`` exists only for annotated logs;
-  where it is missing it contributes nothing (the weights of the others stand).
+  bad pair, not an average one.  ``fighting_share`` and ``interaction_force`` exist
+  only for logs with annotations or pressure sensors (``SENSOR_METRICS``); where they
+  are missing they contribute nothing (the weights of the others stand), where present
+  they enter every objective with the fixed ``sensor_weights()`` (relative to the
+  objective's own weights, which sum to 1): the patient's own sensors outrank a proxy.
 * **Ratings** (1..5, "did it do what you wanted?") are blended in as one more
   standardised term, ``z = (rating - 3) / RATING_SCALE``, with weight
   ``rating_weight`` (share of the total weight): an episode's own ratings and the
@@ -74,8 +77,12 @@ def transformed(name: str, value: float) -> float:
     return math.log1p(max(value, 0.0)) if name in LOG_SCALED else value
 
 
+#: Measures only logs with pressure sensors or annotations carry (``models.outcomes``):
+#: skipped where missing, and added to every objective with ``sensor_weights()`` where
+#: present, so a patient's own sensors enter beside (and outrank) the proxies.
+SENSOR_METRICS = ("fighting_share", "interaction_force")
 #: Metrics whose absence means "could not move" (scored worst); the others are skipped.
-_MISSING_IS_WORST = frozenset(_DIRECTION) - {"fighting_share"}
+_MISSING_IS_WORST = frozenset(_DIRECTION) - set(SENSOR_METRICS)
 
 _DEFAULTS_FILE = Path(__file__).with_name("objective_defaults.json")
 
@@ -100,6 +107,12 @@ def presets() -> dict[str, dict[str, float]]:
     return {k: dict(v) for k, v in defaults()["presets"].items()}
 
 
+def sensor_weights() -> dict[str, float]:
+    """Weight of each sensor measure (``SENSOR_METRICS``) relative to the objective's own
+    weights (which sum to 1), for episodes whose logs carry it (``objective_defaults.json``)."""
+    return {k: float(v) for k, v in defaults().get("sensor_weights", {}).items()}
+
+
 def reference() -> dict[str, dict[str, float]]:
     """Metric name -> ``{"centre", "scale"}`` (fixed; from the training population)."""
     return {k: dict(v) for k, v in defaults()["reference"].items()}
@@ -113,6 +126,8 @@ class Objective:
     weights: Mapping[str, float] = field(default_factory=dict)
     rating_weight: float = DEFAULT_RATING_WEIGHT
     reference: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    #: Sensor measures added where an episode carries them (not already in ``weights``).
+    sensors: Mapping[str, float] = field(default_factory=dict)
 
     @classmethod
     def make(
@@ -154,26 +169,44 @@ class Objective:
         rw = DEFAULT_RATING_WEIGHT if rating_weight is None else float(rating_weight)
         if not (math.isfinite(rw) and 0.0 <= rw < 1.0):
             raise ObjectiveError("rating_weight must be in [0, 1)", "rating_weight")
-        return cls(name, {k: v for k, v in chosen.items() if v > 0}, rw, reference())
+        kept = {k: v for k, v in chosen.items() if v > 0}
+        sensors = {k: v for k, v in sensor_weights().items() if k not in kept and v > 0}
+        return cls(name, kept, rw, reference(), sensors)
 
     def as_dict(self) -> dict[str, Any]:
         return {
             "preset": self.preset,
             "weights": dict(self.weights),
             "rating_weight": self.rating_weight,
-            "reference": {k: dict(v) for k, v in self.reference.items() if k in self.weights},
+            "sensor_weights": dict(self.sensors),
+            "reference": {
+                k: dict(v)
+                for k, v in self.reference.items()
+                if k in self.weights or k in self.sensors
+            },
             "definition": (
                 "score = sum of weight x standardised metric (sign: higher is better), "
                 "divided by the total weight; metrics standardised with fixed reference "
                 f"scales, clipped to +-{Z_CLIP:g}; a metric that cannot be computed "
                 "(no completed movement) counts as the worst value"
+                + (
+                    "; where an episode's log carries them, the patient's own sensors "
+                    "enter too: "
+                    + ", ".join(f"{k} (weight {v:g})" for k, v in self.sensors.items())
+                    if self.sensors
+                    else ""
+                )
             ),
         }
 
+    def _all_weights(self) -> dict[str, float]:
+        return {**self.weights, **self.sensors}
+
     def standardised(self, metrics: Mapping[str, float | None]) -> dict[str, float | None]:
-        """``sign * z`` per weighted metric (higher is better); None where skipped."""
+        """``sign * z`` per weighted metric and sensor measure (higher is better); None where
+        skipped (a sensor measure the episode's log does not carry)."""
         out: dict[str, float | None] = {}
-        for name in self.weights:
+        for name in self._all_weights():
             value = metrics.get(name)
             ref = self.reference.get(name)
             if value is None or ref is None or not math.isfinite(float(value)):
@@ -186,13 +219,14 @@ class Objective:
     def score(self, metrics: Mapping[str, float | None], ratings: Sequence[float] = ()) -> float:
         """One episode's score (higher is better; 0 is the reference population's middle)."""
         terms = self.standardised(metrics)
+        weights = self._all_weights()
         num = 0.0
         den = 0.0
         for name, z in terms.items():
             if z is None:
                 continue
-            num += self.weights[name] * z
-            den += self.weights[name]
+            num += weights[name] * z
+            den += weights[name]
         base = num / den if den > 0 else 0.0
         if ratings and self.rating_weight > 0:
             r = float(np.mean([float(x) for x in ratings]))

@@ -134,6 +134,7 @@ def objective_summary(objective: Objective) -> dict[str, Any]:
         "preset": objective.preset,
         "weights": dict(objective.weights),
         "rating_weight": objective.rating_weight,
+        "sensor_weights": dict(objective.sensors),
     }
 
 

@@ -162,8 +162,11 @@ function objectiveBlock(patient, r, refresh) {
     replace(box, h("h4", {}, "Objective"), h("p", { class: "muted" }, "This recommendation came from a model's reward (legacy), not from the clinical objective."));
     return box;
   }
-  const weights = Object.entries(obj.weights || {}).sort((a, b) => b[1] - a[1])
+  const words = (w) => Object.entries(w || {}).sort((a, b) => b[1] - a[1])
     .map(([k, v]) => `${k.replace(/_/g, " ")} ${Math.round(v * 100) / 100}`).join(", ");
+  const weights = words(obj.weights);
+  // the patient's own sensors (pressure, annotations) enter where the logs carry them
+  const sensors = words(obj.sensor_weights);
   const select = h("select", { name: "preset", "data-testid": "objective-preset" },
     Object.entries(PRESET_WORDS).filter(([k]) => k !== "custom" || obj.preset === "custom")
       .map(([k, label]) => h("option", { value: k, selected: k === obj.preset }, label)));
@@ -185,7 +188,8 @@ function objectiveBlock(patient, r, refresh) {
     }
   });
   replace(box, h("h4", {}, "Objective"),
-    h("p", {}, h("strong", {}, PRESET_WORDS[obj.preset] || obj.preset), h("span", { class: "muted small" }, ` weighs ${weights}`)),
+    h("p", {}, h("strong", {}, PRESET_WORDS[obj.preset] || obj.preset), h("span", { class: "muted small" }, ` weighs ${weights}`),
+      sensors ? h("span", { class: "muted small", "data-testid": "objective-sensors" }, `; where the logs carry pressure sensors or annotations, also ${sensors}`) : null),
     form);
   return box;
 }
