@@ -101,7 +101,9 @@ def check_folder(folder: Path | str, *, min_episode_s: float = 2.0) -> dict[str,
     for path in _files(folder):
         entry: dict[str, Any] = {"file": path.name, "episodes": 0, "annotated": 0}
         try:
-            res = ingest(path.read_bytes(), UploadMeta(task=CHECK_TASK, min_episode_s=min_episode_s))
+            res = ingest(
+                path.read_bytes(), UploadMeta(task=CHECK_TASK, min_episode_s=min_episode_s)
+            )
         except IngestError as exc:
             first = exc.problems[0] if exc.problems else None
             entry["problem"] = first.message if first else "the file does not parse"

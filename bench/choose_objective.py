@@ -132,7 +132,12 @@ def without_sensors(cases: list[dict]) -> list[dict]:
     """The cases as logs without annotations or pressure sensors would give them."""
     drop = set(obj.SENSOR_METRICS)
     return [
-        {**c, "metrics": [{k: (None if k in drop else v) for k, v in m.items()} for m in c["metrics"]]}
+        {
+            **c,
+            "metrics": [
+                {k: (None if k in drop else v) for k, v in m.items()} for m in c["metrics"]
+            ],
+        }
         for c in cases
     ]
 
@@ -149,9 +154,7 @@ def evaluate(
     return float(rs.mean()), float(rs.max())
 
 
-def fit_sensor_weights(
-    weights: dict[str, float], ref: dict, cases: list[dict]
-) -> dict[str, float]:
+def fit_sensor_weights(weights: dict[str, float], ref: dict, cases: list[dict]) -> dict[str, float]:
     """The sensor weights of ``SENSOR_GRID`` with the lowest mean (+ a quarter of the
     worst) regret on annotated ``cases``, the objective's own weights fixed."""
     best, best_w = None, {}

@@ -63,7 +63,7 @@ def record(seed: int, profiles: int, episodes: int, duration_s: float) -> list[d
             lengths = [len(e.time_s) for e in eps]
             starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
 
-            def cat(get):
+            def cat(get, eps=eps):
                 return np.concatenate([get(e) for e in eps])
 
             fighting = np.nan_to_num(cat(lambda e: e.channels["fighting"])) > 0.5
@@ -93,10 +93,8 @@ def _pair_rho(rows: list[dict], metric: str, against: str) -> list[float]:
         rr = [r for r in rows if r["cell"] == cell]
         pairs = sorted({r["pair"] for r in rr})
 
-        def mean(key: str, rr: list[dict] = rr) -> np.ndarray:
-            return np.array(
-                [np.mean([r[key] or 0.0 for r in rr if r["pair"] == p]) for p in pairs]
-            )
+        def mean(key: str, rr: list[dict] = rr, pairs: list = pairs) -> np.ndarray:
+            return np.array([np.mean([r[key] or 0.0 for r in rr if r["pair"] == p]) for p in pairs])
 
         truth = mean(against)
         if np.ptp(truth) == 0:

@@ -93,9 +93,18 @@ until the arm first moves in the driven direction; NaN when none is followed),
 samples of the logged ``E_b + E_t``), ``duration_min`` (``(t[-1] - t[0]) / 60``) and
 ``unintended_motion_deg_per_min`` (``unintended_motion_deg / duration_min``).
 
+Lab annotations (issue 25): every truth also holds, per sample, ``intention`` (0 none,
+1 biceps/flex, 2 triceps/extend: the sign of ``intended_drive``), ``fighting`` (1 where
+the efforts of sample ``i`` move the arm to ``i + 1`` while the user wants no motion or
+the other direction) and ``interaction_force_deg_s`` (the speed the user wants minus the
+device's), and the episode's ``fighting_share``.  With ``annotate=True`` the episode's
+``channels`` carry what a lab records from them (``annotations``: label flips near
+changes, dropouts, pressure ``daq_0`` / ``daq_1``), from a generator of their own.
+
 ``sample_population(n, seed)`` draws profiles from wide ranges of every user
 parameter (for validation harnesses: training / held-out / reporting populations
-use different seeds).
+use different seeds); a share ``SENSOR_DRIFT_SHARE`` of them has a sensor with slow
+correlated noise (``sensor_drift``).
 
 Closed loop (``simulate_closed_loop``): instead of a fixed pair, a policy
 ``(angle, E_b, E_t) -> (th_b, th_t)`` is asked at every sample and its answers are

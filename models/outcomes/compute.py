@@ -526,9 +526,9 @@ def episode_outcomes(
     n = np.asarray(time_s).reshape(-1).shape[0]
     if n == 0:
         raise ValueError("time_s is empty: an episode needs at least one sample")
-    return outcomes_many(
-        time_s, angle_deg, biceps_effort, triceps_effort, [0], fighting, pressure
-    )[0]
+    return outcomes_many(time_s, angle_deg, biceps_effort, triceps_effort, [0], fighting, pressure)[
+        0
+    ]
 
 
 def segment_movements(

@@ -30,7 +30,9 @@ def test_clean_labels_follow_the_truth_and_the_noise_stays_near_changes_or_drops
     for e in _pair():
         t = e.truth
         drive = t["intended_drive"]
-        np.testing.assert_array_equal(t["intention"], np.where(drive > 0, 1, np.where(drive < 0, 2, 0)))
+        np.testing.assert_array_equal(
+            t["intention"], np.where(drive > 0, 1, np.where(drive < 0, 2, 0))
+        )
         step = np.sign(np.diff(e.angle_deg))
         want = np.where(drive > 0, 1, np.where(drive < 0, -1, 0))[:-1]
         expected = (step != 0) & (step != want)
@@ -101,6 +103,9 @@ def test_interaction_force_is_the_mean_deviation_of_both_pressures_from_their_me
     d1[5] = np.nan  # no reading
     o = episode_outcomes(t, np.zeros(n), np.zeros(n), np.zeros(n), pressure=np.stack([d0, d1]))
     assert o.metrics["interaction_force"] == pytest.approx(10 * 2.0 / n)
-    assert episode_outcomes(t, np.zeros(n), np.zeros(n), np.zeros(n)).metrics["interaction_force"] is None
+    assert (
+        episode_outcomes(t, np.zeros(n), np.zeros(n), np.zeros(n)).metrics["interaction_force"]
+        is None
+    )
     with pytest.raises(ValueError, match="pressure"):
         episode_outcomes(t, np.zeros(n), np.zeros(n), np.zeros(n), pressure=d0)
