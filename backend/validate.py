@@ -257,12 +257,15 @@ def record(
     duration_s: float,
     name: str,
     bounds: Any = None,
+    annotate: bool = False,
 ) -> tuple[Any, tuple[float, float]]:
     """Simulate ``episodes`` at each of ``pairs``, upload them as one session file, and
-    answer what the recommendation is now (the assessment and its pair)."""
+    answer what the recommendation is now (the assessment and its pair).  ``annotate``:
+    the files carry a lab's annotations and pressure channels (the simulator's)."""
     eps = simulate_episodes(
-        task, pairs, profile=profile, episodes_per_pair=episodes, duration_s=duration_s, seed=seed
-    )
+        task, pairs, profile=profile, episodes_per_pair=episodes, duration_s=duration_s,
+        seed=seed, annotate=annotate,
+    )  # fmt: skip
     pipe.upload(patient_id, task, eps, name)
     a = pipe.recommend(patient_id, task, bounds=bounds)
     return a, (float(a.recommended[0]), float(a.recommended[1]))
@@ -279,6 +282,7 @@ def run_grid_case(
     index: int,
     mqf: Mapping[str, Any] | None = None,
     noise_seed: int = 0,
+    annotate: bool = False,
 ) -> CaseResult:
     """Record the paper's grid with ``episodes`` a pair, recommend, score; with ``mqf``
     (training settings, ``mqf_settings()``) also train and score the MQF estimates."""
@@ -297,6 +301,7 @@ def run_grid_case(
         seed=recording_seed(seed, noise_seed, index),
         duration_s=duration_s,
         name=f"{profile.name}-{task}.csv",
+        annotate=annotate,
     )
     res.regrets[SURROGATE] = regret(truth, grid, chosen)
     res.pairs[SURROGATE] = list(chosen)
@@ -373,6 +378,7 @@ def run_adaptive_case(
     duration_s: float,
     index: int,
     noise_seed: int = 0,
+    annotate: bool = False,
 ) -> CaseResult:
     """Start with no data; record what the proposals say, round by round, up to ``budget``."""
     t0 = time.perf_counter()
@@ -406,6 +412,7 @@ def run_adaptive_case(
             duration_s=duration_s,
             name=f"{profile.name}-{task}-round{rnd}.csv",
             bounds=GRID_BOUNDS,
+            annotate=annotate,
         )
         recorded += len(pairs)
         rnd += 1
@@ -440,6 +447,7 @@ def run_adaptive_case(
             duration_s=duration_s,
             name=f"{profile.name}-{task}-lattice.csv",
             bounds=GRID_BOUNDS,
+            annotate=annotate,
         )
         res.regrets["evenly spread 5x4 lattice"] = regret(truth, grid, chosen)
         res.pairs["evenly spread 5x4 lattice"] = list(chosen)
@@ -566,8 +574,12 @@ def run(
     mqf_overrides: Mapping[str, Any] | None = None,
     progress: Progress | None = None,
     noise_seed: int = 0,
+    annotate: bool = False,
 ) -> dict[str, Any]:
     """Run the harness; answers the summary and every case (JSON-able).
+
+    ``annotate``: the uploaded files carry the simulator's lab annotations and pressure
+    channels, so the objective's sensor terms count (``models.objective.SENSOR_METRICS``).
 
     ``noise_seed``: the recordings' noise (``NOISE_STRIDE``); another value records the
     same population again, to see how much of a figure is the noise of one recording.
@@ -611,6 +623,7 @@ def run(
                         duration_s=duration_s,
                         index=i,
                         noise_seed=noise_seed,
+                        annotate=annotate,
                     )
                     cases.append(c)
                     if progress:
@@ -627,6 +640,7 @@ def run(
         "budget": budget if design == "adaptive" else None,
         "seed": seed,
         "noise_seed": noise_seed,
+        "annotate": annotate,
         "duration_s": duration_s,
         "tasks": list(tasks),
         "mqf_settings": settings,
@@ -647,7 +661,9 @@ def render(result: dict[str, Any]) -> str:
     """The summary as a plain-text table."""
     lines = [
         f"design {result['design']}, {result['profiles']} profiles x {len(result['tasks'])} "
-        f"tasks, seed {result['seed']}, noise seed {result.get('noise_seed', 0)}, "
+        f"tasks, seed {result['seed']}, noise seed {result.get('noise_seed', 0)}"
+        + (", annotated" if result.get("annotate") else "")
+        + ", "
         f"{result['seconds']:.0f} s",
         f"{'method':40s} {'mean regret':>11s} {'95% interval':>16s} {'worst':>7s}",
     ]

@@ -98,7 +98,7 @@ Lab annotations (issue 25): every truth also holds, per sample, ``intention`` (0
 the efforts of sample ``i`` move the arm to ``i + 1`` while the user wants no motion or
 the other direction) and ``interaction_force_deg_s`` (the speed the user wants minus the
 device's), and the episode's ``fighting_share``.  With ``annotate=True`` the episode's
-``channels`` carry what a lab records from them (``annotations``: label flips near
+``channels`` carry what a lab records from them (``lab_annotations``: label flips near
 changes, dropouts, pressure ``daq_0`` / ``daq_1``), from a generator of their own.
 
 ``sample_population(n, seed)`` draws profiles from wide ranges of every user
@@ -862,7 +862,7 @@ def _truths(
     return out
 
 
-#: Annotation noise (``annotations``): labels within ``LABEL_EDGE_S`` of a change of the
+#: Annotation noise (``lab_annotations``): labels within ``LABEL_EDGE_S`` of a change of the
 #: clean label take the other side's label with probability ``LABEL_FLIP_P`` (a pressure
 #: sensor's hysteresis); dropouts (no label, NaN) occur ``DROPOUT_PER_MIN`` times a minute
 #: for ``DROPOUT_S`` seconds each (lost contact).
@@ -910,7 +910,7 @@ def _label_noise(
         dt = float(np.median(np.diff(time)))
         k = max(int(round(LABEL_EDGE_S / max(dt, 1e-9))), 1)
         change = np.flatnonzero(labels[1:] != labels[:-1])  # between i and i + 1
-        for c in change:
+        for c in change.tolist():
             before, after = labels[c], labels[c + 1]
             lo, hi = max(c - k + 1, 0), min(c + k + 1, n)
             flip = rng.random(hi - lo) < LABEL_FLIP_P
@@ -921,7 +921,7 @@ def _label_noise(
     return out
 
 
-def annotations(episode: SimulatedEpisode, seed: int = 0) -> dict[str, np.ndarray]:
+def lab_annotations(episode: SimulatedEpisode, seed: int = 0) -> dict[str, np.ndarray]:
     """The channels an annotated lab log carries, for one simulated episode (``channels``).
 
     ``intention`` and ``fighting`` from the truth (``_clean_labels``, kept clean in
@@ -998,7 +998,7 @@ def _simulate(
             )
         )
         if annotate:
-            out[-1].channels = annotations(out[-1])
+            out[-1].channels = lab_annotations(out[-1])
     return out
 
 
@@ -1042,7 +1042,7 @@ def simulate_episodes(
     """Simulate every task x pair x repeat, in that order; ``index`` counts from 0.
 
     ``annotate``: give every episode the channels of an annotated lab log
-    (``annotations``: ``daq_0``, ``daq_1``, ``intention``, ``fighting``); the data
+    (``lab_annotations``: ``daq_0``, ``daq_1``, ``intention``, ``fighting``); the data
     arrays are the same either way.
 
     ``jitter_s`` is the standard deviation (s) of the sample-interval jitter (0: a

@@ -61,6 +61,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help="the recordings' noise (0 to 99, default 0): another value records the same "
         "patients again, to see how much of a figure is one recording's noise",
     )
+    s.add_argument(
+        "--annotate",
+        action="store_true",
+        help="the recordings carry a lab's annotations and pressure sensors (the "
+        "simulator's), so the objective's sensor terms count",
+    )
     s.add_argument("--json", action="store_true", help="print the whole result as JSON")
     s.set_defaults(func=cmd_validate)
 
@@ -90,6 +96,7 @@ def cmd_validate(args: argparse.Namespace) -> None:
             mqf_overrides=overrides,
             progress=say,
             noise_seed=args.noise_seed,
+            annotate=args.annotate,
         )
     except ValueError as exc:
         raise CliError(str(exc)) from exc
