@@ -55,6 +55,7 @@ TRUTH_OF = {
     "effort_without_motion": "voluntary_effort_still_mean",
     "cocontraction": "voluntary_effort_moving_mean",
     "unintended_motion": "unintended_motion_deg_per_min",
+    "low_drive_motion": "unintended_motion_deg_per_min",
 }
 #: Further (metric, truth) rows, for information: the overall voluntary effort the
 #: issue names, and the absolute tracking error the ground-truth score uses.
