@@ -587,6 +587,7 @@ def test_voluntary_effort_rises_with_the_thresholds():
 MEASURED = {
     "unintended_motion|unintended_motion_deg_per_min": 0.57,
     "effort_to_move|voluntary_effort_moving_mean": 0.68,
+    "low_drive_motion|unintended_motion_deg_per_min": 0.65,
 }
 
 
