@@ -196,7 +196,11 @@ def fit_weights(ref: dict, cases: list[dict]) -> dict[str, float]:
     if w.sum() <= 0:
         w = np.ones(len(names))
     w = w / w.sum()
-    return {n: round(float(v), 4) for n, v in zip(names, w, strict=True) if v >= 0.005}
+    kept = {n: round(float(v), 4) for n, v in zip(names, w, strict=True) if v >= 0.005}
+    # the rounding's remainder on the largest weight: the shipped weights sum to exactly 1
+    top = max(kept, key=kept.__getitem__)
+    kept[top] = round(kept[top] + 1.0 - sum(kept.values()), 4)
+    return kept
 
 
 def evaluate_surrogate(
