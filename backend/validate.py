@@ -294,12 +294,15 @@ def record(
     duration_s: float,
     name: str,
     bounds: Any = None,
+    annotate: bool = False,
 ) -> tuple[Any, tuple[float, float]]:
     """Simulate ``episodes`` at each of ``pairs``, upload them as one session file, and
-    answer what the recommendation is now (the assessment and its pair)."""
+    answer what the recommendation is now (the assessment and its pair).  ``annotate``:
+    the files carry a lab's annotations and pressure channels (the simulator's)."""
     eps = simulate_episodes(
-        task, pairs, profile=profile, episodes_per_pair=episodes, duration_s=duration_s, seed=seed
-    )
+        task, pairs, profile=profile, episodes_per_pair=episodes, duration_s=duration_s,
+        seed=seed, annotate=annotate,
+    )  # fmt: skip
     pipe.upload(patient_id, task, eps, name)
     a = pipe.recommend(patient_id, task, bounds=bounds)
     return a, (float(a.recommended[0]), float(a.recommended[1]))
@@ -316,6 +319,7 @@ def run_grid_case(
     index: int,
     mqf: Mapping[str, Any] | None = None,
     noise_seed: int = 0,
+    annotate: bool = False,
 ) -> CaseResult:
     """Record the paper's grid with ``episodes`` a pair, recommend, score; with ``mqf``
     (training settings, ``mqf_settings()``) also train and score the MQF estimates."""
@@ -334,6 +338,7 @@ def run_grid_case(
         seed=recording_seed(seed, noise_seed, index),
         duration_s=duration_s,
         name=f"{profile.name}-{task}.csv",
+        annotate=annotate,
     )
     res.regrets[SURROGATE] = regret(truth, grid, chosen)
     res.pairs[SURROGATE] = list(chosen)
@@ -452,6 +457,7 @@ def run_adaptive_case(
     index: int,
     noise_seed: int = 0,
     preferences: int = 0,
+    annotate: bool = False,
 ) -> CaseResult:
     """Start with no data; record what the proposals say, round by round, up to ``budget``.
 
@@ -491,6 +497,7 @@ def run_adaptive_case(
             duration_s=duration_s,
             name=f"{profile.name}-{task}-round{rnd}.csv",
             bounds=GRID_BOUNDS,
+            annotate=annotate,
         )
         recorded += len(pairs)
         rnd += 1
@@ -540,6 +547,7 @@ def run_adaptive_case(
             duration_s=duration_s,
             name=f"{profile.name}-{task}-lattice.csv",
             bounds=GRID_BOUNDS,
+            annotate=annotate,
         )
         res.regrets["evenly spread 5x4 lattice"] = regret(truth, grid, chosen)
         res.pairs["evenly spread 5x4 lattice"] = list(chosen)
@@ -707,8 +715,12 @@ def run(
     progress: Progress | None = None,
     noise_seed: int = 0,
     preferences: int = 0,
+    annotate: bool = False,
 ) -> dict[str, Any]:
     """Run the harness; answers the summary and every case (JSON-able).
+
+    ``annotate``: the uploaded files carry the simulator's lab annotations and pressure
+    channels, so the objective's sensor terms count (``models.objective.SENSOR_METRICS``).
 
     ``noise_seed``: the recordings' noise (``NOISE_STRIDE``); another value records the
     same population again, to see how much of a figure is the noise of one recording.
@@ -758,6 +770,7 @@ def run(
                         duration_s=duration_s,
                         index=i,
                         noise_seed=noise_seed,
+                        annotate=annotate,
                     )
                     cases.append(c)
                     if progress:
@@ -775,6 +788,7 @@ def run(
         "seed": seed,
         "noise_seed": noise_seed,
         "preferences": preferences if design == "adaptive" else None,
+        "annotate": annotate,
         "duration_s": duration_s,
         "tasks": list(tasks),
         "mqf_settings": settings,
@@ -797,6 +811,7 @@ def render(result: dict[str, Any]) -> str:
         f"design {result['design']}, {result['profiles']} profiles x {len(result['tasks'])} "
         f"tasks, seed {result['seed']}, noise seed {result.get('noise_seed', 0)}, "
         + (f"{result['preferences']} preferences, " if result.get("preferences") else "")
+        + ("annotated, " if result.get("annotate") else "")
         + f"{result['seconds']:.0f} s",
         f"{'method':40s} {'mean regret':>11s} {'95% interval':>16s} {'worst':>7s}",
     ]

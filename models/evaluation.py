@@ -22,6 +22,7 @@ import torch
 from models.config import MQFConfig
 from models.data import TransitionSet
 from models.networks import MQFNet
+from models.stats import spearman
 
 
 def evaluation_method(n_episodes: int, held_out: bool, *, fqe: bool) -> str:
@@ -178,12 +179,10 @@ def offline_evaluation(
                 "observed_discounted_return": float(rets.mean()),
             }
         )
-    rank = None
-    if len(per_pair) >= 3:
-        pr = np.array([p["predicted_q"] for p in per_pair])
-        ob = np.array([p["observed_mean_reward"] for p in per_pair])
-        if pr.std() > 0 and ob.std() > 0:
-            rank = float(np.corrcoef(np.argsort(np.argsort(pr)), np.argsort(np.argsort(ob)))[0, 1])
+    rank = spearman(
+        np.array([p["predicted_q"] for p in per_pair]),
+        np.array([p["observed_mean_reward"] for p in per_pair]),
+    )
     return {
         "held_out": held_out,
         "n_episodes": int(len(positions)),

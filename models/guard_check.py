@@ -41,7 +41,7 @@ from models.simulator import (
     simulate_episodes,
     true_score,
 )
-from models.stats import rank_correlation
+from models.stats import spearman
 
 Pair = tuple[float, float]
 #: Extra schedules (besides the guard's) whose intervals the coverage counts, per case.
@@ -78,7 +78,7 @@ class CaseCheck:
 
 
 def _rank(a: np.ndarray, b: np.ndarray) -> float:
-    r = rank_correlation(a, b)
+    r = spearman(a, b)
     return float("nan") if r is None else r
 
 

@@ -92,7 +92,7 @@ from models.q_readout import (
     threshold_grid,
 )
 from models.rewards import RewardSpec
-from models.stats import rank_correlation
+from models.stats import spearman
 
 FORMAT = "exotune-mqf"
 FORMAT_VERSION = 1
@@ -202,7 +202,7 @@ def check_against_data(
         obs = np.array(
             [observed[task][(v["biceps_threshold"], v["triceps_threshold"])] for v in vals]
         )
-        rho = rank_correlation(est, obs)
+        rho = spearman(est, obs)
         out[task] = rho
         if rho is not None and rho < DATA_MIN_RANK:
             raise TrainingUnhealthy(

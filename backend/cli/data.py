@@ -28,7 +28,7 @@ def cmd_demo(args: argparse.Namespace) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> None:
-    from backend.demo import FORMATS, pair_files, truth_summary, write_format
+    from backend.demo import ANNOTATED_FORMAT, FORMATS, pair_files, truth_summary, write_format
     from models.simulator import PROFILES, paper_grid, simulate_episodes
 
     if args.profile not in PROFILES:
@@ -38,6 +38,7 @@ def cmd_simulate(args: argparse.Namespace) -> None:
     out = Path(args.out)
     tasks = args.task or ["vertical", "horizontal"]
     formats = FORMATS if args.format == "all" else (args.format,)
+    annotate = args.annotate or args.format == ANNOTATED_FORMAT
     chosen = parse_pairs(args.pairs) if args.pairs else None
     pairs = chosen or paper_grid()
     if args.episodes < 1:
@@ -50,6 +51,7 @@ def cmd_simulate(args: argparse.Namespace) -> None:
         episodes_per_pair=args.episodes,
         duration_s=args.duration,
         seed=args.seed,
+        annotate=annotate,
     )
     for fmt in formats:
         ext = "log" if fmt == "raw" else "csv"
@@ -68,6 +70,38 @@ def cmd_simulate(args: argparse.Namespace) -> None:
                 print(f"{path}  ({n} episodes)")
     (out / f"{args.profile}-truth.json").write_text(json.dumps(truth_summary(episodes), indent=1))
     print(f"{out / f'{args.profile}-truth.json'}  (ground truth, not for upload)")
+
+
+def cmd_outcomes_check(args: argparse.Namespace) -> None:
+    from backend.outcomes_check import check_folder
+
+    min_s = settings().min_episode_s
+    res = run(lambda: check_folder(Path(args.dir), min_episode_s=min_s))
+    if args.json:
+        print(json.dumps(res, indent=1))
+        return
+    for f in res["files"]:
+        what = f.get("problem") or f"{f['episodes']} episodes, {f['annotated']} annotated"
+        print(f"{f['file']}: {what}")
+    fs, ia = res["fighting_share"], res["intention_agreement"]
+    print(
+        f"{res['episodes']} annotated episodes; fighting share mean {_num(fs['mean'])} "
+        f"({_num(fs['min'])}-{_num(fs['max'])}), intention agreement mean {_num(ia['mean'])}"
+    )
+    print("Spearman per episode, 95% interval (Fisher z), episodes:")
+    print(f"{'measure':24} {'with fighting share':>28} {'with intention agreement':>28}")
+    for m in res["measures"]:
+        cells = []
+        for key in ("fighting", "intention_agreement"):
+            c = m[key]
+            cells.append(
+                f"{_num(c['rho'])} ({_num(c['ci_low'])} to {_num(c['ci_high'])}) n={c['n']}"
+            )
+        print(f"{m['metric']:24} {cells[0]:>28} {cells[1]:>28}")
+
+
+def _num(x: float | None) -> str:
+    return "-" if x is None else f"{x:.2f}"
 
 
 def parse_pairs(text: str) -> list[tuple[float, float]]:
@@ -253,7 +287,19 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         metavar="B-T,B-T",
         help="threshold pairs to record, e.g. 36-10,37-19 (default: the 7x7 grid 20..50)",
     )
-    s.add_argument("--format", choices=["canonical", "model-data", "raw", "all"], default="all")
+    s.add_argument(
+        "--format",
+        choices=["canonical", "model-data", "raw", "annotated", "all"],
+        default="all",
+        help="file layout; annotated: the annotated lab log (implies --annotate); "
+        "all: canonical, model-data and raw",
+    )
+    s.add_argument(
+        "--annotate",
+        action="store_true",
+        help="add a lab's annotations (daq_0, daq_1, intention, fighting) from the "
+        "simulator's truth, with sensor-like noise (canonical and annotated carry them)",
+    )
     s.add_argument(
         "--task", action="append", help="task (repeatable); default vertical and horizontal"
     )
@@ -281,6 +327,21 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--task", help="task label; optional when the patient has one task")
     s.add_argument("--json", action="store_true", help="the REST answer's JSON")
     s.set_defaults(func=cmd_outcomes)
+
+    s = sub.add_parser(
+        "outcomes-check",
+        help="rank correlation of each outcome measure with a folder's annotations",
+        description=(
+            "For a folder of annotated logs (real or simulated, any supported format): "
+            "each outcome measure's Spearman rank correlation across episodes with the "
+            "episode's annotated fighting share and with its intention agreement (the "
+            "share of labelled samples whose motion agrees with the intention label), "
+            "with 95%% intervals (Fisher z) and the number of episodes. Nothing is stored."
+        ),
+    )
+    s.add_argument("dir", help="folder of session files")
+    s.add_argument("--json", action="store_true", help="the answer as JSON")
+    s.set_defaults(func=cmd_outcomes_check)
 
     db = sub.add_parser("db", help="database maintenance")
     dbsub = db.add_subparsers(dest="db_command", required=True, metavar="ACTION")

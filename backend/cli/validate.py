@@ -68,6 +68,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help="adaptive design: record that many of the simulated patient's choices between "
         "two recorded pairs (what the proposals ask to compare), spread over the rounds",
     )
+    s.add_argument(
+        "--annotate",
+        action="store_true",
+        help="the recordings carry a lab's annotations and pressure sensors (the "
+        "simulator's), so the objective's sensor terms count",
+    )
     s.add_argument("--json", action="store_true", help="print the whole result as JSON")
     s.set_defaults(func=cmd_validate)
 
@@ -98,6 +104,7 @@ def cmd_validate(args: argparse.Namespace) -> None:
             progress=say,
             noise_seed=args.noise_seed,
             preferences=args.preferences,
+            annotate=args.annotate,
         )
     except ValueError as exc:
         raise CliError(str(exc)) from exc
