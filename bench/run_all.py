@@ -15,7 +15,11 @@ with its reason; run them by hand):
   refactor (the same answers, bit for bit), run in an old checkout and this one;
 - ``choose_objective.py``, ``validate_outcomes.py``, ``closed_loop_policy.py``: studies on
   simulated populations (they choose or validate settings: tens of minutes), not timings;
-- ``plot_adaptive.py``: draws a figure from ``exotune validate --json`` output.
+- ``bench_guard.py``, ``choose_preference_sd.py``, ``validate_unintended.py``: studies too;
+  ``annotated_population.py`` writes the annotated population ``exotune outcomes-check`` reads;
+- ``dashboard_ab.py``, ``bench_report_ab.py``: compare two source trees, alternated;
+- ``plot_adaptive.py``: draws a figure from ``exotune validate --json`` output;
+  ``fitting_screenshots.py`` makes the fitting view's screenshots.
 
 ``tests/test_bench_list.py`` keeps the two lists complete: every script under bench/ is
 in one of them.
@@ -44,6 +48,8 @@ SCRIPTS = [
     "bench_proposals.py",
     "bench_dashboard.py",
     "bench_report.py",
+    "bench_rounds.py",
+    "bench_guard_train.py",
 ]
 #: scripts under bench/ that ``make bench`` does not run, and why (the docstring, above)
 LEFT_OUT = {
@@ -55,6 +61,13 @@ LEFT_OUT = {
     "validate_outcomes.py": "a study on a simulated population, not a timing",
     "closed_loop_policy.py": "a study on a simulated population, not a timing",
     "plot_adaptive.py": "draws a figure from exotune validate --json output",
+    "bench_guard.py": "a study of the guard on simulated populations, not a timing",
+    "choose_preference_sd.py": "a study on a simulated population that chooses settings",
+    "validate_unintended.py": "a study on simulated populations that validates measures",
+    "annotated_population.py": "writes a simulated annotated population for outcomes-check",
+    "dashboard_ab.py": "compares the task view of two source trees, load by load",
+    "bench_report_ab.py": "compares the report of two source trees, call by call",
+    "fitting_screenshots.py": "makes docs/screenshots' fitting views, not a timing",
 }
 
 
