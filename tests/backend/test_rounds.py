@@ -164,3 +164,27 @@ def test_scoped_like_the_proposals(client, client_as, patient, database):
     assert rounds_of(client, 999_999).status_code == 404
     with database.session() as s:
         assert s.scalars(select(SessionRow.id)).all()  # the patient's data is there
+
+
+def test_a_past_round_counts_only_the_preferences_recorded_before_the_next_round(client, database):
+    """What the patient felt after round 3 does not re-tell rounds 1 and 2: a round replays
+    the preferences recorded before the next round's first upload (``Evidence.upto``)."""
+    from backend.db import PreferenceRow
+
+    p = client.post("/api/v1/patients", json={"code": "P-ROUNDS-PREF"}).json()
+    _record_rounds(client, database, p["id"], [ROUND_1, ROUND_2, ROUND_3])
+    before = rounds_of(client, p["id"]).json()["rounds"]
+    for better, worse in [((20, 20), (50, 50)), ((20, 20), (20, 50)), ((50, 20), (50, 50))]:
+        r = client.post(
+            f"/api/v1/patients/{p['id']}/preferences",
+            json={"task": TASK, "better": list(better), "worse": list(worse)},
+        )
+        assert r.status_code == 201, r.text
+    with database.session() as s:  # felt after round 3's uploads
+        for row in s.scalars(select(PreferenceRow).where(PreferenceRow.patient_id == p["id"])):
+            row.created_at = at(1200 + 60)
+        s.commit()
+    after = rounds_of(client, p["id"]).json()["rounds"]
+    assert after[:2] == before[:2]
+    # the newest round does count them: its surface moved
+    assert after[2] != before[2]
