@@ -35,7 +35,9 @@ def reap_once(
     now = utcnow()
     lost_before = now - dt.timedelta(seconds=4 * settings.job_heartbeat_s)
     resend_before = now - dt.timedelta(seconds=max(4 * settings.job_heartbeat_s, 5.0))
-    requeued, failed, sent = [], [], []
+    requeued: list[int] = []
+    failed: list[int] = []
+    sent: list[int] = []
     with db.session() as s:
         lost = s.execute(
             select(JobRow.id, JobRow.attempts).where(
@@ -43,41 +45,34 @@ def reap_once(
             )
         ).all()
         for job_id, attempts in lost:
+            settled: dict[str, object]
             if attempts < MAX_ATTEMPTS:
-                res = s.execute(
-                    update(JobRow)
-                    .where(
-                        JobRow.id == job_id,
-                        JobRow.status == "running",
-                        JobRow.heartbeat_at < lost_before,
-                    )
-                    .values(
-                        status="queued",
-                        enqueued_at=None,
-                        started_at=None,
-                        worker=None,
-                        error=f"the worker was lost; re-queued (attempt {attempts + 1} of {MAX_ATTEMPTS})",
-                    )
+                settled = dict(
+                    status="queued",
+                    enqueued_at=None,
+                    started_at=None,
+                    worker=None,
+                    error=f"the worker was lost; re-queued (attempt {attempts + 1} of {MAX_ATTEMPTS})",
                 )
-                if cast(CursorResult, res).rowcount:
-                    requeued.append(job_id)
             else:
-                res = s.execute(
-                    update(JobRow)
-                    .where(
-                        JobRow.id == job_id,
-                        JobRow.status == "running",
-                        JobRow.heartbeat_at < lost_before,
-                    )
-                    .values(
-                        status="failed",
-                        finished_at=now,
-                        error=f"the worker stopped responding (no heartbeat for {4 * settings.job_heartbeat_s:g} s) "
-                        f"on {attempts} attempts; start the training again",
-                    )
+                settled = dict(
+                    status="failed",
+                    finished_at=now,
+                    error=f"the worker stopped responding (no heartbeat for {4 * settings.job_heartbeat_s:g} s) "
+                    f"on {attempts} attempts; start the training again",
                 )
-                if cast(CursorResult, res).rowcount:
-                    failed.append(job_id)
+            # conditional: another reaper (or the worker's own finish) may have settled it
+            res = s.execute(
+                update(JobRow)
+                .where(
+                    JobRow.id == job_id,
+                    JobRow.status == "running",
+                    JobRow.heartbeat_at < lost_before,
+                )
+                .values(**settled)
+            )
+            if cast(CursorResult, res).rowcount:
+                (requeued if settled["status"] == "queued" else failed).append(job_id)
         stuck = list(
             s.scalars(
                 select(JobRow.id).where(

@@ -292,3 +292,43 @@ def test_a_job_names_who_asked_for_it(client, anon_client, patient):
     listing = client.get(f"/api/v1/patients/{patient['id']}/jobs").json()["items"]
     names = {j["requested_by"]: j["requested_by_name"] for j in listing}
     assert names == {by_admin["requested_by"]: "admin", f"key:{key['id']}": "API key clinic tool"}
+
+
+def test_a_job_whose_worker_is_lost_is_requeued_once_then_failed(
+    client, patient, database, settings
+):
+    """The reaper's two answers to a running job with a stale heartbeat: re-queued on its
+    first attempt (and sent again), failed with the reason on its last."""
+    import datetime as dt
+
+    from backend.db import JobRow, utcnow
+
+    _upload(client, patient["id"])
+    [job] = client.post(
+        f"/api/v1/patients/{patient['id']}/models", json={"scope": "vertical", "config": TINY}
+    ).json()["jobs"]
+    stale = utcnow() - dt.timedelta(seconds=10 * settings.job_heartbeat_s)
+
+    def running(attempts: int) -> None:
+        with database.session() as s:
+            row = s.get(JobRow, job["id"])
+            row.status, row.attempts, row.heartbeat_at = "running", attempts, stale
+            row.started_at, row.worker, row.enqueued_at = stale, "gone", stale
+            s.commit()
+
+    running(1)
+    sent: list[int] = []
+    assert reap_once(database, settings, sent.append) == {
+        "requeued": [job["id"]],
+        "failed": [],
+        "sent": [job["id"]],
+    }
+    got = client.get(f"/api/v1/jobs/{job['id']}").json()
+    assert got["status"] == "queued" and "re-queued (attempt 2 of 2)" in got["error"]
+    running(2)
+    assert reap_once(database, settings, sent.append)["failed"] == [job["id"]]
+    got = client.get(f"/api/v1/jobs/{job['id']}").json()
+    assert got["status"] == "failed" and "stopped responding" in got["error"]
+    assert got["finished_at"]
+    # settled: a second pass changes nothing
+    assert reap_once(database, settings, sent.append) == {"requeued": [], "failed": [], "sent": []}
