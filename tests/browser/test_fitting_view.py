@@ -23,7 +23,7 @@ pytestmark = pytest.mark.browser
 
 TASK = "vertical"
 SLOW = 120_000  # ms: proposals and the rounds fit a surface each on a shared machine
-MAX_ROUNDS = 8
+MAX_ROUNDS = 10
 STOP_RE = re.compile(
     r"You can stop recording: set biceps (\d+) / triceps (\d+) \((\d+) episodes recorded there\)"
 )
@@ -59,10 +59,10 @@ def new_patient(w, server, code: str) -> int:
 
 def test_a_fitting_from_zero_to_you_can_stop(page, server):
     """A fresh patient fitted round by round in its fitting view until the card says "You
-    can stop recording". With the typical profile and seeds 200, 201, ... the stop fires
-    after the fifth round (2 episodes of 20 s per proposed pair, 4 pairs a round; the
-    stopping cost falls to about 6%, the stop line being 10%); the loop gives up after
-    ``MAX_ROUNDS`` rounds, naming the last stop message."""
+    can stop recording". With the typical profile and seeds 200, 201, ... and the shipped
+    objective (ADR 0025) the stop fires after the eighth round (2 episodes of 20 s per
+    proposed pair, 4 pairs a round: 64 episodes; the stop line is 10%); the loop gives up
+    after ``MAX_ROUNDS`` rounds, naming the last stop message."""
     p = page.page
     patient_id = new_patient(page, server, "P-FIT-01")
 
@@ -77,11 +77,16 @@ def test_a_fitting_from_zero_to_you_can_stop(page, server):
     assert p.query_selector("[data-testid=fitting-upload] input[name=task]") is None  # this task
 
     recorded, last_upload, stop = 0, 0.0, None
-    for rnd in range(MAX_ROUNDS):
+    for rnd in range(MAX_ROUNDS + 1):
         card = card_with(p, recorded)
         if card.get_attribute("data-state") == "stop":
             stop = p.text_content("[data-testid=stop-message]")
             break
+        if rnd == MAX_ROUNDS:
+            pytest.fail(
+                f"no stop after {MAX_ROUNDS} rounds; the card said: "
+                + p.text_content("[data-testid=stop-message]")
+            )
         pairs = proposed(p)
         assert len(pairs) == 4 and len(set(pairs)) == 4, pairs
         files = round_files(pairs, rnd)
@@ -123,11 +128,6 @@ def test_a_fitting_from_zero_to_you_can_stop(page, server):
             p.wait_for_selector("[data-testid=sessions-table]")
             p.click(f"nav.tabs >> text=Fitting: {TASK}")
             rounds_shown(p, 1)
-    else:
-        pytest.fail(
-            f"no stop after {MAX_ROUNDS} rounds; the card said: "
-            + p.text_content("[data-testid=stop-message]")
-        )
 
     m = STOP_RE.search(stop or "")
     assert m, stop
