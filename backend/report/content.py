@@ -53,7 +53,7 @@ def fmt_change(c: Comparison) -> str:
         return ""
     s = f"{d * c.info.scale:+.{c.info.digits}f}"
     if float(s) == 0:  # too small to show at the metric's digits: no sign, no verdict
-        return "no change"
+        return "no difference"
     better = c.better
     return s + ("" if better is None else " (better)" if better else " (worse)")
 

@@ -1,4 +1,4 @@
-"""The report's change column: a change too small to show reads "no change", not "-0 (worse)"."""
+"""The report's change column: a change too small to show reads "no difference", not "-0 (worse)"."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from backend.report.content import fmt_change
 RANGE = MetricInfo(name="range", label="Range", unit="deg", direction="higher", digits=0)
 
 
-def test_a_change_below_the_shown_digits_is_no_change() -> None:
-    assert fmt_change(Comparison(RANGE, Value(50.2), Value(49.9))) == "no change"
+def test_a_change_below_the_shown_digits_is_no_difference() -> None:
+    assert fmt_change(Comparison(RANGE, Value(50.2), Value(49.9))) == "no difference"
 
 
 def test_a_shown_change_has_its_sign_and_verdict() -> None:

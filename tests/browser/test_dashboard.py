@@ -647,6 +647,9 @@ def test_recommendation_card_from_the_estimate(page, server):
     p.wait_for_selector(f"{sel} [data-testid=changes] >> text=Now (35/35)", timeout=60_000)
     changes = p.text_content(f"{sel} [data-testid=changes]")
     assert "better" in changes or "worse" in changes
+    # a difference that rounds to zero (unintended motion 0 against 0) has no sign or verdict
+    assert "−0 " not in changes and "-0 " not in changes, changes
+    assert "no difference at this precision" in changes, changes
     # who set it: the user's name, on the card and in the history, never the actor id
     last = p.text_content(f"{sel} [data-testid=last-applied]")
     assert "set manually by admin" in last and "user:" not in last, last

@@ -109,6 +109,9 @@ function changeWords(c, now, next, cur, pred) {
     return h("span", { class: "muted" }, `not told apart: both measured at ${fmt(pred.measured_at[0], 1)}/${fmt(pred.measured_at[1], 1)}`);
   const d = next.mean - now.mean;
   const unrecorded = [cur, pred].some((x) => x?.source === "nearest_recorded");
+  // a difference that rounds to zero at the shown digit has no sign and no verdict
+  if (Math.round(Math.abs(d) * 10) === 0)
+    return h("span", { class: "muted" }, `0 ${c.unit} (no difference at this precision)`);
   const better = c.better === "lower" ? d < 0 : d > 0;
   const separated = [now.ci_low, now.ci_high, next.ci_low, next.ci_high].every((v) => typeof v === "number")
     && (next.ci_high < now.ci_low || next.ci_low > now.ci_high);
