@@ -27,8 +27,8 @@ import numpy as np
 
 from backend.errors import Invalid, NoData, NotFound
 from backend.ingest import IngestError, UploadMeta, ingest
-from backend.outcomes.store import FIGHTING, compute
 from models.episode import Episode
+from models.episode_outcomes import FIGHTING, compute
 from models.outcomes import METRICS, ONSET_SPEED_DEG_S
 from models.stats import spearman, spearman_interval
 

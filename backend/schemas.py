@@ -363,7 +363,8 @@ class Dynamic(BaseModel):
     offered: bool = Field(
         description=(
             "true only when the lower end of the 95% interval of the gain over holding "
-            "`held_pair` is above zero; false: hold the pair"
+            "`held_pair` is above zero, on the clinical reward (`gain`) and on the score the "
+            "pairs are ranked by (`objective_gain`); false: hold the pair"
         )
     )
     gain: Interval | None = Field(
@@ -372,6 +373,15 @@ class Dynamic(BaseModel):
             "reward per step, with its 95% interval (valued on episodes it was not chosen "
             "on); null when too few episodes were recorded to value a change"
         )
+    )
+    objective_gain: Interval | None = Field(
+        None,
+        description=(
+            "the same change's gain over holding `held_pair` on the task's objective (the "
+            "score the pairs are ranked by, each 10 s of an episode scored from its outcomes), "
+            "with its 95% interval, on the same episodes as `gain`; null when not valued on "
+            "it (a model trained before ADR 0029)"
+        ),
     )
     reason: str = Field(description="the verdict in one sentence")
     model_id: int = Field(description="the trained model whose guard gave the verdict")

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from models.guard import AGREE
 from models.guard_check import CaseCheck, check_case, summarise
 from models.simulator import PatientProfile, sample_population
 
@@ -32,6 +33,9 @@ def _row(c: CaseCheck) -> str:
         if gain is None
         else f"{gain['mean']:+.3f} [{gain['ci_low']:+.3f}, {gain['ci_high']:+.3f}]"
     )
+    og = d.get("objective_gain")
+    if og is not None:
+        g += f" objective {og['mean']:+.2f} [{og['ci_low']:+.2f}, {og['ci_high']:+.2f}]"
     unguarded = "-" if c.regret_unguarded is None else f"{c.regret_unguarded:.3f}"
     return (
         f"{c.profile:18s} {c.task:10s} seed {c.noise_seed}: held {c.regret_held:.3f} guarded "
@@ -50,6 +54,12 @@ def main() -> None:
     ap.add_argument("--tasks", default="vertical,horizontal")
     ap.add_argument("--select", default="lcb", choices=("lcb", "mean"))
     ap.add_argument("--no-split", action="store_true", help="choose and value on every episode")
+    ap.add_argument(
+        "--agree",
+        default=AGREE,
+        choices=("lcb", "mean", "none"),
+        help="how the objective must agree before a change is offered (none: reward alone)",
+    )
     ap.add_argument("--json", default=None, help="write every case and the summary here")
     args = ap.parse_args()
     profiles: list[PatientProfile | str] = []
@@ -65,7 +75,12 @@ def main() -> None:
         for task in args.tasks.split(","):
             for seed in (int(s) for s in args.noise_seeds.split(",")):
                 c = check_case(
-                    prof, task, noise_seed=seed, select=args.select, split=not args.no_split
+                    prof,
+                    task,
+                    noise_seed=seed,
+                    select=args.select,
+                    split=not args.no_split,
+                    agree=None if args.agree == "none" else args.agree,
                 )
                 cases.append(c)
                 print(_row(c), flush=True)

@@ -22,7 +22,8 @@ import time
 import models.train as train
 from models.config import MQFConfig
 from models.guard import decide
-from models.ope import phase_table
+from models.objective import Objective
+from models.ope import objective_table, phase_table
 from models.rewards import RewardSpec
 from models.simulator import paper_grid, sample_population, simulate_episodes
 
@@ -40,8 +41,9 @@ def measure(name: str, episodes: list, task: str) -> dict:
     t2 = time.perf_counter()
     task_eps = [e for e in episodes if e.task == task]
     table = phase_table(task_eps, RewardSpec.make("clinical"))
+    scored = objective_table(task_eps, Objective.make())
     rec = model.manifest["recommendations"][task]
-    decide(table, (rec["biceps_threshold"], rec["triceps_threshold"]))
+    decide(table, (rec["biceps_threshold"], rec["triceps_threshold"]), objective=scored)
     t3 = time.perf_counter()
     dyn = rec["dynamic"]
     return {

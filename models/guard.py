@@ -12,8 +12,10 @@ Per patient and task (ADR 0027, ``docs/design/mqf.md``, "The guard"):
   gain over the held pair on the first half is chosen (``models.ope.estimate``); its gain
   is then valued on the second half only, so the interval the guard reads is not the one
   the choice maximised (no winner's curse).
-* **Decision**: offered only when that interval's lower end is above zero; otherwise the
-  answer is to hold the pair.
+* **Decision**: offered only when that interval's lower end is above zero and, given the
+  task's ``models.ope.objective_table`` (the score the card ranks pairs by, on 10 s
+  windows), the same change's gain there, on the same half, is surely above zero too
+  (``AGREE``; ADR 0029); otherwise the answer is to hold the pair.
 
 ``decide`` is pure (numpy, no torch): the training run calls it for each task and stores
 its answer in the model's manifest (``recommendations[task]["dynamic"]``).
@@ -32,6 +34,9 @@ from models.policy import DEFAULT_DT_S, PolicyFn
 
 #: Times (s from the start of the task) at which a schedule may start to move.
 SWITCH_TIMES_S = (10.0, 20.0, 30.0)
+#: How the score the pairs are ranked by must agree before a change is offered (ADR 0029):
+#: ``lcb``, the lower end of its gain's 95% interval above zero; ``mean``, its mean.
+AGREE = "lcb"
 #: Fewest episodes of a pair in each half for the pair to be used (two for a variance).
 MIN_EPISODES_PER_HALF = 2
 METHOD = (
@@ -114,12 +119,15 @@ def _result(
     episode: int | str | None,
     episode_is: str | None,
     method: str = METHOD,
+    objective_gain: Estimate | None = None,
 ) -> dict[str, Any]:
+    def interval(e: Estimate | None) -> dict[str, float] | None:
+        return None if e is None else {"mean": e.mean, "ci_low": e.ci_low, "ci_high": e.ci_high}
+
     return {
         "offered": offered,
-        "gain": None
-        if gain is None
-        else {"mean": gain.mean, "ci_low": gain.ci_low, "ci_high": gain.ci_high},
+        "gain": interval(gain),
+        "objective_gain": interval(objective_gain),
         "reason": reason,
         "held_pair": [held[0], held[1]],
         "n_effective": None if gain is None else gain.n_effective,
@@ -154,7 +162,13 @@ def not_valued(held_pair: Sequence[float], why: str) -> dict[str, Any]:
 
 
 def decide(
-    table: PhaseTable, held_pair: Sequence[float], *, select: str = "lcb", split: bool = True
+    table: PhaseTable,
+    held_pair: Sequence[float],
+    *,
+    objective: PhaseTable | None = None,
+    agree: str = AGREE,
+    select: str = "lcb",
+    split: bool = True,
 ) -> dict[str, Any]:
     """Whether to offer changing thresholds during the task instead of holding ``held_pair``.
 
@@ -165,6 +179,12 @@ def decide(
     ``episode_most_different`` (+ ``_is``: ``id`` or ``position``), ``schedule``
     (``[{from_s, pair}, ...]`` or None) and ``method``.
 
+    ``objective``: the same episodes' ``models.ope.objective_table`` (the score the card
+    ranks pairs by).  Given, the chosen change is valued on it too, on the same half
+    (``objective_gain``), and offered only when it also does better there: by the lower
+    end of that interval (``agree="lcb"``) or by its mean (``"mean"``).  A change the
+    device's reward prefers but the card's objective does not is not offered (ADR 0029).
+
     ``select`` (``lcb`` shipped, or ``mean``) and ``split`` (True shipped: choose on one
     half, value on the other; False: both on every episode) exist to measure the choice
     (ADR 0027).
@@ -173,12 +193,18 @@ def decide(
     hold_words = _pair_words(held)
     if select not in ("lcb", "mean"):
         raise ValueError(f"select must be 'lcb' or 'mean', got {select!r}")
+    if agree not in ("lcb", "mean"):
+        raise ValueError(f"agree must be 'lcb' or 'mean', got {agree!r}")
+    if objective is not None and objective.pairs != table.pairs:
+        raise ValueError("the objective table must hold the same episodes as the table")
     by_lcb = select == "lcb"
     if split:
         first, second = halves(table)
         chooser, value = table.subset(first), table.subset(second)
+        obj_value = objective.subset(second) if objective is not None else None
     else:
         chooser = value = table
+        obj_value = objective
     too_few = (
         f"Holding {hold_words}: too few episodes were recorded to value changing thresholds "
         f"during the task (at least {2 * MIN_EPISODES_PER_HALF} per pair are needed)."
@@ -213,6 +239,12 @@ def decide(
             held, offered=False, gain=None, reason=too_few, schedule=None, episode=None,
             episode_is=None,
         )  # fmt: skip
+    obj_gain: Estimate | None = None
+    if obj_value is not None:
+        try:
+            obj_gain = estimate(obj_value, schedule.pairs(obj_value), held)
+        except OPEError:
+            obj_gain = None
     episode, episode_is = _most_different(table, schedule, held)
     change = (
         f"starting at {_pair_words(schedule.start)} and moving to {_pair_words(schedule.end)} "
@@ -222,18 +254,37 @@ def decide(
         f"(gain {gain.mean:+.3f}, 95% interval {gain.ci_low:+.3f} to {gain.ci_high:+.3f}, "
         f"from {gain.n_effective:.0f} effective episodes)"
     )
-    if gain.ci_low > 0.0:
+    if obj_gain is not None:
+        on_objective = (
+            f"on the score the pairs are ranked by {obj_gain.mean:+.2f}, 95% interval "
+            f"{obj_gain.ci_low:+.2f} to {obj_gain.ci_high:+.2f}"
+        )
+    reward_better = gain.ci_low > 0.0
+    if objective is None:
+        objective_better = True
+    elif obj_gain is None:
+        objective_better = False
+    else:
+        objective_better = (obj_gain.ci_low if agree == "lcb" else obj_gain.mean) > 0.0
+    offered = reward_better and objective_better
+    if offered:
         reason = (
             f"Changing thresholds during the task does better than holding {hold_words}: "
-            f"{change} {numbers}."
+            f"{change} {numbers}" + (f"; {on_objective}" if obj_gain is not None else "") + "."
         )
-        offered = True
+    elif reward_better:
+        reason = (
+            f"Holding {hold_words} is as good as or better than changing thresholds during "
+            f"the task: the best change found, {change}, does better on the device's reward "
+            f"{numbers} but not on the score the pairs are ranked by"
+            + (f" ({on_objective})" if obj_gain is not None else " (it could not be valued)")
+            + "."
+        )
     else:
         reason = (
             f"Holding {hold_words} is as good as or better than changing thresholds during "
             f"the task: the best change found, {change}, is not surely better {numbers}."
         )
-        offered = False
     method = METHOD
     if (select, split) != ("lcb", True):  # a measuring variant (ADR 0027) says what it did
         method = (
@@ -242,13 +293,18 @@ def decide(
             + (" on half of each pair's episodes, valued on the other half" if split else
                " and valued on every episode")
         )  # fmt: skip
+    if objective is not None:
+        method += "; offered only when the score the pairs are ranked by (10 s windows) also " + (
+            "surely improves" if agree == "lcb" else "improves on average"
+        )
     return _result(
         held, offered=offered, gain=gain, reason=reason, schedule=schedule, episode=episode,
-        episode_is=episode_is, method=method,
+        episode_is=episode_is, method=method, objective_gain=obj_gain,
     )  # fmt: skip
 
 
 __all__ = [
+    "AGREE",
     "METHOD",
     "SWITCH_TIMES_S",
     "Schedule",

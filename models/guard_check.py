@@ -30,8 +30,9 @@ from typing import Any
 import numpy as np
 
 from models.ground_truth import TRUTH_EPISODES, TRUTH_SEED, TrueValues, true_sample_scores
-from models.guard import Schedule, candidates, decide
-from models.ope import BIN_S, PhaseTable, bin_means, estimate, phase_table
+from models.guard import AGREE, Schedule, candidates, decide
+from models.objective import Objective
+from models.ope import BIN_S, PhaseTable, bin_means, estimate, objective_table, phase_table
 from models.rewards import RewardSpec
 from models.simulator import (
     PatientProfile,
@@ -199,8 +200,12 @@ def check_case(
     episodes_per_pair: int = 10,
     select: str = "lcb",
     split: bool = True,
+    agree: str | None = AGREE,
 ) -> CaseCheck:
-    """One patient and task (module doc); the recording uses ``noise_seed``."""
+    """One patient and task (module doc); the recording uses ``noise_seed``.
+
+    ``agree``: how the default objective's ``objective_table`` must agree before the guard
+    offers a change (``models.guard.decide``); None: the clinical reward alone."""
     from models.simulator import _profile
 
     prof = _profile(profile)
@@ -212,7 +217,10 @@ def check_case(
     table = phase_table(eps, spec, BIN_S)
     fixed = {p: estimate(table, [p] * table.bins) for p in grid}
     held = max(grid, key=lambda p: fixed[p].mean)
-    decision = decide(table, held, select=select, split=split)
+    objective = None if agree is None else objective_table(eps, Objective.make())
+    decision = decide(
+        table, held, objective=objective, agree=agree or AGREE, select=select, split=split
+    )
     truth = _Truth(prof, task, spec, table.bins)
     held_true = truth.fixed(held)[0]
     schedule = schedule_of(decision)

@@ -31,6 +31,10 @@ user's state carried over from earlier bins (fatigue, tone already raised) is th
 the recorded pair's episodes, not the policy's.  ``models.simulator`` measures the bias
 this leaves (``bench/bench_guard.py``).
 
+The same stitching values a policy on the objective the card ranks by
+(``objective_table``: each 10 s window of an episode scored by ``models.objective``
+from its outcomes), which the guard also asks (``models.guard``).
+
 Pure numpy; nothing here imports ``backend`` or ``torch``.
 """
 
@@ -44,12 +48,18 @@ import numpy as np
 
 from models.data import episode_samples
 from models.episode import Episode
+from models.episode_outcomes import compute, window
+from models.objective import Objective
 from models.policy import DEFAULT_MAX_STEP, DEFAULT_MIN_DWELL_S, hold_thresholds
 from models.rewards import RewardSpec
 from models.stats import t975
 
 #: Width of a time bin (s): the device's dwell, so a held pair changes at most once a bin.
 BIN_S = DEFAULT_MIN_DWELL_S
+#: Width of the windows ``objective_table`` scores (s): long enough to hold whole movements
+#: (the objective's metrics are per movement and per minute), and the guard's switch
+#: times (``models.guard.SWITCH_TIMES_S``) are multiples of it.
+WINDOW_S = 10.0
 
 Pair = tuple[float, float]
 
@@ -144,6 +154,49 @@ def phase_table(episodes: Sequence[Episode], spec: RewardSpec, bin_s: float = BI
     return PhaseTable(bin_s, values, tuple(e.pair for e in eps), tuple(e.id for e in eps))
 
 
+def objective_table(
+    episodes: Sequence[Episode],
+    objective: Objective,
+    window_s: float = WINDOW_S,
+    bin_s: float = BIN_S,
+) -> PhaseTable:
+    """The table of one task's episodes on the objective the card ranks by.
+
+    ``x[e, k]`` is the objective's score (``models.objective``) of the outcomes of the
+    ``window_s`` window of episode ``e`` that holds bin ``k`` (``models.episode_outcomes``:
+    the same metrics as the episode's, on that stretch alone), repeated over the window's
+    bins: so ``estimate`` values a policy on it with the same bins, pairs and rows as
+    ``phase_table`` of the same episodes, a pair's share of a window counting for that
+    share of the window's score.  The bins are ``phase_table``'s (the shortest episode's
+    whole bins); the last window ends with the episode and may be shorter.  Ratings are
+    per episode, not per window: they do not enter.
+    """
+    eps = [e for e in episodes if len(e) > 1]
+    if not eps:
+        raise OPEError("no episode with two samples or more to value policies on")
+    per = round(window_s / bin_s)
+    if per < 1 or abs(per * bin_s - window_s) > 1e-9:
+        raise ValueError(f"window_s ({window_s:g}) must be a whole number of {bin_s:g} s bins")
+    shortest = min(float(e.time_s[-1] - e.time_s[0]) for e in eps)
+    bins = int(math.floor(shortest / bin_s + 1e-9))  # phase_table's bins
+    if bins < 1:
+        raise OPEError(
+            f"the shortest episode lasts {shortest:.1f} s, less than one {bin_s:g} s bin"
+        )
+    windows = -(-bins // per)  # the last window may be shorter: it ends with the episode
+    parts = [window(e, j * window_s, (j + 1) * window_s) for e in eps for j in range(windows)]
+    short = next((p for p in parts if len(p) < 2), None)
+    if short is not None:
+        raise OPEError(f"episode {short.label} has a {window_s:g} s window without two samples")
+    scores = objective.scores([o.metrics for o in compute(parts)]).reshape(len(eps), windows)
+    return PhaseTable(
+        bin_s,
+        np.repeat(scores, per, axis=1)[:, :bins],
+        tuple(e.pair for e in eps),
+        tuple(e.id for e in eps),
+    )
+
+
 def schedule_pairs(
     start: Pair,
     end: Pair,
@@ -214,8 +267,10 @@ __all__ = [
     "Estimate",
     "OPEError",
     "PhaseTable",
+    "WINDOW_S",
     "bin_means",
     "estimate",
+    "objective_table",
     "phase_table",
     "schedule_pairs",
     "team_rewards",

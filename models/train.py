@@ -82,7 +82,8 @@ from models.mqf import (
     torch_runtime,
 )
 from models.networks import MQFNet
-from models.ope import OPEError, phase_table
+from models.objective import Objective
+from models.ope import OPEError, objective_table, phase_table
 from models.q_readout import (
     Recommendation,
     grid_values,
@@ -526,11 +527,16 @@ class TrainingRun:
         """Each task's guard decision (``models.guard.decide``): whether changing thresholds
         during the task beats holding its recommended pair, stored as ``dynamic``."""
         spec = RewardSpec.make("clinical")  # the guard values on the clinical reward
+        objective = Objective.make()  # and on the default objective (the runner: the task's)
         for t, rec in recs.items():
             held = (float(rec["biceps_threshold"]), float(rec["triceps_threshold"]))
             task_eps = [e for e in self.episodes if str(e.task) == t]
             try:
-                rec["dynamic"] = decide(phase_table(task_eps, spec), held)
+                rec["dynamic"] = decide(
+                    phase_table(task_eps, spec),
+                    held,
+                    objective=objective_table(task_eps, objective),
+                )
             except OPEError as exc:
                 rec["dynamic"] = not_valued(held, str(exc))
 

@@ -1,6 +1,6 @@
 """The ``episode_outcome`` rows of just-stored episodes: computed and inserted at upload.
 
-``models.outcomes`` computes (``compute``: ``outcomes_many`` in batches); ``store``
+``models.episode_outcomes.compute`` computes (``outcomes_many`` in batches); ``store``
 inserts the rows inside the caller's transaction (``sessions.import_session``'s, or
 ``backend.outcomes.service.refresh``'s), the JSON columns serialised once with orjson.
 It imports no other ``backend`` package but ``db``: ``backend.sessions`` imports it, and
@@ -17,7 +17,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
 import orjson
 from sqlalchemy import JSON, DateTime, Integer, column, table
 from sqlalchemy.orm import Session
@@ -26,59 +25,7 @@ from sqlalchemy.types import TypeDecorator
 from backend.db import OutcomeRow, utcnow
 from models import outcomes as om
 from models.episode import Episode as DataEpisode
-
-#: The annotation channel that gives ``fighting_share`` (nonzero: the person fought the device).
-FIGHTING = "fighting"
-#: The pressure channels that give ``interaction_force`` (both needed).
-PRESSURE = ("daq_0", "daq_1")
-#: ``compute`` runs ``outcomes_many`` on batches of episodes of about this many samples:
-#: its few dozen temporaries per sample then stay small (a 1,000,000-row upload's were
-#: ~100 MB at once), for the same results (each episode's outcomes are its own).
-BATCH_SAMPLES = 1 << 17
-
-
-def compute(episodes: Sequence[DataEpisode]) -> list[om.EpisodeOutcomes]:
-    """Outcomes of ``episodes`` (``models.outcomes.outcomes_many``, in batches of about
-    ``BATCH_SAMPLES`` samples).
-
-    The ``fighting`` channel is passed when every episode has one (1 is True; 0 and an empty cell, NaN, are not),
-    the pressure channels (``PRESSURE``) when every episode has both.
-    """
-    if not episodes:
-        return []
-    with_fighting = all(FIGHTING in e.channels for e in episodes)
-    with_pressure = all(all(c in e.channels for c in PRESSURE) for e in episodes)
-    out: list[om.EpisodeOutcomes] = []
-    lo, size = 0, 0
-    for hi, e in enumerate(episodes, 1):
-        size += e.samples
-        if size >= BATCH_SAMPLES or hi == len(episodes):
-            out.extend(_compute_batch(episodes[lo:hi], with_fighting, with_pressure))
-            lo, size = hi, 0
-    return out
-
-
-def _compute_batch(
-    episodes: Sequence[DataEpisode], with_fighting: bool, with_pressure: bool = False
-) -> list[om.EpisodeOutcomes]:
-    counts = np.fromiter((e.samples for e in episodes), dtype=np.int64, count=len(episodes))
-    starts = np.zeros(len(episodes), dtype=np.int64)
-    np.cumsum(counts[:-1], out=starts[1:])
-    fighting = None
-    if with_fighting:
-        fighting = np.concatenate([e.channels[FIGHTING] for e in episodes]) > 0.5  # NaN: unknown
-    pressure = None
-    if with_pressure:
-        pressure = np.stack([np.concatenate([e.channels[c] for e in episodes]) for c in PRESSURE])
-    return om.outcomes_many(
-        np.concatenate([e.time_s for e in episodes]),
-        np.concatenate([e.angle_deg for e in episodes]),
-        np.concatenate([e.biceps_effort for e in episodes]),
-        np.concatenate([e.triceps_effort for e in episodes]),
-        starts,
-        fighting,
-        pressure,
-    )
+from models.episode_outcomes import compute
 
 
 def serialised_rows(episodes: Sequence[DataEpisode]) -> list[dict]:

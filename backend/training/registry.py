@@ -81,6 +81,7 @@ def dynamic_of(model: ModelRow | None, task: str) -> dict[str, Any] | None:
     return {
         "offered": d["offered"],
         "gain": d.get("gain"),
+        "objective_gain": d.get("objective_gain"),
         "reason": d.get("reason", ""),
         "model_id": d.get("model_id", model.id),  # type: ignore[union-attr]
         "held_pair": d.get("held_pair"),

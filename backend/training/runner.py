@@ -30,6 +30,7 @@ from backend.settings import Settings
 from backend.training import dataset
 from backend.training.cancel import PATIENT_DELETED
 from models.config import MQFConfig
+from models.objective import Objective
 
 #: A claim that lost its candidate to another worker picks again, at most this often.
 CLAIM_TRIES = 5
@@ -303,8 +304,8 @@ def _train(db: Database, settings: Settings, job_id: int) -> str:
         return "failed"
     blob = model.to_bytes()
     manifest = model.manifest
-    recommendation = _estimates(db, patient_id, manifest)
-    _guard(recommendation, episodes)
+    recommendation, objectives = _estimates(db, patient_id, manifest)
+    _guard(recommendation, episodes, objectives)
     dataset_info = {**manifest["dataset"], "patient_data_sha256": data_hash}
     metrics = {
         "latest": _scalars(latest),
@@ -361,15 +362,20 @@ def _train(db: Database, settings: Settings, job_id: int) -> str:
     return "succeeded"
 
 
-def _estimates(db: Database, patient_id: int, manifest: dict[str, Any]) -> dict[str, Any]:
+def _estimates(
+    db: Database, patient_id: int, manifest: dict[str, Any]
+) -> tuple[dict[str, Any], dict[str, Objective]]:
     """Per task, what the model recommends: the estimator's answer on the data now
     (``backend.recommendations``), the MQF's own pair kept under ``mqf``; the MQF's alone
-    where the estimator cannot answer."""
+    where the estimator cannot answer. Also each answered task's objective (the guard
+    values changes on it too)."""
     from backend.errors import DomainError
     from backend.recommendations.answer import stored_recommendation
+    from backend.recommendations.objective import objective_of
 
     mqf = manifest.get("recommendations", {})
     out: dict[str, Any] = {}
+    objectives: dict[str, Objective] = {}
     with db.session() as s:
         patient = s.get(PatientRow, patient_id)
         if patient is None:  # deleted since training began: the job went with it
@@ -377,6 +383,7 @@ def _estimates(db: Database, patient_id: int, manifest: dict[str, Any]) -> dict[
         for task in manifest["tasks"]:
             try:
                 out[task] = stored_recommendation(patient, task, db=s)
+                objectives[task] = objective_of(patient, task, db=s)[0]
             except (DomainError, ValueError) as exc:
                 log.warning("no estimate for task %s of patient %s: %s", task, patient_id, exc)
                 if task in mqf:
@@ -384,17 +391,20 @@ def _estimates(db: Database, patient_id: int, manifest: dict[str, Any]) -> dict[
                 continue
             if task in mqf:
                 out[task]["mqf"] = mqf[task]
-    return out
+    return out, objectives
 
 
-def _guard(recommendation: dict[str, Any], episodes: list[Any]) -> None:
+def _guard(
+    recommendation: dict[str, Any], episodes: list[Any], objectives: dict[str, Objective]
+) -> None:
     """Each task's guard decision against the pair the card shows (``models.guard.decide``):
     ``recommendation[task]["dynamic"]`` (``model_id`` is added once the row has its id).
 
     The held pair is the recommendation's when it was recorded, else the nearest recorded
-    pair (``held_pair`` says which was valued)."""
+    pair (``held_pair`` says which was valued). A change is valued on the clinical reward
+    and on the task's objective (the default where the estimator did not answer)."""
     from models.guard import decide, not_valued
-    from models.ope import OPEError, phase_table
+    from models.ope import OPEError, objective_table, phase_table
     from models.rewards import RewardSpec
 
     spec = RewardSpec.make("clinical")
@@ -405,10 +415,11 @@ def _guard(recommendation: dict[str, Any], episodes: list[Any]) -> None:
         pair = (float(rec["biceps_threshold"]), float(rec["triceps_threshold"]))
         try:
             table = phase_table(eps, spec)
+            scored = objective_table(eps, objectives.get(task) or Objective.make())
             near = min(
                 table.recorded(), key=lambda p: (p[0] - pair[0]) ** 2 + (p[1] - pair[1]) ** 2
             )
-            rec["dynamic"] = decide(table, near)
+            rec["dynamic"] = decide(table, near, objective=scored)
         except OPEError as exc:
             rec["dynamic"] = not_valued(pair, str(exc))
 

@@ -32,6 +32,7 @@ from backend.ingest.text import LineBounds, StreamBounds
 from backend.ingest.writers import to_canonical_csv
 from backend.outcomes import store as outcome_store
 from backend.schemas import SessionOut
+from models import episode_outcomes
 from models import outcomes as om
 from models.episode import Episode
 from models.simulator import simulate_episodes
@@ -131,7 +132,7 @@ def _concat(eps: list[Episode]) -> tuple[np.ndarray, ...]:
 def test_outcomes_in_batches_equal_one_batch(monkeypatch):
     eps = _episodes(n_pairs=4, per_pair=5)
     whole = outcome_store.compute(eps)
-    monkeypatch.setattr(outcome_store, "BATCH_SAMPLES", 1500)  # a few episodes a batch
+    monkeypatch.setattr(episode_outcomes, "BATCH_SAMPLES", 1500)  # a few episodes a batch
     parts = outcome_store.compute(eps)
     assert len(parts) == len(whole)
     for a, b in zip(parts, whole, strict=True):

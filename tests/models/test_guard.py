@@ -8,9 +8,18 @@ import math
 import numpy as np
 import pytest
 
+from models.episode_outcomes import compute
 from models.ground_truth import true_sample_scores
 from models.guard import Schedule, candidates, decide, halves
-from models.ope import OPEError, PhaseTable, estimate, phase_table, schedule_pairs
+from models.objective import Objective
+from models.ope import (
+    OPEError,
+    PhaseTable,
+    estimate,
+    objective_table,
+    phase_table,
+    schedule_pairs,
+)
 from models.rewards import RewardSpec
 from models.simulator import simulate_closed_loop, simulate_episodes, true_score
 from models.stats import t975
@@ -86,24 +95,68 @@ def test_halves_split_every_pair_and_candidates_stay_in_support():
     assert all((20.0, 20.0) in (c.start, c.end) for c in cands)
 
 
+def test_the_objective_table_scores_windows_with_the_cards_objective_on_the_same_rows():
+    eps = simulate_episodes("vertical", BLOCK[:3], episodes_per_pair=2, duration_s=25.0)
+    objective = Objective.make()
+    tab, scored = phase_table(eps, CLINICAL), objective_table(eps, objective, window_s=10.0)
+    assert (scored.pairs, scored.ids, scored.bins, scored.bin_s) == (
+        tab.pairs, tab.ids, tab.bins, tab.bin_s,
+    )  # fmt: skip
+    assert tab.bins == 12  # 25 s: whole 2 s bins, windows 0-10, 10-20 and 20-25 s
+    # one value per window, repeated over its five bins; the last window ends with the episode
+    assert np.all(scored.values[:, :5] == scored.values[:, [0]])
+    assert np.all(scored.values[:, 10:] == scored.values[:, [10]])
+    # a window as long as the episode is the episode: its score is the card's score of it
+    whole = objective_table(eps, objective, window_s=26.0)
+    expected = objective.scores([o.metrics for o in compute(eps)])
+    assert whole.values[:, 0] == pytest.approx(expected)
+    with pytest.raises(ValueError, match="whole number of 2 s bins"):
+        objective_table(eps, objective, window_s=5.0)
+
+
+def test_the_guard_does_not_offer_a_change_the_ranking_score_does_not_back():
+    # the clinical reward: (25, 25) far better than (20, 20) late in the task; the objective
+    # says the opposite, so the change is valued on both and not offered
+    pairs = [(20.0, 20.0)] * 8 + [(25.0, 25.0)] * 8
+    rng = np.random.default_rng(0)
+    noise = rng.normal(0, 0.05, (16, 10))
+    late = np.r_[np.zeros(5), np.ones(5)]
+    reward = _table((noise + np.where(np.arange(16)[:, None] >= 8, late, 0.0)).tolist(), pairs)
+    score = _table((noise - np.where(np.arange(16)[:, None] >= 8, late, 0.0)).tolist(), pairs)
+    alone = decide(reward, (20.0, 20.0))
+    assert alone["offered"] is True and alone["objective_gain"] is None
+    both = decide(reward, (20.0, 20.0), objective=score)
+    assert both["offered"] is False
+    assert both["objective_gain"]["ci_high"] < 0 < both["gain"]["ci_low"]
+    assert "does better on the device's reward" in both["reason"]
+    assert "but not on the score the pairs are ranked by" in both["reason"]
+    agreeing = decide(reward, (20.0, 20.0), objective=reward)
+    assert agreeing["offered"] is True and agreeing["objective_gain"]["ci_low"] > 0
+    with pytest.raises(ValueError, match="same episodes"):
+        decide(reward, (20.0, 20.0), objective=_table(noise[:4].tolist(), pairs[:4]))
+
+
 def _decision(profile: str, task: str, held: tuple[float, float] | None = None, seed: int = 1):
-    """The guard on 10 episodes of each BLOCK pair, holding ``held`` (None: the pair of
-    highest mean clinical score)."""
+    """The guard as shipped (the clinical reward and the default objective) on 10 episodes
+    of each BLOCK pair, holding ``held`` (None: the pair of highest mean clinical score)."""
     eps = simulate_episodes(task, BLOCK, profile=profile, episodes_per_pair=10, seed=seed)
     tab = phase_table(eps, CLINICAL)
     if held is None:
         fixed = {p: estimate(tab, [p] * tab.bins).mean for p in tab.recorded()}
         held = max(fixed, key=lambda p: fixed[p])
-    return held, decide(tab, held)
+    return held, decide(tab, held, objective=objective_table(eps, Objective.make()))
 
 
 def test_the_guard_offers_a_change_to_a_patient_whose_tone_rises_during_the_task():
     # rising-spasticity, horizontal, holding (20, 30), the pair best early in the task: later
-    # the rising biceps tone makes a lower triceps threshold better (two recordings)
-    for seed in (1, 3):
-        held, d = _decision("rising-spasticity", "horizontal", (20.0, 30.0), seed)
-        assert d["offered"] is True, d["reason"]
-        assert d["schedule"][1]["pair"][1] < 30.0
+    # the rising biceps tone makes a lower triceps threshold better. Over six recordings the
+    # clinical reward backs a change in five, the objective surely in two (3 and 4; ADR 0029)
+    answers = [_decision("rising-spasticity", "horizontal", (20.0, 30.0), s) for s in range(1, 7)]
+    offered = [(held, d) for held, d in answers if d["offered"]]
+    assert len(offered) >= 2, [d["reason"] for _, d in answers]
+    held, d = offered[0]
+    assert d["schedule"][1]["pair"][1] < 30.0
+    assert d["objective_gain"]["ci_low"] > 0
     assert d["gain"]["ci_low"] > 0 and d["gain"]["mean"] > d["gain"]["ci_low"]
     assert d["reason"].startswith("Changing thresholds during the task does better than holding")
     assert d["held_pair"] == list(held) and d["n_effective"] >= 5
@@ -115,6 +168,8 @@ def test_the_guard_offers_a_change_to_a_patient_whose_tone_rises_during_the_task
 
 
 def test_the_guard_holds_the_pair_for_a_steady_patient():
+    for seed in (2, 3):
+        assert _decision("healthy-control", "vertical", seed=seed)[1]["offered"] is False
     held, d = _decision("healthy-control", "vertical")
     assert d["offered"] is False
     assert d["reason"].startswith(

@@ -49,16 +49,18 @@ def test_no_model_no_verdict_then_the_newest_models_verdict(client, patient, dat
     dyn = rec["dynamic"]
     want = stored["dynamic"]
     assert dyn["model_id"] == model_id == want["model_id"]
-    assert (dyn["offered"], dyn["gain"], dyn["reason"]) == (
+    assert (dyn["offered"], dyn["gain"], dyn["objective_gain"], dyn["reason"]) == (
         want["offered"],
         want["gain"],
+        want["objective_gain"],
         want["reason"],
     )
     assert dyn["held_pair"] == want["held_pair"] and dyn["schedule"] == want["schedule"]
     if want["gain"] is not None:
-        g = dyn["gain"]
+        g, og = dyn["gain"], dyn["objective_gain"]  # the clinical reward and the card's score
         assert g["ci_low"] <= g["mean"] <= g["ci_high"]
-        assert dyn["offered"] == (g["ci_low"] > 0)
+        assert og["ci_low"] <= og["mean"] <= og["ci_high"]
+        assert dyn["offered"] == (g["ci_low"] > 0 and og["ci_low"] > 0)
     # the episode where the change differs most: an episode of this patient, by its id
     episode = dyn["episode_most_different"]
     if want["episode_most_different_is"] == "id":
