@@ -256,8 +256,8 @@ def decide(
     )
     if obj_gain is not None:
         on_objective = (
-            f"on the score the pairs are ranked by {obj_gain.mean:+.2f}, 95% interval "
-            f"{obj_gain.ci_low:+.2f} to {obj_gain.ci_high:+.2f}"
+            f"gain {obj_gain.mean:+.2f}, 95% interval {obj_gain.ci_low:+.2f} to "
+            f"{obj_gain.ci_high:+.2f}"
         )
     reward_better = gain.ci_low > 0.0
     if objective is None:
@@ -270,13 +270,15 @@ def decide(
     if offered:
         reason = (
             f"Changing thresholds during the task does better than holding {hold_words}: "
-            f"{change} {numbers}" + (f"; {on_objective}" if obj_gain is not None else "") + "."
+            f"{change} {numbers}"
+            + (f"; on the score the pairs are ranked by, {on_objective}" if obj_gain else "")
+            + "."
         )
     elif reward_better:
         reason = (
             f"Holding {hold_words} is as good as or better than changing thresholds during "
             f"the task: the best change found, {change}, does better on the device's reward "
-            f"{numbers} but not on the score the pairs are ranked by"
+            f"{numbers} but not surely on the score the pairs are ranked by"
             + (f" ({on_objective})" if obj_gain is not None else " (it could not be valued)")
             + "."
         )

@@ -129,7 +129,7 @@ def test_the_guard_does_not_offer_a_change_the_ranking_score_does_not_back():
     assert both["offered"] is False
     assert both["objective_gain"]["ci_high"] < 0 < both["gain"]["ci_low"]
     assert "does better on the device's reward" in both["reason"]
-    assert "but not on the score the pairs are ranked by" in both["reason"]
+    assert "but not surely on the score the pairs are ranked by (gain -" in both["reason"]
     agreeing = decide(reward, (20.0, 20.0), objective=reward)
     assert agreeing["offered"] is True and agreeing["objective_gain"]["ci_low"] > 0
     with pytest.raises(ValueError, match="same episodes"):
