@@ -31,6 +31,7 @@ from backend import __version__, analysis, sessions
 from backend.auth.principal import actor_names
 from backend.db import AppliedSettingRow, EpisodeRow, ModelRow, PatientRow, SessionRow, utcnow
 from backend.outcomes.queries import metrics_by_episode, set_scores
+from backend.preferences import list_preferences
 from backend.recommendations import answer
 from backend.recommendations.applied import get_all_applied
 from backend.schemas import Recommendation
@@ -46,6 +47,8 @@ PAIR_KEYS = frozenset(
 HEATMAP_METRIC = "score"
 #: Applied settings listed in the report (newest first).
 APPLIED_ROWS = 6
+#: Preferences listed per task (the newest; the rest are counted).
+PREFERENCE_ROWS = 4
 
 
 @dataclass(frozen=True)
@@ -140,6 +143,18 @@ class AppliedRow:
 
 
 @dataclass(frozen=True)
+class PreferenceLine:
+    """What the patient said of two recorded pairs (``backend.preferences``), as recorded."""
+
+    at: dt.datetime
+    better: tuple[float, float]
+    worse: tuple[float, float]
+    same: bool
+    note: str | None
+    by: str
+
+
+@dataclass(frozen=True)
 class ModelInfo:
     id: int
     scope: str
@@ -196,6 +211,9 @@ class TaskReport:
     traces: list[Trace] = field(default_factory=list)
     #: the distinct gains recorded at the recommended pair (empty: never recorded there)
     recommended_gains: tuple[Gains, ...] = ()
+    #: the newest ``PREFERENCE_ROWS`` preferences of the task, newest first, and how many in all
+    preferences: list[PreferenceLine] = field(default_factory=list)
+    preferences_total: int = 0
 
     @property
     def confirmation(self) -> dict[str, Any] | None:
@@ -527,6 +545,18 @@ def collect(
             for a in applied_rows
         ]
         current = applied[0] if applied else None
+        said, said_total = list_preferences(patient, db=db, task=t, limit=PREFERENCE_ROWS)
+        preferences = [
+            PreferenceLine(
+                p.created_at if p.created_at.tzinfo else p.created_at.replace(tzinfo=dt.UTC),
+                (p.better_biceps, p.better_triceps),
+                (p.worse_biceps, p.worse_triceps),
+                p.same,
+                p.note,
+                p.created_by_name or "not recorded",
+            )
+            for p in said
+        ]
 
         rec_pair = None if rec is None else (rec["biceps_threshold"], rec["triceps_threshold"])
         cur_pair = None if current is None else (current.biceps, current.triceps)
@@ -561,6 +591,8 @@ def collect(
                 current_evidence=cur_ev,
                 traces=traces_of(episodes, wanted),
                 recommended_gains=gains_at(episodes, rec_pair),
+                preferences=preferences,
+                preferences_total=said_total,
             )
         )
     side = patient.device_side or db.scalar(

@@ -224,17 +224,39 @@ def sessions_summary(t: TaskReport) -> str:
     )
 
 
+def _note(text: str) -> str:
+    """A typed note on one line, shortened to ``NOTE_CHARS``, its script kept apart."""
+    text = " ".join(text.split())
+    if len(text) > NOTE_CHARS:
+        text = text[: NOTE_CHARS - 1].rstrip() + "… (the whole note is in exotune)"
+    return isolate(text)
+
+
 def note_lines(t: TaskReport) -> list[str]:
     """The notes typed with the task's sessions, newest first, each shortened to ``NOTE_CHARS``."""
     noted = [s for s in reversed(t.sessions) if s.notes]
     lines = []
     for s in noted[:NOTE_ROWS]:
-        text = " ".join((s.notes or "").split())
-        if len(text) > NOTE_CHARS:
-            text = text[: NOTE_CHARS - 1].rstrip() + "… (the whole note is in exotune)"
-        lines.append(f"Session #{s.id}, {fmt_date(s.date)}: {isolate(text)}")
+        lines.append(f"Session #{s.id}, {fmt_date(s.date)}: {_note(s.notes or '')}")
     if len(noted) > NOTE_ROWS:
         lines.append(f"and notes of {plural(len(noted) - NOTE_ROWS, 'earlier session')}")
+    return lines
+
+
+PREFERENCES_TITLE = "What the patient felt"
+
+
+def preference_lines(t: TaskReport) -> list[str]:
+    """The patient's preferences of the task, newest first: which of two pairs felt better
+    (or about the same), the note, who recorded it and when; the rest counted."""
+    lines = []
+    for p in t.preferences:
+        a, b = (f"biceps {x[0]:g} / triceps {x[1]:g}" for x in (p.better, p.worse))
+        said = f"{a} and {b} felt about the same" if p.same else f"{a} felt better than {b}"
+        note = f" ({_note(p.note)})" if p.note else ""
+        lines.append(f"{fmt_date(p.at)}: {said}{note}; recorded by {isolate(p.by)}.")
+    if t.preferences_total > len(t.preferences):
+        lines.append(f"and {plural(t.preferences_total - len(t.preferences), 'earlier one')}")
     return lines
 
 

@@ -161,6 +161,13 @@ def _task(report: Report, t: TaskReport, n: int, last: bool) -> str:
             *(f'<p class="small">{_e(x)}</p>' for x in notes),
             "</div>",
         ]
+    said = content.preference_lines(t)
+    if said:
+        parts += [
+            f'<h2>{_e(content.PREFERENCES_TITLE)}</h2><div data-testid="preferences">',
+            *(f'<p class="small">{_e(x)}</p>' for x in said),
+            "</div>",
+        ]
     parts.append("</div></div>")
     parts += [
         "<h2>How this was chosen</h2>",

@@ -203,6 +203,9 @@ def _task_page(report: Report, t: TaskReport, width: float) -> list[Flowable]:
     notes = content.note_lines(t)
     if notes:  # beside the sessions, under the settings (the shorter column)
         right += [_p("Session notes", "h2"), *(_p(n, "small") for n in notes)]
+    said = content.preference_lines(t)
+    if said:
+        right += [_p(content.PREFERENCES_TITLE, "h2"), *(_p(x, "small") for x in said)]
     out.append(_two_columns(left, right, half))
     out += [
         _p("How this was chosen", "h2"),

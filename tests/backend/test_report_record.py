@@ -23,6 +23,7 @@ from tests.backend.test_report import needs_poppler, page_png, pdf_pages, popple
 
 world = pytest.fixture(scope="module")(world_fixture)
 SERIAL = "MP2-0042/B"
+PREFERENCE_NOTE = "smoother when lifting the cup"
 
 
 def flat(text: str) -> str:
@@ -38,7 +39,31 @@ def fitted(world: World) -> World:
         json={"device_side": "left", "device_serial": SERIAL},
     )
     assert r.status_code == 200, r.text
+    pid = world.trained.patient_id
+    pairs = recorded_pairs(world, pid, "vertical")
+    for better, worse, same, note in (
+        (pairs[0], pairs[1], False, PREFERENCE_NOTE),
+        (pairs[1], pairs[2], True, None),
+    ):
+        r = world.client.post(
+            f"/api/v1/patients/{pid}/preferences",
+            json={"task": "vertical", "better": list(better), "worse": list(worse), "same": same}
+            | ({"note": note} if note else {}),
+        )
+        assert r.status_code == 201, r.text
     return world
+
+
+def recorded_pairs(world: World, pid: int, task: str) -> list[tuple[float, float]]:
+    r = world.client.get(f"/api/v1/patients/{pid}/outcomes", params={"task": task})
+    assert r.status_code == 200, r.text
+    return sorted({(p["biceps_threshold"], p["triceps_threshold"]) for p in r.json()["pairs"]})
+
+
+def recommendation_preferences(world: World, pid: int) -> list[dict]:
+    r = world.client.get(f"/api/v1/patients/{pid}/preferences", params={"task": "vertical"})
+    assert r.status_code == 200, r.text
+    return r.json()["items"]
 
 
 def recommendation(world: World, pid: int, task: str) -> dict:
@@ -153,6 +178,22 @@ def test_the_pdf_carries_the_record_and_ends_on_the_signature(
     # the session notes (typed for the record); never the file name or the patient's notes
     assert "Session notes" in vertical and SESSION_NOTES in vertical
     assert "Session notes" not in horizontal  # that session was uploaded without notes
+    # what the patient felt, newest first, with the note and who recorded it
+    (p_same, p_better) = recommendation_preferences(fitted, t.patient_id)
+    assert "What the patient felt" in vertical and "What the patient felt" not in horizontal
+    said_same = (
+        f"biceps {p_same['better'][0]:g} / triceps {p_same['better'][1]:g} and "
+        f"biceps {p_same['worse'][0]:g} / triceps {p_same['worse'][1]:g} felt about the same; "
+        "recorded by admin."
+    )
+    said_better = (
+        f"biceps {p_better['better'][0]:g} / triceps {p_better['better'][1]:g} felt better than "
+        f"biceps {p_better['worse'][0]:g} / triceps {p_better['worse'][1]:g} "
+        f"({PREFERENCE_NOTE}); recorded by admin."
+    )
+    assert said_same in vertical and said_better in vertical
+    assert vertical.index(said_same) < vertical.index(said_better)
+    assert said_better in html and 'data-testid="preferences"' in html
     for secret in (FILE_NAME, PATIENT_NOTES, APPLIED_NOTES):
         assert secret not in vertical + horizontal
     # the words a clinician reads, the method's names kept to "How this was chosen"
