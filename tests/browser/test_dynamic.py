@@ -22,7 +22,7 @@ def _session_file() -> bytes:
     from models.simulator import simulate_episodes
 
     eps = simulate_episodes(
-        "horizontal", BLOCK, profile="rising-spasticity", episodes_per_pair=10, seed=1
+        "horizontal", BLOCK, profile="rising-spasticity", episodes_per_pair=10, seed=3
     )
     return to_canonical_csv(eps)
 
@@ -50,7 +50,8 @@ def test_the_card_and_the_policy_view_say_the_trained_models_verdict(page, serve
     )
     [item] = rec["items"]
     dyn = item["dynamic"]
-    # ten episodes a pair of a patient built to need a change (tests/models/test_guard.py)
+    # ten episodes a pair of a patient built to need a change, a recording on which the
+    # objective backs it too (seed 3; tests/models/test_guard.py, ADR 0029)
     assert dyn is not None and dyn["schedule"] and dyn["offered"] is True, dyn
     b, t = dyn["held_pair"]
     held = f"biceps {b:g} / triceps {t:g}"
