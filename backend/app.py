@@ -34,6 +34,7 @@ from backend.api import (
 )
 from backend.api.deps import API_DEPENDENCIES, API_RESPONSES
 from backend.api.report import router as report_router
+from backend.asgi import HttpMiddleware
 from backend.auth import guard
 from backend.auth.scopes import UNMAPPED, Access, declare, required_scope
 from backend.auth.setup import install_security
@@ -61,16 +62,10 @@ MULTIPART_SLACK = 64 * 1024  # form fields and boundaries around the file
 BOUND_KEY = "x-max-body-bytes"  # an operation's body bound in the OpenAPI schema
 
 
-class RequestContext:
+class RequestContext(HttpMiddleware):
     """Request id in a context variable and a response header; one access-log line per request."""
 
-    def __init__(self, app: ASGIApp):
-        self.app = app
-
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
+    async def http(self, scope: Scope, receive: Receive, send: Send) -> None:
         rid = new_request_id()
         scope[REQUEST_ID_KEY] = rid  # for the 500 handler, which runs outside this middleware
         token = request_id_var.set(rid)
@@ -129,7 +124,7 @@ def _mib(n: int) -> str:
     return f"{n / 2**20:g}"
 
 
-class BodyLimit:
+class BodyLimit(HttpMiddleware):
     """Bounds request bodies, and admits the caller before a route reads its body.
 
     Before routing, a body declared (``Content-Length``) larger than the largest bound
@@ -147,14 +142,11 @@ class BodyLimit:
     """
 
     def __init__(self, app: ASGIApp, limit: int):
-        self.app = app
+        super().__init__(app)
         self.upload_limit = limit + MULTIPART_SLACK
         self.limit = max(self.upload_limit, JSON_BODY_LIMIT)
 
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
+    async def http(self, scope: Scope, receive: Receive, send: Send) -> None:
         declared = _content_length(scope)
         if declared is not None and declared > self.limit:
             await send_error(send, 413, [_too_large(self.upload_limit, upload=True)], _CLOSE)

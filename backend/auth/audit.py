@@ -26,9 +26,10 @@ from typing import Any
 import anyio
 from sqlalchemy import event, select
 from sqlalchemy.orm import Session
-from starlette.types import ASGIApp, Message, Receive, Scope, Send
+from starlette.types import Message, Receive, Scope, Send
 
 from backend import rows, writable
+from backend.asgi import HttpMiddleware
 from backend.auth.principal import Principal
 from backend.db import AuditRow, Database
 from backend.errors import internal_error, request_id_var, send_error
@@ -108,7 +109,7 @@ def write(db: Database, ctx: AuditContext, status: int, request_id: str) -> None
         s.add_all(entries(ctx, status, request_id))
 
 
-class AuditMiddleware:
+class AuditMiddleware(HttpMiddleware):
     """Writes the request's audit entries when its status is known, before the answer leaves.
 
     The route's transaction has committed by then (``SessionDep`` has function
@@ -118,13 +119,7 @@ class AuditMiddleware:
     before answering is recorded as 500.
     """
 
-    def __init__(self, app: ASGIApp):
-        self.app = app
-
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
+    async def http(self, scope: Scope, receive: Receive, send: Send) -> None:
         state = scope.setdefault("state", {})
         recorded = failed = False
 

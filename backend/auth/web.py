@@ -17,6 +17,7 @@ from fastapi.responses import HTMLResponse, Response
 from starlette.staticfiles import StaticFiles
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from backend.asgi import HttpMiddleware
 from backend.settings import Settings
 
 CSP = "; ".join(
@@ -46,7 +47,7 @@ HEADERS = [
 HSTS = (b"strict-transport-security", b"max-age=31536000")
 
 
-class SecurityHeaders:
+class SecurityHeaders(HttpMiddleware):
     """Adds the headers to every HTTP response, errors and 413s included.
 
     API answers are health data: ``Cache-Control: no-store`` unless the route set
@@ -54,13 +55,10 @@ class SecurityHeaders:
     """
 
     def __init__(self, app: ASGIApp, *, hsts: bool = False):
-        self.app = app
+        super().__init__(app)
         self.hsts = hsts
 
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
+    async def http(self, scope: Scope, receive: Receive, send: Send) -> None:
         api = scope.get("path", "").startswith("/api/v1/")
 
         async def send_with_headers(message: Message) -> None:
