@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 DTYPE = torch.float64
-PREFERENCE_SD = 0.5  # probit scale s, in the episodes' score sd (see the module doc)
+PREFERENCE_SD = 0.25  # probit scale s, in the episodes' score sd (see the module doc)
 EP_SWEEPS = 4
 JITTER = 1e-8
 
