@@ -15,7 +15,8 @@ with its reason; run them by hand):
   refactor (the same answers, bit for bit), run in an old checkout and this one;
 - ``choose_objective.py``, ``validate_outcomes.py``, ``closed_loop_policy.py``: studies on
   simulated populations (they choose or validate settings: tens of minutes), not timings;
-- ``bench_guard.py``, ``choose_preference_sd.py``, ``validate_unintended.py``: studies too;
+- ``bench_guard.py``, ``choose_preference_sd.py``, ``validate_unintended.py``,
+  ``truth_components.py``: studies too;
   ``annotated_population.py`` writes the annotated population ``exotune outcomes-check`` reads;
 - ``dashboard_ab.py``, ``bench_report_ab.py``: compare two source trees, alternated;
 - ``plot_adaptive.py``: draws a figure from ``exotune validate --json`` output;
@@ -68,6 +69,7 @@ LEFT_OUT = {
     "dashboard_ab.py": "compares the task view of two source trees, load by load",
     "bench_report_ab.py": "compares the report of two source trees, call by call",
     "fitting_screenshots.py": "makes docs/screenshots' fitting views, not a timing",
+    "truth_components.py": "a study of the simulator's truth and the measures, not a timing",
 }
 
 
