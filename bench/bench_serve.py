@@ -212,7 +212,7 @@ def main() -> None:
     )
     print(
         f"| (a) ratio upload / parse | best {up['ratio_best']:.2f}x, median {up['ratio_median']:.2f}x | "
-        f"<= 2.0x (stretch 1.5x) |"
+        f"5-6x (the file validated before the 201; 2.0x retired) |"
     )
     print(
         f"| (a) server RSS before the first upload / peak | {up['server_rss_before_mib']:.0f} / "
