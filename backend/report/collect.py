@@ -152,6 +152,7 @@ class PreferenceLine:
     same: bool
     note: str | None
     by: str
+    id: int  # the stored preference's (FHIR names its Observation by it)
 
 
 @dataclass(frozen=True)
@@ -554,6 +555,7 @@ def collect(
                 p.same,
                 p.note,
                 p.created_by_name or "not recorded",
+                p.id,
             )
             for p in said
         ]

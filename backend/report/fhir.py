@@ -26,7 +26,15 @@ from typing import Any
 import numpy as np
 
 from backend.recommendations.answer import CONFIDENCE_DEFINITION
-from backend.report.collect import MetricInfo, ModelInfo, PairEvidence, Report, TaskReport, Trace
+from backend.report.collect import (
+    MetricInfo,
+    ModelInfo,
+    PairEvidence,
+    PreferenceLine,
+    Report,
+    TaskReport,
+    Trace,
+)
 
 PATIENT_SYSTEM = "urn:exotune:patient-code"
 PARAMETER_SYSTEM = "urn:exotune:fhir:myopro-parameter"
@@ -213,6 +221,52 @@ def _trace_observation(
     )
 
 
+def _preference_observation(
+    task: str, p: PreferenceLine, patient: str, device: str
+) -> dict[str, Any]:
+    """What the patient said of two recorded pairs: a survey Observation whose value says
+    which felt better (or both about the same), the two pairs as components."""
+    comps = [{"code": _param("task"), "valueString": task}]
+    for role, pair in (("better", p.better), ("worse", p.worse)):
+        said = ("first" if role == "better" else "second") if p.same else role
+        for muscle, v in (("biceps", pair[0]), ("triceps", pair[1])):
+            comps.append(
+                {
+                    "code": _metric_code(
+                        f"preference.{role}.{muscle}-threshold",
+                        f"{muscle.capitalize()} EMG threshold of the {said} pair",
+                    ),
+                    "valueQuantity": _threshold(v),
+                }
+            )
+    said = (
+        "The two pairs felt about the same"
+        if p.same
+        else "The first pair felt better than the second"
+    )
+    out: dict[str, Any] = {
+        "resourceType": "Observation",
+        "status": "final",
+        "category": [
+            {"coding": [{"system": OBSERVATION_CATEGORY, "code": "survey", "display": "Survey"}]}
+        ],
+        "code": _metric_code(
+            "pair-preference", "Which of two EMG threshold pairs felt better to the patient"
+        ),
+        "subject": _ref(patient),
+        "device": _ref(device),
+        "effectiveDateTime": _when(p.at),
+        "valueCodeableConcept": {
+            "coding": [
+                {"system": METRIC_SYSTEM, "code": "same" if p.same else "better", "display": said}
+            ],
+            "text": said,
+        },
+        "component": comps,
+    }
+    return out  # its note stays in exotune: typed text is never exported (README)
+
+
 def _score(value: float) -> dict[str, Any]:
     """A score on the objective's scale (dimensionless)."""
     return {"value": float(value), "unit": "score", "system": UCUM, "code": "1"}
@@ -311,6 +365,8 @@ def bundle(report: Report, *, traces: bool = False) -> dict[str, Any]:
                     f"trace/{t.task}/{tr.biceps:g}/{tr.triceps:g}",
                     _trace_observation(t.task, tr, patient, device, period),
                 )
+        for pref in t.preferences:  # the newest, as the report lists them
+            b.add(f"preference/{pref.id}", _preference_observation(t.task, pref, patient, device))
         r = t.recommendation
         if r is None:
             continue

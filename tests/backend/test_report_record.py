@@ -362,3 +362,22 @@ def test_fhir_carries_the_serial_the_clinician_and_the_confirmation(fitted: Worl
         assert param["valueCodeableConcept"]["coding"][0]["code"] == conf["status"]
         assert param["valueCodeableConcept"]["text"] == conf["message"]
     assert not re.search(r"Jane|Doe", r.text)
+    # what the patient felt: one survey Observation a preference, newest first
+    said = [
+        o
+        for o in by_type(bundle, "Observation")
+        if o["code"]["coding"][0]["code"] == "pair-preference"
+    ]
+    (p_same, p_better) = recommendation_preferences(fitted, t.patient_id)
+    assert [o["valueCodeableConcept"]["coding"][0]["code"] for o in said] == ["same", "better"]
+    for o, p in zip(said, (p_same, p_better), strict=True):
+        assert o["category"][0]["coding"][0]["code"] == "survey"
+        comps = {c["code"]["coding"][0]["code"]: c for c in o["component"]}
+        assert comps["task"]["valueString"] == "vertical"
+        for role in ("better", "worse"):
+            got = [
+                comps[f"preference.{role}.{m}-threshold"]["valueQuantity"]["value"]
+                for m in ("biceps", "triceps")
+            ]
+            assert got == p[role]
+    assert PREFERENCE_NOTE not in r.text  # typed notes are never exported
