@@ -66,7 +66,7 @@ export function pairText(b, t) {
 
 /**
  * The guard's verdict on changing thresholds during the task (a recommendation's `dynamic`,
- * docs/adr/0027) in one sentence; null without a trained model's verdict. Not offered with a
+ * docs/adr/0027 and 0029: offered, it says both gains) in one sentence; null without a trained model's verdict. Not offered with a
  * valued change: holding the pair is as good or better; nothing valued: the reason, which
  * says why (too few episodes).
  */
@@ -75,8 +75,12 @@ export function dynamicSentence(d) {
   const held = d.held_pair ? pairText(d.held_pair[0], d.held_pair[1]) : "the recommended pair";
   const g = d.gain;
   if (d.offered && g) {
+    const og = d.objective_gain;
+    const score = og
+      ? `; the score the pairs are ranked by rises by ${fmt(og.mean, 2)} (95%: ${fmt(og.ci_low, 2)}–${fmt(og.ci_high, 2)})`
+      : "";
     return `Changing thresholds during the task is expected to do better than holding ${held} by ${fmt(g.mean, 3)} `
-      + `(95%: ${fmt(g.ci_low, 3)}–${fmt(g.ci_high, 3)}, in average clinical reward per step).`;
+      + `(95%: ${fmt(g.ci_low, 3)}–${fmt(g.ci_high, 3)}, in average clinical reward per step)${score}.`;
   }
   if (g) return `Holding ${held} is as good as or better than changing thresholds during the task.`;
   return d.reason;

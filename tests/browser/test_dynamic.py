@@ -74,6 +74,16 @@ def test_the_card_and_the_policy_view_say_the_trained_models_verdict(page, serve
         got = [float(x) for x in m.groups()]
         assert got == pytest.approx([g["mean"], g["ci_low"], g["ci_high"]], abs=6e-4)
         assert got[1] > 0
+        # and the card's own score backs it (ADR 0029), said in the same sentence
+        og = dyn["objective_gain"]
+        m = re.search(
+            r"the score the pairs are ranked by rises by (-?[\d.]+) \(95%: (-?[\d.]+)–(-?[\d.]+)\)",
+            text,
+        )
+        assert m, text
+        got = [float(x) for x in m.groups()]
+        assert got == pytest.approx([og["mean"], og["ci_low"], og["ci_high"]], abs=6e-3)
+        assert got[1] > 0
     else:
         assert (
             f"Holding {held} is as good as or better than changing thresholds during the task"
