@@ -194,6 +194,15 @@ def test_whole_flow(page, server):
     version = re.fullmatch(r"plotly-exotune-(.+)\.min\.js", name).group(1)
     assert p.evaluate("window.Plotly.version") == version
     p.wait_for_selector("[data-testid=models-table] tbody tr")
+    # the model's evaluation in words; the TD error, a researcher's figure, only on hover
+    cell = p.query_selector("[data-testid=models-table] [data-testid=model-evaluation]")
+    assert "TD error" not in cell.text_content()
+    assert re.fullmatch(
+        r"orders the recorded pairs as they scored: -?[\d.]+ \(1 = the same order, 0 = no "
+        r"relation\); checked on \d+ held-out episodes?",
+        cell.text_content(),
+    ), cell.text_content()
+    assert "TD error" in (cell.get_attribute("title") or "")
     w.shot("05-training-done", docs="training")
 
     # 6. the recommendation card, then mark it applied

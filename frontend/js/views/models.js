@@ -198,9 +198,17 @@ function updateCard(card, job) {
   }
 }
 
+/** The model's evaluation in words (the TD error, a researcher's figure, on hover only). */
 function evalSummary(ev) {
-  if (!ev || ev.td_error === undefined) return "–";
-  return `${ev.held_out ? "held-out" : "training"} TD error ${fmt(ev.td_error, 4)}`;
+  if (!ev || !Object.keys(ev).length) return "–";
+  const rank = typeof ev.rank_correlation === "number"
+    ? `orders the recorded pairs as they scored: ${fmt(ev.rank_correlation, 2)} (1 = the same order, 0 = no relation)`
+    : null;
+  const on = ev.held_out === true ? `checked on ${plural(ev.n_episodes ?? 0, "held-out episode")}`
+    : ev.held_out === false ? "checked on its training episodes" : null;
+  const words = [rank, on].filter(Boolean).join("; ");
+  const td = typeof ev.td_error === "number" ? `${ev.held_out ? "held-out" : "training"} TD error ${fmt(ev.td_error, 4)}` : "";
+  return h("span", { title: td, "data-testid": "model-evaluation" }, words || "see the recommendation's details");
 }
 
 async function loadModels(box, patient) {
