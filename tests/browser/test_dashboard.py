@@ -204,6 +204,20 @@ def test_whole_flow(page, server):
     ), cell.text_content()
     assert "TD error" in (cell.get_attribute("title") or "")
     w.shot("05-training-done", docs="training")
+    # at phone width the models table stacks: each cell under its column's name, no sideways page
+    p.set_viewport_size({"width": 390, "height": 844})
+    p.reload()
+    cell = p.wait_for_selector("[data-testid=models-table] [data-testid=model-evaluation]")
+    label = p.evaluate(
+        """() => { const td = document.querySelector('[data-testid=models-table] td[data-label=Evaluation]');
+          return [getComputedStyle(td).display, getComputedStyle(td, '::before').content]; }"""
+    )
+    assert label == ["block", '"Evaluation: "'], label
+    assert p.evaluate("document.documentElement.scrollWidth") <= 390
+    w.shot("05-training-phone")
+    p.set_viewport_size({"width": 1280, "height": 800})
+    p.reload()
+    p.wait_for_selector("[data-testid=models-table] tbody tr")
 
     # 6. the recommendation card, then mark it applied
     p.click(f'[data-job="{job_id}"] >> text=See the recommendation')

@@ -221,21 +221,22 @@ async function loadModels(box, patient) {
   }
   const rows = page.items.map((m) => {
     const recs = Object.entries(m.recommendation || {}).map(([task, r]) => `${task}: ${fmt(r.biceps_threshold, 1)}/${fmt(r.triceps_threshold, 1)}`);
+    // data-label: at phone width a row's cells stack, each under its column's name (app.css)
     return h("tr", { "data-model": m.id },
-      h("td", {}, `#${m.id}`),
-      h("td", {}, fmtDate(m.created_at)),
-      h("td", {}, m.scope === "combined" ? `combined (${(m.tasks || []).join(", ")})` : m.scope),
-      h("td", {}, m.stale
+      h("td", { dataset: { label: "Model" } }, `#${m.id}`),
+      h("td", { dataset: { label: "Trained" } }, fmtDate(m.created_at)),
+      h("td", { dataset: { label: "Scope" } }, m.scope === "combined" ? `combined (${(m.tasks || []).join(", ")})` : m.scope),
+      h("td", { dataset: { label: "Data" } }, m.stale
         ? h("span", { class: "badge status-stale", title: "The patient's data changed since this model was trained" }, "stale: data changed")
         : h("span", { class: "badge status-succeeded" }, "current")),
-      h("td", {}, recs.join("; ") || "–"),
-      h("td", {}, evalSummary(m.evaluation)),
+      h("td", { dataset: { label: "Recommends" } }, recs.join("; ") || "–"),
+      h("td", { dataset: { label: "Evaluation" } }, evalSummary(m.evaluation)),
       h("td", { class: "actions-cell" },
         h("a", { class: "btn btn-quiet btn-small", href: `#/patients/${patient.id}/policy?model=${m.id}` }, "Policy view"),
         h("a", { class: "btn btn-quiet btn-small", href: api.modelDownloadUrl(m.id), download: `model-${m.id}` }, "Download")));
   });
   replace(box, h("h2", { id: "ml-h" }, "Models ", h("span", { class: "muted small" }, `(${page.total})`)),
-    h("div", { class: "table-wrap" }, h("table", { class: "table", "data-testid": "models-table" },
+    h("div", { class: "table-wrap" }, h("table", { class: "table table-stack", "data-testid": "models-table" },
       h("thead", {}, h("tr", {}, ["Model", "Trained", "Scope", "Data", "Recommends (biceps/triceps)", "Evaluation", ""].map((c) => h("th", { scope: "col" }, c)))),
       h("tbody", {}, rows))));
 }
