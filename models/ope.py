@@ -139,8 +139,9 @@ def bin_means(ep: Episode, rewards: np.ndarray, bin_s: float, bins: int) -> np.n
     return sums / counts
 
 
-def phase_table(episodes: Sequence[Episode], spec: RewardSpec, bin_s: float = BIN_S) -> PhaseTable:
-    """The table of one task's episodes (module doc); at least one whole bin each."""
+def _valued(episodes: Sequence[Episode], bin_s: float) -> tuple[list[Episode], int]:
+    """The episodes a table holds (two samples or more) and its bins: the shortest one's
+    whole ``bin_s`` bins, at least one."""
     eps = [e for e in episodes if len(e) > 1]
     if not eps:
         raise OPEError("no episode with two samples or more to value policies on")
@@ -150,6 +151,12 @@ def phase_table(episodes: Sequence[Episode], spec: RewardSpec, bin_s: float = BI
         raise OPEError(
             f"the shortest episode lasts {shortest:.1f} s, less than one {bin_s:g} s bin"
         )
+    return eps, bins
+
+
+def phase_table(episodes: Sequence[Episode], spec: RewardSpec, bin_s: float = BIN_S) -> PhaseTable:
+    """The table of one task's episodes (module doc); at least one whole bin each."""
+    eps, bins = _valued(episodes, bin_s)
     values = np.stack([bin_means(e, team_rewards(e, spec), bin_s, bins) for e in eps])
     return PhaseTable(bin_s, values, tuple(e.pair for e in eps), tuple(e.id for e in eps))
 
@@ -171,18 +178,10 @@ def objective_table(
     whole bins); the last window ends with the episode and may be shorter.  Ratings are
     per episode, not per window: they do not enter.
     """
-    eps = [e for e in episodes if len(e) > 1]
-    if not eps:
-        raise OPEError("no episode with two samples or more to value policies on")
     per = round(window_s / bin_s)
     if per < 1 or abs(per * bin_s - window_s) > 1e-9:
         raise ValueError(f"window_s ({window_s:g}) must be a whole number of {bin_s:g} s bins")
-    shortest = min(float(e.time_s[-1] - e.time_s[0]) for e in eps)
-    bins = int(math.floor(shortest / bin_s + 1e-9))  # phase_table's bins
-    if bins < 1:
-        raise OPEError(
-            f"the shortest episode lasts {shortest:.1f} s, less than one {bin_s:g} s bin"
-        )
+    eps, bins = _valued(episodes, bin_s)  # phase_table's episodes and bins
     windows = -(-bins // per)  # the last window may be shorter: it ends with the episode
     parts = [window(e, j * window_s, (j + 1) * window_s) for e in eps for j in range(windows)]
     short = next((p for p in parts if len(p) < 2), None)
