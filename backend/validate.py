@@ -37,6 +37,11 @@ on the patient's uploaded episodes, with small training settings
   recording of the same patient (``models.guard_check.check_case``) the oracle's
   headroom and the off-policy intervals' coverage and rank correlation.
 
+With ``oracle=True`` (``--oracle``) the recommendation and the proposals rank every
+episode by the simulator's true score (``models.simulator.true_score``) instead of the
+objective, through the same assessment and proposals: the regret the recording design
+leaves with a perfect objective, the floor under the objective's (``Pipeline.evidence``).
+
 Populations: the objective's defaults were chosen on ``TRAINING_SEED`` and
 confirmed on ``HELDOUT_SEED`` (``bench/choose_objective.py``); the figures this
 command reports by default come from ``REPORT_SEED``, used for nothing else.
@@ -58,7 +63,13 @@ from typing import Any
 import numpy as np
 
 from models.ground_truth import REPORT_SEED, TRUTH_EPISODES, TrueValues, regret, value_regret
-from models.simulator import PatientProfile, paper_grid, sample_population, simulate_episodes
+from models.simulator import (
+    PatientProfile,
+    paper_grid,
+    sample_population,
+    simulate_episodes,
+    true_score,
+)
 
 TASKS = ("vertical", "horizontal")
 GRID_BOUNDS = {"biceps": [20, 50], "triceps": [20, 50]}
@@ -156,9 +167,15 @@ def mqf_settings(overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
 
 
 class Pipeline:
-    """A temporary exotune database and the use cases the API runs on it."""
+    """A temporary exotune database and the use cases the API runs on it.
 
-    def __init__(self, root: Path) -> None:
+    ``oracle``: every episode is scored by the simulator's own true score
+    (``models.simulator.true_score``) instead of the objective, the rest of the evidence
+    as stored: the recommendation and the proposals then show what the recording alone
+    leaves (the floor no objective computed from a log can go under).
+    """
+
+    def __init__(self, root: Path, oracle: bool = False) -> None:
         from backend import migrate
         from backend.db import Database
         from backend.settings import Settings
@@ -171,6 +188,9 @@ class Pipeline:
         self.settings = Settings(env="test", data_dir=root, database_url=url)
         #: the stored recommendation of the last model ``train`` made (per task)
         self.last_recommendation: dict[str, Any] = {}
+        self.oracle = oracle
+        #: ``oracle``: each uploaded session's episodes' true scores, in the file's order
+        self._truths: dict[int, list[float]] = {}
 
     def close(self) -> None:
         self.db.dispose()
@@ -192,21 +212,44 @@ class Pipeline:
         content = to_canonical_csv(episodes)
         with self.db.session() as s:
             patient = patients.get_patient(patient_id, db=s)
-            sessions.import_session(
+            row, _ = sessions.import_session(
                 patient, name, content, UploadMeta(task=task), db=s, recorded_at=dt.date.today()
             )
             s.commit()
+            if self.oracle:
+                self._truths[row.id] = [true_score(e) for e in episodes]
+
+    def evidence(self, s: Any, patient: Any, task: str, bounds: Any = None) -> Any:
+        """The task's evidence as ``load_evidence`` reads it; with ``oracle`` each episode's
+        score is its true score (looked up by its session and place in the file)."""
+        from dataclasses import replace
+
+        from sqlalchemy import select
+
+        from backend.db import EpisodeRow
+        from backend.recommendations.evidence import load_evidence
+
+        ev = load_evidence(patient, task, db=s, bounds=bounds)
+        if not self.oracle:
+            return ev
+        ids = [o.episode_id for o in ev.outcomes]
+        place = dict(
+            s.execute(select(EpisodeRow.id, EpisodeRow.index).where(EpisodeRow.id.in_(ids)))
+            .tuples()
+            .all()
+        )
+        scores = [self._truths[o.session_id][place[o.episode_id]] for o in ev.outcomes]
+        return replace(ev, scores=np.asarray(scores, dtype=float).reshape(-1))
 
     def recommend(self, patient_id: int, task: str, bounds: Any = None) -> Any:
         """What ``GET /recommendations`` answers for the task: the surface's assessment
         behind the task's one assessment (``backend.recommendations.assessment``)."""
         from backend import patients
         from backend.recommendations.assessment import assess_task
-        from backend.recommendations.evidence import load_evidence
 
         with self.db.session() as s:
             patient = patients.get_patient(patient_id, db=s)
-            return assess_task(load_evidence(patient, task, db=s, bounds=bounds)).require()
+            return assess_task(self.evidence(s, patient, task, bounds)).require()
 
     def train(self, patient_id: int, task: str, overrides: Mapping[str, Any]) -> Any:
         """Train the task's model as ``POST /models/train`` and a worker do (a job row by
@@ -253,12 +296,12 @@ class Pipeline:
         """The comparison ``POST /proposals`` would ask for now (``proposals.comparison_for``)."""
         from backend import patients, proposals
         from backend.recommendations.assessment import assess_task
-        from backend.recommendations.evidence import load_evidence
 
         with self.db.session() as s:
             patient = patients.get_patient(patient_id, db=s)
-            a = assess_task(load_evidence(patient, task, db=s, bounds=GRID_BOUNDS))
-            return proposals.comparison_for(a)
+            return proposals.comparison_for(
+                assess_task(self.evidence(s, patient, task, GRID_BOUNDS))
+            )
 
     def prefer(self, patient_id: int, task: str, better: Pair, worse: Pair) -> None:
         """Record a preference as ``POST /preferences`` does (``preferences.record_preference``)."""
@@ -272,14 +315,14 @@ class Pipeline:
             s.commit()
 
     def propose(self, patient_id: int, task: str, count: int, seed: int) -> Any:
-        """What ``POST /proposals`` answers (``models.proposals.Proposals``)."""
+        """What ``POST /proposals`` answers (``models.proposals.Proposals``): the proposals
+        on the task's evidence (``proposals.proposals_on``, which ``proposals_for`` runs)."""
         from backend import patients, proposals
 
         with self.db.session() as s:
             patient = patients.get_patient(patient_id, db=s)
-            return proposals.proposals_for(
-                patient, task, db=s, count=count, bounds=GRID_BOUNDS, seed=seed
-            ).result
+            ev = self.evidence(s, patient, task, GRID_BOUNDS)
+            return proposals.proposals_on(ev, count=count, seed=seed)[0]
 
 
 def record(
@@ -716,8 +759,12 @@ def run(
     noise_seed: int = 0,
     preferences: int = 0,
     annotate: bool = False,
+    oracle: bool = False,
 ) -> dict[str, Any]:
     """Run the harness; answers the summary and every case (JSON-able).
+
+    ``oracle``: rank by each episode's true score instead of the objective (``Pipeline``):
+    the regret the recording design leaves with a perfect objective.
 
     ``annotate``: the uploaded files carry the simulator's lab annotations and pressure
     channels, so the objective's sensor terms count (``models.objective.SENSOR_METRICS``).
@@ -747,11 +794,16 @@ def run(
         raise ValueError("MQF training settings were given without mqf (--set needs --mqf)")
     if mqf and design != "grid":
         raise ValueError("mqf scores the MQF estimates on the grid design only")
+    if oracle and mqf:
+        raise ValueError(
+            "oracle ranks the recommendation and proposals by the truth; MQF trains on the "
+            "stored outcomes: use one or the other"
+        )
     settings = mqf_settings(mqf_overrides) if mqf else None
     t0 = time.perf_counter()
     cases: list[CaseResult] = []
     with tempfile.TemporaryDirectory(prefix="exotune-validate-") as tmp:
-        pipe = Pipeline(Path(tmp))
+        pipe = Pipeline(Path(tmp), oracle=oracle)
         try:
             run_case = (
                 partial(run_grid_case, episodes=episodes, mqf=settings)
@@ -789,6 +841,7 @@ def run(
         "noise_seed": noise_seed,
         "preferences": preferences if design == "adaptive" else None,
         "annotate": annotate,
+        "oracle": oracle,
         "duration_s": duration_s,
         "tasks": list(tasks),
         "mqf_settings": settings,
@@ -812,6 +865,7 @@ def render(result: dict[str, Any]) -> str:
         f"tasks, seed {result['seed']}, noise seed {result.get('noise_seed', 0)}, "
         + (f"{result['preferences']} preferences, " if result.get("preferences") else "")
         + ("annotated, " if result.get("annotate") else "")
+        + ("ranked by the true score (oracle), " if result.get("oracle") else "")
         + f"{result['seconds']:.0f} s",
         f"{'method':40s} {'mean regret':>11s} {'95% interval':>16s} {'worst':>7s}",
     ]

@@ -16,7 +16,7 @@ with its reason; run them by hand):
 - ``choose_objective.py``, ``validate_outcomes.py``, ``closed_loop_policy.py``: studies on
   simulated populations (they choose or validate settings: tens of minutes), not timings;
 - ``bench_guard.py``, ``choose_preference_sd.py``, ``validate_unintended.py``,
-  ``truth_components.py``: studies too;
+  ``truth_components.py``, ``objective_floor.py``: studies too;
   ``annotated_population.py`` writes the annotated population ``exotune outcomes-check`` reads;
 - ``dashboard_ab.py``, ``bench_report_ab.py``: compare two source trees, alternated;
 - ``plot_adaptive.py``: draws a figure from ``exotune validate --json`` output;
@@ -70,6 +70,7 @@ LEFT_OUT = {
     "bench_report_ab.py": "compares the report of two source trees, call by call",
     "fitting_screenshots.py": "makes docs/screenshots' fitting views, not a timing",
     "truth_components.py": "a study of the simulator's truth and the measures, not a timing",
+    "objective_floor.py": "a study of the regret the recording noise leaves, not a timing",
 }
 
 

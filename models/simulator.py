@@ -1185,7 +1185,11 @@ def simulate_closed_loop(
 # --------------------------------------------------------------------------- truth score
 
 
-def true_score(truth: Mapping[str, Any] | SimulatedEpisode) -> float:
+#: The parts of ``true_score`` (what ``true_score(..., without=...)`` may leave out).
+TRUTH_PARTS = ("tracking", "effort", "unintended")
+
+
+def true_score(truth: Mapping[str, Any] | SimulatedEpisode, without: Iterable[str] = ()) -> float:
     """The fixed ground-truth score of one episode (``docs/design/outcomes.md``), higher is better.
 
     ``true_score = 1 - e_track / 20 - e_effort / 100 - u / 86`` with ``e_track`` the mean
@@ -1194,14 +1198,26 @@ def true_score(truth: Mapping[str, Any] | SimulatedEpisode) -> float:
     unintended motion in deg/min (``unintended_motion_deg_per_min``).  Fixed before any
     tuning; never change it to suit a method.  Takes an episode's ``truth`` dict (or the
     episode itself).
+
+    ``without``: parts of ``TRUTH_PARTS`` left out (their terms count 0): the score an
+    objective that measured the other parts exactly, and these not at all, would give
+    (``bench/objective_floor.py``).  Regret is always scored with the whole score.
     """
     t = truth.truth if isinstance(truth, SimulatedEpisode) else truth
-    return float(
-        1.0
-        - float(t["tracking_mae_deg"]) / 20.0
-        - float(t["effort_sum_mean"]) / 100.0
-        - float(t["unintended_motion_deg_per_min"]) / 86.0
-    )
+    left_out = set(without)
+    unknown = left_out - set(TRUTH_PARTS)
+    if unknown:
+        raise ValueError(f"unknown part(s) {sorted(unknown)} of the true score: use {TRUTH_PARTS}")
+    terms = {
+        "tracking": float(t["tracking_mae_deg"]) / 20.0,
+        "effort": float(t["effort_sum_mean"]) / 100.0,
+        "unintended": float(t["unintended_motion_deg_per_min"]) / 86.0,
+    }
+    score = 1.0
+    for part in TRUTH_PARTS:  # in this order, as the formula reads (the same float to the bit)
+        if part not in left_out:
+            score -= terms[part]
+    return float(score)
 
 
 # --------------------------------------------------------------------------- populations

@@ -74,6 +74,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help="the recordings carry a lab's annotations and pressure sensors (the "
         "simulator's), so the objective's sensor terms count",
     )
+    s.add_argument(
+        "--oracle",
+        action="store_true",
+        help="rank by each episode's true score (the simulator's, which no log shows) "
+        "instead of the objective: the regret the recording design leaves with a perfect "
+        "objective, the floor for the objective's",
+    )
     s.add_argument("--json", action="store_true", help="print the whole result as JSON")
     s.set_defaults(func=cmd_validate)
 
@@ -105,6 +112,7 @@ def cmd_validate(args: argparse.Namespace) -> None:
             noise_seed=args.noise_seed,
             preferences=args.preferences,
             annotate=args.annotate,
+            oracle=args.oracle,
         )
     except ValueError as exc:
         raise CliError(str(exc)) from exc

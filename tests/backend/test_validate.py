@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from backend import validate
@@ -160,6 +161,46 @@ def test_bad_arguments_are_refused_before_any_work():
         validate.run(mqf_overrides={"max_steps": 200})
     with pytest.raises(ValueError, match="max_stepz"):
         validate.run(mqf=True, mqf_overrides={"max_stepz": 200})
+    with pytest.raises(ValueError, match="one or the other"):
+        validate.run(mqf=True, oracle=True)
+
+
+def test_the_oracle_ranks_each_stored_episode_by_its_own_true_score(tmp_path):
+    """Two uploads of one task: every trainable episode's score is the true score of the
+    episode at its place in its own file; without the oracle, the objective's."""
+    from backend import patients
+    from models.simulator import sample_population, simulate_episodes, true_score
+
+    prof = sample_population(1, REPORT_SEED)[0]
+    files = [
+        simulate_episodes(
+            "vertical", pairs, profile=prof, episodes_per_pair=2, seed=s, duration_s=10.0
+        )  # fmt: skip
+        for pairs, s in (([(20.0, 20.0), (50.0, 50.0)], 1), ([(35.0, 35.0)], 2))
+    ]
+    for oracle in (True, False):
+        pipe = validate.Pipeline(tmp_path / str(oracle), oracle=oracle)
+        try:
+            pid = pipe.new_patient(f"SIM-ORACLE-{oracle}")
+            for k, eps in enumerate(files):
+                pipe.upload(pid, "vertical", eps, f"file-{k}.csv")
+            with pipe.db.session() as s:
+                ev = pipe.evidence(s, patients.get_patient(pid, db=s), "vertical")
+        finally:
+            pipe.close()
+        assert ev.n_episodes == 6
+        truths = sorted((e.pair, round(true_score(e), 9)) for eps in files for e in eps)
+        got = sorted((p, round(float(v), 9)) for p, v in zip(map(tuple, ev.pairs.tolist()),
+                                                             ev.scores, strict=True))  # fmt: skip
+        if oracle:
+            assert got == truths
+            # in upload order: the first file's four episodes, then the second's two
+            assert [round(float(v), 9) for v in ev.scores[:4]] == [
+                round(true_score(e), 9) for e in files[0]
+            ]
+        else:
+            assert got != truths
+            assert np.allclose(ev.scores, ev.objective.scores([o.metrics for o in ev.outcomes]))
 
 
 #: Tiny training for the --mqf path: what is checked is the wiring, not the figures.

@@ -572,6 +572,16 @@ def test_truth_additions_and_true_score():
     ) == pytest.approx(1 - 0.5 - 0.3 - 0.5)
 
 
+def test_true_score_with_a_part_left_out():
+    t = {"tracking_mae_deg": 10, "effort_sum_mean": 30, "unintended_motion_deg_per_min": 43}
+    assert true_score(t, without=()) == true_score(t)
+    assert true_score(t, without=["tracking"]) == pytest.approx(1 - 0.3 - 0.5)
+    assert true_score(t, without=["unintended"]) == pytest.approx(1 - 0.5 - 0.3)
+    assert true_score(t, without=["tracking", "effort", "unintended"]) == 1.0
+    with pytest.raises(ValueError, match="unknown part"):
+        true_score(t, without=["tracking_mae_deg"])
+
+
 def test_voluntary_effort_rises_with_the_thresholds():
     low = simulate_episodes("vertical", [(20, 20)], episodes_per_pair=3, seed=5, duration_s=20)
     high = simulate_episodes("vertical", [(50, 50)], episodes_per_pair=3, seed=5, duration_s=20)
