@@ -27,6 +27,18 @@ def _session_file() -> bytes:
     return to_canonical_csv(eps)
 
 
+def _said_interval(text: str, before: str, expected: dict, tol: float) -> None:
+    """``text`` says ``before`` then "M (95%: L–H", matching ``expected``'s mean and
+    interval within ``tol``, with its lower end above 0."""
+    m = re.search(before + r" (-?[\d.]+) \(95%: (-?[\d.]+)–(-?[\d.]+)", text)
+    assert m, text
+    got = [float(x) for x in m.groups()]
+    assert got == pytest.approx(
+        [expected["mean"], expected["ci_low"], expected["ci_high"]], abs=tol
+    )
+    assert got[1] > 0
+
+
 def test_the_card_and_the_policy_view_say_the_trained_models_verdict(page, server):
     w, p = page, page.page
     sign_in(w, server, then="#/patients")
@@ -64,26 +76,16 @@ def test_the_card_and_the_policy_view_say_the_trained_models_verdict(page, serve
     text = verdict.text_content()
     assert verdict.get_attribute("data-offered") == str(dyn["offered"]).lower()
     if dyn["offered"]:
-        g = dyn["gain"]
-        m = re.search(
-            rf"Changing thresholds during the task is expected to do better than holding {held} "
-            r"by (-?[\d.]+) \(95%: (-?[\d.]+)–(-?[\d.]+)",
+        _said_interval(
             text,
+            rf"Changing thresholds during the task is expected to do better than holding {held} by",
+            dyn["gain"],
+            6e-4,
         )
-        assert m, text
-        got = [float(x) for x in m.groups()]
-        assert got == pytest.approx([g["mean"], g["ci_low"], g["ci_high"]], abs=6e-4)
-        assert got[1] > 0
         # and the card's own score backs it (ADR 0029), said in the same sentence
-        og = dyn["objective_gain"]
-        m = re.search(
-            r"the score the pairs are ranked by rises by (-?[\d.]+) \(95%: (-?[\d.]+)–(-?[\d.]+)\)",
-            text,
+        _said_interval(
+            text, "the score the pairs are ranked by rises by", dyn["objective_gain"], 6e-3
         )
-        assert m, text
-        got = [float(x) for x in m.groups()]
-        assert got == pytest.approx([og["mean"], og["ci_low"], og["ci_high"]], abs=6e-3)
-        assert got[1] > 0
     else:
         assert (
             f"Holding {held} is as good as or better than changing thresholds during the task"
