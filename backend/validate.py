@@ -233,11 +233,8 @@ class Pipeline:
         if not self.oracle:
             return ev
         ids = [o.episode_id for o in ev.outcomes]
-        place = dict(
-            s.execute(select(EpisodeRow.id, EpisodeRow.index).where(EpisodeRow.id.in_(ids)))
-            .tuples()
-            .all()
-        )
+        rows = s.execute(select(EpisodeRow.id, EpisodeRow.index).where(EpisodeRow.id.in_(ids)))
+        place = {episode_id: index for episode_id, index in rows}
         scores = [self._truths[o.session_id][place[o.episode_id]] for o in ev.outcomes]
         return replace(ev, scores=np.asarray(scores, dtype=float).reshape(-1))
 
