@@ -7,6 +7,12 @@ populations (202, 303).  Writes ``models/objective_defaults.json`` with ``--writ
 
     .venv/bin/python bench/choose_objective.py --profiles 16 --episodes 4 [--write]
 
+The shipped weights (ADR 0030): ``--profiles 48 --episodes 4 --metrics
+effort_mean,path_per_min,low_drive_motion,unintended_motion,effort_without_motion,excursion_per_min
+--linear effort_mean,path_per_min,low_drive_motion --write``; ``--linear`` names the metrics
+standardised on their own scale (written as ``linear_scale``), the rest on ``log(1 + m)``.
+The reward's own weights (``clinical_reward``) are kept as they are.
+
 The recordings carry the simulator's lab annotations (``annotate=True``): the
 ``balanced`` weights are fitted on them as logs without sensors give them
 (``without_sensors``), then the weights of the sensor measures
@@ -91,6 +97,11 @@ def record_population(seed: int, n: int, episodes: int, duration_s: float) -> li
     return cases
 
 
+#: Metrics standardised on their own scale instead of ``log(1 + m)`` (``--linear``; the
+#: shipped ``obj.linear_scale()`` unless given).
+LINEAR: set[str] = set(obj.linear_scale())
+
+
 def fit_reference(cases: list[dict]) -> dict[str, dict[str, float]]:
     """Median and robust spread (IQR / 1.349; the standard deviation where the IQR collapses,
     as for a metric that is zero in most episodes; at least a tenth of the median) of
@@ -99,7 +110,7 @@ def fit_reference(cases: list[dict]) -> dict[str, dict[str, float]]:
     for name in METRIC_NAMES:
         vals = np.array(
             [
-                obj.transformed(name, m[name])
+                obj.transformed(name, m[name], frozenset(LINEAR))
                 for c in cases
                 for m in c["metrics"]
                 if m.get(name) is not None
@@ -146,7 +157,12 @@ def evaluate(
     weights: dict[str, float], ref: dict, cases: list[dict], sensors: dict[str, float] | None = None
 ) -> tuple[float, float]:
     o = obj.Objective(
-        "candidate", {k: v for k, v in weights.items() if v > 0}, 0.0, ref, sensors or {}
+        "candidate",
+        {k: v for k, v in weights.items() if v > 0},
+        0.0,
+        ref,
+        sensors or {},
+        frozenset(LINEAR),
     )
     if not cases:
         return float("nan"), float("nan")
@@ -176,7 +192,7 @@ def fit_weights(ref: dict, cases: list[dict]) -> dict[str, float]:
     from scipy.optimize import nnls
 
     names = [m for m in SEARCH_METRICS if m in ref]
-    probe = obj.Objective("probe", dict.fromkeys(names, 1.0), 0.0, ref)
+    probe = obj.Objective("probe", dict.fromkeys(names, 1.0), 0.0, ref, {}, frozenset(LINEAR))
     rows, target = [], []
     for c in cases:
         z = np.array([[probe.standardised(m)[n] or 0.0 for n in names] for m in c["metrics"]])
@@ -209,7 +225,9 @@ def evaluate_surrogate(
     """Mean and worst regret of the product's choice: the pair surrogate over the scores."""
     from models.surrogate import assess, fit_surrogate
 
-    o = obj.Objective("candidate", {k: v for k, v in weights.items() if v > 0}, 0.0, ref)
+    o = obj.Objective(
+        "candidate", {k: v for k, v in weights.items() if v > 0}, 0.0, ref, {}, frozenset(LINEAR)
+    )
     rs = []
     for c in cases:
         a = assess(fit_surrogate(c["pairs"], o.scores(c["metrics"]), ((20, 50), (20, 50))))
@@ -262,6 +280,12 @@ def main(argv: list[str] | None = None) -> int:
         default=",".join(SEARCH_METRICS),
         help="comma-separated metrics the fit may weight (default: all but fighting_share)",
     )
+    ap.add_argument(
+        "--linear",
+        default=None,
+        help="comma-separated metrics standardised on their own scale, not log(1 + m) "
+        "(default: the shipped ones)",
+    )
     args = ap.parse_args(argv)
 
     t0 = time.perf_counter()
@@ -272,6 +296,9 @@ def main(argv: list[str] | None = None) -> int:
         else []
     )
     print(f"recorded {len(train)} + {len(held)} patient-tasks in {time.perf_counter() - t0:.1f} s")
+    if args.linear is not None:
+        LINEAR.clear()
+        LINEAR.update(m for m in args.linear.split(",") if m)
     ref = fit_reference(train)
     SEARCH_METRICS[:] = args.metrics.split(",")
     plain_train, plain_held = without_sensors(train), without_sensors(held)
@@ -300,6 +327,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.write:
         current = obj.defaults()
         current["reference"] = ref
+        current["linear_scale"] = sorted(LINEAR)
         current["presets"]["balanced"] = weights
         current["sensor_weights"] = sensors
         current["chosen_on"] = {

@@ -25,6 +25,7 @@ better objective could remove (issue 25).
 
     nice -n 10 .venv/bin/python -m bench.objective_floor --seed 202 --noise-seeds 0 1 2 3 4
     nice -n 10 .venv/bin/python -m bench.objective_floor --seed 101 --episodes 16
+    nice -n 10 .venv/bin/python -m bench.objective_floor --seed 303 --rankings objective truth
 
 The episodes are scored in memory, not written as CSV files and imported as the harness
 does; the objective's and the truth's figures equal ``exotune validate --design grid``
@@ -84,7 +85,13 @@ def recommend(task: str, pairs: np.ndarray, scores: np.ndarray) -> tuple[float, 
 
 
 def run_case(
-    profile: PatientProfile, task: str, index: int, seed: int, episodes: int, noise_seed: int
+    profile: PatientProfile,
+    task: str,
+    index: int,
+    seed: int,
+    episodes: int,
+    noise_seed: int,
+    rankings: tuple[str, ...] = tuple(RANKINGS),
 ) -> dict[str, Any]:
     grid = paper_grid()
     eps = simulate_episodes(
@@ -100,7 +107,8 @@ def run_case(
         "noise_seed": noise_seed,
         "drifting_sensor": profile.sensor_drift > 0,
     }
-    for name, left_out in RANKINGS.items():
+    for name in rankings:
+        left_out = RANKINGS[name]
         if left_out is None:
             scores = np.array([objective.score(o.metrics) for o in compute(eps)])
         else:
@@ -112,7 +120,7 @@ def run_case(
 
 def summary(cases: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    for name in RANKINGS:
+    for name in [n for n in RANKINGS if cases and n in cases[0]]:
         r = np.array([c[name]["regret"] for c in cases])
         drift = np.array([c["drifting_sensor"] for c in cases])
         out[name] = {
@@ -123,6 +131,8 @@ def summary(cases: list[dict[str, Any]]) -> dict[str, Any]:
             "drifting_sensor_mean": float(r[drift].mean()) if drift.any() else None,
             "others_mean": float(r[~drift].mean()) if (~drift).any() else None,
         }
+    if not cases or not {"objective", "truth"} <= set(cases[0]):
+        return out
     diff = np.array([c["objective"]["regret"] - c["truth"]["regret"] for c in cases])
     half = 1.96 * diff.std(ddof=1) / np.sqrt(len(diff)) if len(diff) > 1 else float("nan")
     out["objective_minus_truth"] = {
@@ -138,6 +148,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profiles", type=int, default=8)
     ap.add_argument("--episodes", type=int, default=4, help="episodes a pair")
     ap.add_argument("--noise-seeds", type=int, nargs="+", default=[0])
+    ap.add_argument(
+        "--rankings",
+        nargs="+",
+        choices=list(RANKINGS),
+        default=list(RANKINGS),
+        help="the rankings to compute (default: all four)",
+    )
     ap.add_argument("--json", type=Path, help="write every case and the summary here")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
@@ -145,12 +162,14 @@ def main(argv: list[str] | None = None) -> int:
     for noise_seed in args.noise_seeds:
         for i, prof in enumerate(sample_population(args.profiles, args.seed)):
             for task in TASKS:
-                c = run_case(prof, task, i, args.seed, args.episodes, noise_seed)
+                c = run_case(
+                    prof, task, i, args.seed, args.episodes, noise_seed, tuple(args.rankings)
+                )
                 cases.append(c)
                 print(
                     f"noise {noise_seed} {c['profile']:10s} {task:10s} "
                     + ("drifting " if c["drifting_sensor"] else "         ")
-                    + " ".join(f"{n} {c[n]['regret']:6.3f}" for n in RANKINGS),
+                    + " ".join(f"{n} {c[n]['regret']:6.3f}" for n in args.rankings),
                     flush=True,
                 )
     s = summary(cases)
@@ -158,17 +177,18 @@ def main(argv: list[str] | None = None) -> int:
         f"population {args.seed}, {args.profiles} profiles x {len(TASKS)} tasks, noise seeds "
         f"{args.noise_seeds}, {args.episodes} episodes a pair ({time.perf_counter() - t0:.0f} s)"
     )
-    for name in RANKINGS:
+    for name in args.rankings:
         v = s[name]
         print(
             f"  {name:26s} mean regret {v['mean']:.3f}, worst {v['worst']:.3f}, "
             f"{v['above_0.5']} of {v['cases']} above 0.5"
         )
-    d = s["objective_minus_truth"]
-    print(
-        f"  objective minus truth, paired: {d['mean']:+.3f} "
-        f"({d['ci95'][0]:+.3f} to {d['ci95'][1]:+.3f})"
-    )
+    d = s.get("objective_minus_truth")
+    if d:
+        print(
+            f"  objective minus truth, paired: {d['mean']:+.3f} "
+            f"({d['ci95'][0]:+.3f} to {d['ci95'][1]:+.3f})"
+        )
     if args.json:
         args.json.write_text(
             json.dumps(

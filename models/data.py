@@ -16,7 +16,7 @@ efforts and thresholds 0-100), one per recorded episode.  Output: a
   transition (information only, never used to cut bootstrapping).
 * Rewards come from :mod:`models.rewards` as functions of ``(s, a, s')``: the
   source sample, the action and the successor (with each episode's resting
-  bands from :func:`models.outcomes.resting_bands`, which the clinical reward needs).
+  bands and low-drive flags from :mod:`models.outcomes`, which the clinical reward needs).
 * Train/validation splits are by episode, stratified by recorded pair.
 """
 
@@ -32,7 +32,7 @@ import numpy as np
 
 from models.config import MQFConfig
 from models.episode import Episode
-from models.outcomes import resting_bands
+from models.outcomes import low_drive, resting_bands
 from models.rewards import RewardSpec, Samples
 
 
@@ -181,7 +181,8 @@ def reward_spec(config: MQFConfig) -> RewardSpec:
 
 
 def episode_samples(ep: Episode, idx: np.ndarray) -> Samples:
-    """The samples ``idx`` of one episode, with its resting bands (for the rewards)."""
+    """The samples ``idx`` of one episode, with its resting bands and low-drive flags (for the
+    rewards)."""
     rest_b, high_b = resting_bands(ep.biceps_effort)
     rest_t, high_t = resting_bands(ep.triceps_effort)
     return Samples(
@@ -193,6 +194,8 @@ def episode_samples(ep: Episode, idx: np.ndarray) -> Samples:
         rest_t[idx],
         high_b[idx],
         high_t[idx],
+        low_drive(ep.biceps_effort)[idx],
+        low_drive(ep.triceps_effort)[idx],
     )
 
 

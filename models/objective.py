@@ -4,16 +4,21 @@
 metrics, signs as each metric's direction says, so that a higher score is always
 better for the patient::
 
-    x_i     = log(1 + m_i) for amounts and rates (every metric but SPARC), else m_i
-    z_i     = clip((x_i - centre_i) / scale_i, -Z_CLIP, Z_CLIP)      fixed reference
+    x_i     = m_i for the metrics of linear_scale() and SPARC, else log(1 + m_i)
+    z_i     = clip((x_i - centre_i) / scale_i, -c_i, c_i)     fixed reference; c_i = Z_CLIP,
+                                                              Z_CLIP_LINEAR on linear_scale()
     score   = sum_i w_i * sign_i * z_i / sum_i w_i                  sign_i = +1 "higher", -1 "lower"
 
-* **Amounts on a log scale.**  Effort, motion, shares and counts are
-  non-negative and right-skewed across patients (an unintended motion of 400
-  deg/min next to 40); on ``log(1 + m)`` a ratio counts the same at any level, so
-  one extreme patient neither saturates the clip nor dominates the weights.
-  Chosen on the training population: it lowered the training regret (and the
-  held-out one) against the linear scale (``docs/benchmarks.md``).
+* **The balanced terms on their own scale, the rest on a log scale.**  Effort,
+  motion, shares and counts are non-negative and right-skewed across patients;
+  on ``log(1 + m)`` a ratio counts the same at any level.  But what a pair costs
+  a patient is a difference, not a ratio: ten effort units more are as bad at 100
+  as at 50, and the log scale had halved them for the patients who spend the
+  most.  The metrics of ``linear_scale()`` (``objective_defaults.json``: those of
+  the ``balanced`` preset) are standardised as they are, with a wide clip
+  (``Z_CLIP_LINEAR``); chosen on the training population against the log scale
+  (ADR 0030, ``docs/benchmarks.md``).  The other presets' metrics stay on the
+  log scale.
 * **Fixed reference scales.**  ``centre_i`` and ``scale_i`` (median and a robust
   spread of the per-episode values) were measured once on a *training* population
   of simulated patients (``bench/choose_objective.py``; the seeds are stored with
@@ -56,6 +61,10 @@ import numpy as np
 from models.outcomes import METRICS
 
 Z_CLIP = 3.0
+#: The clip of the metrics on their own (linear) scale (``linear_scale()``): wide, so that
+#: the motion and effort a pair costs count in full (the ground truth is linear in them),
+#: while an absurd reading (a glitch of the angle sensor) cannot outweigh everything else.
+Z_CLIP_LINEAR = 10.0
 RATING_SCALE = 1.0
 DEFAULT_RATING_WEIGHT = 0.25
 DEFAULT_PRESET = "balanced"
@@ -68,13 +77,31 @@ MIN_DELTA = 0.05
 WEIGHT_MAX = 1000.0
 
 _DIRECTION = {m.name: (1.0 if m.direction == "higher" else -1.0) for m in METRICS}
-#: Metrics standardised on ``log(1 + m)``: all but SPARC (which is negative by definition).
-LOG_SCALED = frozenset(_DIRECTION) - {"sparc"}
+#: Metrics that may be standardised on ``log(1 + m)``: all but SPARC (negative by definition).
+_LOG_CANDIDATES = frozenset(_DIRECTION) - {"sparc"}
 
 
-def transformed(name: str, value: float) -> float:
-    """The value a metric is standardised on (``log(1 + m)`` for ``LOG_SCALED``)."""
-    return math.log1p(max(value, 0.0)) if name in LOG_SCALED else value
+def linear_scale() -> frozenset[str]:
+    """Metrics standardised on their own scale, not on ``log(1 + m)`` (chosen with the
+    reference scales on the training population, ``objective_defaults.json``)."""
+    return frozenset(defaults().get("linear_scale", ()))
+
+
+def log_scaled(name: str, linear: frozenset[str] | None = None) -> bool:
+    """Whether a metric is standardised on ``log(1 + m)`` (``linear``: the metrics on their
+    own scale; the shipped ``linear_scale()`` by default)."""
+    return name in _LOG_CANDIDATES and name not in (linear_scale() if linear is None else linear)
+
+
+def clip_of(name: str, linear: frozenset[str] | None = None) -> float:
+    """The bound of a metric's standardised value: ``Z_CLIP``, or ``Z_CLIP_LINEAR`` for a
+    metric on its own scale."""
+    return Z_CLIP_LINEAR if name in (linear_scale() if linear is None else linear) else Z_CLIP
+
+
+def transformed(name: str, value: float, linear: frozenset[str] | None = None) -> float:
+    """The value a metric is standardised on (``log(1 + m)`` where ``log_scaled``)."""
+    return math.log1p(max(value, 0.0)) if log_scaled(name, linear) else value
 
 
 #: Measures only logs with pressure sensors or annotations carry (``models.outcomes``):
@@ -107,6 +134,15 @@ def presets() -> dict[str, dict[str, float]]:
     return {k: dict(v) for k, v in defaults()["presets"].items()}
 
 
+def clinical_reward_weights() -> dict[str, float]:
+    """The weights the MQF's per-transition clinical reward decomposes (``models.rewards``;
+    ``objective_defaults.json``, ``clinical_reward``): the ``balanced`` weights of before
+    ADR 0030.  Today's ``balanced`` weighs motion so much that per transition the reward's
+    gains were too uncertain for the guard to back any change (ADR 0030); the guard still
+    offers a change only where this objective's score backs it too (ADR 0029)."""
+    return {k: float(v) for k, v in defaults()["clinical_reward"].items()}
+
+
 def sensor_weights() -> dict[str, float]:
     """Weight of each sensor measure (``SENSOR_METRICS``) relative to the objective's own
     weights (which sum to 1), for episodes whose logs carry it (``objective_defaults.json``)."""
@@ -128,6 +164,8 @@ class Objective:
     reference: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     #: Sensor measures added where an episode carries them (not already in ``weights``).
     sensors: Mapping[str, float] = field(default_factory=dict)
+    #: Metrics standardised on their own scale (the others on ``log(1 + m)``).
+    linear: frozenset[str] = field(default_factory=linear_scale)
 
     @classmethod
     def make(
@@ -187,8 +225,16 @@ class Objective:
             "definition": (
                 "score = sum of weight x standardised metric (sign: higher is better), "
                 "divided by the total weight; metrics standardised with fixed reference "
-                f"scales, clipped to +-{Z_CLIP:g}; a metric that cannot be computed "
-                "(no completed movement) counts as the worst value"
+                f"scales on log(1 + m), clipped to +-{Z_CLIP:g}"
+                + (
+                    ", except "
+                    + ", ".join(sorted(k for k in self._all_weights() if k in self.linear))
+                    + f" on their own scale, clipped to +-{Z_CLIP_LINEAR:g}"
+                    if any(k in self.linear for k in self._all_weights())
+                    else ""
+                )
+                + "; a metric that cannot be computed (no completed movement) counts as "
+                "the worst value"
                 + (
                     "; where an episode's log carries them, the patient's own sensors "
                     "enter too: "
@@ -210,10 +256,11 @@ class Objective:
             value = metrics.get(name)
             ref = self.reference.get(name)
             if value is None or ref is None or not math.isfinite(float(value)):
-                out[name] = -Z_CLIP if name in _MISSING_IS_WORST else None
+                out[name] = -clip_of(name, self.linear) if name in _MISSING_IS_WORST else None
                 continue
-            z = (transformed(name, float(value)) - ref["centre"]) / ref["scale"]
-            out[name] = _DIRECTION[name] * min(max(z, -Z_CLIP), Z_CLIP)
+            z = (transformed(name, float(value), self.linear) - ref["centre"]) / ref["scale"]
+            clip = clip_of(name, self.linear)
+            out[name] = _DIRECTION[name] * min(max(z, -clip), clip)
         return out
 
     def score(self, metrics: Mapping[str, float | None], ratings: Sequence[float] = ()) -> float:

@@ -19,22 +19,28 @@ rewards sum to it: the dominant muscle's agent gets ``r``, the other 0.
 
 The clinical reward (``clinical``; ``docs/design/outcomes.md``, "MQF on the objective")
 is the per-transition form of the episode score of :mod:`models.objective` with
-the ``balanced`` preset: the same four metrics, the same weights and the same
-fixed reference centres and scales (``models/objective_defaults.json``)::
+the ``balanced`` weights of before ADR 0030 (``clinical_reward_weights``: per transition,
+today's ``balanced`` weighs motion so much that the guard's gains were too uncertain to back
+any change): its metrics (a weight of 0 for those it does not weigh), those weights and the
+objective's fixed reference centres and scales (``models/objective_defaults.json``)::
 
     v      = |angle' - angle| / (t' - t) * 60                  deg/min on this step
     rest   = both efforts at s inside their resting bands      (models.outcomes)
     push   = |angle' - angle| / (t' - t) <= onset speed and an effort at s well above rest
+    low    = the muscle driving the step's direction is below its low-drive cut at s
     r      = ( - w_effort     * ((E_b + E_t)    - c_effort)     / s_effort
                + w_path       * (v              - c_path)       / s_path
                - w_unintended * (rest * v       - c_unintended) / s_unintended
-               - w_push       * (push           - c_push)       / s_push ) / sum(w)
+               - w_push       * (push           - c_push)       / s_push
+               - w_low_drive  * (low * v        - c_low_drive)  / s_low_drive ) / sum(w)
 
 The mean of ``r`` over an episode's transitions is the objective's score of
-that episode before its per-metric clip at +-3: ``effort_mean``,
-``path_per_min`` and ``unintended_motion`` average exactly this way over the
+that episode before its per-metric clips: ``effort_mean``, ``path_per_min``,
+``unintended_motion`` and ``low_drive_motion`` average exactly this way over the
 steps (the effort over the source samples), and ``effort_without_motion``
 approximately (per step, without the metric's 0.5 s margin around movements).
+A metric on the log scale is linearised at its reference centre; one on its own
+scale (``models.objective.linear_scale``, ADR 0030) is used as it is.
 One scale differs, on purpose: the reference population's ``unintended_motion``
 has median and spread 0, so its stored scale is a floor (1e-6 deg/min) that
 makes the episode score a step function of any unintended motion; a
@@ -108,8 +114,9 @@ class Samples:
 
     ``biceps_rest`` / ``triceps_rest``: the effort sits in its episode's resting
     band; ``biceps_high`` / ``triceps_high``: well above rest
-    (:func:`models.outcomes.resting_bands`).  Rewards that do not need them
-    (the paper's) ignore them.
+    (:func:`models.outcomes.resting_bands`); ``biceps_low`` / ``triceps_low``: the
+    muscle is not driving (:func:`models.outcomes.low_drive`).  Rewards that do not
+    need them (the paper's) ignore them.
     """
 
     angle_deg: np.ndarray
@@ -120,6 +127,8 @@ class Samples:
     triceps_rest: np.ndarray | None = None
     biceps_high: np.ndarray | None = None
     triceps_high: np.ndarray | None = None
+    biceps_low: np.ndarray | None = None
+    triceps_low: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -165,9 +174,16 @@ def _paper(s: Samples, th_b, th_t, s2: Samples, *, c: float = DEFAULT_C):  # noq
     return paper_agent_rewards(s.biceps_effort, s.triceps_effort, th_b, th_t, c=c)
 
 
-#: The objective preset whose weights the clinical reward decomposes, and its metrics.
-CLINICAL_PRESET = "balanced"
-CLINICAL_METRICS = ("effort_mean", "path_per_min", "unintended_motion", "effort_without_motion")
+#: Whose weights the clinical reward decomposes (``models.objective.clinical_reward_weights``),
+#: and its metrics.
+CLINICAL_PRESET = "balanced before ADR 0030"
+CLINICAL_METRICS = (
+    "effort_mean",
+    "path_per_min",
+    "unintended_motion",
+    "effort_without_motion",
+    "low_drive_motion",
+)
 
 
 #: Objective metrics the per-transition reward stands in for with one of its own terms:
@@ -178,16 +194,16 @@ _PER_TRANSITION = {"excursion_per_min": "path_per_min"}
 def clinical_params() -> dict[str, Any]:
     """Weights, reference centres and scales of the clinical reward (from the objective's defaults).
 
-    The objective standardises amounts on ``log(1 + m)`` (``models.objective``); a
+    The objective standardises most amounts on ``log(1 + m)`` (``models.objective``); a
     per-transition reward is linear in each term, so each log-scaled reference is
     linearised at its centre: ``centre = exp(c) - 1`` and ``scale = s * exp(c)`` (the
     first-order change of ``log(1 + m)`` there), so a transition's reward moves the way
     its episode's score does near the reference patient.
     """
-    from models.objective import LOG_SCALED, presets, reference
+    from models.objective import clinical_reward_weights, log_scaled, reference
     from models.outcomes import ONSET_SPEED_DEG_S
 
-    preset = presets()[CLINICAL_PRESET]
+    preset = clinical_reward_weights()
     weights = dict.fromkeys(CLINICAL_METRICS, 0.0)
     source = {m: m for m in CLINICAL_METRICS}  # whose reference scales each term uses
     for m, w in preset.items():
@@ -204,7 +220,7 @@ def clinical_params() -> dict[str, Any]:
     for term in CLINICAL_METRICS:
         m = source[term]
         c, sc = float(ref[m]["centre"]), float(ref[m]["scale"])
-        if m in LOG_SCALED:
+        if log_scaled(m):
             c, sc = math.expm1(c), sc * math.exp(c)
         centres[term], scales[term] = c, sc
     if scales["unintended_motion"] < 1e-3:  # a reference population that barely had any
@@ -214,7 +230,7 @@ def clinical_params() -> dict[str, Any]:
         "weights": weights,
         "centres": centres,
         "scales": scales,
-        "linearised_from_log": sorted(m for m in CLINICAL_METRICS if m in LOG_SCALED),
+        "linearised_from_log": sorted(t for t in CLINICAL_METRICS if log_scaled(source[t])),
         "per_transition_terms": dict(_PER_TRANSITION),
         "reference_of": source,
         "onset_speed_deg_s": float(ONSET_SPEED_DEG_S),
@@ -230,13 +246,22 @@ def clinical_terms(s: Samples, s2: Samples, *, onset_speed_deg_s: float) -> dict
         or s.triceps_rest is None
         or s.biceps_high is None
         or s.triceps_high is None
+        or s.biceps_low is None
+        or s.triceps_low is None
     ):
-        raise ValueError("the clinical reward needs the resting bands of the source samples")
+        raise ValueError(
+            "the clinical reward needs the resting bands and low-drive flags of the source samples"
+        )
     dt = np.asarray(s2.time_s, np.float64) - np.asarray(s.time_s, np.float64)
     if np.any(dt <= 0):
         raise ValueError("the clinical reward needs increasing time_s (a step with dt <= 0)")
-    speed = np.abs(np.asarray(s2.angle_deg, np.float64) - np.asarray(s.angle_deg, np.float64)) / dt
+    d_angle = np.asarray(s2.angle_deg, np.float64) - np.asarray(s.angle_deg, np.float64)
+    speed = np.abs(d_angle) / dt
     per_min = 60.0 * speed
+    # the muscle that drives the step's direction is not driving (low_drive_motion's rule)
+    undriven = ((d_angle > 0) & np.asarray(s.biceps_low, bool)) | (
+        (d_angle < 0) & np.asarray(s.triceps_low, bool)
+    )
     rest = np.asarray(s.biceps_rest, bool) & np.asarray(s.triceps_rest, bool)
     push = (speed <= onset_speed_deg_s) & (
         np.asarray(s.biceps_high, bool) | np.asarray(s.triceps_high, bool)
@@ -247,6 +272,7 @@ def clinical_terms(s: Samples, s2: Samples, *, onset_speed_deg_s: float) -> dict
         "path_per_min": per_min,
         "unintended_motion": np.where(rest, per_min, 0.0),
         "effort_without_motion": push.astype(np.float64),
+        "low_drive_motion": np.where(undriven, per_min, 0.0),
     }
 
 
@@ -279,6 +305,7 @@ def _clinical(
         z("path_per_min", x["path_per_min"], 1.0)
         + z("unintended_motion", x["unintended_motion"], -1.0)
         + z("effort_without_motion", x["effort_without_motion"], -1.0)
+        + z("low_drive_motion", x["low_drive_motion"], -1.0)
     )
     biceps_dominant = x["effort_b"] >= x["effort_t"]
     zero = np.zeros_like(motion)
@@ -295,9 +322,11 @@ FORMULAS: dict[str, str] = {
     "paper": "r = exp(-|dE - th_dominant| / c), dE = |E_b - E_t|; dominant agent gets r",
     "clinical": (
         "r = (-w_effort (E_b + E_t - c_effort)/s_effort + w_path (v - c_path)/s_path "
-        "- w_unintended (rest * v - c_unintended)/s_unintended - w_push (push - c_push)/s_push) "
-        "/ sum(w); v = |angle' - angle| / dt in deg/min, rest = both efforts in their resting "
-        "bands, push = still with an effort well above rest; the mean over an episode is its "
+        "- w_unintended (rest * v - c_unintended)/s_unintended - w_push (push - c_push)/s_push "
+        "- w_low_drive (low * v - c_low_drive)/s_low_drive) / sum(w); v = |angle' - angle| / dt "
+        "in deg/min, rest = both efforts in their resting bands, push = still with an effort "
+        "well above rest, low = the muscle driving the step's direction below its low-drive "
+        "cut; the mean over an episode is its "
         "balanced objective score before clipping"
     ),
 }

@@ -101,7 +101,7 @@ from models.outcomes.registry import (
     Metric,
     metric_registry,
 )
-from models.outcomes.rest import resting_bands
+from models.outcomes.rest import low_drive, resting_bands
 from models.outcomes.serialise import EpisodeOutcomes, movement_arrays, movement_tables
 from models.outcomes.sparc import sparc
 from models.stats import Support, interval, t975, within_support
@@ -138,6 +138,7 @@ __all__ = [
     "Support",
     "episode_outcomes",
     "interval",
+    "low_drive",
     "metric_registry",
     "movement_arrays",
     "movement_tables",

@@ -18,8 +18,6 @@ import numpy as np
 from models.outcomes.registry import (
     BRIEF_DEG,
     BRIEF_S,
-    LOW_DRIVE_RANGE,
-    LOW_DRIVE_SHARE,
     METRIC_NAMES,
     METRICS,
     MOVEMENT_COLUMNS,
@@ -32,7 +30,7 @@ from models.outcomes.registry import (
     SPARC_FC_HZ,
     SPARC_PADLEVEL,
 )
-from models.outcomes.rest import effort_quantiles, episode_base, rest_levels
+from models.outcomes.rest import episode_base, low_drive_cut, rest_levels
 from models.outcomes.segmentation import (
     Layout,
     Movements,
@@ -276,11 +274,7 @@ def _low_drive(
     step = np.zeros(lay.n)
     np.subtract(a[1:], a[:-1], out=step[:-1])
     step[lay.last] = 0.0
-    low = []
-    for e in (eb, et):
-        lo, hi = effort_quantiles(e, base, lay.nep, LOW_DRIVE_RANGE)
-        cut = lo + LOW_DRIVE_SHARE * np.maximum(hi - lo, 1.0)
-        low.append(e < np.repeat(cut, lay.counts))
+    low = [e < np.repeat(low_drive_cut(e, base, lay.nep), lay.counts) for e in (eb, et)]
     flex = np.where((step > 0) & low[0], step, 0.0)
     ext = np.where((step < 0) & low[1], -step, 0.0)
     u_flex = np.add.reduceat(flex, lay.starts)

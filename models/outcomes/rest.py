@@ -8,6 +8,8 @@ import numpy as np
 
 from models.outcomes.registry import (
     EFFORT_LEVELS,
+    LOW_DRIVE_RANGE,
+    LOW_DRIVE_SHARE,
     MIN_REST_SPREAD,
     REST_BAND_SPREADS,
     REST_LOW_QUANTILE,
@@ -50,6 +52,15 @@ def rest_levels(
     return med, med + REST_BAND_SPREADS * spread, med + WELL_ABOVE_SPREADS * spread
 
 
+def low_drive_cut(effort: np.ndarray, base: np.ndarray, nep: int) -> np.ndarray:
+    """Per episode: the effort below which a muscle counts as not driving (the registry's
+    ``low_drive_motion``): ``LOW_DRIVE_SHARE`` of the way up its own range in the episode,
+    from its ``LOW_DRIVE_RANGE`` quantiles (a range of at least one unit).  ``base``: as
+    for :func:`effort_quantiles`."""
+    lo, hi = effort_quantiles(effort, base, nep, LOW_DRIVE_RANGE)
+    return lo + LOW_DRIVE_SHARE * np.maximum(hi - lo, 1.0)
+
+
 def episode_base(counts: np.ndarray) -> np.ndarray:
     """``episode * EFFORT_LEVELS`` per sample of episodes of ``counts`` samples end to end."""
     return np.repeat(np.arange(counts.size, dtype=np.intp) * EFFORT_LEVELS, counts)
@@ -72,3 +83,17 @@ def resting_bands(
     counts = np.diff(np.append(st, e.size))
     _, rest, well = rest_levels(e, episode_base(counts), st.size)
     return e <= np.repeat(rest, counts), e > np.repeat(well, counts)
+
+
+def low_drive(effort: np.ndarray, starts: np.ndarray | None = None) -> np.ndarray:
+    """Per sample: the muscle is not driving (below its episode's ``low_drive_cut``).
+
+    Episodes end to end as for :func:`resting_bands`; the rule of ``low_drive_motion``,
+    for callers that need it per sample (the clinical reward of ``models.rewards``).
+    """
+    e = np.asarray(effort, dtype=np.float64).reshape(-1)
+    st = np.zeros(1, dtype=np.intp) if starts is None else np.asarray(starts, dtype=np.intp)
+    if e.size == 0:
+        return np.zeros(0, dtype=bool)
+    counts = np.diff(np.append(st, e.size))
+    return e < np.repeat(low_drive_cut(e, episode_base(counts), st.size), counts)

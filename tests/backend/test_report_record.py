@@ -204,19 +204,24 @@ def test_the_pdf_carries_the_record_and_ends_on_the_signature(
     assert "Signature:" not in horizontal
     assert vertical.index("Clinician: admin Signature: Date:") > vertical.index("Provenance")
 
-    # drawn: the last page has the signature's two rules and the home box's frame (long dark
-    # horizontal lines) that the first page has fewer of
-    def long_lines(page: int) -> int:
+    # drawn: rules (unbroken dark runs across a tenth of the page) in each page's lowest
+    # fifth: the signature's on the last page, none on the first, which ends on its text
+    def bottom_rules(page: int) -> int:
         import numpy as np
 
         px = np.asarray(page_png(r.content, tmp_path, page).convert("L"), dtype=int)
-        dark = px < 90
-        return int(sum(1 for row in dark if row.sum() > 0.08 * px.shape[1]))
+        dark = px[int(0.8 * px.shape[0]) :] < 90
+        longest = []
+        for row in dark:
+            edges = np.flatnonzero(np.diff(np.r_[0, row.astype(int), 0]))
+            runs = edges[1::2] - edges[::2]
+            longest.append(int(runs.max()) if runs.size else 0)
+        return sum(run > 0.1 * px.shape[1] for run in longest)
 
-    assert long_lines(2) > long_lines(1) > 0
+    assert bottom_rules(2) > 0 and bottom_rules(1) == 0
 
 
-#: Every other pair of the 3 x 3 grid recorded twice: with this simulated patient (seed 2) the
+#: Every other pair of the 3 x 3 grid recorded twice: with this simulated patient (seed 1) the
 #: fitted surface's best is a pair between them that was never recorded.
 CHECKER = [(20, 20), (20, 40), (30, 30), (40, 20), (40, 40)]
 
@@ -228,7 +233,8 @@ def test_an_unconfirmed_pair_says_to_record_it_first(world: World, tmp_path: Pat
 
     c = world.client
     pid = c.post("/api/v1/patients", json={"code": "P-UNRECORDED"}).json()["id"]
-    eps = simulate_episodes(["vertical"], CHECKER, episodes_per_pair=2, duration_s=8.0, seed=2)
+    # seed 1: a recording whose best estimate is a pair never recorded (seed 2 before ADR 0030)
+    eps = simulate_episodes(["vertical"], CHECKER, episodes_per_pair=2, duration_s=8.0, seed=1)
     r = c.post(
         f"/api/v1/patients/{pid}/sessions",
         files={"file": ("checker.csv", to_canonical_csv(eps), "text/csv")},

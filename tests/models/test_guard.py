@@ -150,10 +150,12 @@ def _decision(profile: str, task: str, held: tuple[float, float] | None = None, 
 def test_the_guard_offers_a_change_to_a_patient_whose_tone_rises_during_the_task():
     # rising-spasticity, horizontal, holding (20, 30), the pair best early in the task: later
     # the rising biceps tone makes a lower triceps threshold better. Over six recordings the
-    # clinical reward backs a change in five, the objective surely in two (3 and 4; ADR 0029)
+    # clinical reward backs a change in five, the card's score surely in one (3; ADR 0029;
+    # in two, 3 and 4, with the objective of before ADR 0030)
     answers = [_decision("rising-spasticity", "horizontal", (20.0, 30.0), s) for s in range(1, 7)]
     offered = [(held, d) for held, d in answers if d["offered"]]
-    assert len(offered) >= 2, [d["reason"] for _, d in answers]
+    assert len(offered) >= 1, [d["reason"] for _, d in answers]
+    assert sum(d["gain"]["ci_low"] > 0 for _, d in answers) >= 4  # the reward backs most
     held, d = offered[0]
     assert d["schedule"][1]["pair"][1] < 30.0
     assert d["objective_gain"]["ci_low"] > 0

@@ -16,7 +16,8 @@ REF = {
 
 
 def _objective(sensors: dict[str, float]) -> obj.Objective:
-    return obj.Objective("custom", {"effort_mean": 1.0}, 0.0, REF, sensors)
+    # every metric on the log scale here (tests/models/test_objective_scale.py: the linear one)
+    return obj.Objective("custom", {"effort_mean": 1.0}, 0.0, REF, sensors, frozenset())
 
 
 def test_sensor_measures_count_only_where_the_log_carries_them():

@@ -7,7 +7,7 @@ import pytest
 
 from models.config import ConfigError, MQFConfig
 from models.data import build_transitions, episode_samples, make_scaling, reward_spec
-from models.objective import Objective
+from models.objective import Objective, clinical_reward_weights
 from models.outcomes import episode_outcomes, resting_bands
 from models.rewards import (
     CLINICAL_METRICS,
@@ -54,6 +54,8 @@ def test_clinical_terms_average_to_the_episode_metrics():
     assert out["path_per_min"] > 0 and out["unintended_motion"] > 0  # the test has teeth
     assert x["path_per_min"].mean() == pytest.approx(out["path_per_min"], rel=1e-9)
     assert x["unintended_motion"].mean() == pytest.approx(out["unintended_motion"], rel=1e-9)
+    assert out["low_drive_motion"] > 0
+    assert x["low_drive_motion"].mean() == pytest.approx(out["low_drive_motion"], rel=1e-9)
     # effort over the source samples (all but the last one)
     assert (x["effort_b"] + x["effort_t"]).mean() == pytest.approx(out["effort_mean"], rel=0.01)
     # per step, without the metric's 0.5 s margin around movements: at least the metric's share
@@ -68,7 +70,7 @@ def test_clinical_reward_is_the_objective_linearised_at_the_reference():
     each term at the reference centre equals the reward's slope (up to the step's curvature).
     """
     params = RewardSpec.make("clinical").params
-    obj = Objective.make("balanced")
+    obj = Objective.make(weights=clinical_reward_weights())  # the weights it decomposes
     total = sum(obj.weights.values())
     # the objective's metrics the reward's four terms stand for
     stands_for = {m: [m] for m in CLINICAL_METRICS}
@@ -89,7 +91,12 @@ def test_clinical_reward_is_the_objective_linearised_at_the_reference():
         "path_per_min": 1,
         "unintended_motion": -1,
         "effort_without_motion": -1,
+        "low_drive_motion": -1,
     }
+    assert any(params["weights"][t] for t in params["linearised_from_log"])  # both kinds seen
+    assert any(
+        params["weights"][t] for t in CLINICAL_METRICS if t not in params["linearised_from_log"]
+    )
     for term in CLINICAL_METRICS:
         w = params["weights"][term]
         if w == 0:
@@ -131,6 +138,8 @@ def episode_samples_like(angle, e_b, e_t, time, rest):
         flag,
         np.array([False]),
         np.array([False]),
+        flag,
+        flag,
     )
 
 
@@ -176,5 +185,7 @@ def test_clinical_reward_needs_time_and_bands():
         RewardSpec.make("clinical").agent_rewards(replace(s, time_s=None), 30.0, 30.0, s2)
     with pytest.raises(ValueError, match="resting bands"):
         RewardSpec.make("clinical").agent_rewards(replace(s, biceps_rest=None), 30.0, 30.0, s2)
+    with pytest.raises(ValueError, match="low-drive"):
+        RewardSpec.make("clinical").agent_rewards(replace(s, triceps_low=None), 30.0, 30.0, s2)
     with pytest.raises(ValueError, match="increasing"):
         RewardSpec.make("clinical").agent_rewards(s, 30.0, 30.0, s)

@@ -59,6 +59,7 @@ def test_a_finished_job_its_model_and_recommendation(client, patient, trained):
         "path_per_min",
         "unintended_motion",
         "effort_without_motion",
+        "low_drive_motion",
     }
     assert model["config"]["hidden_width"] == TINY["hidden_width"]
     # the value of holding each recorded pair (fitted Q evaluation) is stored with the model
