@@ -32,14 +32,13 @@ from backend.lru import LRU
 from backend.recommendations.answer import confirmation, pair_words
 from backend.recommendations.assessment import PairScore, TaskAssessment, assess_task
 from backend.recommendations.evidence import BoundsSource, Evidence, load_evidence
+from backend.schemas import PROPOSAL_COUNT
 from models.objective import MIN_DELTA
 
 if TYPE_CHECKING:  # models.proposals and models.surrogate import torch: loaded on first use
     from models.proposals import Proposal, Proposals
 
 _PROPOSED: LRU[Proposals] = LRU(32)
-#: pairs proposed when the caller names no count (the card's default too)
-DEFAULT_COUNT = 4
 
 
 @dataclass(frozen=True)
@@ -175,7 +174,7 @@ def _worded(result: Proposals, a: TaskAssessment) -> Proposals:
 
 
 def proposals_on(
-    evidence: Evidence, *, count: int = DEFAULT_COUNT, seed: int = 0
+    evidence: Evidence, *, count: int = PROPOSAL_COUNT, seed: int = 0
 ) -> tuple[Proposals, TaskAssessment | None]:
     """The proposals and stop rule on ``evidence`` with the assessment they rest on (None
     before any episode); kept per evidence fingerprint, count and seed.
@@ -259,7 +258,7 @@ def proposals_for(
     task: str,
     *,
     db: Session,
-    count: int = DEFAULT_COUNT,
+    count: int = PROPOSAL_COUNT,
     bounds: Any = None,
     seed: int = 0,
     principal: str | None = None,

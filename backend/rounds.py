@@ -26,9 +26,10 @@ from backend import sessions
 from backend.db import PatientRow
 from backend.errors import Invalid
 from backend.limits import heavy
-from backend.proposals import DEFAULT_COUNT, proposals_on
+from backend.proposals import proposals_on
 from backend.recommendations.assessment import TaskAssessment
 from backend.recommendations.evidence import load_evidence
+from backend.schemas import PROPOSAL_COUNT
 
 
 @dataclass(frozen=True)
@@ -125,7 +126,7 @@ def rounds_for(
             try:
                 # a preference recorded before the next round's first upload belongs to this one
                 until = groups[number][0][1] if number < len(groups) else None
-                result, assessment = proposals_on(evidence.upto(n, until), count=DEFAULT_COUNT)
+                result, assessment = proposals_on(evidence.upto(n, until), count=PROPOSAL_COUNT)
                 assert assessment is not None  # the round added episodes
                 best, stop, reason = _best(assessment), result.stop, result.stop_reason
                 regret, conf = result.expected_regret, result.confidence

@@ -672,11 +672,19 @@ class ProposalBounds(BaseModel):
         return v
 
 
+#: Pairs proposed when the caller names no count (REST, the CLI, a fitting's replayed rounds),
+#: and the most one request may ask for.
+PROPOSAL_COUNT = 4
+PROPOSAL_COUNT_MAX = 10
+
+
 class ProposalRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     task: Annotated[TaskLabel, Field(description="the task label, e.g. vertical")]
-    count: int = Field(4, ge=1, le=10, description="how many pairs to propose")
+    count: int = Field(
+        PROPOSAL_COUNT, ge=1, le=PROPOSAL_COUNT_MAX, description="how many pairs to propose"
+    )
     bounds: ProposalBounds | None = Field(
         None,
         description="integer thresholds to stay inside (default: the objective's for the "

@@ -24,6 +24,7 @@ from backend.cli.common import (
     run,
     settings,
 )
+from backend.schemas import PROPOSAL_COUNT, PROPOSAL_COUNT_MAX
 
 
 def _config_epilog() -> str:
@@ -95,7 +96,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     )
     s.add_argument("code", help="patient code")
     s.add_argument("--task", required=True, help="task label (it may have no sessions yet)")
-    s.add_argument("--count", type=int, default=4, help="pairs to propose, 1..10 (default 4)")
+    s.add_argument(
+        "--count",
+        type=int,
+        default=PROPOSAL_COUNT,
+        help=f"pairs to propose, 1..{PROPOSAL_COUNT_MAX} (default {PROPOSAL_COUNT})",
+    )
     s.add_argument("--seed", type=int, default=0, help="same seed and data: same answer")
     s.add_argument(
         "--bounds",
