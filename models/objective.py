@@ -14,8 +14,9 @@ better for the patient::
   on ``log(1 + m)`` a ratio counts the same at any level.  But what a pair costs
   a patient is a difference, not a ratio: ten effort units more are as bad at 100
   as at 50, and the log scale had halved them for the patients who spend the
-  most.  The metrics of ``linear_scale()`` (``objective_defaults.json``: those of
-  the ``balanced`` preset) are standardised as they are, with a wide clip
+  most.  The metrics of ``linear_scale()`` (``objective_defaults.json``: effort,
+  path and low-drive motion, three of the ``balanced`` preset's four) are standardised
+  as they are, with a wide clip
   (``Z_CLIP_LINEAR``); chosen on the training population against the log scale
   (ADR 0030, ``docs/benchmarks.md``).  The other presets' metrics stay on the
   log scale.
