@@ -76,12 +76,10 @@ def resting_bands(
     resting band as the metrics (package doc, "Resting band"), for callers
     that need it per sample (the clinical reward of ``models.rewards``).
     """
-    e = np.asarray(effort, dtype=np.float64).reshape(-1)
-    st = np.zeros(1, dtype=np.intp) if starts is None else np.asarray(starts, dtype=np.intp)
+    e, counts = _end_to_end(effort, starts)
     if e.size == 0:
         return np.zeros(0, dtype=bool), np.zeros(0, dtype=bool)
-    counts = np.diff(np.append(st, e.size))
-    _, rest, well = rest_levels(e, episode_base(counts), st.size)
+    _, rest, well = rest_levels(e, episode_base(counts), counts.size)
     return e <= np.repeat(rest, counts), e > np.repeat(well, counts)
 
 
@@ -91,9 +89,15 @@ def low_drive(effort: np.ndarray, starts: np.ndarray | None = None) -> np.ndarra
     Episodes end to end as for :func:`resting_bands`; the rule of ``low_drive_motion``,
     for callers that need it per sample (the clinical reward of ``models.rewards``).
     """
-    e = np.asarray(effort, dtype=np.float64).reshape(-1)
-    st = np.zeros(1, dtype=np.intp) if starts is None else np.asarray(starts, dtype=np.intp)
+    e, counts = _end_to_end(effort, starts)
     if e.size == 0:
         return np.zeros(0, dtype=bool)
-    counts = np.diff(np.append(st, e.size))
-    return e < np.repeat(low_drive_cut(e, episode_base(counts), st.size), counts)
+    return e < np.repeat(low_drive_cut(e, episode_base(counts), counts.size), counts)
+
+
+def _end_to_end(effort: np.ndarray, starts: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """One muscle's samples of episodes stored end to end, as floats, and each episode's
+    sample count (``starts``: each episode's first index; None for one episode)."""
+    e = np.asarray(effort, dtype=np.float64).reshape(-1)
+    st = np.zeros(1, dtype=np.intp) if starts is None else np.asarray(starts, dtype=np.intp)
+    return e, np.diff(np.append(st, e.size))
