@@ -187,3 +187,42 @@ def test_a_deleted_patient_takes_its_preferences_with_it(client, patient, upload
     assert table_counts(database)["preference"] == 1
     assert client.delete(f"/api/v1/patients/{patient['id']}").status_code == 204
     assert table_counts(database)["preference"] == 0
+
+
+def test_a_deleted_session_leaves_what_the_patient_felt(client, patient, uploaded, database):
+    """ADR 0031: a preference is the patient's own report, not part of a recording, so
+    deleting the session that recorded one of its pairs keeps it; the assessment still
+    answers, recommends a pair that is still recorded, and counts the preference."""
+    eps = simulate_episodes("vertical", [(30.0, 30.0)], episodes_per_pair=2, duration_s=8.0, seed=6)
+    r = client.post(
+        f"/api/v1/patients/{patient['id']}/sessions",
+        files={"file": ("more.csv", write_format(eps, "canonical"), "text/csv")},
+        data={"task": "vertical"},
+    )
+    assert r.status_code == 201, r.text
+    extra = r.json()
+    body = {"task": "vertical", "better": [30, 30], "worse": [20, 20], "note": "steadier"}
+    assert client.post(_url(patient), json=body).status_code == 201
+    outcomes = f"/api/v1/patients/{patient['id']}/outcomes"
+
+    def heat() -> dict:
+        got = client.get(outcomes, params={"task": "vertical"}).json()["pairs"]
+        return {(p["biceps_threshold"], p["triceps_threshold"]): p["score"]["mean"] for p in got}
+
+    assert (30.0, 30.0) in heat()  # scored while it is recorded
+    assert client.delete(f"/api/v1/sessions/{extra['id']}").status_code == 204
+    assert table_counts(database)["preference"] == 1
+    (kept,) = client.get(_url(patient), params={"task": "vertical"}).json()["items"]
+    assert kept["better"] == [30.0, 30.0] and kept["note"] == "steadier"
+    after = heat()
+    assert set(after) == set(PAIRS)  # (30, 30) is no longer recorded
+    rec = client.get(
+        f"/api/v1/patients/{patient['id']}/recommendations", params={"task": "vertical"}
+    )
+    assert rec.status_code == 200, rec.text
+    (card,) = rec.json()["items"]
+    assert (card["biceps_threshold"], card["triceps_threshold"]) in set(PAIRS)
+    # the preference still counts: deleting it moves the surface at (20, 20), which it
+    # said felt worse than (30, 30)
+    assert client.delete(f"{_url(patient)}/{kept['id']}").status_code == 204
+    assert heat()[(20.0, 20.0)] > after[(20.0, 20.0)]
