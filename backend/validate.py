@@ -142,6 +142,32 @@ def _interval(values: Sequence[float]) -> dict[str, float | None]:
     return interval(list(values))
 
 
+#: Bands of stated confidence in which the harness counts the cases truly within delta: a
+#: calibrated confidence has about its band's share within in every band, not only on average.
+CONFIDENCE_BANDS = ((0.0, 0.3), (0.3, 0.6), (0.6, 0.8), (0.8, 1.0))
+
+
+def _confidence_bands(confs: Sequence[float], hits: Sequence[bool]) -> list[dict[str, Any]]:
+    """Per band of ``CONFIDENCE_BANDS`` (the last one closed): the cases stated in it, their
+    mean stated confidence and the share truly within delta (95% Wilson interval)."""
+    out = []
+    for i, (lo, hi) in enumerate(CONFIDENCE_BANDS):
+        last = i == len(CONFIDENCE_BANDS) - 1
+        inside = [
+            (c, h) for c, h in zip(confs, hits, strict=True) if lo <= c < hi or (last and c == hi)
+        ]
+        out.append(
+            {
+                "low": lo,
+                "high": hi,
+                "cases": len(inside),
+                "mean_confidence": float(np.mean([c for c, _ in inside])) if inside else None,
+                "share_within_delta": _share_interval([h for _, h in inside]),
+            }
+        )
+    return out
+
+
 def _share_interval(hits: Sequence[bool]) -> dict[str, float | None]:
     """A share with its 95% Wilson interval."""
     n = len(hits)
@@ -653,6 +679,7 @@ def summarise(cases: Sequence[CaseResult]) -> dict[str, Any]:
             "mean_confidence": float(np.mean(confs)),
             "share_within_delta": _share_interval(hits),
             "cases": len(confs),
+            "bands": _confidence_bands(confs, hits),
         }
     jobs: dict[str, list[dict[str, Any]]] = {}
     for c in cases:
@@ -905,6 +932,15 @@ def render(result: dict[str, Any]) -> str:
         lines.append(
             f"calibration: mean stated confidence {cal['mean_confidence']:.2f}, truly within "
             f"delta {s['mean']:.2f} {_span(s, 2)} over {cal['cases']} cases"
+        )
+        lines.append(
+            "  by stated confidence: "
+            + "; ".join(
+                f"{b['low']:.1f}-{b['high']:.1f}: {b['share_within_delta']['mean']:.2f} of "
+                f"{b['cases']} within"
+                for b in cal.get("bands", [])
+                if b["cases"]
+            )
         )
     for pt in result["summary"].get("adaptive_curve", []):
         lines.append(

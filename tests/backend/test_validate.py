@@ -30,6 +30,14 @@ def test_grid_design_beats_the_fixed_rules_on_a_small_population():
     assert ours["mean"] < methods["fixed midpoint 35/35"]["mean"]
     cal = result["summary"]["calibration"]
     assert 0.0 <= cal["mean_confidence"] <= 1.0 and cal["cases"] == 4
+    # every case in one band of stated confidence, the bands' hits adding up to the share
+    bands = cal["bands"]
+    assert sum(b["cases"] for b in bands) == 4
+    hits = sum(b["share_within_delta"]["mean"] * b["cases"] for b in bands if b["cases"])
+    assert hits == pytest.approx(cal["share_within_delta"]["mean"] * 4)
+    for b in bands:
+        if b["cases"]:
+            assert b["low"] <= b["mean_confidence"] <= b["high"]
     text = validate.render(result)
     assert "clinical objective (surrogate)" in text and "calibration" in text
 
