@@ -40,10 +40,13 @@ from models.recommendation import support_of
 #: The metrics the card compares against the current setting.
 CARD_METRICS = ("effort_mean", "unintended_motion", "range_deg")
 
-#: What the confidence means: one sentence, the same on the card, in the report and in FHIR.
+#: What the confidence means, the same on the card, in the report and in FHIR. Measured
+#: (docs/benchmarks.md, "What the card's confidence says"): about the score it is, if
+#: anything, cautious; about the simulator's truth it says nothing.
 CONFIDENCE_DEFINITION = (
-    "Confidence is the chance, given the episodes recorded so far, that this pair is as good "
-    "as the best pair or within a small margin of it."
+    "Confidence is the chance, given the episodes recorded so far, that this pair scores as "
+    "well as the best pair or within a small margin of it. It says how sure the recordings "
+    "are of the score, not whether the score weighs what matters most to this patient."
 )
 
 
