@@ -37,9 +37,6 @@ from backend.training import registry
 from models.outcomes import pair_outcomes
 from models.recommendation import support_of
 
-#: The metrics the card compares against the current setting.
-CARD_METRICS = ("effort_mean", "unintended_motion", "range_deg")
-
 #: What the confidence means, the same on the card, in the report and in FHIR. Measured
 #: (docs/benchmarks.md, "What the card's confidence says"): about the score it is, if
 #: anything, cautious; about the simulator's truth it says nothing.

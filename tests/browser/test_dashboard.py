@@ -648,7 +648,7 @@ def test_recommendation_card_from_the_estimate(page, server):
     rows = card.query_selector_all("[data-testid=changes] tbody tr")
     assert [r.get_attribute("data-metric") for r in rows] == [
         "effort_mean",
-        "unintended_motion",
+        "low_drive_motion",
         "range_deg",
     ]
     text = card.text_content()
@@ -670,9 +670,18 @@ def test_recommendation_card_from_the_estimate(page, server):
     p.wait_for_selector(f"{sel} [data-testid=changes] >> text=Now (35/35)", timeout=60_000)
     changes = p.text_content(f"{sel} [data-testid=changes]")
     assert "better" in changes or "worse" in changes
-    # a difference that rounds to zero (unintended motion 0 against 0) has no sign or verdict
+    # a difference that rounds to zero has no sign or verdict (the card's own function, with
+    # two values 0.04 apart: the card shows one decimal)
     assert "−0 " not in changes and "-0 " not in changes, changes
-    assert "no difference at this precision" in changes, changes
+    zero = p.evaluate(
+        """async () => {
+            const main = document.querySelector("script[type=module]").src;
+            const m = await import(new URL("./views/recommendations.js", main).href);
+            const c = {name: "low_drive_motion", unit: "°/min", better: "lower"};
+            return m.changeWords(c, {mean: 2.01}, {mean: 2.05}, {}, {}).textContent;
+        }"""
+    )
+    assert zero == "0 °/min (no difference at this precision)", zero
     # who set it: the user's name, on the card and in the history, never the actor id
     last = p.text_content(f"{sel} [data-testid=last-applied]")
     assert "set manually by admin" in last and "user:" not in last, last

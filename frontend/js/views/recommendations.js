@@ -11,7 +11,10 @@ import { patientShell } from "./shell.js";
 /** The outcome measures the card compares, in the clinician's words (``models/outcomes.py``). */
 const CHANGES = [
   { name: "effort_mean", label: "Effort", unit: "effort units", better: "lower", hint: "mean biceps + triceps effort over the episode" },
-  { name: "unintended_motion", label: "Unintended motion", unit: "°/min", better: "lower", hint: "movement the person did not drive" },
+  // low_drive_motion, not unintended_motion: it ranks pairs by the motion the person did not
+  // drive as the simulator's truth does (docs/design/outcomes.md), where unintended_motion
+  // misses what noise triggers above the resting band (and reads 0 at most pairs of the demo)
+  { name: "low_drive_motion", label: "Motion not driven", unit: "°/min", better: "lower", hint: "movement while the muscle moving the arm that way was barely active" },
   { name: "range_deg", label: "Range of motion", unit: "°", better: "higher", hint: "largest minus smallest elbow angle" },
 ];
 const PRESET_WORDS = {
@@ -103,7 +106,7 @@ const samePlace = (a, b) => Array.isArray(a) && Array.isArray(b) && a[0] === b[0
  * said only of the same pair: two pairs measured at one recorded pair (both borrowing its
  * numbers) cannot be told apart, and the words say so.
  */
-function changeWords(c, now, next, cur, pred) {
+export function changeWords(c, now, next, cur, pred) {
   if (typeof now?.mean !== "number" || typeof next?.mean !== "number") return h("span", { class: "muted" }, "–");
   if (samePlace(cur?.measured_at, pred?.measured_at))
     return h("span", { class: "muted" }, `not told apart: both measured at ${fmt(pred.measured_at[0], 1)}/${fmt(pred.measured_at[1], 1)}`);
