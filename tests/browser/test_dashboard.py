@@ -657,6 +657,8 @@ def test_recommendation_card_from_the_estimate(page, server):
 
     assert CONFIDENCE_DEFINITION in text  # the one sentence, as in the report and FHIR
     assert "score units" not in text
+    # the objective names a metric as the card's row does
+    assert re.search(r"motion not driven 0\.\d", text) and "low drive motion" not in text, text
     assert "Balanced (default)" in text and "No model trained yet" in text
     assert (
         "edge of what was recorded: record"

@@ -17,6 +17,8 @@ const CHANGES = [
   { name: "low_drive_motion", label: "Motion not driven", unit: "°/min", better: "lower", hint: "movement while the muscle moving the arm that way was barely active" },
   { name: "range_deg", label: "Range of motion", unit: "°", better: "higher", hint: "largest minus smallest elbow angle" },
 ];
+/** A metric in the card's words: its row's label where the card shows it, else its name. */
+const metricWords = (name) => CHANGES.find((c) => c.name === name)?.label.toLowerCase() ?? name.replace(/_/g, " ");
 const PRESET_WORDS = {
   balanced: "Balanced (default)",
   least_effort: "Least effort",
@@ -169,7 +171,7 @@ function objectiveBlock(patient, r, refresh) {
     return box;
   }
   const words = (w) => Object.entries(w || {}).sort((a, b) => b[1] - a[1])
-    .map(([k, v]) => `${k.replace(/_/g, " ")} ${Math.round(v * 100) / 100}`).join(", ");
+    .map(([k, v]) => `${metricWords(k)} ${Math.round(v * 100) / 100}`).join(", ");
   const weights = words(obj.weights);
   // the patient's own sensors (pressure, annotations) enter where the logs carry them
   const sensors = words(obj.sensor_weights);
