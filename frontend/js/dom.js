@@ -111,3 +111,18 @@ export function fmtBytes(n) {
 export function plural(n, one, many = `${one}s`) {
   return `${fmt(n, 0)} ${n === 1 ? one : many}`;
 }
+
+// The outcome metrics' names in the dashboard's words: one table for every view.
+/** Display names where the registry's own name does not read well. */
+const NAMES = {
+  rom_deg: "ROM per movement", range_deg: "Range of motion", sparc: "Smoothness (SPARC)",
+  cocontraction: "Co-contraction", onset_latency_s: "Onset latency", speed_peaks: "Speed peaks per movement",
+  low_drive_motion: "Motion not driven", effort_mean: "Effort",
+};
+
+/** A metric's display name: "Motion not driven" for low_drive_motion, "Path per min" for path_per_min. */
+export function metricName(name) {
+  if (NAMES[name]) return NAMES[name];
+  const plain = name.replaceAll("_", " ");
+  return `${plain[0].toUpperCase()}${plain.slice(1)}`;
+}

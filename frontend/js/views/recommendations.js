@@ -3,22 +3,20 @@
 // data support, alternatives, the newest model with its evaluation, and "mark as applied".
 
 import * as api from "../api.js";
-import { dynamicSentence, fmt, fmtDate, h, plural, replace } from "../dom.js";
+import { dynamicSentence, fmt, fmtDate, h, metricName, plural, replace } from "../dom.js";
 import { viewSignal } from "../state.js";
 import { confirmationBlock, empty, field, loadInto, setBusy, showError, toast } from "../ui.js";
 import { patientShell } from "./shell.js";
 
 /** The outcome measures the card compares, in the clinician's words (``models/outcomes.py``). */
 const CHANGES = [
-  { name: "effort_mean", label: "Effort", unit: "effort units", better: "lower", hint: "mean biceps + triceps effort over the episode" },
+  { name: "effort_mean", label: metricName("effort_mean"), unit: "effort units", better: "lower", hint: "mean biceps + triceps effort over the episode" },
   // low_drive_motion, not unintended_motion: it ranks pairs by the motion the person did not
   // drive as the simulator's truth does (docs/design/outcomes.md), where unintended_motion
   // misses what noise triggers above the resting band (and reads 0 at most pairs of the demo)
-  { name: "low_drive_motion", label: "Motion not driven", unit: "°/min", better: "lower", hint: "movement while the muscle moving the arm that way was barely active" },
-  { name: "range_deg", label: "Range of motion", unit: "°", better: "higher", hint: "largest minus smallest elbow angle" },
+  { name: "low_drive_motion", label: metricName("low_drive_motion"), unit: "°/min", better: "lower", hint: "movement while the muscle moving the arm that way was barely active" },
+  { name: "range_deg", label: metricName("range_deg"), unit: "°", better: "higher", hint: "largest minus smallest elbow angle" },
 ];
-/** A metric in the card's words: its row's label where the card shows it, else its name. */
-const metricWords = (name) => CHANGES.find((c) => c.name === name)?.label.toLowerCase() ?? name.replace(/_/g, " ");
 const PRESET_WORDS = {
   balanced: "Balanced (default)",
   least_effort: "Least effort",
@@ -171,7 +169,7 @@ function objectiveBlock(patient, r, refresh) {
     return box;
   }
   const words = (w) => Object.entries(w || {}).sort((a, b) => b[1] - a[1])
-    .map(([k, v]) => `${metricWords(k)} ${Math.round(v * 100) / 100}`).join(", ");
+    .map(([k, v]) => `${metricName(k).toLowerCase()} ${Math.round(v * 100) / 100}`).join(", ");
   const weights = words(obj.weights);
   // the patient's own sensors (pressure, annotations) enter where the logs carry them
   const sensors = words(obj.sensor_weights);

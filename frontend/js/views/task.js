@@ -3,7 +3,7 @@
 
 import * as api from "../api.js";
 import * as charts from "../charts.js";
-import { fmt, h, pairKey, plural, replace } from "../dom.js";
+import { fmt, h, metricName, pairKey, plural, replace } from "../dom.js";
 import { onLeave, updateQuery, viewSignal } from "../state.js";
 import { empty, errorBlock, field, loading, showError } from "../ui.js";
 import { nextCard } from "./next.js";
@@ -29,18 +29,12 @@ const UNIT_DISPLAY = {
   "effort units": { unit: "effort", digits: 1 },
 };
 
-const NAMES = {
-  rom_deg: "ROM per movement", range_deg: "Range of motion", sparc: "Smoothness (SPARC)",
-  cocontraction: "Co-contraction", onset_latency_s: "Onset latency", speed_peaks: "Speed peaks per movement",
-};
-
 /** A display entry for each metric of the outcomes registry (keyed "o:<name>"). */
 export function outcomeMetrics(registry) {
   const out = {};
   for (const m of registry || []) {
     const d = UNIT_DISPLAY[m.unit] || { unit: m.unit, digits: 2 };
-    const plain = m.name.replaceAll("_", " ");
-    const name = NAMES[m.name] || `${plain[0].toUpperCase()}${plain.slice(1)}`;
+    const name = metricName(m.name);
     out[`o:${m.name}`] = {
       label: `${name}${d.unit ? ` (${d.unit})` : ""}`,
       digits: d.digits, scale: d.scale, better: m.direction, name: m.name,
