@@ -16,7 +16,8 @@ with its reason; run them by hand):
 - ``choose_objective.py``, ``validate_outcomes.py``, ``closed_loop_policy.py``: studies on
   simulated populations (they choose or validate settings: tens of minutes), not timings;
 - ``bench_guard.py``, ``choose_preference_sd.py``, ``validate_unintended.py``,
-  ``truth_components.py``, ``objective_floor.py``: studies too;
+  ``truth_components.py``, ``objective_floor.py``, ``confidence_check.py``,
+  ``undriven_steps.py``: studies too;
   ``annotated_population.py`` writes the annotated population ``exotune outcomes-check`` reads;
 - ``dashboard_ab.py``, ``bench_report_ab.py``: compare two source trees, alternated;
 - ``plot_adaptive.py``: draws a figure from ``exotune validate --json`` output;
@@ -71,6 +72,8 @@ LEFT_OUT = {
     "fitting_screenshots.py": "makes docs/screenshots' fitting views, not a timing",
     "truth_components.py": "a study of the simulator's truth and the measures, not a timing",
     "objective_floor.py": "a study of the regret the recording noise leaves, not a timing",
+    "confidence_check.py": "a study of the card's confidence on a simulated population",
+    "undriven_steps.py": "a study of a learned measure on a simulated population",
 }
 
 
