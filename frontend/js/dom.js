@@ -117,7 +117,7 @@ export function plural(n, one, many = `${one}s`) {
 const NAMES = {
   rom_deg: "ROM per movement", range_deg: "Range of motion", sparc: "Smoothness (SPARC)",
   cocontraction: "Co-contraction", onset_latency_s: "Onset latency", speed_peaks: "Speed peaks per movement",
-  low_drive_motion: "Motion not driven", effort_mean: "Effort",
+  low_drive_motion: "Motion not driven", effort_mean: "Mean effort",
 };
 
 /** A metric's display name: "Motion not driven" for low_drive_motion, "Path per min" for path_per_min. */
