@@ -7,6 +7,7 @@ from __future__ import annotations
 import re
 
 import pytest
+from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
 from tests.browser.conftest import sign_in
 from tests.browser.data import good_csv
@@ -80,12 +81,18 @@ def test_a_drag_zooms_one_panel_and_a_double_click_resets_it(page, server):
     third = ranges(p)
     assert third["yaxis3"] == [0, 60] and third["xaxis2"] == after["xaxis2"]
     assert third["yaxis4"] == before["yaxis4"] and third["xaxis3"] == before["xaxis3"]
-    # a double-click on the zoomed panel puts its range back
-    p.mouse.dblclick(box["x"] + box["w"] * 0.5, y)
-    p.wait_for_function(
-        "(r) => document.querySelector('[data-testid=traces-plot]')._fullLayout.xaxis2.range[1] >= r",
-        arg=before["xaxis2"][1] - 1e-6,
-    )
+    # a double-click on the zoomed panel puts its range back. Plotly counts two clicks within
+    # 300 ms as one double-click; on a loaded CI machine the page may handle the second too
+    # late (seen once in CI, never here), so a user's second try is allowed, not a third
+    reset = "(r) => document.querySelector('[data-testid=traces-plot]')._fullLayout.xaxis2.range[1] >= r"
+    for attempt in (1, 2):
+        p.mouse.dblclick(box["x"] + box["w"] * 0.5, y)
+        try:
+            p.wait_for_function(reset, arg=before["xaxis2"][1] - 1e-6, timeout=10_000)
+            break
+        except PlaywrightTimeout:
+            if attempt == 2:
+                raise
     assert ranges(p)["xaxis2"] == before["xaxis2"]
 
 
