@@ -147,7 +147,7 @@ def _interval(values: Sequence[float]) -> dict[str, float | None]:
 CONFIDENCE_BANDS = ((0.0, 0.3), (0.3, 0.6), (0.6, 0.8), (0.8, 1.0))
 
 
-def _confidence_bands(confs: Sequence[float], hits: Sequence[bool]) -> list[dict[str, Any]]:
+def confidence_bands(confs: Sequence[float], hits: Sequence[bool]) -> list[dict[str, Any]]:
     """Per band of ``CONFIDENCE_BANDS`` (the last one closed): the cases stated in it, their
     mean stated confidence and the share truly within delta (95% Wilson interval)."""
     out = []
@@ -679,7 +679,7 @@ def summarise(cases: Sequence[CaseResult]) -> dict[str, Any]:
             "mean_confidence": float(np.mean(confs)),
             "share_within_delta": _share_interval(hits),
             "cases": len(confs),
-            "bands": _confidence_bands(confs, hits),
+            "bands": confidence_bands(confs, hits),
         }
     jobs: dict[str, list[dict[str, Any]]] = {}
     for c in cases:

@@ -185,33 +185,46 @@ def fit_sensor_weights(weights: dict[str, float], ref: dict, cases: list[dict]) 
     return best_w
 
 
+def pair_means(z: np.ndarray, pairs) -> tuple[list[tuple], np.ndarray]:
+    """The distinct pairs (sorted) and the mean row of ``z`` (one row per episode) at each."""
+    keys = [tuple(p) for p in pairs]
+    uniq = sorted(set(keys))
+    idx = {k: i for i, k in enumerate(uniq)}
+    ki = np.array([idx[k] for k in keys])
+    return uniq, np.stack([z[ki == i].mean(0) for i in range(len(uniq))])
+
+
+def nnls_pair_weights(blocks: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """Non-negative least squares of the true pair values on the pair-mean standardised
+    metrics, over ``blocks`` of (pair means ``[pairs, metrics]``, true values ``[pairs]``),
+    one per patient-task: both sides centred within the block and divided by its truth's
+    span (best minus median), as regret is; weights normalised to sum to 1."""
+    from scipy.optimize import nnls
+
+    rows, target = [], []
+    for zm, tv in blocks:
+        span = max(tv.max() - np.median(tv), 1e-6)
+        rows.append((zm - zm.mean(0)) / span)
+        target.append((tv - tv.mean()) / span)
+    w, _ = nnls(np.concatenate(rows), np.concatenate(target))
+    if w.sum() <= 0:
+        w = np.ones(rows[0].shape[1])
+    return w / w.sum()
+
+
 def fit_weights(ref: dict, cases: list[dict]) -> dict[str, float]:
     """Non-negative least squares of the true pair value on the pair-mean standardised
     metrics (sign applied, so every weight must be >= 0), within each patient-task
     (both sides centred per case: regret only compares pairs of one patient)."""
-    from scipy.optimize import nnls
-
     names = [m for m in SEARCH_METRICS if m in ref]
     probe = obj.Objective("probe", dict.fromkeys(names, 1.0), 0.0, ref, {}, frozenset(LINEAR))
-    rows, target = [], []
+    blocks = []
     for c in cases:
         z = np.array([[probe.standardised(m)[n] or 0.0 for n in names] for m in c["metrics"]])
-        keys = [tuple(p) for p in c["pairs"]]
-        uniq = sorted(set(keys))
-        idx = {k: i for i, k in enumerate(uniq)}
-        ki = np.array([idx[k] for k in keys])
-        zm = np.stack([z[ki == i].mean(0) for i in range(len(uniq))])
+        uniq, zm = pair_means(z, c["pairs"])
         truth = c["truth"].of(uniq)
-        tv = np.array([truth[k] for k in uniq])
-        span = max(tv.max() - np.median(tv), 1e-6)
-        rows.append((zm - zm.mean(0)) / span)
-        target.append((tv - tv.mean()) / span)
-    a = np.concatenate(rows)
-    b = np.concatenate(target)
-    w, _ = nnls(a, b)
-    if w.sum() <= 0:
-        w = np.ones(len(names))
-    w = w / w.sum()
+        blocks.append((zm, np.array([truth[k] for k in uniq])))
+    w = nnls_pair_weights(blocks)
     kept = {n: round(float(v), 4) for n, v in zip(names, w, strict=True) if v >= 0.005}
     # the rounding's remainder on the largest weight: the shipped weights sum to exactly 1
     top = max(kept, key=kept.__getitem__)

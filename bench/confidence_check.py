@@ -32,15 +32,16 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from backend.validate import _confidence_bands  # noqa: E402
+from backend.recommendations.objective import DEFAULT_BOUNDS as PRODUCT_BOUNDS  # noqa: E402
+from backend.validate import confidence_bands  # noqa: E402
 from bench.choose_objective import record_population, without_sensors  # noqa: E402
 from models import objective as obj  # noqa: E402
+from models.episode_outcomes import compute  # noqa: E402
 from models.ground_truth import TRAINING_SEED, regret  # noqa: E402
-from models.outcomes import outcomes_many  # noqa: E402
 from models.simulator import paper_grid, sample_population, simulate_episodes  # noqa: E402
 from models.surrogate import Bounds, assess, fit_surrogate, recorded_lattice  # noqa: E402
 
-DEFAULT_BOUNDS = Bounds(biceps=(10, 65), triceps=(10, 65))  # the product's defaults
+DEFAULT_BOUNDS = Bounds.parse(PRODUCT_BOUNDS)  # the bounds a task has until a clinician sets some
 REFERENCE_SEED = 777  # the fresh episodes' noise: not the recording's
 
 
@@ -50,15 +51,7 @@ def expected_scores(objective: obj.Objective, profile, task: str, episodes: int)
         task, paper_grid(), profile=profile, episodes_per_pair=episodes,
         seed=REFERENCE_SEED, paired=True,
     )  # fmt: skip
-    starts = np.cumsum([0] + [len(e.time_s) for e in eps])[:-1]
-
-    def cat(get):
-        return np.concatenate([get(e) for e in eps])
-
-    outs = outcomes_many(
-        cat(lambda e: e.time_s), cat(lambda e: e.angle_deg),
-        cat(lambda e: e.biceps_effort), cat(lambda e: e.triceps_effort), starts,
-    )  # fmt: skip
+    outs = compute(eps)
     per: dict[tuple[float, float], list[float]] = {}
     for e, s in zip(eps, objective.scores([o.metrics for o in outs]), strict=True):
         per.setdefault(e.pair, []).append(float(s))
@@ -97,11 +90,11 @@ def main(argv: list[str] | None = None) -> int:
         "mean_confidence": float(np.mean(confs)),
         "by_truth": {
             "share": float(np.mean(by_truth)),
-            "bands": _confidence_bands(confs, by_truth),
+            "bands": confidence_bands(confs, by_truth),
         },
         "by_score": {
             "share": float(np.mean(by_score)),
-            "bands": _confidence_bands(confs, by_score),
+            "bands": confidence_bands(confs, by_score),
         },
         "seconds": time.perf_counter() - t0,
     }

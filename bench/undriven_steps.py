@@ -40,8 +40,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.choose_objective import nnls_pair_weights, pair_means  # noqa: E402
+from models.episode_outcomes import compute  # noqa: E402
 from models.ground_truth import TRAINING_SEED, TrueValues, regret  # noqa: E402
-from models.outcomes import outcomes_many  # noqa: E402
 from models.outcomes.registry import LOW_DRIVE_RANGE  # noqa: E402
 from models.outcomes.rest import effort_quantiles  # noqa: E402
 from models.simulator import paper_grid, sample_population, simulate_episodes  # noqa: E402
@@ -138,15 +139,7 @@ def record(first: int, last: int, episodes: int) -> list[dict]:
                 task, paper_grid(), profile=prof, episodes_per_pair=episodes,
                 seed=TRAINING_SEED + DATA_SEED_OFFSET, paired=True,
             )  # fmt: skip
-            starts = np.cumsum([0] + [len(e.time_s) for e in eps])[:-1]
-
-            def cat(get, eps=eps):
-                return np.concatenate([get(e) for e in eps])
-
-            outs = outcomes_many(
-                cat(lambda e: e.time_s), cat(lambda e: e.angle_deg),
-                cat(lambda e: e.biceps_effort), cat(lambda e: e.triceps_effort), starts,
-            )  # fmt: skip
+            outs = compute(eps)
             for e, o in zip(eps, outs, strict=True):
                 out.append(
                     {
@@ -231,39 +224,21 @@ class Standard:
         return z * np.array([SIGN[n] for n in self.names])
 
 
-def _pair_means(z: np.ndarray, eps: list[dict]) -> tuple[list, np.ndarray]:
-    pairs = sorted({e["pair"] for e in eps})
-    at = {p: i for i, p in enumerate(pairs)}
-    sums = np.zeros((len(pairs), z.shape[1]))
-    counts = np.zeros(len(pairs))
-    for row, e in zip(z, eps, strict=True):
-        sums[at[e["pair"]]] += row
-        counts[at[e["pair"]]] += 1
-    return pairs, sums / counts[:, None]
-
-
 def fit_weights(std: Standard, eps: list[dict], truths: dict) -> np.ndarray:
-    """Non-negative least squares of the true pair value on the pair-mean standardised
-    metrics, both centred within each patient-task and divided by its truth's span."""
-    from scipy.optimize import nnls
-
-    rows, target = [], []
+    """``choose_objective``'s non-negative least squares on these episodes' metrics."""
+    blocks = []
     for key, cell in _cells(eps).items():
-        pairs, zm = _pair_means(std(cell), cell)
+        pairs, zm = pair_means(std(cell), [e["pair"] for e in cell])
         values = truths[key].of(pairs)
-        tv = np.array([values[p] for p in pairs])
-        span = max(tv.max() - np.median(tv), 1e-6)
-        rows.append((zm - zm.mean(0)) / span)
-        target.append((tv - tv.mean()) / span)
-    w, _ = nnls(np.concatenate(rows), np.concatenate(target))
-    return w / w.sum()
+        blocks.append((zm, np.array([values[p] for p in pairs])))
+    return nnls_pair_weights(blocks)
 
 
 def regrets(std: Standard, w: np.ndarray, eps: list[dict], truths: dict) -> dict:
     """Regret of the best mean pair per patient-task: mean, drifting / others, worst."""
     rs, drifting = [], []
     for key, cell in _cells(eps).items():
-        pairs, zm = _pair_means(std(cell), cell)
+        pairs, zm = pair_means(std(cell), [e["pair"] for e in cell])
         best = pairs[int(np.argmax(zm @ w))]
         rs.append(regret(truths[key], paper_grid(), best))
         drifting.append(cell[0]["drifting"])
