@@ -238,7 +238,9 @@ def clinical_params() -> dict[str, Any]:
 
 
 def clinical_terms(s: Samples, s2: Samples, *, onset_speed_deg_s: float) -> dict[str, np.ndarray]:
-    """Per-transition raw values of the four metrics (before centring and scaling)."""
+    """Per-transition raw values of the clinical metrics (before centring and scaling)."""
+    from models.outcomes import undriven_steps  # loaded with the outcomes, as in clinical_params
+
     if s.time_s is None or s2.time_s is None:
         raise ValueError("the clinical reward needs the samples' time_s")
     if (
@@ -259,9 +261,10 @@ def clinical_terms(s: Samples, s2: Samples, *, onset_speed_deg_s: float) -> dict
     speed = np.abs(d_angle) / dt
     per_min = 60.0 * speed
     # the muscle that drives the step's direction is not driving (low_drive_motion's rule)
-    undriven = ((d_angle > 0) & np.asarray(s.biceps_low, bool)) | (
-        (d_angle < 0) & np.asarray(s.triceps_low, bool)
+    flexing, extending = undriven_steps(
+        d_angle, np.asarray(s.biceps_low, bool), np.asarray(s.triceps_low, bool)
     )
+    undriven = flexing | extending
     rest = np.asarray(s.biceps_rest, bool) & np.asarray(s.triceps_rest, bool)
     push = (speed <= onset_speed_deg_s) & (
         np.asarray(s.biceps_high, bool) | np.asarray(s.triceps_high, bool)

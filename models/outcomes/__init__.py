@@ -101,7 +101,7 @@ from models.outcomes.registry import (
     Metric,
     metric_registry,
 )
-from models.outcomes.rest import low_drive, resting_bands
+from models.outcomes.rest import low_drive, resting_bands, undriven_steps
 from models.outcomes.serialise import EpisodeOutcomes, movement_arrays, movement_tables
 from models.outcomes.sparc import sparc
 from models.stats import Support, interval, t975, within_support
@@ -148,5 +148,6 @@ __all__ = [
     "segment_movements",
     "sparc",
     "t975",
+    "undriven_steps",
     "within_support",
 ]

@@ -30,7 +30,7 @@ from models.outcomes.registry import (
     SPARC_FC_HZ,
     SPARC_PADLEVEL,
 )
-from models.outcomes.rest import episode_base, low_drive_cut, rest_levels
+from models.outcomes.rest import episode_base, low_drive_cut, rest_levels, undriven_steps
 from models.outcomes.segmentation import (
     Layout,
     Movements,
@@ -275,8 +275,9 @@ def _low_drive(
     np.subtract(a[1:], a[:-1], out=step[:-1])
     step[lay.last] = 0.0
     low = [e < np.repeat(low_drive_cut(e, base, lay.nep), lay.counts) for e in (eb, et)]
-    flex = np.where((step > 0) & low[0], step, 0.0)
-    ext = np.where((step < 0) & low[1], -step, 0.0)
+    flexing, extending = undriven_steps(step, *low)
+    flex = np.where(flexing, step, 0.0)
+    ext = np.where(extending, -step, 0.0)
     u_flex = np.add.reduceat(flex, lay.starts)
     u_ext = np.add.reduceat(ext, lay.starts)
     return u_flex + u_ext, u_flex, u_ext

@@ -61,6 +61,15 @@ def low_drive_cut(effort: np.ndarray, base: np.ndarray, nep: int) -> np.ndarray:
     return lo + LOW_DRIVE_SHARE * np.maximum(hi - lo, 1.0)
 
 
+def undriven_steps(
+    step: np.ndarray, biceps_low: np.ndarray, triceps_low: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per step: (a flexion while the biceps is not driving, an extension while the triceps is
+    not), from each step's angle change and the muscles' low-drive flags at its source
+    sample: the rule of ``low_drive_motion``, for the metric and the clinical reward alike."""
+    return (step > 0) & biceps_low, (step < 0) & triceps_low
+
+
 def episode_base(counts: np.ndarray) -> np.ndarray:
     """``episode * EFFORT_LEVELS`` per sample of episodes of ``counts`` samples end to end."""
     return np.repeat(np.arange(counts.size, dtype=np.intp) * EFFORT_LEVELS, counts)
