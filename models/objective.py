@@ -88,16 +88,20 @@ def linear_scale() -> frozenset[str]:
     return frozenset(defaults().get("linear_scale", ()))
 
 
+def _linear(linear: frozenset[str] | None) -> frozenset[str]:
+    return linear_scale() if linear is None else linear
+
+
 def log_scaled(name: str, linear: frozenset[str] | None = None) -> bool:
     """Whether a metric is standardised on ``log(1 + m)`` (``linear``: the metrics on their
     own scale; the shipped ``linear_scale()`` by default)."""
-    return name in _LOG_CANDIDATES and name not in (linear_scale() if linear is None else linear)
+    return name in _LOG_CANDIDATES and name not in _linear(linear)
 
 
 def clip_of(name: str, linear: frozenset[str] | None = None) -> float:
     """The bound of a metric's standardised value: ``Z_CLIP``, or ``Z_CLIP_LINEAR`` for a
     metric on its own scale."""
-    return Z_CLIP_LINEAR if name in (linear_scale() if linear is None else linear) else Z_CLIP
+    return Z_CLIP_LINEAR if name in _linear(linear) else Z_CLIP
 
 
 def transformed(name: str, value: float, linear: frozenset[str] | None = None) -> float:
